@@ -1,0 +1,98 @@
+"""Damper laws in the time domain and their describing functions (MODEL.md sections 2 and 4).
+
+Time-domain laws take a velocity v and return the damping moment (odd in v). Describing
+functions take the amplitude V of v = V cos(a) and return the first-harmonic amplitude N(V) of
+the moment, so that M(V cos a) ~ N(V) cos a. All are pure jnp functions, safe under jit, vmap and
+differentiation (no NaN gradients at V = 0 or at the combined damper's knee).
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+
+HYDRAULIC_DF = 8.0 / (3.0 * math.pi)  #: v|v| -> (8 / 3 pi) V^2
+DRY_FRICTION_DF = 4.0 / math.pi        #: sign(v) -> 4 / pi
+
+
+def signum(v, smoothing=None):
+    """sign(v), exact (``smoothing=None``) or smoothed as tanh(v / smoothing)."""
+    if smoothing is None:
+        return jnp.sign(v)
+    return jnp.tanh(v / smoothing)
+
+
+def combined_knee(sigma, m0):
+    """Velocity v* = sqrt(m0 / sigma) where the combined damper turns from quadratic to linear."""
+    safe_sigma = jnp.where(sigma > 0, sigma, 1.0)
+    return jnp.where(sigma > 0, jnp.sqrt(m0 / safe_sigma), jnp.inf)
+
+
+def blade_damper_moment(kind: str, v, sigma, m_db, m0, d, smoothing=None):
+    """Nonlinear blade-damper moment M_b(v) (excluding the viscous 2 n_b v term).
+
+    kind: ``viscous | hydraulic | dry_friction | combined | hydraulic_dry``; v: lag rates; the
+    coefficients broadcast against v (per blade). Units are those of v's time unit.
+    """
+    sgn = signum(v, smoothing)
+    if kind == "viscous":
+        return jnp.zeros_like(v)
+    if kind == "hydraulic":
+        return sigma * v * jnp.abs(v)
+    if kind == "dry_friction":
+        return m_db * sgn
+    if kind == "hydraulic_dry":
+        return (m_db + sigma * v * v) * sgn
+    if kind == "combined":
+        knee = combined_knee(sigma, m0)
+        speed = jnp.abs(v)
+        inner = sigma * v * speed
+        outer = sgn * (d * (speed - knee) + m0)
+        return jnp.where(speed < knee, inner, outer)
+    raise ValueError(f"blade_damper: unknown damper type {kind!r}")
+
+
+def gear_damper_moment(v, m_h, m_d, smoothing=None):
+    """Landing-gear nonlinear moment m_h v|v| + m_d sign(v) (excluding the viscous term)."""
+    return m_h * v * jnp.abs(v) + m_d * signum(v, smoothing)
+
+
+def combined_describing_function(V, sigma, m0, d):
+    """First-harmonic amplitude of the combined quadratic-linear damper m3 at velocity amplitude V.
+
+    For V <= v* it is the hydraulic (8/3pi) sigma V^2; beyond, with theta0 = asin(v*/V),
+    (2/pi) {sigma V^2 [4/3 - 3/2 cos theta0 + 1/6 cos 3theta0] + 2 m0 cos theta0
+            + (d/2) [pi - 2 theta0 - sin 2theta0] V}   (MODEL.md section 4).
+    """
+    knee = combined_knee(sigma, m0)
+    beyond = V > knee
+    safe_V = jnp.where(beyond, V, jnp.where(jnp.isfinite(knee), knee, 1.0) * 2.0 + 1.0)
+    ratio = jnp.clip(jnp.where(beyond, jnp.where(jnp.isfinite(knee), knee, 0.0) / safe_V, 0.0), 0.0, 1.0)
+    theta0 = jnp.arcsin(ratio)
+    outer = (2.0 / math.pi) * (
+        sigma * safe_V**2 * (4.0 / 3.0 - 1.5 * jnp.cos(theta0) + jnp.cos(3.0 * theta0) / 6.0)
+        + 2.0 * m0 * jnp.cos(theta0)
+        + 0.5 * d * (math.pi - 2.0 * theta0 - jnp.sin(2.0 * theta0)) * safe_V
+    )
+    return jnp.where(beyond, outer, HYDRAULIC_DF * sigma * V**2)
+
+
+def blade_describing_function(kind: str, V, sigma, m_db, m0, d):
+    """First-harmonic amplitude N(V) of the nonlinear blade-damper moment at velocity amplitude V."""
+    if kind == "viscous":
+        return jnp.zeros_like(V)
+    if kind == "hydraulic":
+        return HYDRAULIC_DF * sigma * V**2
+    if kind == "dry_friction":
+        return DRY_FRICTION_DF * m_db * jnp.ones_like(V)
+    if kind == "hydraulic_dry":
+        return HYDRAULIC_DF * sigma * V**2 + DRY_FRICTION_DF * m_db
+    if kind == "combined":
+        return combined_describing_function(V, sigma, m0, d)
+    raise ValueError(f"blade_damper: unknown damper type {kind!r}")
+
+
+def gear_describing_function(V, m_h, m_d):
+    """First-harmonic amplitude of m_h v|v| + m_d sign(v) at velocity amplitude V."""
+    return HYDRAULIC_DF * m_h * V**2 + DRY_FRICTION_DF * m_d

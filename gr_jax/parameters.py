@@ -1,0 +1,333 @@
+"""Model parameters: one immutable pytree for every coefficient of the ground-resonance model.
+
+Units follow the paper (MODEL.md section 1): every rate -- rotor speed Omega, fuselage
+frequencies P_x and P_z, viscous coefficients n_b, n_x, n_z and the slope d of the combined
+damper -- is in Hz. The harmonic-balance and multiblade equations are homogeneous in that unit;
+time integration converts once to seconds (``in_seconds``). The blade-damper coefficients are the
+paper's scaled ("tilde") values: sigma = sigma~, m_db = m_db~, m0 = m0~ (MODEL.md section 1).
+
+Structure (number of blades, damper law, geometry, fuselage model) is static: changing it
+recompiles. Every physical number is a dynamic float64 leaf: changing it never recompiles.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+BLADE_DAMPERS = ("viscous", "hydraulic", "dry_friction", "combined", "hydraulic_dry")
+GEOMETRIES = ("linear", "quadratic", "exact")
+FUSELAGES = ("roll", "roll_pitch")
+
+#: Blade-damper coefficients, one value per blade.
+BLADE_COEFFICIENTS = ("sigma", "m_db", "m0", "d")
+#: Scalar coefficients, in the order of the fields.
+SCALAR_COEFFICIENTS = (
+    "nu0", "eps1", "eps2", "eps3", "P_x", "P_z", "n_b", "n_x", "n_z",
+    "m_hx", "m_dx", "m_hz", "m_dz", "kappa",
+)
+#: Which blade-damper coefficients each damper law reads (n_b is always there).
+DAMPER_COEFFICIENTS = {
+    "viscous": (),
+    "hydraulic": ("sigma",),
+    "dry_friction": ("m_db",),
+    "combined": ("sigma", "m0", "d"),
+    "hydraulic_dry": ("sigma", "m_db"),
+}
+#: Coefficients that must not be negative (damping of every kind).
+NONNEGATIVE = ("n_b", "n_x", "n_z", "m_hx", "m_dx", "m_hz", "m_dz", "eps1", "eps3", "nu0") + BLADE_COEFFICIENTS
+#: Coefficients that must be strictly positive.
+POSITIVE = ("eps2", "P_x", "P_z", "kappa")
+
+
+def _is_concrete(x: Any) -> bool:
+    return not isinstance(x, jax.core.Tracer)
+
+
+def _as_float(x: Any) -> jax.Array:
+    return jnp.asarray(x, dtype=jnp.result_type(float))
+
+
+class RotorParams(eqx.Module):
+    """Every coefficient of the model (MODEL.md), as one immutable pytree.
+
+    Attributes (rates in Hz, see the module docstring):
+        N: number of blades (static).
+        blade_damper: ``viscous | hydraulic | dry_friction | combined | hydraulic_dry`` (static).
+        geometry: ``linear | quadratic | exact`` blade-lag geometry (static; MODEL.md section 3).
+        fuselage: ``roll`` (1-DOF) or ``roll_pitch`` (2-DOF) (static).
+        nu0: lag frequency ratio (rotating lag frequency / Omega).
+        eps1, eps2, eps3: inertia coupling parameters (MODEL.md section 1).
+        P_x, P_z: fuselage roll and pitch natural frequencies [Hz].
+        n_b, n_x, n_z: viscous damping coefficients of blade, roll, pitch [Hz].
+        sigma, m_db, m0, d: blade-damper coefficients, shape (N,): hydraulic [1/rad],
+            dry friction and knee moment [Hz^2], combined-damper slope [Hz].
+        m_hx, m_dx, m_hz, m_dz: landing-gear hydraulic [1/rad] and dry-friction [Hz^2]
+            coefficients in roll (x) and pitch (z).
+        kappa: lag scaling N S H / (2 J0); physical lag xi = xi~ / kappa [rad].
+
+    Build one with ``tang_dowell_1986(...)`` or ``RotorParams(...)``; change values with
+    ``params.replace(...)``. Concrete values are validated on construction; traced values
+    (inside jit / vmap) are not.
+    """
+
+    nu0: jax.Array
+    eps1: jax.Array
+    eps2: jax.Array
+    eps3: jax.Array
+    P_x: jax.Array
+    P_z: jax.Array
+    n_b: jax.Array
+    n_x: jax.Array
+    n_z: jax.Array
+    m_hx: jax.Array
+    m_dx: jax.Array
+    m_hz: jax.Array
+    m_dz: jax.Array
+    kappa: jax.Array
+    sigma: jax.Array
+    m_db: jax.Array
+    m0: jax.Array
+    d: jax.Array
+    N: int = eqx.field(static=True, default=3)
+    blade_damper: str = eqx.field(static=True, default="hydraulic")
+    geometry: str = eqx.field(static=True, default="linear")
+    fuselage: str = eqx.field(static=True, default="roll")
+
+    def __init__(
+        self,
+        *,
+        nu0, eps1, eps2, P_x, n_b, n_x,
+        eps3=0.0, P_z=1.0, n_z=0.0,
+        m_hx=0.0, m_dx=0.0, m_hz=0.0, m_dz=0.0, kappa=1.0,
+        sigma=0.0, m_db=0.0, m0=0.0, d=0.0,
+        N: int = 3, blade_damper: str = "hydraulic", geometry: str = "linear",
+        fuselage: str = "roll",
+    ):
+        _check_structure(N, blade_damper, geometry, fuselage)
+        self.N = int(N)
+        self.blade_damper = blade_damper
+        self.geometry = geometry
+        self.fuselage = fuselage
+        scalars = dict(nu0=nu0, eps1=eps1, eps2=eps2, eps3=eps3, P_x=P_x, P_z=P_z, n_b=n_b,
+                       n_x=n_x, n_z=n_z, m_hx=m_hx, m_dx=m_dx, m_hz=m_hz, m_dz=m_dz, kappa=kappa)
+        for name, value in scalars.items():
+            setattr(self, name, _as_float(value))
+        for name, value in dict(sigma=sigma, m_db=m_db, m0=m0, d=d).items():
+            setattr(self, name, _per_blade(name, value, self.N))
+
+    def __check_init__(self):
+        validate(self)
+
+    def replace(self, **values) -> "RotorParams":
+        """A copy with some values changed (numbers or structure), validated like a new one."""
+        unknown = sorted(set(values) - set(PARAMETER_NAMES) - {"N", "blade_damper", "geometry", "fuselage"})
+        if unknown:
+            raise ValueError(f"{unknown[0]}: not a model parameter{_suggest(unknown[0])}")
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        n_new = values.get("N", self.N)
+        if n_new != self.N:
+            # Per-blade values can only follow a change of N when all blades are equal.
+            for name in BLADE_COEFFICIENTS:
+                if name not in values:
+                    arr = np.asarray(fields[name]) if _is_concrete(fields[name]) else None
+                    if arr is None or not np.all(arr == arr.reshape(-1)[0]):
+                        raise ValueError(f"N: changing N to {n_new} needs new per-blade values of {name}")
+                    fields[name] = arr.reshape(-1)[0]
+        fields.update(values)
+        return RotorParams(**fields)
+
+    @property
+    def pitch(self) -> bool:
+        """True for the 2-DOF (roll + pitch) fuselage."""
+        return self.fuselage == "roll_pitch"
+
+    def uses(self, name: str) -> bool:
+        """Whether the blade damper law (or the fuselage model) reads coefficient ``name``."""
+        if name in BLADE_COEFFICIENTS:
+            return name in DAMPER_COEFFICIENTS[self.blade_damper]
+        if name in ("eps3", "P_z", "n_z", "m_hz", "m_dz"):
+            return self.pitch
+        if name == "kappa":
+            return True  # physical lag angles in degrees need it whatever the geometry
+        return name in PARAMETER_NAMES
+
+
+PARAMETER_NAMES = SCALAR_COEFFICIENTS + BLADE_COEFFICIENTS
+
+
+def _suggest(name: str) -> str:
+    import difflib
+
+    close = difflib.get_close_matches(name, PARAMETER_NAMES, n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _check_structure(N, blade_damper, geometry, fuselage) -> None:
+    if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
+        raise ValueError(f"N: must be a positive integer number of blades, got {N!r}")
+    if blade_damper not in BLADE_DAMPERS:
+        raise ValueError(f"blade_damper: unknown damper type {blade_damper!r}; expected one of {', '.join(BLADE_DAMPERS)}")
+    if geometry not in GEOMETRIES:
+        raise ValueError(f"geometry: unknown geometry {geometry!r}; expected one of {', '.join(GEOMETRIES)}")
+    if fuselage not in FUSELAGES:
+        raise ValueError(f"fuselage: unknown fuselage model {fuselage!r}; expected one of {', '.join(FUSELAGES)}")
+
+
+def _per_blade(name: str, value, N: int) -> jax.Array:
+    arr = _as_float(value)
+    if arr.ndim == 0:
+        return jnp.full((N,), arr)
+    if arr.shape[-1] != N:
+        raise ValueError(f"{name}: per-blade values need {N} entries (one per blade), got shape {tuple(arr.shape)}")
+    return arr
+
+
+def validate(params: RotorParams) -> None:
+    """Raise ``ValueError`` naming the parameter and value for any invalid concrete input.
+
+    Checks: finite numbers, non-negative damping, positive frequencies and kappa, a non-singular
+    mass matrix (eps1 eps2 < 1, and eps1 eps3 < 1 with pitch), and blade-damper coefficients that
+    the chosen damper law does not use left at zero. Traced values are skipped.
+    """
+    values = {}
+    for name in PARAMETER_NAMES:
+        leaf = getattr(params, name)
+        if _is_concrete(leaf):
+            values[name] = np.asarray(leaf)
+    for name, arr in values.items():
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name}: must be a finite number, got {_show(arr)}")
+    for name in NONNEGATIVE:
+        if name in values and np.any(values[name] < 0):
+            raise ValueError(f"{name}: must be >= 0 (negative damping or coupling is not physical), got {_show(values[name])}")
+    for name in POSITIVE:
+        if name in values and np.any(values[name] <= 0):
+            raise ValueError(f"{name}: must be > 0, got {_show(values[name])}")
+    if "eps1" in values and "eps2" in values and np.any(values["eps1"] * values["eps2"] >= 1):
+        raise ValueError(
+            f"eps1*eps2: must be < 1 (the mass matrix is singular otherwise), got "
+            f"eps1={_show(values['eps1'])}, eps2={_show(values['eps2'])}")
+    if params.pitch and "eps1" in values and "eps3" in values and np.any(values["eps1"] * values["eps3"] >= 1):
+        raise ValueError(
+            f"eps1*eps3: must be < 1 (the mass matrix is singular otherwise), got "
+            f"eps1={_show(values['eps1'])}, eps3={_show(values['eps3'])}")
+    for name in BLADE_COEFFICIENTS:
+        if name in values and not params.uses(name) and np.any(values[name] != 0):
+            raise ValueError(
+                f"{name}: blade_damper={params.blade_damper!r} does not use {name} (got {_show(values[name])}); "
+                f"it uses {', '.join(DAMPER_COEFFICIENTS[params.blade_damper]) or 'only n_b'}")
+    if params.blade_damper == "combined" and "sigma" in values and np.any(values["sigma"] <= 0):
+        raise ValueError(f"sigma: the combined damper needs sigma > 0 (its knee is at sqrt(m0/sigma)), got {_show(values['sigma'])}")
+
+
+def _show(arr: np.ndarray) -> str:
+    arr = np.asarray(arr)
+    if arr.ndim == 0:
+        return repr(float(arr))
+    flat = arr.reshape(-1)
+    bad = [float(v) for v in flat if not np.isfinite(v) or v < 0] or [float(v) for v in flat]
+    return repr(bad[0]) if arr.size > 1 and len(set(flat.tolist())) > 1 else repr(float(flat[0]))
+
+
+def require_cyclic_rotor(params: RotorParams, analysis: str) -> None:
+    """The multiblade and harmonic-balance analyses rest on sum sin^2 = N/2: they need N >= 3."""
+    if params.N < 3:
+        raise ValueError(f"N: {analysis} needs N >= 3 blades (multiblade coordinates), got N={params.N}")
+
+
+def require_linear_geometry(params: RotorParams, analysis: str) -> None:
+    if params.geometry != "linear":
+        raise ValueError(f"geometry: {analysis} is derived for geometry='linear', got {params.geometry!r}")
+
+
+def require_equal_blades(params: RotorParams, analysis: str) -> None:
+    """Harmonic balance and multiblade analysis assume identical blades."""
+    for name in BLADE_COEFFICIENTS:
+        leaf = getattr(params, name)
+        if _is_concrete(leaf):
+            arr = np.asarray(leaf)
+            if not np.all(arr == arr[..., :1]):
+                raise ValueError(f"{name}: {analysis} assumes identical blades, got per-blade values {arr.tolist()}")
+
+
+# --------------------------------------------------------------------------------------------
+# The preset
+
+
+#: Values of the preset that the paper does not give: name -> (value, why it was chosen).
+TANG_DOWELL_1986_ASSUMED = {
+    "nu0": (0.4213, "chosen so that the Coleman critical speed P_x/(1-nu0) is the paper's 1.78 Hz"),
+    "kappa": (3.0, "chosen so that the sigma=0.4 limit cycle keeps the lag inside the +/-20 deg stop "
+                   "while sigma=0 does not; used only for geometric nonlinearity and degrees"),
+    "sigma": (0.4, "the paper's Fig. 4 value; per figure (Figs. 2-4 use 0-1)"),
+    "eps3": (1.0, "2-DOF fuselage only: J_z = J_x (isotropic hub), not given in the paper"),
+    "P_z": (1.03, "2-DOF fuselage only: equal to P_x (isotropic hub), not given in the paper"),
+    "n_z": (0.0315, "2-DOF fuselage only: equal to n_x, not given in the paper"),
+    "m_hz": (0.5, "2-DOF fuselage only: equal to m_hx, not given in the paper"),
+}
+
+#: Values the paper gives (its Fig. 2 caption and text).
+TANG_DOWELL_1986_GIVEN = {
+    "N": 3, "n_b": 0.03067, "n_x": 0.0315, "P_x": 1.03, "m_hx": 0.5, "m_dx": 0.0,
+    "eps1": 0.244, "eps2": 1.0,
+}
+
+#: The rotor speed the paper studies most [Hz].
+TANG_DOWELL_1986_OMEGA = 1.78
+
+
+def tang_dowell_1986(**overrides) -> RotorParams:
+    """The paper's model, with the assumed values of ``TANG_DOWELL_1986_ASSUMED``.
+
+    Keyword overrides change any value or the structure (``blade_damper``, ``geometry``,
+    ``fuselage``, ``N``). Blade-damper coefficients that the chosen damper does not use are
+    zero unless given (and giving one is an error). With no override the blade damper is
+    hydraulic with sigma = 0.4 (the paper's Fig. 4).
+    """
+    structure = {k: overrides.pop(k) for k in ("N", "blade_damper", "geometry", "fuselage") if k in overrides}
+    unknown = sorted(set(overrides) - set(PARAMETER_NAMES))
+    if unknown:
+        raise ValueError(f"{unknown[0]}: not a model parameter{_suggest(unknown[0])}")
+    values: dict[str, Any] = {k: v for k, v in TANG_DOWELL_1986_GIVEN.items()}
+    values.update({k: v for k, (v, _) in TANG_DOWELL_1986_ASSUMED.items()})
+    values.update(structure)
+    damper = values.get("blade_damper", "hydraulic")
+    if damper in DAMPER_COEFFICIENTS:
+        for name in BLADE_COEFFICIENTS:
+            if name not in DAMPER_COEFFICIENTS[damper]:
+                values[name] = 0.0
+    values.update(overrides)
+    return RotorParams(**values)
+
+
+def assumed_values_metadata() -> dict[str, str]:
+    """The preset's assumed values as flat strings, for file metadata."""
+    return {f"assumed_{k}": f"{v} ({why})" for k, (v, why) in TANG_DOWELL_1986_ASSUMED.items()}
+
+
+# --------------------------------------------------------------------------------------------
+# Units
+
+
+TWO_PI = 2.0 * math.pi
+
+
+def in_seconds(params: RotorParams) -> RotorParams:
+    """Coefficients for time in seconds (MODEL.md section 1).
+
+    Rates (P_x, P_z, n_b, n_x, n_z, d) x 2 pi; dry-friction coefficients and m0 (angular
+    accelerations) x (2 pi)^2; hydraulic coefficients (sigma, m_hx, m_hz, per rad) unchanged.
+    No validation (the input was validated; the values may be traced).
+    """
+    w, w2 = TWO_PI, TWO_PI**2
+    scaled = dict(P_x=w, P_z=w, n_b=w, n_x=w, n_z=w, d=w, m_db=w2, m0=w2, m_dx=w2, m_dz=w2)
+    names = tuple(scaled)
+    return eqx.tree_at(lambda p: tuple(getattr(p, n) for n in names), params,
+                       tuple(getattr(params, n) * scaled[n] for n in names))
