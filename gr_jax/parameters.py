@@ -331,3 +331,28 @@ def in_seconds(params: RotorParams) -> RotorParams:
     names = tuple(scaled)
     return eqx.tree_at(lambda p: tuple(getattr(p, n) for n in names), params,
                        tuple(getattr(params, n) * scaled[n] for n in names))
+
+
+def linearized(params: RotorParams) -> RotorParams:
+    """The same rotor with every nonlinear damper removed and linear geometry.
+
+    Only the viscous n_b, n_x, n_z remain: the linear system whose stability the multiblade and
+    Floquet analyses compute. (Hydraulic laws have zero slope at rest, so this is also their
+    linearisation about the trivial solution; dry friction has none and is dropped.)
+    """
+    zero = jnp.zeros_like
+    stripped = eqx.tree_at(
+        lambda p: (p.sigma, p.m_db, p.m0, p.d, p.m_hx, p.m_dx, p.m_hz, p.m_dz),
+        params,
+        (zero(params.sigma), zero(params.m_db), zero(params.m0), zero(params.d),
+         zero(params.m_hx), zero(params.m_dx), zero(params.m_hz), zero(params.m_dz)),
+    )
+    return _restructure(stripped, blade_damper="viscous", geometry="linear")
+
+
+def _restructure(params: RotorParams, **structure) -> RotorParams:
+    """Change static fields without re-validating traced leaves."""
+    new = object.__new__(RotorParams)
+    for f in dataclasses.fields(params):
+        object.__setattr__(new, f.name, structure.get(f.name, getattr(params, f.name)))
+    return new

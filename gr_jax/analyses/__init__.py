@@ -1,0 +1,1 @@
+"""Analyses: each reads parameters and returns arrays (linear stability, Floquet, harmonic balance, time integration)."""

@@ -1,0 +1,66 @@
+"""Multiblade (Coleman) form of the linear equations (MODEL.md section 6).
+
+For N >= 3 identical blades, xi~_k = xi_0 + xi_c cos psi_k + xi_s sin psi_k (+ reactionless modes)
+turns the linear rotating-frame equations into constant coefficients. The cyclic pair (xi_s,
+xi_c) couples with the fuselage; the collective, differential and higher cyclic modes do not:
+each is the isolated rotating blade, xi'' + 2 n_b xi' + nu0^2 Omega^2 xi = 0.
+
+Time unit: the rates of the parameters (Hz) are used as angular rates, so eigenvalues s satisfy
+Im s = modal frequency [Hz] and Re s = growth rate [Hz] (amplitude ~ exp(2 pi Re(s) t), t in s).
+Only the viscous coefficients enter: this is the linear system (see ``parameters.linearized``).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from ..parameters import RotorParams
+
+
+def coupled_dofs(params: RotorParams) -> tuple[str, ...]:
+    """Names of the coupled multiblade degrees of freedom, in matrix order."""
+    return ("xi_s", "xi_c", "theta_x", "theta_z") if params.pitch else ("xi_s", "xi_c", "theta_x")
+
+
+def coupled_matrices(params: RotorParams, omega):
+    """Mass, damping and stiffness matrices (M, C, K) of the coupled cyclic-fuselage system.
+
+    M q'' + C q' + K q = 0 with q = (xi_s, xi_c, theta_x[, theta_z]); omega in Hz.
+    """
+    e1, e2, e3 = params.eps1, params.eps2, params.eps3
+    nb, W = params.n_b, omega
+    k_lag = (params.nu0**2 - 1.0) * W**2
+    zero = jnp.zeros_like(W * e1)
+    one = zero + 1.0
+    if params.pitch:
+        M = jnp.array([[one, zero, -e1, zero], [zero, one, zero, e1], [-e2, zero, one, zero], [zero, e3, zero, one]])
+        C = jnp.array([[2 * nb, -2 * W, zero, zero], [2 * W, 2 * nb, zero, zero],
+                       [zero, zero, 2 * params.n_x, zero], [zero, zero, zero, 2 * params.n_z]])
+        K = jnp.array([[k_lag, -2 * nb * W, zero, zero], [2 * nb * W, k_lag, zero, zero],
+                       [zero, zero, params.P_x**2, zero], [zero, zero, zero, params.P_z**2]])
+    else:
+        M = jnp.array([[one, zero, -e1], [zero, one, zero], [-e2, zero, one]])
+        C = jnp.array([[2 * nb, -2 * W, zero], [2 * W, 2 * nb, zero], [zero, zero, 2 * params.n_x]])
+        K = jnp.array([[k_lag, -2 * nb * W, zero], [2 * nb * W, k_lag, zero], [zero, zero, params.P_x**2]])
+    return M, C, K
+
+
+def coupled_state_matrix(params: RotorParams, omega):
+    """First-order state matrix A (x' = A x, x = (q, q')) of the coupled system; omega in Hz."""
+    M, C, K = coupled_matrices(params, omega)
+    n = M.shape[0]
+    Minv_K = jnp.linalg.solve(M, K)
+    Minv_C = jnp.linalg.solve(M, C)
+    top = jnp.concatenate([jnp.zeros((n, n)), jnp.eye(n)], axis=1)
+    bottom = jnp.concatenate([-Minv_K, -Minv_C], axis=1)
+    return jnp.concatenate([top, bottom], axis=0)
+
+
+def reactionless_eigenvalues(params: RotorParams, omega):
+    """Eigenvalues of one uncoupled (collective / differential / higher cyclic) blade mode [Hz].
+
+    Roots of s^2 + 2 n_b s + nu0^2 Omega^2 = 0, complex even when overdamped.
+    """
+    nb = params.n_b + 0j
+    disc = jnp.sqrt(nb**2 - (params.nu0 * omega) ** 2 + 0j)
+    return jnp.stack([-nb + disc, -nb - disc])
