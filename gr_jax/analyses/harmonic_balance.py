@@ -1,0 +1,498 @@
+"""Harmonic-balance limit cycles and onset (MODEL.md section 5), solved by Newton's method.
+
+Three entry points, all pure, jit-compiled once per structure (number of blades, damper law,
+fuselage model, static option sizes) and batched over parameter grids:
+
+- ``limit_cycles(params, omega)``: every distinct non-trivial limit cycle at each rotor speed,
+  in a fixed-size trailing ``branch`` axis (sorted by theta_x0, padded with NaN).
+- ``solve_limit_cycle(params, omega, y0=None)``: one Newton solve from one seed; differentiable
+  (``jax.grad`` / ``jax.jvp``) with respect to every physical parameter and omega through the
+  implicit function theorem (``optimistix.ImplicitAdjoint``).
+- ``hb_onset(params)``: the rotor speeds where the harmonic-balance amplitude goes to zero.
+
+Every rate is in Hz (the equations are homogeneous in the unit). Amplitudes are the scaled lag
+xi~ (MODEL.md section 1) and radians for the fuselage.
+
+Method. Newton (``optimistix.Newton``, Jacobian by autodiff) on the amplitude-normalised unknowns
+y = (u, w, [z_c, z_s,] log theta_x0, lam) of ``models.harmonic_balance.normalized_residual``: the
+equations divided by theta_x0, so the trivial solution is not a root. Seeds come from the
+multiblade eigenvectors (``models.multiblade.coupled_state_matrix``) of the least-stable coupled
+modes with 0 < Im s < Omega, at several log-spaced amplitudes. A root is reported only when Newton
+converged, it is finite, 0 < lam < Omega (the regressing lag whirl; MODEL.md section 4), theta_x0 > 0
+(by construction) and the residual max-norm is below ``atol``. Roots found from several seeds are
+merged when log theta_x0 and lam / Omega agree within ``DEDUP_TOL``.
+
+Batching: ``params`` may carry leading batch axes on its leaves (scalar leaves shape ``batch``,
+per-blade leaves ``batch + (N,)``); they broadcast against ``omega``. The kernel is one vmap of
+the single-point solve, and it also works inside a user's ``jax.vmap`` / ``jax.jit``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from ..models import harmonic_balance as hbm
+from ..models.multiblade import coupled_state_matrix
+from ..parameters import (
+    BLADE_COEFFICIENTS,
+    SCALAR_COEFFICIENTS,
+    RotorParams,
+    require_cyclic_rotor,
+    require_equal_blades,
+    require_linear_geometry,
+)
+
+#: Default seed amplitudes theta_x0 [rad] (log-spaced, MODEL.md's 1e-3..30).
+DEFAULT_SEED_AMPLITUDES = tuple(float(a) for a in np.geomspace(1e-3, 30.0, 10))
+#: Default onset seeds, as multiples of the Coleman critical speed P_x / (1 - nu0).
+DEFAULT_ONSET_SEED_RATIOS = tuple(float(r) for r in np.geomspace(0.4, 2.5, 12))
+#: Two roots are the same limit cycle when |d log theta_x0| and |d lam| / Omega are below this.
+DEDUP_TOL = 1e-6
+#: Newton iterates of log theta_x0 are clipped to [log 1e-12, log 1e8]: keeps exp() finite.
+LOG_AMPLITUDE_BOUNDS = (math.log(1e-12), math.log(1e8))
+
+_ANALYSIS = "harmonic balance"
+
+
+# --------------------------------------------------------------------------------------------
+# Results
+
+
+class LimitCycle(eqx.Module):
+    """One harmonic-balance solution (or a batch / branch array of them; NaN where none).
+
+    Attributes:
+        theta_x0: roll amplitude [rad] (> 0; the phase reference, theta_x = theta_x0 cos lam t).
+        xi0: scaled lag amplitude sqrt(xi~c^2 + xi~s^2) (physical lag = xi0 / kappa [rad]).
+        phi0: lag phase [rad], xi~_k = xi0 sin((Omega - lam) t + 2 pi k / N + phi0).
+        lam: whirl frequency in the fixed frame [Hz]; 0 < lam < omega.
+        xi_c, xi_s: xi0 cos phi0, xi0 sin phi0.
+        theta_zc, theta_zs, theta_z0: pitch cosine / sine amplitudes and sqrt(zc^2 + zs^2) [rad]
+            (0 for the roll fuselage).
+        converged: Newton converged to a root that passed every check (see the module docstring).
+        residual_norm: max-norm of the normalised residual (equations / theta_x0) at the solution.
+        iterations: Newton steps taken.
+        y: the normalised unknowns (u, w, [z_c, z_s,] log theta_x0, lam): a seed for a later solve.
+    """
+
+    theta_x0: jax.Array
+    xi0: jax.Array
+    phi0: jax.Array
+    lam: jax.Array
+    xi_c: jax.Array
+    xi_s: jax.Array
+    theta_zc: jax.Array
+    theta_zs: jax.Array
+    theta_z0: jax.Array
+    converged: jax.Array
+    residual_norm: jax.Array
+    iterations: jax.Array
+    y: jax.Array
+
+
+class LimitCycles(eqx.Module):
+    """All distinct limit cycles per rotor speed: ``branches`` has a trailing axis of size
+    ``max_branches`` (ascending theta_x0, NaN / converged=False past the last one found).
+
+    Attributes:
+        omega: rotor speeds [Hz], shape ``batch``.
+        branches: a ``LimitCycle`` whose fields have shape ``batch + (max_branches,)``
+            (``y``: ``batch + (max_branches, n_unknowns)``).
+        n_branches: number of distinct limit cycles stored per point (<= max_branches).
+        n_found: number of distinct limit cycles found (> n_branches when some did not fit).
+    """
+
+    omega: jax.Array
+    branches: LimitCycle
+    n_branches: jax.Array
+    n_found: jax.Array
+
+    def __getattr__(self, name):
+        # Convenience: result.theta_x0 is result.branches.theta_x0.
+        if name in LimitCycle.__dataclass_fields__:
+            return getattr(self.branches, name)
+        raise AttributeError(name)
+
+
+class HBOnset(eqx.Module):
+    """Harmonic-balance onset speeds (amplitude -> 0), ascending, NaN-padded to ``max_onsets``.
+
+    Attributes:
+        omega: onset rotor speeds [Hz], shape ``batch + (max_onsets,)``.
+        lam: whirl frequency at onset [Hz].
+        u, w: lag shape at onset, xi~c / theta_x0 and xi~s / theta_x0.
+        converged, residual_norm, iterations: as in ``LimitCycle``.
+        n_onsets: number of distinct onset speeds stored.
+    """
+
+    omega: jax.Array
+    lam: jax.Array
+    u: jax.Array
+    w: jax.Array
+    converged: jax.Array
+    residual_norm: jax.Array
+    iterations: jax.Array
+    n_onsets: jax.Array
+
+
+# --------------------------------------------------------------------------------------------
+# Checks and batching
+
+
+def _check(params: RotorParams) -> None:
+    if not isinstance(params, RotorParams):
+        raise TypeError(f"params: expected RotorParams, got {type(params).__name__}")
+    require_cyclic_rotor(params, _ANALYSIS)
+    require_linear_geometry(params, _ANALYSIS)
+    require_equal_blades(params, _ANALYSIS)
+
+
+def _float(x):
+    return jnp.asarray(x, dtype=jnp.result_type(float))
+
+
+def _batch_shape(params: RotorParams, *arrays) -> tuple[int, ...]:
+    shapes = [jnp.shape(getattr(params, n)) for n in SCALAR_COEFFICIENTS]
+    shapes += [jnp.shape(getattr(params, n))[:-1] for n in BLADE_COEFFICIENTS]
+    shapes += [jnp.shape(a) for a in arrays]
+    return tuple(np.broadcast_shapes(*shapes))
+
+
+def _flatten_params(params: RotorParams, shape: tuple[int, ...]) -> RotorParams:
+    """Broadcast every leaf to ``shape`` (+ (N,) for per-blade ones) and flatten the batch."""
+    size = int(np.prod(shape, dtype=int))
+    names = SCALAR_COEFFICIENTS + BLADE_COEFFICIENTS
+    new = []
+    for name in names:
+        leaf = getattr(params, name)
+        tail = (params.N,) if name in BLADE_COEFFICIENTS else ()
+        new.append(jnp.broadcast_to(leaf, shape + tail).reshape((size,) + tail))
+    return eqx.tree_at(lambda p: tuple(getattr(p, n) for n in names), params, tuple(new))
+
+
+def _unflatten(tree, shape):
+    return jax.tree_util.tree_map(lambda x: x.reshape(shape + x.shape[1:]), tree)
+
+
+# --------------------------------------------------------------------------------------------
+# Seeds from the multiblade eigenvectors
+
+
+def _mode_seeds(params: RotorParams, omega, n_modes: int):
+    """Normalised seeds (log theta_x0 = 0) from the n_modes least-stable coupled modes.
+
+    Only modes with 0 < Im s < omega are eligible (the regressing whirl); when fewer exist the
+    least-stable eligible one is repeated. Not differentiated (eig has no eigenvector JVP, and a
+    seed needs none).
+    """
+    params, omega = jax.lax.stop_gradient((params, omega))
+    A = coupled_state_matrix(params, omega)
+    n_q = A.shape[0] // 2
+    eigenvalues, eigenvectors = jnp.linalg.eig(A)
+    frequency = jnp.imag(eigenvalues)
+    eligible = (frequency > 0) & (frequency < omega)
+    key = jnp.where(eligible, jnp.real(eigenvalues), -jnp.inf)
+    order = jnp.argsort(-key)
+    picks = order[:n_modes]
+    picks = jnp.where(eligible[picks], picks, order[0])
+    seeds = hbm.linear_mode_to_normalized(params, eigenvalues[picks], eigenvectors[:n_q, picks].T)
+    # A mode without roll motion cannot be normalised by theta_x: fall back to a generic whirl.
+    fallback = _generic_seed(params, omega)
+    ok = jnp.all(jnp.isfinite(seeds), axis=-1, keepdims=True) & (jnp.max(jnp.abs(seeds), axis=-1, keepdims=True) < 1e6)
+    return jnp.where(ok, seeds, fallback[None, :])
+
+
+def _generic_seed(params: RotorParams, omega):
+    lam = jnp.clip(params.P_x, 0.05 * omega, 0.95 * omega)
+    zero = jnp.zeros_like(lam)
+    if params.pitch:
+        return jnp.stack([zero, zero + 0.5, zero, zero, zero, lam])
+    return jnp.stack([zero, zero + 0.5, zero, lam])
+
+
+def linear_seed(params: RotorParams, omega, theta_x0=1.0, mode: int = 0):
+    """Normalised unknowns y from the ``mode``-th least-stable coupled multiblade mode (0: the
+    least stable) with 0 < Im s < omega, scaled to roll amplitude theta_x0 [rad]."""
+    seed = _mode_seeds(params, _float(omega), mode + 1)[mode]
+    i_log = hbm.num_unknowns(params) - 2
+    return seed.at[i_log].set(jnp.log(_float(theta_x0)))
+
+
+# --------------------------------------------------------------------------------------------
+# Newton
+
+
+def _newton(residual_fn, y0, args, rtol, atol, max_steps: int, lower=None, upper=None):
+    options = {}
+    if lower is not None:
+        options = dict(lower=lower, upper=upper)
+    sol = optx.root_find(
+        residual_fn, optx.Newton(rtol=rtol, atol=atol), y0, args,
+        options=options, max_steps=max_steps, throw=False,
+    )
+    return sol.value, sol.result == optx.RESULTS.successful, sol.stats["num_steps"]
+
+
+def _lc_residual(y, args):
+    params, omega = args
+    return hbm.normalized_residual(params, omega, y)
+
+
+def _amplitude_bounds(n: int):
+    lower = jnp.full((n,), -jnp.inf).at[n - 2].set(LOG_AMPLITUDE_BOUNDS[0])
+    upper = jnp.full((n,), jnp.inf).at[n - 2].set(LOG_AMPLITUDE_BOUNDS[1])
+    return lower, upper
+
+
+def _solve_point(params, omega, y0, rtol, atol, max_steps: int):
+    """One Newton solve; returns a LimitCycle with NaN where the root fails a check."""
+    n = hbm.num_unknowns(params)
+    lower, upper = _amplitude_bounds(n)
+    y, success, steps = _newton(_lc_residual, y0, (params, omega), rtol, atol, max_steps, lower, upper)
+    return _package(params, omega, y, success, steps, atol)
+
+
+def _package(params, omega, y, success, steps, atol) -> LimitCycle:
+    n = hbm.num_unknowns(params)
+    res = jnp.max(jnp.abs(hbm.normalized_residual(params, omega, y)))
+    lam = y[n - 1]
+    log_a = y[n - 2]
+    valid = (success & jnp.all(jnp.isfinite(y)) & (lam > 0) & (lam < omega) & (res < atol)
+             & (log_a > LOG_AMPLITUDE_BOUNDS[0]) & (log_a < LOG_AMPLITUDE_BOUNDS[1]))
+    x = hbm.to_physical(params, y)
+    xi_c, xi_s, theta_x0 = x[0], x[1], x[2]
+    if params.pitch:
+        theta_zc, theta_zs = x[3], x[4]
+    else:
+        theta_zc = theta_zs = jnp.zeros_like(theta_x0)
+    nan = jnp.nan
+    mask = lambda v: jnp.where(valid, v, nan)  # noqa: E731
+    return LimitCycle(
+        theta_x0=mask(theta_x0),
+        xi0=mask(jnp.sqrt(xi_c**2 + xi_s**2)),
+        phi0=mask(jnp.arctan2(xi_s, xi_c)),
+        lam=mask(lam),
+        xi_c=mask(xi_c),
+        xi_s=mask(xi_s),
+        theta_zc=mask(theta_zc),
+        theta_zs=mask(theta_zs),
+        theta_z0=mask(jnp.sqrt(theta_zc**2 + theta_zs**2)),
+        converged=valid,
+        residual_norm=res,
+        iterations=steps,
+        y=jnp.where(valid, y, nan),
+    )
+
+
+def _distinct(keys, valid, size: int):
+    """Indices of the distinct valid entries, ascending in keys[:, 0], padded to ``size``.
+
+    keys: (M, k) comparison keys (first column sorts); two entries are the same when every key
+    differs by less than DEDUP_TOL. Returns (index (size,), filled (size,), n_found).
+    """
+    m = keys.shape[0]
+    order = jnp.argsort(jnp.where(valid, keys[:, 0], jnp.inf))
+    keys, valid = keys[order], valid[order]
+    close = jnp.all(jnp.abs(keys[:, None, :] - keys[None, :, :]) < DEDUP_TOL, axis=-1)
+    earlier = jnp.tril(jnp.ones((m, m), dtype=bool), k=-1)
+    duplicate = jnp.any(close & earlier & valid[None, :], axis=1)
+    keep = valid & ~duplicate
+    rank = jnp.cumsum(keep) - 1
+    dest = jnp.where(keep & (rank < size), rank, size)
+    index = jnp.zeros((size + 1,), dtype=order.dtype).at[dest].set(order)[:size]
+    filled = jnp.zeros((size + 1,), dtype=bool).at[dest].set(keep)[:size]
+    return index, filled, jnp.sum(keep)
+
+
+def _limit_cycles_point(params, omega, log_seeds, rtol, atol, max_steps, max_branches, n_modes):
+    directions = _mode_seeds(params, omega, n_modes)  # (n_modes, n)
+    n = directions.shape[-1]
+    y0 = jnp.broadcast_to(directions[:, None, :], (n_modes, log_seeds.shape[0], n))
+    y0 = y0.at[:, :, n - 2].set(jnp.broadcast_to(log_seeds[None, :], (n_modes, log_seeds.shape[0])))
+    y0 = y0.reshape(-1, n)
+    sols = jax.vmap(lambda y: _solve_point(params, omega, y, rtol, atol, max_steps))(y0)
+    keys = jnp.stack([sols.y[:, n - 2], sols.y[:, n - 1] / omega], axis=-1)
+    index, filled, n_found = _distinct(keys, sols.converged, max_branches)
+
+    def pick(v):
+        chosen = v[index]
+        blank = jnp.nan if jnp.issubdtype(v.dtype, jnp.floating) else jnp.zeros((), v.dtype)
+        f = filled.reshape(filled.shape + (1,) * (chosen.ndim - 1))
+        return jnp.where(f, chosen, blank)
+
+    branches = jax.tree_util.tree_map(pick, sols)
+    return branches, jnp.sum(filled), n_found
+
+
+@functools.partial(jax.jit, static_argnames=("max_steps", "max_branches", "n_modes"))
+def _limit_cycles_core(params, omega, log_seeds, rtol, atol, *, max_steps, max_branches, n_modes):
+    shape = _batch_shape(params, omega)
+    flat = _flatten_params(params, shape)
+    omega_flat = jnp.broadcast_to(omega, shape).reshape(-1)
+    point = lambda p, w: _limit_cycles_point(  # noqa: E731
+        p, w, log_seeds, rtol, atol, max_steps, max_branches, n_modes)
+    branches, n_branches, n_found = jax.vmap(point)(flat, omega_flat)
+    return LimitCycles(
+        omega=jnp.broadcast_to(omega, shape),
+        branches=_unflatten(branches, shape),
+        n_branches=n_branches.reshape(shape),
+        n_found=n_found.reshape(shape),
+    )
+
+
+def limit_cycles(
+    params: RotorParams,
+    omega,
+    *,
+    seed_amplitudes=DEFAULT_SEED_AMPLITUDES,
+    n_modes: int = 2,
+    max_branches: int = 4,
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+    max_steps: int = 64,
+) -> LimitCycles:
+    """Every distinct non-trivial harmonic-balance limit cycle at each rotor speed.
+
+    Args:
+        params: ``RotorParams`` (N >= 3, linear geometry, identical blades; roll or roll_pitch),
+            optionally with leading batch axes on its leaves.
+        omega: rotor speed(s) [Hz], any shape broadcastable with the parameter batch.
+        seed_amplitudes: roll amplitudes theta_x0 [rad] to seed Newton at (values are dynamic,
+            the count is static).
+        n_modes: how many least-stable coupled multiblade modes seed (each at every amplitude).
+        max_branches: size of the trailing branch axis (static).
+        rtol, atol: Newton tolerances on the normalised unknowns; ``atol`` also bounds the
+            normalised residual max-norm of a reported root (dynamic: changing them never
+            recompiles).
+        max_steps: Newton iterations per seed (static).
+
+    Returns:
+        ``LimitCycles``: fields ``batch + (max_branches,)``, ascending theta_x0, NaN-padded; with
+        dry friction in the blades the smaller of two roots is typically the unstable threshold
+        cycle, the larger the stable one (MODEL.md section 5). Stability is not computed here.
+    """
+    _check(params)
+    if max_branches < 1 or n_modes < 1 or max_steps < 1:
+        raise ValueError("max_branches, n_modes and max_steps must be >= 1")
+    log_seeds = jnp.log(_float(seed_amplitudes)).reshape(-1)
+    return _limit_cycles_core(params, _float(omega), log_seeds, _float(rtol), _float(atol),
+                              max_steps=int(max_steps), max_branches=int(max_branches), n_modes=int(n_modes))
+
+
+@functools.partial(jax.jit, static_argnames=("max_steps",))
+def _solve_core(params, omega, y0, rtol, atol, *, max_steps):
+    return _solve_point(params, omega, jax.lax.stop_gradient(y0), rtol, atol, max_steps)
+
+
+def solve_limit_cycle(
+    params: RotorParams,
+    omega,
+    y0=None,
+    *,
+    theta_x0_seed=1.0,
+    mode: int = 0,
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+    max_steps: int = 64,
+) -> LimitCycle:
+    """One Newton solve of the harmonic balance at one rotor speed; differentiable.
+
+    Args:
+        params: one (unbatched) ``RotorParams``; wrap in ``jax.vmap`` for batches.
+        omega: rotor speed [Hz].
+        y0: normalised seed (u, w, [z_c, z_s,] log theta_x0, lam); default ``linear_seed(params,
+            omega, theta_x0_seed, mode)``. Seeds are not differentiated.
+        rtol, atol, max_steps: as in ``limit_cycles``.
+
+    Returns:
+        ``LimitCycle`` with scalar fields (NaN and converged=False when the root fails a check).
+        ``jax.grad`` of any field with respect to params' leaves or omega goes through the
+        implicit function theorem at the root (optimistix's ImplicitAdjoint), not through the
+        Newton iterations.
+    """
+    _check(params)
+    omega = _float(omega)
+    if y0 is None:
+        y0 = linear_seed(params, omega, theta_x0_seed, mode)
+    return _solve_core(params, omega, _float(y0), _float(rtol), _float(atol), max_steps=int(max_steps))
+
+
+# --------------------------------------------------------------------------------------------
+# Onset: the a -> 0 limit, with Omega as an unknown
+
+
+def _onset_residual(z, params):
+    return hbm.onset_residual(params, z)
+
+
+def _onset_point(params, ratios, rtol, atol, max_steps, max_onsets):
+    n = hbm.num_unknowns(params)
+    critical = params.P_x / (1.0 - jnp.minimum(params.nu0, 0.99))
+    omegas = jax.lax.stop_gradient(critical) * ratios
+
+    def one(omega_seed):
+        mode = _mode_seeds(params, omega_seed, 1)[0]
+        z0 = jnp.concatenate([mode[: n - 2], mode[n - 1:], omega_seed[None]])
+        z, success, steps = _newton(_onset_residual, z0, params, rtol, atol, max_steps)
+        res = jnp.max(jnp.abs(hbm.onset_residual(params, z)))
+        omega, lam = z[n - 1], z[n - 2]
+        valid = (success & jnp.all(jnp.isfinite(z)) & (omega > 0) & (lam > 0) & (lam < omega)
+                 & (res < atol))
+        return z, valid, res, steps
+
+    z, valid, res, steps = jax.vmap(one)(omegas)
+    keys = (z[:, n - 1] / critical)[:, None]
+    index, filled, _ = _distinct(keys, valid, max_onsets)
+    pick = lambda v: jnp.where(filled, v[index], jnp.nan)  # noqa: E731
+    return HBOnset(
+        omega=pick(z[:, n - 1]),
+        lam=pick(z[:, n - 2]),
+        u=pick(z[:, 0]),
+        w=pick(z[:, 1]),
+        converged=filled,
+        residual_norm=pick(res),
+        iterations=jnp.where(filled, steps[index], 0),
+        n_onsets=jnp.sum(filled),
+    )
+
+
+@functools.partial(jax.jit, static_argnames=("max_steps", "max_onsets"))
+def _onset_core(params, ratios, rtol, atol, *, max_steps, max_onsets):
+    shape = _batch_shape(params)
+    flat = _flatten_params(params, shape)
+    out = jax.vmap(lambda p: _onset_point(p, ratios, rtol, atol, max_steps, max_onsets))(flat)
+    return _unflatten(out, shape)
+
+
+def hb_onset(
+    params: RotorParams,
+    *,
+    seed_ratios=DEFAULT_ONSET_SEED_RATIOS,
+    max_onsets: int = 4,
+    rtol: float = 1e-12,
+    atol: float = 1e-12,
+    max_steps: int = 64,
+) -> HBOnset:
+    """Rotor speeds where the harmonic-balance limit-cycle amplitude goes to zero.
+
+    Solves the theta_x0 -> 0 limit of the normalised equations (``models.harmonic_balance.
+    onset_residual``) for (u, w, [z_c, z_s,] lam, Omega) together, by Newton from seeds at
+    ``seed_ratios`` x the Coleman critical speed P_x / (1 - nu0) (with the multiblade eigenvector
+    there). For a hydraulic damper these are the ends of the branch of limit cycles; they differ
+    slightly from the exact multiblade stability boundary because harmonic balance keeps only the
+    regressing whirl (MODEL.md section 6). Dry friction has no small-amplitude limit and is left
+    out (see ``onset_residual``).
+
+    Returns ``HBOnset`` with fields ``batch + (max_onsets,)``, ascending omega, NaN-padded.
+    """
+    _check(params)
+    ratios = _float(seed_ratios).reshape(-1)
+    return _onset_core(params, ratios, _float(rtol), _float(atol),
+                       max_steps=int(max_steps), max_onsets=int(max_onsets))
