@@ -210,13 +210,16 @@ def validate(params: RotorParams) -> None:
     for name in POSITIVE:
         if name in values and np.any(values[name] <= 0):
             raise ValueError(f"{name}: must be > 0, got {_show(values[name])}")
-    if "eps1" in values and "eps2" in values and np.any(values["eps1"] * values["eps2"] >= 1):
+    # The fuselage row's Schur complement is 1 - (2 eps1 eps2 / N) sum sin^2 psi_k: N/2 for
+    # N >= 3, but 2 sin^2 psi up to 2 for N = 2 (and sin^2 psi for N = 1) in the rotating frame.
+    limit, why = (1.0, "") if params.N >= 3 else (0.5, f" for N={params.N}, whose sum of sin^2 psi_k reaches 2 / N of its N >= 3 value")
+    if "eps1" in values and "eps2" in values and np.any(values["eps1"] * values["eps2"] >= limit):
         raise ValueError(
-            f"eps1*eps2: must be < 1 (the mass matrix is singular otherwise), got "
+            f"eps1*eps2: must be < {limit:g} (the mass matrix is singular otherwise{why}), got "
             f"eps1={_show(values['eps1'])}, eps2={_show(values['eps2'])}")
-    if params.pitch and "eps1" in values and "eps3" in values and np.any(values["eps1"] * values["eps3"] >= 1):
+    if params.pitch and "eps1" in values and "eps3" in values and np.any(values["eps1"] * values["eps3"] >= limit):
         raise ValueError(
-            f"eps1*eps3: must be < 1 (the mass matrix is singular otherwise), got "
+            f"eps1*eps3: must be < {limit:g} (the mass matrix is singular otherwise{why}), got "
             f"eps1={_show(values['eps1'])}, eps3={_show(values['eps3'])}")
     for name in BLADE_COEFFICIENTS:
         if name in values and not params.uses(name) and np.any(values[name] != 0):

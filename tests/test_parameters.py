@@ -31,6 +31,7 @@ from gr_jax.parameters import (
         (dict(eps1=0.5, eps2=2.0), "eps1*eps2: must be < 1"),
         (dict(eps1=1.0), "eps1*eps2: must be < 1"),
         (dict(fuselage="roll_pitch", eps3=5.0), "eps1*eps3: must be < 1"),
+        (dict(N=2, eps2=2.1), "eps1*eps2: must be < 0.5"),
         (dict(blade_damper="magnetorheological"), "blade_damper: unknown damper type 'magnetorheological'"),
         (dict(geometry="cubic"), "geometry: unknown geometry 'cubic'"),
         (dict(fuselage="yaw"), "fuselage: unknown fuselage model 'yaw'"),

@@ -1,0 +1,288 @@
+"""Linear stability of the trivial solution: multiblade (Coleman) eigenvalues (MODEL.md section 6).
+
+The linear system is ``parameters.linearized(params)``: only the viscous coefficients n_b, n_x,
+n_z and the inertia couplings enter (hydraulic laws have zero slope at rest; dry friction has no
+linearisation and is dropped). For N >= 3 identical blades the multiblade transformation gives
+constant coefficients: the cyclic pair (xi_s, xi_c) couples with the fuselage
+(``models.multiblade.coupled_state_matrix``); the N - 2 remaining blade modes (collective,
+differential, higher cyclic) are the isolated rotating blade.
+
+Units: the rates of the parameters are in Hz and used as angular rates, so an eigenvalue s has
+Im s = modal frequency [Hz] and Re s = growth rate [Hz] (amplitude ~ exp(2 pi Re(s) t), t in s).
+The rotor speed ``omega`` is in Hz throughout this module.
+
+Everything here is pure and jit-able; only Python structure (N, fuselage, and the static options
+``num``, ``max_bands``, ``max_iter`` of ``unstable_bands``) is static. Batches of parameters are
+handled with ``jax.vmap`` over a RotorParams whose leaves carry a leading batch axis. The
+eigenvalue solver (``jnp.linalg.eig``) runs on CPU only.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..models.multiblade import coupled_dofs, coupled_state_matrix, reactionless_eigenvalues
+from ..parameters import RotorParams, require_cyclic_rotor
+
+_FLOAT = jnp.float64
+
+
+def _as_omega(omega) -> jax.Array:
+    # A Python float would be static under eqx.filter_jit (one compile per value): make it an array.
+    return jnp.asarray(omega, dtype=_FLOAT)
+
+
+def _sort_by_real_descending(eigenvalues: jax.Array) -> jax.Array:
+    """Sort by real part descending; ties (conjugate pairs) by imaginary part descending."""
+    order = jnp.lexsort((-jnp.imag(eigenvalues), -jnp.real(eigenvalues)))
+    return eigenvalues[order]
+
+
+# --------------------------------------------------------------------------------------------
+# Eigenvalues
+
+
+def _coupled_eig(params: RotorParams, omega):
+    return jnp.linalg.eig(coupled_state_matrix(params, omega))
+
+
+def coupled_eigenvalues(params: RotorParams, omega) -> jax.Array:
+    """Eigenvalues [Hz] of the coupled cyclic-lag / fuselage block, sorted by real part descending.
+
+    params: any RotorParams with N >= 3 (only its viscous coefficients enter); omega: rotor
+    speed [Hz]. Returns 6 complex values for the roll fuselage, 8 for roll and pitch.
+    Raises ValueError for N < 3.
+    """
+    return linear_stability(params, omega).coupled_eigenvalues
+
+
+def multiblade_eigenvalues(params: RotorParams, omega) -> jax.Array:
+    """All 2 (N + 1) (roll) or 2 (N + 2) (roll and pitch) eigenvalues [Hz] of the linear system.
+
+    The coupled block (``coupled_eigenvalues``) plus N - 2 reactionless blade modes, each the
+    pair -n_b +/- sqrt(n_b^2 - nu0^2 Omega^2). Sorted by real part descending (conjugates: the
+    positive imaginary part first). omega: rotor speed [Hz]. Raises ValueError for N < 3.
+    """
+    return linear_stability(params, omega).eigenvalues
+
+
+# --------------------------------------------------------------------------------------------
+# The least-stable coupled mode
+
+
+def _critical_from_eig(eigenvalues, eigenvectors, n_dofs: int):
+    # Of each conjugate pair take the member with Im >= 0 (the positive modal frequency).
+    score = jnp.where(jnp.imag(eigenvalues) >= 0, jnp.real(eigenvalues), -jnp.inf)
+    k = jnp.argmax(score)
+    shape_q = eigenvectors[:n_dofs, k]
+    # theta_x is the phase and amplitude reference (as in the harmonic-balance ansatz).
+    return eigenvalues[k], (shape_q / shape_q[2]).at[2].set(1.0)
+
+
+def critical_mode(params: RotorParams, omega) -> tuple[jax.Array, jax.Array]:
+    """The least-stable coupled mode: (eigenvalue [Hz], mode shape in multiblade dofs).
+
+    Of the coupled block's eigenvalues with Im s >= 0, the one with the largest real part; its
+    eigenvector restricted to the displacements q = (xi_s, xi_c, theta_x[, theta_z])
+    (``models.multiblade.coupled_dofs``), scaled so that the theta_x entry is exactly 1 + 0j.
+
+    Meaning of the shape: with s = g + i lam, the motion is q(tau) = Re(q_hat exp(s tau)),
+    tau = 2 pi t. So theta_x = cos(lam tau) and, in the harmonic-balance ansatz of MODEL.md
+    section 5 (theta_x0 = 1), xi~c = Re(q_hat[0]), xi~s = -Im(q_hat[0]) for the regressing
+    whirl, which has q_hat[1] ~ 1j * q_hat[0]; theta_zc = Re(q_hat[3]), theta_zs = -Im(q_hat[3]).
+    A mode with (almost) no roll content, e.g. a pure pitch mode of an anisotropic fuselage,
+    makes the scaling by theta_x ill-conditioned. Raises ValueError for N < 3.
+    """
+    result = linear_stability(params, omega)
+    return result.critical_eigenvalue, result.critical_mode
+
+
+# --------------------------------------------------------------------------------------------
+# Stability summary
+
+
+class LinearStability(NamedTuple):
+    """Linear stability of the trivial solution at one rotor speed (rates in Hz).
+
+    Attributes:
+        growth_rate: largest real part of all eigenvalues [Hz]; > 0 is ground resonance.
+        stable: growth_rate < 0 (asymptotic stability). An undamped system outside the band is
+            marginal, its growth_rate ~ +/-1e-15 of round-off, so `stable` is then arbitrary.
+        eigenvalues: all multiblade eigenvalues [Hz], sorted by real part descending.
+        coupled_eigenvalues: those of the coupled cyclic-fuselage block, sorted the same way.
+        modal_frequencies: the n largest imaginary parts of the coupled block [Hz], ascending
+            (n = 3 roll, 4 roll and pitch): the positive modal frequencies; an overdamped
+            (real) pair would show as a 0 here.
+        critical_eigenvalue: the least-stable coupled eigenvalue with Im >= 0 [Hz].
+        critical_frequency: its imaginary part [Hz] (the whirl frequency lam of the onset).
+        critical_mode: its shape q = (xi_s, xi_c, theta_x[, theta_z]), theta_x = 1
+            (see ``critical_mode``).
+    """
+
+    growth_rate: jax.Array
+    stable: jax.Array
+    eigenvalues: jax.Array
+    coupled_eigenvalues: jax.Array
+    modal_frequencies: jax.Array
+    critical_eigenvalue: jax.Array
+    critical_frequency: jax.Array
+    critical_mode: jax.Array
+
+
+@eqx.filter_jit
+def _linear_stability(params: RotorParams, omega) -> LinearStability:
+    eigenvalues, eigenvectors = _coupled_eig(params, omega)
+    n_dofs = len(coupled_dofs(params))
+    coupled = _sort_by_real_descending(eigenvalues)
+    blade = jnp.tile(reactionless_eigenvalues(params, omega), params.N - 2)
+    all_eigenvalues = _sort_by_real_descending(jnp.concatenate([coupled, blade]))
+    largest = jnp.real(all_eigenvalues[0])
+    critical_eigenvalue, shape_q = _critical_from_eig(eigenvalues, eigenvectors, n_dofs)
+    return LinearStability(
+        growth_rate=largest,
+        stable=largest < 0,
+        eigenvalues=all_eigenvalues,
+        coupled_eigenvalues=coupled,
+        modal_frequencies=jnp.sort(jnp.imag(eigenvalues))[n_dofs:],
+        critical_eigenvalue=critical_eigenvalue,
+        critical_frequency=jnp.imag(critical_eigenvalue),
+        critical_mode=shape_q,
+    )
+
+
+def linear_stability(params: RotorParams, omega) -> LinearStability:
+    """Multiblade linear stability at rotor speed ``omega`` [Hz] (see ``LinearStability``).
+
+    Pure and jit/vmap-able: vmap over a batch of parameters and/or rotor speeds.
+    Raises ValueError for N < 3 (use ``analyses.floquet`` for any N).
+    """
+    require_cyclic_rotor(params, "the multiblade analysis")
+    return _linear_stability(params, _as_omega(omega))
+
+
+def growth_rate(params: RotorParams, omega) -> jax.Array:
+    """Largest real part of the multiblade eigenvalues [Hz] at rotor speed ``omega`` [Hz]."""
+    return jnp.real(multiblade_eigenvalues(params, omega)[0])
+
+
+# --------------------------------------------------------------------------------------------
+# Unstable bands of rotor speed
+
+
+class UnstableBands(NamedTuple):
+    """Rotor-speed intervals [Hz] where the linear growth rate is positive.
+
+    Attributes:
+        edges: (max_bands, 2) [lower, upper] edges [Hz], in increasing order, NaN-padded.
+        count: number of bands found (at most max_bands).
+        open_lower, open_upper: (max_bands,) bools: the band reaches the scan limit on that side
+            (the edge reported is then omega_min / omega_max itself, not a stability boundary).
+        edge_error: (max_bands, 2) bound on |edge - true boundary| [Hz] (half the final bisection
+            bracket; 0 for a scan limit; NaN for padding).
+        truncated: more than max_bands bands were found; only the first max_bands are reported.
+    """
+
+    edges: jax.Array
+    count: jax.Array
+    open_lower: jax.Array
+    open_upper: jax.Array
+    edge_error: jax.Array
+    truncated: jax.Array
+
+
+def _growth_rate_core(params, omega):
+    eigenvalues, _ = _coupled_eig(params, omega)
+    # The N - 2 >= 1 reactionless pairs are all equal: one of them is enough for the maximum.
+    blade_max = jnp.max(jnp.real(reactionless_eigenvalues(params, omega)))
+    return jnp.maximum(jnp.max(jnp.real(eigenvalues)), blade_max)
+
+
+@eqx.filter_jit
+def _unstable_bands(params, omega_min, omega_max, xtol, threshold, num: int, max_bands: int, max_iter: int):
+    grid = jnp.linspace(omega_min, omega_max, num)
+    rates = jax.vmap(lambda w: _growth_rate_core(params, w))(grid)
+    unstable = rates > threshold
+    before = jnp.concatenate([jnp.zeros((1,), bool), unstable[:-1]])
+    after = jnp.concatenate([unstable[1:], jnp.zeros((1,), bool)])
+    starts = unstable & ~before
+    ends = unstable & ~after
+    n_found = jnp.sum(starts)
+    i_start = jnp.nonzero(starts, size=max_bands, fill_value=0)[0]
+    i_end = jnp.nonzero(ends, size=max_bands, fill_value=num - 1)[0]
+    valid = jnp.arange(max_bands) < n_found
+    open_lower = valid & (i_start == 0)
+    open_upper = valid & (i_end == num - 1)
+
+    # Brackets (stable side, unstable side) for every edge, lower edges then upper edges;
+    # open or padded edges get a zero-width bracket and take no part in the bisection.
+    lo_stable = grid[jnp.maximum(i_start - 1, 0)]
+    lo_unstable = grid[i_start]
+    hi_unstable = grid[i_end]
+    hi_stable = grid[jnp.minimum(i_end + 1, num - 1)]
+    active = jnp.concatenate([valid & ~open_lower, valid & ~open_upper])
+    a0 = jnp.concatenate([jnp.where(active[:max_bands], lo_stable, lo_unstable),
+                          jnp.where(active[max_bands:], hi_stable, hi_unstable)])
+    b0 = jnp.concatenate([lo_unstable, hi_unstable])
+
+    def not_done(state):
+        a, b, it = state
+        return (it < max_iter) & jnp.any(jnp.abs(b - a) > xtol)
+
+    def bisect(state):
+        a, b, it = state
+        mid = 0.5 * (a + b)
+        mid_unstable = jax.vmap(lambda w: _growth_rate_core(params, w))(mid) > threshold
+        return jnp.where(mid_unstable, a, mid), jnp.where(mid_unstable, mid, b), it + 1
+
+    a, b, _ = jax.lax.while_loop(not_done, bisect, (a0, b0, jnp.asarray(0)))
+    edge = jnp.where(active, 0.5 * (a + b), b)
+    error = jnp.where(active, 0.5 * jnp.abs(b - a), 0.0)
+    nan = jnp.full((max_bands,), jnp.nan)
+    edges = jnp.stack([jnp.where(valid, edge[:max_bands], nan), jnp.where(valid, edge[max_bands:], nan)], axis=1)
+    edge_error = jnp.stack([jnp.where(valid, error[:max_bands], nan),
+                            jnp.where(valid, error[max_bands:], nan)], axis=1)
+    return UnstableBands(
+        edges=edges,
+        count=jnp.minimum(n_found, max_bands),
+        open_lower=open_lower,
+        open_upper=open_upper,
+        edge_error=edge_error,
+        truncated=n_found > max_bands,
+    )
+
+
+def unstable_bands(params: RotorParams, omega_min, omega_max, *, num: int = 201, xtol=1e-6,
+                   threshold=0.0, max_bands: int = 4, max_iter: int = 64) -> UnstableBands:
+    """Rotor-speed bands [Hz] in [omega_min, omega_max] where the linear growth rate is > 0.
+
+    (More exactly, > ``threshold`` [Hz], default 0. An undamped system is marginal outside its
+    band, growth rate +/-1e-16 of round-off, which would show as spurious bands: give it a small
+    threshold such as 1e-12. Near an undamped band edge the growth rate rises like a square root,
+    so such a threshold moves the edge by ~1e-24 Hz.)
+
+    The growth rate is evaluated on ``num`` equally spaced speeds; every change of sign between
+    neighbours is refined by bisection until the bracket is at most ``xtol`` [Hz] wide (each
+    reported edge is then within xtol / 2 of a zero of the growth rate; ``edge_error`` gives the
+    achieved bound), or ``max_iter`` halvings (64 reach float64 resolution from any bracket).
+    A band that reaches a scan limit is reported with that limit as its edge and flagged in
+    ``open_lower`` / ``open_upper``: widen the scan to find the true boundary. A band (or a
+    stable gap) narrower than the grid spacing (omega_max - omega_min) / (num - 1) can be missed.
+    More than ``max_bands`` bands sets ``truncated``. A NaN growth rate counts as stable.
+
+    Static (recompile when changed): num, max_bands, max_iter and the structure of params.
+    Dynamic: the parameter values, omega_min, omega_max, xtol and threshold, so this vmaps over
+    parameter batches. Raises ValueError for N < 3, num < 2, max_bands < 1, or (concrete) omega_min >= omega_max.
+    """
+    require_cyclic_rotor(params, "the multiblade analysis")
+    if num < 2 or max_bands < 1 or max_iter < 0:
+        raise ValueError(f"num: need num >= 2, max_bands >= 1, max_iter >= 0, got {num}, {max_bands}, {max_iter}")
+    concrete = not any(isinstance(x, jax.core.Tracer) for x in (omega_min, omega_max))
+    if concrete and not np.all(np.asarray(omega_min) < np.asarray(omega_max)):
+        raise ValueError(f"omega_min: the scan needs omega_min < omega_max, got {omega_min} and {omega_max}")
+    return _unstable_bands(params, _as_omega(omega_min), _as_omega(omega_max), _as_omega(xtol),
+                           _as_omega(threshold), int(num), int(max_bands), int(max_iter))
