@@ -1,0 +1,505 @@
+"""Time integration of the rotating-frame equations (MODEL.md sections 2-3) with diffrax.
+
+``simulate`` integrates one trajectory from a roll (and pitch) disturbance and returns a summary
+of its final window -- steady-state amplitudes, the dominant fuselage frequency lambda, the
+inter-blade phase and a status code -- without keeping the history. ``simulate_history`` returns
+the state at requested times instead. Both are jit- and vmap-able over parameters (a batch of
+``RotorParams`` is the same pytree with a leading axis on its leaves), rotor speed and
+disturbance: only structure (N, damper law, geometry, fuselage) and the static options (method,
+max_steps, n_samples, whether dt and the sign smoothing are given) recompile; every number,
+tolerances and times included, is a traced value.
+
+Units: rotor speed in Hz as everywhere in gr_jax; the equations are integrated in seconds
+(``parameters.in_seconds``), so times, the step dt and the sign-smoothing width (rad/s of the
+state's rates; the blade rate is the scaled xi~') are in seconds. Frequencies come back in Hz.
+
+Status codes (``SimulationSummary.status``; ``STATUS_NAMES[code]``):
+
+    0 SETTLED         integrated to t_end; the amplitude of the second half of the window is
+                      within growth_tolerance of the first half (a limit cycle, or at rest:
+                      amplitude below rest_amplitude).
+    1 GROWING         integrated to t_end; second-half amplitude > (1 + growth_tolerance) x the
+                      first half (linear instability, or a slow approach to a larger cycle).
+    2 DECAYING        integrated to t_end; second-half amplitude < (1 - growth_tolerance) x the
+                      first half and above rest_amplitude (still decaying to rest or to a
+                      smaller cycle: the window was not yet steady).
+    3 UNBOUNDED       a lag or fuselage angle exceeded ``bound``; the solve was terminated by a
+                      diffrax Event at t_final < t_end. Window results are NaN.
+    4 SOLVER_FAILURE  diffrax did not succeed (max_steps reached, step size collapsed).
+    5 NAN             a non-finite input (parameter, rotor speed, disturbance) or a non-finite
+                      state. Non-finite inputs are replaced by harmless values before the solve,
+                      so a bad element of a vmapped batch costs a few steps, not max_steps.
+
+Runtime failures never raise (diffrax ``throw=False``): under vmap, one bad element does not
+stop a sweep.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar, NamedTuple
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..models.equations_of_motion import initial_state, rotating_frame_rhs, state_size
+from ..parameters import PARAMETER_NAMES, RotorParams, in_seconds
+
+TWO_PI = 2.0 * math.pi
+
+STATUS_SETTLED = 0
+STATUS_GROWING = 1
+STATUS_DECAYING = 2
+STATUS_UNBOUNDED = 3
+STATUS_SOLVER_FAILURE = 4
+STATUS_NAN = 5
+#: Name of each status code, indexed by the code.
+STATUS_NAMES = ("settled", "growing", "decaying", "unbounded", "solver_failure", "nan")
+
+ADAPTIVE_METHODS = ("tsit5", "dopri5", "dopri8")
+#: Methods for a constant step dt. rk4 is the classical 4th-order Runge-Kutta scheme.
+CONSTANT_STEP_METHODS = ("rk4", "tsit5", "dopri5", "dopri8")
+METHODS = ("tsit5", "dopri5", "dopri8", "rk4")
+
+_DEFAULT_RTOL = 1e-8
+_DEFAULT_ATOL = 1e-10
+
+
+# --------------------------------------------------------------------------------------------
+# Classical RK4 (diffrax has no constant-step-only 4th-order scheme)
+
+_rk4_tableau = diffrax.ButcherTableau(
+    c=np.array([0.5, 0.5, 1.0]),
+    b_sol=np.array([1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0]),
+    b_error=np.zeros(4),  # no embedded estimate: constant step only
+    a_lower=(np.array([0.5]), np.array([0.0, 0.5]), np.array([0.0, 0.0, 1.0])),
+)
+
+
+class RK4(diffrax.AbstractERK):
+    """Classical 4th-order Runge-Kutta (no error estimate: use with a constant step)."""
+
+    tableau: ClassVar[diffrax.ButcherTableau] = _rk4_tableau
+    interpolation_cls: ClassVar = diffrax.ThirdOrderHermitePolynomialInterpolation.from_k
+
+    def order(self, terms):
+        return 4
+
+
+def _solver(method: str):
+    return {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8, "rk4": RK4}[method]()
+
+
+# --------------------------------------------------------------------------------------------
+# Options
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
+
+
+class IntegrationOptions(eqx.Module):
+    """How to integrate and how to summarise a trajectory (immutable; validated on construction).
+
+    Attributes:
+        t_end: end of the integration [s] (start is 0).
+        window: length of the final window [t_end - window, t_end] that is summarised [s].
+        method: ``tsit5 | dopri5 | dopri8`` (adaptive with a PID controller, or constant step
+            with ``dt``) or ``rk4`` (constant step only).
+        rtol, atol: tolerances of the adaptive controller (None: 1e-8 and 1e-10); adaptive only.
+        dt: constant step [s]; None for adaptive stepping.
+        max_steps: most solver steps (accepted and rejected) before SOLVER_FAILURE.
+        sign_smoothing: None for an exact sign() in the dry-friction laws, else the width v_s
+            [rad/s, the state's rate unit] of tanh(v / v_s).
+        n_samples: samples of the final window (uniform, both ends included).
+        bound: largest |angle| (any scaled lag xi~_k or fuselage angle, rad) before the
+            trajectory is called UNBOUNDED and the solve stops.
+        growth_tolerance: relative change of the amplitude between the window's halves that
+            counts as GROWING or DECAYING.
+        rest_amplitude: amplitude [rad] below which a trajectory is at rest (SETTLED).
+
+    The options are plain Python values (every field is static, so an options object can be a
+    static argument of a user's jit). Inside ``simulate`` the numbers are passed on as traced
+    arrays: changing them never recompiles; method, max_steps, n_samples and whether dt /
+    sign_smoothing are given do.
+    """
+
+    t_end: float = eqx.field(static=True, default=130.0)
+    window: float = eqx.field(static=True, default=32.0)
+    method: str = eqx.field(static=True, default="tsit5")
+    rtol: float | None = eqx.field(static=True, default=None)
+    atol: float | None = eqx.field(static=True, default=None)
+    dt: float | None = eqx.field(static=True, default=None)
+    max_steps: int = eqx.field(static=True, default=100_000)
+    sign_smoothing: float | None = eqx.field(static=True, default=None)
+    n_samples: int = eqx.field(static=True, default=1024)
+    bound: float = eqx.field(static=True, default=100.0)
+    growth_tolerance: float = eqx.field(static=True, default=0.01)
+    rest_amplitude: float = eqx.field(static=True, default=1e-6)
+
+    def __check_init__(self):
+        for name in ("t_end", "window", "bound", "growth_tolerance", "rest_amplitude"):
+            value = getattr(self, name)
+            if not _is_number(value) or not math.isfinite(value) or value <= 0:
+                raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
+        for name in ("rtol", "atol", "dt", "sign_smoothing"):
+            value = getattr(self, name)
+            if value is not None and (not _is_number(value) or not math.isfinite(value) or value <= 0):
+                raise ValueError(f"{name}: must be None or a finite number > 0, got {value!r}")
+        if self.window > self.t_end:
+            raise ValueError(f"window: the final window ({self.window!r} s) must not be longer than t_end ({self.t_end!r} s)")
+        if self.method not in METHODS:
+            raise ValueError(f"method: unknown method {self.method!r}; expected one of {', '.join(METHODS)}")
+        if self.dt is None and self.method not in ADAPTIVE_METHODS:
+            raise ValueError(f"method: {self.method!r} has no error estimate for adaptive stepping; give a constant step dt")
+        if self.dt is not None:
+            for name in ("rtol", "atol"):
+                if getattr(self, name) is not None:
+                    raise ValueError(f"{name}: set to {getattr(self, name)!r} but not used with a constant step "
+                                     f"(dt={self.dt!r}); leave it None or set dt=None for adaptive stepping")
+        for name, least in (("max_steps", 1), ("n_samples", 16)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+                raise ValueError(f"{name}: must be an integer >= {least}, got {value!r}")
+        if self.dt is not None and self.t_end / self.dt > self.max_steps:
+            raise ValueError(f"max_steps: a constant step dt={self.dt!r} needs {math.ceil(self.t_end / self.dt)} steps "
+                             f"to reach t_end={self.t_end!r}, more than max_steps={self.max_steps}")
+
+    @property
+    def adaptive(self) -> bool:
+        return self.dt is None
+
+    def _static(self) -> tuple:
+        return (self.method, int(self.max_steps), int(self.n_samples), self.dt is None,
+                self.sign_smoothing is not None)
+
+    def _numbers(self) -> dict:
+        f = lambda x: jnp.asarray(x, dtype=jnp.result_type(float))  # noqa: E731
+        return dict(
+            t_end=f(self.t_end), window=f(self.window),
+            rtol=f(_DEFAULT_RTOL if self.rtol is None else self.rtol),
+            atol=f(_DEFAULT_ATOL if self.atol is None else self.atol),
+            dt=f(0.0 if self.dt is None else self.dt),
+            sign_smoothing=f(0.0 if self.sign_smoothing is None else self.sign_smoothing),
+            bound=f(self.bound), growth_tolerance=f(self.growth_tolerance),
+            rest_amplitude=f(self.rest_amplitude),
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# Results
+
+
+class SimulationSummary(NamedTuple):
+    """Summary of one trajectory's final window (leading batch axes under vmap).
+
+    status: int32 status code (module docstring, ``STATUS_NAMES``).
+    theta_x_amplitude: max |theta_x| over the window [rad], peak refined by a parabola.
+    theta_z_amplitude: the same for pitch [rad]; 0 for the roll-only fuselage.
+    lag_amplitude: (N,) max |xi~_k| per blade (scaled lag angle, kappa xi) [rad].
+    lag_amplitude_deg: (N,) physical lag amplitude xi~_k / kappa [deg].
+    lam: dominant fuselage frequency lambda [Hz] (tapered, zero-padded FFT of theta_x, and
+        theta_z with pitch; log-parabolic interpolation of the peak).
+    blade_frequency: dominant lag frequency in the rotating frame [Hz] (Omega - lambda for the
+        regressing whirl).
+    inter_blade_phase: (N,) phase of blade k+1 minus blade k (cyclic: the last entry is blade 0
+        minus blade N-1) at ``blade_frequency``, wrapped to (-pi, pi] [rad]; +2 pi / N for the
+        paper's xi~_k = xi~0 sin((Omega - lambda) t + 2 pi k / N + phi0).
+    growth_ratio: amplitude of the window's second half / its first half.
+    t_final: time reached [s] (< t_end when terminated as UNBOUNDED).
+    num_steps: solver steps taken (accepted and rejected).
+    sign_smoothing: the width v_s of tanh(v / v_s) used [rad/s]; 0 for the exact sign().
+    """
+
+    status: jax.Array
+    theta_x_amplitude: jax.Array
+    theta_z_amplitude: jax.Array
+    lag_amplitude: jax.Array
+    lag_amplitude_deg: jax.Array
+    lam: jax.Array
+    blade_frequency: jax.Array
+    inter_blade_phase: jax.Array
+    growth_ratio: jax.Array
+    t_final: jax.Array
+    num_steps: jax.Array
+    sign_smoothing: jax.Array
+
+
+class History(NamedTuple):
+    """State at the requested times (``simulate_history``).
+
+    ts: (n,) times [s]. ys: (n, state_size) states, layout of ``equations_of_motion``.
+    theta_x, theta_z: (n,) fuselage angles [rad] (theta_z = 0 for the roll-only fuselage).
+    xi: (n, N) scaled lag angles xi~_k [rad]. Samples after an early stop are inf.
+    status: 0 (reached ts[-1]; no growth judgement is made), UNBOUNDED, SOLVER_FAILURE or NAN.
+    t_final: time reached [s]. num_steps: solver steps.
+    """
+
+    ts: jax.Array
+    ys: jax.Array
+    theta_x: jax.Array
+    theta_z: jax.Array
+    xi: jax.Array
+    status: jax.Array
+    t_final: jax.Array
+    num_steps: jax.Array
+
+
+# --------------------------------------------------------------------------------------------
+# Signal processing of the window (pure functions, exposed for tests and other analyses)
+
+
+def peak_amplitude(x):
+    """max |x| of a uniformly sampled signal, refined by a parabola through the peak sample.
+
+    The refinement applies when the largest sample is interior and the three samples around it
+    are concave; otherwise (growing / decaying signal peaking at an end) the sample is returned.
+    """
+    a = jnp.abs(x)
+    n = a.shape[-1]
+    k = jnp.argmax(a)
+    kc = jnp.clip(k, 1, n - 2)
+    am, a0, ap = a[kc - 1], a[kc], a[kc + 1]
+    denom = am - 2.0 * a0 + ap
+    concave = (denom < 0) & (k == kc)
+    safe = jnp.where(concave, denom, -1.0)
+    delta = jnp.clip(0.5 * (am - ap) / safe, -1.0, 1.0)
+    refined = a0 - 0.25 * (am - ap) * delta
+    return jnp.where(concave, refined, a[k])
+
+
+def _hann(n: int):
+    return 0.5 - 0.5 * jnp.cos(TWO_PI * jnp.arange(n) / (n - 1))
+
+
+def power_spectrum_peak(spacing, signals, pad: int = 4):
+    """Frequency of the largest spectral peak (excluding DC) of one or more sampled signals.
+
+    spacing: sample spacing [s]; signals: (..., n) sampled uniformly, the power of all leading
+    rows summed. Mean removed, Hann taper, zero-padded to ``pad`` n, parabola through the log
+    power of the three bins around the peak. Returns the frequency [Hz].
+    """
+    x = signals - jnp.mean(signals, axis=-1, keepdims=True)
+    n = x.shape[-1]
+    nfft = pad * n
+    taper = _hann(n).reshape((1,) * (x.ndim - 1) + (n,))
+    spec = jnp.fft.rfft(x * taper, n=nfft, axis=-1)
+    power = jnp.sum(jnp.abs(spec) ** 2, axis=tuple(range(spec.ndim - 1)))
+    # Skip DC and the first pad bins: the taper's main lobe around zero frequency.
+    lowest = pad
+    k = jnp.argmax(power[lowest:-1]) + lowest
+    tiny = jnp.finfo(power.dtype).tiny
+    lm, l0, lp = (jnp.log(power[k - 1] + tiny), jnp.log(power[k] + tiny), jnp.log(power[k + 1] + tiny))
+    denom = lm - 2.0 * l0 + lp
+    delta = jnp.where(denom < 0, 0.5 * (lm - lp) / jnp.where(denom < 0, denom, -1.0), 0.0)
+    delta = jnp.clip(delta, -0.5, 0.5)
+    return (k + delta) / (nfft * spacing)
+
+
+def phase_at(ts, signals, frequency):
+    """Complex amplitude (tapered DTFT) of each row of ``signals`` at ``frequency`` [Hz]."""
+    x = signals - jnp.mean(signals, axis=-1, keepdims=True)
+    weights = _hann(ts.shape[-1]) * jnp.exp(-1j * TWO_PI * frequency * (ts - ts[0]))
+    return jnp.sum(x * weights.reshape((1,) * (x.ndim - 1) + weights.shape), axis=-1)
+
+
+def _window_summary(ts, ys, params: RotorParams, rest_amplitude, growth_tolerance):
+    """Amplitudes, frequencies, phases and growth ratio of the sampled window."""
+    N = params.N
+    nq = ys.shape[-1] // 2
+    spacing = ts[1] - ts[0]
+    xi = ys[:, :N].T  # (N, n)
+    th_x = ys[:, N]
+    th_z = ys[:, N + 1] if params.pitch else jnp.zeros_like(th_x)
+    lag = jax.vmap(peak_amplitude)(xi)
+    fuselage = jnp.stack([th_x, th_z]) if params.pitch else th_x[None]
+    lam = power_spectrum_peak(spacing, fuselage)
+    f_blade = power_spectrum_peak(spacing, xi)
+    X = phase_at(ts, xi, f_blade)
+    phase = jnp.angle(jnp.roll(X, -1) * jnp.conj(X))
+    size = jnp.max(jnp.abs(ys[:, :nq]), axis=-1)
+    half = ts.shape[0] // 2
+    first, second = jnp.max(size[:half]), jnp.max(size[half:])
+    ratio = second / jnp.where(first > 0, first, 1.0)
+    at_rest = second <= rest_amplitude
+    trend = jnp.where(ratio > 1.0 + growth_tolerance, STATUS_GROWING,
+                      jnp.where(ratio < 1.0 - growth_tolerance, STATUS_DECAYING, STATUS_SETTLED))
+    trend = jnp.where(at_rest, STATUS_SETTLED, trend)
+    return dict(
+        theta_x_amplitude=peak_amplitude(th_x),
+        theta_z_amplitude=peak_amplitude(th_z) if params.pitch else jnp.zeros_like(spacing),
+        lag_amplitude=lag,
+        lag_amplitude_deg=jnp.degrees(lag / params.kappa),
+        lam=lam, blade_frequency=f_blade, inter_blade_phase=phase, growth_ratio=ratio,
+    ), trend
+
+
+# --------------------------------------------------------------------------------------------
+# Integration core
+
+
+def _check_inputs(params: RotorParams, options: IntegrationOptions) -> None:
+    if not isinstance(params, RotorParams):
+        raise TypeError(f"params: expected RotorParams, got {type(params).__name__}")
+    if not isinstance(options, IntegrationOptions):
+        raise TypeError(f"options: expected IntegrationOptions, got {type(options).__name__}")
+    if jnp.ndim(params.nu0) != 0 or jnp.ndim(params.sigma) != 1:
+        raise ValueError(f"params: expected one rotor (scalar coefficients, per-blade ones of shape (N,)), got nu0 of "
+                         f"shape {jnp.shape(params.nu0)}; map a batch of RotorParams with jax.vmap")
+    if params.N < 2:
+        raise ValueError(f"N: time integration needs N >= 2 blades, got N={params.N} (a single blade leaves "
+                         f"an unbalanced rotor force on the hub that this model omits)")
+    if params.N == 2:
+        # sum sin^2 psi_k = 2 sin^2 psi is not constant for two blades: the Schur complement of the
+        # mass matrix reaches 1 - 2 eps1 max(eps2, eps3) twice per revolution.
+        e1, e2 = params.eps1, params.eps2
+        e3 = params.eps3 if params.pitch else e2
+        if not any(isinstance(v, jax.core.Tracer) for v in (e1, e2, e3)):
+            worst = 2.0 * np.asarray(e1) * np.maximum(np.asarray(e2), np.asarray(e3))
+            if np.any(worst >= 1.0):
+                raise ValueError(f"eps1: with N=2 the mass matrix is singular twice a revolution unless "
+                                 f"2 eps1 max(eps2, eps3) < 1, got eps1={float(np.max(e1))!r}")
+
+
+def _prepare(params: RotorParams, omega_hz, theta_x0, theta_z0, xi0, y0):
+    dtype = jnp.result_type(float)
+    for name, value in (("omega_hz", omega_hz), ("theta_x0", theta_x0), ("theta_z0", theta_z0)):
+        if jnp.ndim(value) != 0:
+            raise ValueError(f"{name}: expected a scalar, got shape {jnp.shape(value)}; map batches with jax.vmap")
+    omega_hz = jnp.asarray(omega_hz, dtype=dtype)
+    if y0 is None:
+        y0 = initial_state(params, jnp.asarray(theta_x0, dtype=dtype), jnp.asarray(theta_z0, dtype=dtype), xi0)
+    else:
+        y0 = jnp.asarray(y0, dtype=dtype)
+        if y0.shape != (state_size(params),):
+            raise ValueError(f"y0: expected a state of shape ({state_size(params)},), got {tuple(y0.shape)}")
+    return omega_hz, y0
+
+
+def _sanitise(params: RotorParams, omega_hz, y0):
+    """Replace every input by a harmless value when any is non-finite (reported as NAN)."""
+    leaves = [getattr(params, n) for n in PARAMETER_NAMES]
+    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in leaves]))
+    finite = finite & jnp.isfinite(omega_hz) & jnp.all(jnp.isfinite(y0))
+    # 0.5 everywhere keeps the mass matrix regular (eps1 eps2 = 0.25, kappa = 0.5); from rest the
+    # solution stays at rest, which the adaptive controller crosses in a few growing steps.
+    safe = eqx.tree_at(lambda p: tuple(getattr(p, n) for n in PARAMETER_NAMES), params,
+                       tuple(jnp.where(finite, v, 0.5) for v in leaves))
+    return safe, jnp.where(finite, omega_hz, 1.0), jnp.where(finite, y0, 0.0), finite
+
+
+def _solve(params: RotorParams, omega_hz, y0, ts, t_end, numbers, static):
+    method, max_steps, _, adaptive, smoothed = static
+    nq = y0.shape[0] // 2
+    smoothing = numbers["sign_smoothing"] if smoothed else None
+
+    def vector_field(t, y, args):
+        p, omega = args
+        return rotating_frame_rhs(t, y, p, omega, smoothing)
+
+    def escaped(t, y, args, **kwargs):
+        # ~(x <= bound) is also True for NaN: a non-finite accepted state stops the solve too.
+        return jnp.logical_not(jnp.max(jnp.abs(y[:nq])) <= numbers["bound"])
+
+    if adaptive:
+        controller = diffrax.PIDController(rtol=numbers["rtol"], atol=numbers["atol"], pcoeff=0.3, icoeff=0.4)
+        dt0 = None
+    else:
+        controller = diffrax.ConstantStepSize()
+        dt0 = numbers["dt"]
+    saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)])
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(vector_field), _solver(method), t0=0.0, t1=t_end, dt0=dt0, y0=y0,
+        args=(in_seconds(params), TWO_PI * omega_hz), saveat=saveat, stepsize_controller=controller,
+        event=diffrax.Event(escaped), max_steps=max_steps, throw=False,
+    )
+    event = sol.result == diffrax.RESULTS.event_occurred
+    ok = sol.result == diffrax.RESULTS.successful
+    y_final = sol.ys[1][0]
+    status = jnp.where(event, jnp.where(jnp.all(jnp.isfinite(y_final)), STATUS_UNBOUNDED, STATUS_NAN),
+                       jnp.where(ok, STATUS_SETTLED, STATUS_SOLVER_FAILURE))
+    return sol.ys[0], status, sol.ts[1][0], sol.stats["num_steps"]
+
+
+def _window_times(numbers, n_samples):
+    s = jnp.arange(n_samples) / (n_samples - 1)
+    return numbers["t_end"] - numbers["window"] * (1.0 - s)
+
+
+@eqx.filter_jit
+@eqx.debug.assert_max_traces(max_traces=None)  # counts compilations (eqx.debug.get_num_traces)
+def _simulate_core(params, omega_hz, y0, numbers, static):
+    params, omega_hz, y0, finite = _sanitise(params, omega_hz, y0)
+    ts = _window_times(numbers, static[2])
+    ys, status, t_final, num_steps = _solve(params, omega_hz, y0, ts, numbers["t_end"], numbers, static)
+    summary, trend = _window_summary(ts, ys, params, numbers["rest_amplitude"], numbers["growth_tolerance"])
+    window_finite = jnp.all(jnp.isfinite(ys))
+    status = jnp.where(status == STATUS_SETTLED, jnp.where(window_finite, trend, STATUS_NAN), status)
+    status = jnp.where(finite, status, STATUS_NAN).astype(jnp.int32)
+    good = status <= STATUS_DECAYING
+    summary = {k: jnp.where(good, v, jnp.nan) for k, v in summary.items()}
+    return SimulationSummary(status=status, t_final=t_final, num_steps=num_steps,
+                             sign_smoothing=numbers["sign_smoothing"], **summary)
+
+
+@eqx.filter_jit
+@eqx.debug.assert_max_traces(max_traces=None)
+def _history_core(params, omega_hz, y0, ts, numbers, static):
+    params, omega_hz, y0, finite = _sanitise(params, omega_hz, y0)
+    ys, status, t_final, num_steps = _solve(params, omega_hz, y0, ts, ts[-1], numbers, static)
+    status = jnp.where(finite, status, STATUS_NAN).astype(jnp.int32)
+    return ys, status, t_final, num_steps
+
+
+def simulate(params: RotorParams, omega_hz, theta_x0, theta_z0=0.0, *, xi0=None, y0=None,
+             options: IntegrationOptions = IntegrationOptions()) -> SimulationSummary:
+    """Integrate the rotating-frame equations from a disturbance and summarise the final window.
+
+    Args:
+        params: the rotor (rates in Hz, as everywhere; converted to seconds here). Any N >= 2,
+            damper law, geometry and fuselage; per-blade damper coefficients allowed.
+        omega_hz: rotor speed Omega [Hz].
+        theta_x0, theta_z0: initial roll and pitch angles [rad] (the rest of the state at rest;
+            theta_z0 is ignored for the roll-only fuselage).
+        xi0: optional initial scaled lag angles xi~_k [rad], scalar or (N,).
+        y0: optional full initial state (layout of ``equations_of_motion``; rates in rad/s);
+            replaces theta_x0, theta_z0 and xi0.
+        options: ``IntegrationOptions``.
+
+    Returns a ``SimulationSummary``; failures are status codes, never exceptions. jit- and
+    vmap-able over params, omega_hz, theta_x0, theta_z0, xi0 and y0.
+    """
+    _check_inputs(params, options)
+    omega_hz, y0 = _prepare(params, omega_hz, theta_x0, theta_z0, xi0, y0)
+    return _simulate_core(params, omega_hz, y0, options._numbers(), options._static())
+
+
+def simulate_history(params: RotorParams, omega_hz, ts, theta_x0=0.0, theta_z0=0.0, *, xi0=None, y0=None,
+                     options: IntegrationOptions = IntegrationOptions()) -> History:
+    """The trajectory of ``simulate`` at the requested times ``ts`` [s] (integrated from 0 to ts[-1]).
+
+    ts: increasing times >= 0 (its length is static). The options' method, tolerances, dt,
+    max_steps, sign_smoothing and bound apply; t_end, window, n_samples, growth_tolerance and
+    rest_amplitude do not (the integration ends at ts[-1]; no growth judgement is made).
+    Returns a ``History``.
+    """
+    _check_inputs(params, options)
+    ts = jnp.asarray(ts, dtype=jnp.result_type(float))
+    if ts.ndim != 1 or ts.shape[0] < 1:
+        raise ValueError(f"ts: expected a 1-D array of times, got shape {tuple(ts.shape)}")
+    if not isinstance(ts, jax.core.Tracer):
+        t = np.asarray(ts)
+        if not np.all(np.isfinite(t)) or t[0] < 0 or np.any(np.diff(t) < 0) or t[-1] <= 0:
+            raise ValueError(f"ts: times must be finite, >= 0, non-decreasing and end after 0, got {t[:3]}...{t[-1:]}")
+    if options.dt is not None and not isinstance(ts, jax.core.Tracer) and float(ts[-1]) / options.dt > options.max_steps:
+        raise ValueError(f"max_steps: dt={options.dt!r} needs {math.ceil(float(ts[-1]) / options.dt)} steps to reach "
+                         f"ts[-1]={float(ts[-1])!r}, more than max_steps={options.max_steps}")
+    omega_hz, y0 = _prepare(params, omega_hz, theta_x0, theta_z0, xi0, y0)
+    ys, status, t_final, num_steps = _history_core(params, omega_hz, y0, ts, options._numbers(), options._static())
+    N = params.N
+    th_z = ys[:, N + 1] if params.pitch else jnp.zeros_like(ys[:, N])
+    return History(ts=ts, ys=ys, theta_x=ys[:, N], theta_z=th_z, xi=ys[:, :N], status=status,
+                   t_final=t_final, num_steps=num_steps)
