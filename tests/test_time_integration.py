@@ -74,8 +74,10 @@ def test_single_blade_is_refused():
 
 
 def test_two_blades_with_a_singular_mass_matrix_are_refused():
-    with pytest.raises(ValueError, match=r"^eps1:.*N=2"):
-        ti.simulate(tang_dowell_1986(N=2, eps1=0.6), OMEGA, 0.1)
+    # sum sin^2 psi_k = 2 sin^2 psi is not constant for two blades: the fuselage row's Schur
+    # complement reaches 1 - 2 eps1 eps2 twice a revolution, so the parameters are refused.
+    with pytest.raises(ValueError, match=r"^eps1\*eps2: must be < 0.5.*N=2"):
+        tang_dowell_1986(N=2, eps1=0.6)
 
 
 # --------------------------------------------------------------------------------------------

@@ -352,16 +352,7 @@ def _check_inputs(params: RotorParams, options: IntegrationOptions) -> None:
     if params.N < 2:
         raise ValueError(f"N: time integration needs N >= 2 blades, got N={params.N} (a single blade leaves "
                          f"an unbalanced rotor force on the hub that this model omits)")
-    if params.N == 2:
-        # sum sin^2 psi_k = 2 sin^2 psi is not constant for two blades: the Schur complement of the
-        # mass matrix reaches 1 - 2 eps1 max(eps2, eps3) twice per revolution.
-        e1, e2 = params.eps1, params.eps2
-        e3 = params.eps3 if params.pitch else e2
-        if not any(isinstance(v, jax.core.Tracer) for v in (e1, e2, e3)):
-            worst = 2.0 * np.asarray(e1) * np.maximum(np.asarray(e2), np.asarray(e3))
-            if np.any(worst >= 1.0):
-                raise ValueError(f"eps1: with N=2 the mass matrix is singular twice a revolution unless "
-                                 f"2 eps1 max(eps2, eps3) < 1, got eps1={float(np.max(e1))!r}")
+    # N = 2 needs 2 eps1 max(eps2, eps3) < 1 for a regular mass matrix: parameters.validate checks it.
 
 
 def _prepare(params: RotorParams, omega_hz, theta_x0, theta_z0, xi0, y0):
