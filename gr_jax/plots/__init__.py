@@ -1,0 +1,26 @@
+"""Figures of a sweep: matplotlib only, no pyplot state (each function builds and returns a
+``matplotlib.figure.Figure``; saving uses the Agg renderer).
+
+The plots read a :class:`SweepData` (numpy arrays already out of HDF5) and know nothing of files
+beyond writing images with :func:`render`.
+"""
+
+from .data import SweepData as SweepData
+from .figures import (
+    amplitude as amplitude,
+    growth_rate as growth_rate,
+    hb_vs_ode as hb_vs_ode,
+    stability_map as stability_map,
+)
+from .histories import (
+    phase_plane as phase_plane,
+    spectrum as spectrum,
+    time_history as time_history,
+)
+from .render import (
+    PLOT_KINDS as PLOT_KINDS,
+    PLOTTERS as PLOTTERS,
+    default_kinds as default_kinds,
+    plot as plot,
+    render as render,
+)

@@ -1,0 +1,229 @@
+"""Labels, grid layouts and drawing helpers shared by the plot kinds."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.figure import Figure
+
+from .data import SweepData
+
+#: More values than this on the curve axis: an evenly spaced subset is drawn, and the legend says so.
+MAX_CURVES = 12
+#: More values than this on the panel axis is an error (fix it with ``select=``).
+MAX_PANELS = 9
+#: Grid points with time histories drawn at most; beyond, an evenly spaced subset, and the title says so.
+MAX_HISTORY_POINTS = 6
+
+SYMBOLS = {
+    "Omega": r"$\Omega$", "nu0": r"$\nu_0$", "eps1": r"$\varepsilon_1$", "eps2": r"$\varepsilon_2$",
+    "eps3": r"$\varepsilon_3$", "P_x": r"$P_x$", "P_z": r"$P_z$", "n_b": r"$n_b$", "n_x": r"$n_x$",
+    "n_z": r"$n_z$", "sigma": r"$\tilde\sigma$", "m_db": r"$\tilde m_{db}$", "m0": r"$\tilde m_0$",
+    "d": r"$d$", "m_hx": r"$m_{hx}$", "m_dx": r"$m_{dx}$", "m_hz": r"$m_{hz}$", "m_dz": r"$m_{dz}$",
+    "kappa": r"$\kappa$", "theta_x0": r"$\theta_x(0)$", "N": r"$N$",
+}
+NAMES = {
+    "Omega": "rotor speed", "nu0": "lag frequency ratio", "P_x": "fuselage roll frequency",
+    "P_z": "fuselage pitch frequency", "n_b": "blade viscous damping", "n_x": "roll viscous damping",
+    "n_z": "pitch viscous damping", "sigma": "blade hydraulic damper", "m_db": "blade dry friction",
+    "m0": "blade damper knee", "d": "blade damper slope", "m_hx": "roll hydraulic damper",
+    "m_dx": "roll dry friction", "m_hz": "pitch hydraulic damper", "m_dz": "pitch dry friction",
+    "kappa": "lag scaling", "theta_x0": "initial roll disturbance", "N": "blades",
+    "eps1": "inertia ratio", "eps2": "inertia ratio", "eps3": "inertia ratio",
+}
+
+#: Time-integration outcomes (ode/status) whose window amplitude is a settled response.
+SETTLED_STATUS = ("settled", "decaying")
+#: Time-integration outcomes that mean the motion was still growing or left the bound.
+GROWING_STATUS = ("growing", "unbounded")
+DEFAULT_ODE_STATUS = {0: "settled", 1: "growing", 2: "decaying", 3: "unbounded",
+                      4: "solver_failure", 5: "nan"}
+
+
+def unit_suffix(unit: str) -> str:
+    if unit in ("", "1", "-"):
+        return " [-]"
+    return f" [{unit}]"
+
+
+def symbol(name: str) -> str:
+    return SYMBOLS.get(name, name.replace("_", r"\_"))
+
+
+def axis_label(data: SweepData, name: str) -> str:
+    """'rotor speed $\\Omega$ [Hz]' for an axis or parameter name."""
+    words = NAMES.get(name)
+    head = f"{words} {symbol(name)}" if words else symbol(name)
+    return head + unit_suffix(data.unit(name))
+
+
+def value_text(data: SweepData, name: str, value: float, unit: bool = True) -> str:
+    """'$\\Omega$ = 1.78 Hz' for one value of an axis."""
+    u = data.unit(name)
+    tail = f" {u}" if unit and u not in ("", "1", "-") else ""
+    return f"{symbol(name)} = {value:.4g}{tail}"
+
+
+def point_text(data: SweepData, index: tuple[int, ...]) -> str:
+    return ", ".join(value_text(data, n, v) for n, v in data.point(index).items())
+
+
+def field_units(data: SweepData, path: str, default: str) -> str:
+    return str(data.field_attrs.get(path, {}).get("units", default))
+
+
+def curve_colors(n: int) -> list:
+    """One colour for a single curve (black), an ordered sequence for several."""
+    if n == 1:
+        return ["k"]
+    cmap = colormaps["viridis"]
+    return [cmap(v) for v in np.linspace(0.0, 0.85, n)]
+
+
+def evenly_spaced(n: int, cap: int) -> np.ndarray:
+    if n <= cap:
+        return np.arange(n)
+    return np.unique(np.round(np.linspace(0, n - 1, cap)).astype(int))
+
+
+@dataclass(frozen=True)
+class Layout:
+    """How a grid maps onto a line plot: an x axis, a curve axis, a panel axis (names or None)."""
+
+    x: str
+    curves: str | None
+    panels: str | None
+    curve_index: np.ndarray      # which curve-axis values are drawn
+    panel_index: np.ndarray
+
+    def arrange(self, data: SweepData, arr: np.ndarray) -> np.ndarray:
+        """Reorder a grid array to (panel, curve, x, *extra), size 1 for a missing axis."""
+        dims = list(data.dims)
+        nd = len(dims)
+        order = [dims.index(a) for a in (self.panels, self.curves) if a is not None]
+        order.append(dims.index(self.x))
+        out = np.moveaxis(arr, order, list(range(len(order))))
+        if self.curves is None:
+            out = out[None]
+        if self.panels is None:
+            out = out[None]
+        assert out.ndim == arr.ndim + (3 - nd)
+        return out
+
+
+def line_layout(data: SweepData, kind: str, x: str | None, curves: str | None,
+                panels: str | None) -> Layout:
+    """Choose x (Omega when present), the curve axis and the panel axis of a line plot."""
+    dims = list(data.dims)
+    if x is None:
+        x = "Omega" if "Omega" in dims else dims[0]
+    for name, what in ((x, "x"), (curves, "curves"), (panels, "panels")):
+        if name is not None and name not in dims:
+            raise ValueError(f"{kind} plot: {what}={name!r} is not a grid axis; the axes are {dims}")
+    rest = [d for d in dims if d not in (x, curves, panels)]
+    if curves is None and rest:
+        curves = rest.pop(0)
+    if panels is None and rest:
+        panels = rest.pop(0)
+    if rest:
+        raise ValueError(f"{kind} plot: the grid has {len(dims)} axes {dims}; a line plot shows at most "
+                         f"three (x, curves, panels). Fix the others with select=, e.g. "
+                         f"select={{{rest[0]!r}: {data.axes[rest[0]][0]:.4g}}}")
+    n_panels = data.axes[panels].size if panels else 1
+    if n_panels > MAX_PANELS:
+        raise ValueError(f"{kind} plot: {n_panels} values of '{panels}' would make {n_panels} panels "
+                         f"(at most {MAX_PANELS}); fix it with select= or plot the 'map' kind")
+    n_curves = data.axes[curves].size if curves else 1
+    return Layout(x, curves, panels, evenly_spaced(n_curves, MAX_CURVES), np.arange(n_panels))
+
+
+def panel_figure(n: int, *, width: float = 6.4, height: float = 4.2, ncols_max: int = 3,
+                 sharex: bool = True, sharey: bool = False, nrows_per: int = 1):
+    """A Figure with ``n`` panels (each ``nrows_per`` axes tall); returns (fig, list of axes arrays)."""
+    ncols = min(n, ncols_max)
+    nrows = -(-n // ncols)
+    fig = Figure(figsize=(width * (0.85 if ncols > 1 else 1.0) * ncols,
+                          height * nrows * (0.75 if nrows_per > 1 else 1.0) * nrows_per),
+                 layout="constrained")
+    axs = fig.subplots(nrows * nrows_per, ncols, squeeze=False, sharex=sharex, sharey=sharey)
+    panels = []
+    for p in range(nrows * ncols):
+        r, c = divmod(p, ncols)
+        if p < n:
+            panels.append(axs[r * nrows_per:(r + 1) * nrows_per, c])
+        else:
+            for ax in axs[r * nrows_per:(r + 1) * nrows_per, c]:
+                ax.set_visible(False)
+    return fig, panels
+
+
+def gappy_line(ax, x, y, **kw):
+    """A line broken at NaNs, with a dot on every isolated finite point (a line alone hides them)."""
+    y = np.asarray(y, dtype=float)
+    lines = ax.plot(x, y, **kw)
+    ok = np.isfinite(y)
+    left = np.concatenate([[False], ok[:-1]])
+    right = np.concatenate([ok[1:], [False]])
+    lone = ok & ~left & ~right
+    if lone.any():
+        ax.plot(np.asarray(x)[lone], y[lone], ls="none", marker=".", color=lines[0].get_color())
+    return lines[0]
+
+
+def sort_branches(amp: np.ndarray, *others: np.ndarray):
+    """Order the trailing branch dimension by amplitude, largest first, NaN last.
+
+    Branch indices from a root finder need not follow one solution from one grid point to the
+    next; sorted, branch 0 is the largest limit cycle everywhere, so lines join like solutions.
+    """
+    key = np.where(np.isfinite(amp), -amp, np.inf)
+    order = np.argsort(key, axis=-1, kind="stable")
+    return (np.take_along_axis(amp, order, -1),
+            *(np.take_along_axis(o, order, -1) for o in others))
+
+
+def hb_branches(data: SweepData, *others: str):
+    """(hb/theta_x0, *others) with non-converged branches blanked, sorted by roll amplitude.
+
+    Every array has a trailing branch dimension; a missing ``others`` dataset comes back all NaN.
+    """
+    nd = len(data.dims)
+
+    def load(path, dtype=float):
+        a = np.array(data.fields[path], dtype=dtype)
+        return a[..., None] if a.ndim == nd else a
+
+    amp = load("hb/theta_x0")
+    rest = [load(p) if p in data.fields else np.full(amp.shape, np.nan) for p in others]
+    if "hb/converged" in data.fields:
+        bad = load("hb/converged", None) != 1
+        amp = np.where(bad, np.nan, amp)
+        rest = [np.where(bad, np.nan, a) for a in rest]
+    return sort_branches(amp, *rest)
+
+
+def ode_status_masks(data: SweepData):
+    """(settled, growing) boolean grid masks from ode/status, or (all True, all False) without it."""
+    if "ode/status" not in data.fields:
+        shape = data.grid_shape
+        return np.ones(shape, bool), np.zeros(shape, bool)
+    status = np.asarray(data.fields["ode/status"])
+    meanings = data.flag_meanings("ode/status", DEFAULT_ODE_STATUS)
+    settled = np.isin(status, [c for c, n in meanings.items() if n in SETTLED_STATUS])
+    growing = np.isin(status, [c for c, n in meanings.items() if n in GROWING_STATUS])
+    return settled, growing
+
+
+def set_title(fig, data: SweepData, what: str, note: str | None = None):
+    """Figure title: the sweep's title when it has one, then what the figure shows."""
+    parts = [data.title] if data.title else []
+    parts.append(what)
+    text = ": ".join(parts)
+    fixed = [value_text(data, n, v) for n, v in data.attrs.get("selected", {}).items()]
+    if fixed:
+        text += " (" + ", ".join(fixed) + ")"
+    if note:
+        text += "\n" + note
+    fig.suptitle(text, fontsize="medium")

@@ -1,0 +1,430 @@
+"""Plots over the grid: limit-cycle amplitude, linear growth rate, 2-D stability maps, and
+harmonic balance against time integration (the paper's Figs. 2-4)."""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib import colormaps, patheffects
+from matplotlib.colors import BoundaryNorm, ListedColormap
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+from matplotlib.transforms import blended_transform_factory
+
+from ._common import (
+    Layout, axis_label, curve_colors, field_units, gappy_line, hb_branches, line_layout,
+    ode_status_masks, panel_figure, set_title, symbol, value_text,
+)
+from .data import SweepData
+
+ROLL_AMPLITUDE = r"limit-cycle roll amplitude $\theta_{x0}$"
+ROLL_AMPLITUDE_ODE = r"roll amplitude $|\theta_x|_{\max}$ over the final window"
+LAMBDA = r"fuselage whirl frequency $\lambda$"
+
+REGIME_DEFAULT = {-1: "not_computed", 0: "stable", 1: "limit_cycle", 2: "unbounded",
+                  3: "disturbance_dependent", 4: "failed"}
+REGIME_COLORS = {
+    "not_computed": "#ffffff", "stable": "#a6d96a", "limit_cycle": "#fdae61", "unbounded": "#d7191c",
+    "disturbance_dependent": "#7b3294", "failed": "#404040",
+}
+
+_BOUNDARY_STYLE = dict(color="k", ls="--", lw=1.4,
+                       path_effects=[patheffects.withStroke(linewidth=3.0, foreground="w")])
+
+
+# No seams between cells; rasterised so that a fine grid does not make a huge PDF.
+_MESH = dict(edgecolors="none", antialiased=False, rasterized=True)
+
+
+def _prepare(data: SweepData, select):
+    return data.sel(**select) if select else data
+
+
+def _curve_legend(fig, data: SweepData, layout: Layout, colors, loc="outside right upper", extra_note=""):
+    """Legend of the curve colours (beside the axes), titled with the curve axis and its unit."""
+    if layout.curves is None:
+        return None
+    values = data.axes[layout.curves]
+    handles = [Line2D([], [], color=c, lw=2) for c in colors]
+    labels = [f"{values[i]:.4g}" for i in layout.curve_index]
+    title = axis_label(data, layout.curves)
+    if layout.curve_index.size < values.size:
+        title += f"\n({layout.curve_index.size} of {values.size} values)"
+    title += extra_note
+    return fig.legend(handles, labels, title=title, loc=loc, fontsize="small", title_fontsize="small")
+
+
+def _method_legend(fig, entries, loc="outside right lower"):
+    handles = [h for h, _ in entries]
+    labels = [lbl for _, lbl in entries]
+    return fig.legend(handles, labels, loc=loc, fontsize="small")
+
+
+def _panel_title(ax, data: SweepData, layout: Layout, p: int):
+    if layout.panels is not None:
+        ax.set_title(value_text(data, layout.panels, data.axes[layout.panels][p]), fontsize="medium")
+
+
+def _ode_points(ax, x, y, settled, growing, color, label_growing: bool):
+    """Time-integration amplitudes as markers; growing or unbounded runs as triangles at the top."""
+    y = np.asarray(y, float)
+    ok = settled & np.isfinite(y)
+    ax.plot(x[ok], y[ok], ls="none", marker="o", ms=4.5, mfc="none", mew=1.2, color=color)
+    if growing.any():
+        trans = blended_transform_factory(ax.transData, ax.transAxes)
+        ax.plot(x[growing], np.full(growing.sum(), 0.98), ls="none", marker="^", ms=5, color=color,
+                transform=trans, clip_on=False)
+
+
+def _amplitude_axes(ax, data, layout, p, colors, hb_amp, ode_amp, settled, growing):
+    x = data.axes[layout.x]
+    for color, c in zip(colors, layout.curve_index):
+        if hb_amp is not None:
+            for b in range(hb_amp.shape[-1]):
+                gappy_line(ax, x, hb_amp[p, c, :, b], color=color, lw=1.6)
+        if ode_amp is not None:
+            _ode_points(ax, x, ode_amp[p, c], settled[p, c], growing[p, c], color, False)
+    ax.set_xlabel(axis_label(data, layout.x))
+    # Headroom above the largest amplitude for the growing-run triangles at the top edge.
+    finite = [a[p][np.isfinite(a[p])] for a in (hb_amp, ode_amp) if a is not None]
+    top = max((float(f.max()) for f in finite if f.size), default=0.0)
+    ax.set_ylim(0.0, 1.12 * top if top > 0 else 1.0)
+    ax.grid(alpha=0.3)
+
+
+def _method_entries(hb: bool, ode: bool, growing: bool):
+    entries = []
+    if hb:
+        entries.append((Line2D([], [], color="0.3", lw=1.6), "harmonic balance (every branch)"))
+    if ode:
+        entries.append((Line2D([], [], color="0.3", ls="none", marker="o", mfc="none", mew=1.2),
+                        "time integration"))
+    if ode and growing:
+        entries.append((Line2D([], [], color="0.3", ls="none", marker="^"),
+                        "time integration: growing / unbounded"))
+    return entries
+
+
+def amplitude(data: SweepData, *, x: str | None = None, curves: str | None = None,
+              panels: str | None = None, select: dict[str, float] | None = None) -> Figure:
+    """Limit-cycle roll amplitude against rotor speed (the paper's Figs. 2 and 3).
+
+    Harmonic balance (``hb/theta_x0``) as solid lines, every branch (sorted by amplitude, so the
+    lines join like solutions); time integration (``ode/theta_x_amp``) as open circles where it
+    settled, as triangles at the top where it kept growing. One colour per value of the second
+    grid axis, one panel per value of a third.
+
+    Args:
+        data: the sweep; needs ``hb/theta_x0`` or ``ode/theta_x_amp``.
+        x: the x axis (default ``Omega``, else the first grid axis).
+        curves, panels: the axes drawn as coloured curves and as panels (default: the remaining
+            axes in grid order).
+        select: fix further axes at the nearest grid value, e.g. ``{"m_hx": 0.5}``.
+    """
+    data = _prepare(data, select)
+    has_hb, has_ode = data.has("hb/theta_x0"), data.has("ode/theta_x_amp")
+    if not (has_hb or has_ode):
+        data.require("amplitude", "hb/theta_x0")
+    layout = line_layout(data, "amplitude", x, curves, panels)
+    hb_amp = layout.arrange(data, hb_branches(data)[0]) if has_hb else None
+    ode_amp = layout.arrange(data, np.asarray(data.fields["ode/theta_x_amp"], float)) if has_ode else None
+    settled, growing = (layout.arrange(data, m) for m in ode_status_masks(data))
+    growing = growing if has_ode else np.zeros_like(growing)
+    colors = curve_colors(layout.curve_index.size)
+    fig, panels_ax = panel_figure(layout.panel_index.size)
+    unit = field_units(data, "hb/theta_x0" if has_hb else "ode/theta_x_amp", "rad")
+    for p, (ax,) in enumerate(panels_ax):
+        _amplitude_axes(ax, data, layout, p, colors, hb_amp, ode_amp, settled, growing)
+        ax.set_ylabel(f"{ROLL_AMPLITUDE if has_hb else ROLL_AMPLITUDE_ODE} [{unit}]")
+        _panel_title(ax, data, layout, p)
+    _curve_legend(fig, data, layout, colors)
+    _method_legend(fig, _method_entries(has_hb, has_ode, bool(growing.any())))
+    set_title(fig, data, "limit-cycle roll amplitude")
+    return fig
+
+
+def _unstable_bands(x: np.ndarray, g: np.ndarray) -> list[tuple[float, float]]:
+    """Intervals of x where g > 0, edges by linear interpolation of g between grid points."""
+    pos = np.isfinite(g) & (g > 0)
+    bands = []
+    i = 0
+    n = x.size
+    while i < n:
+        if not pos[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < n and pos[j + 1]:
+            j += 1
+
+        def edge(a, b):
+            if not np.isfinite(g[a]) or g[a] == g[b]:
+                return x[b]
+            return x[a] + (x[b] - x[a]) * g[a] / (g[a] - g[b])
+
+        lo = x[i] if i == 0 else edge(i - 1, i)
+        hi = x[j] if j == n - 1 else edge(j, j + 1)
+        bands.append((float(lo), float(hi)))
+        i = j + 1
+    return bands
+
+
+def growth_rate(data: SweepData, *, x: str | None = None, curves: str | None = None,
+                panels: str | None = None, select: dict[str, float] | None = None) -> Figure:
+    """Linear growth rate (largest real part of the multiblade eigenvalues, Hz) against rotor speed.
+
+    A zero line, and the linearly unstable band (growth rate > 0, edges interpolated) shaded.
+    Curves per value of the second grid axis; where they coincide (a parameter with no linear
+    effect, such as a hydraulic damper) one curve is drawn and the legend says so.
+
+    Args: as :func:`amplitude`; needs ``linear/growth_rate``.
+    """
+    data = _prepare(data, select)
+    data.require("growth_rate", "linear/growth_rate")
+    layout = line_layout(data, "growth_rate", x, curves, panels)
+    g = layout.arrange(data, np.asarray(data.fields["linear/growth_rate"], float))
+    xv = data.axes[layout.x]
+    unit = field_units(data, "linear/growth_rate", "Hz")
+    fig, panels_ax = panel_figure(layout.panel_index.size)
+    all_same = layout.curves is not None and bool(np.allclose(
+        g[:, layout.curve_index], g[:, layout.curve_index[:1]], rtol=1e-9, atol=1e-12, equal_nan=True))
+    curve_index = layout.curve_index[:1] if all_same else layout.curve_index
+    colors = curve_colors(curve_index.size)
+    for p, (ax,) in enumerate(panels_ax):
+        ax.axhline(0.0, color="0.4", lw=0.8)
+        for color, c in zip(colors, curve_index):
+            gappy_line(ax, xv, g[p, c], color=color, lw=1.6)
+            for lo, hi in _unstable_bands(xv, g[p, c]):
+                ax.axvspan(lo, hi, color="C3" if len(curve_index) == 1 else color, alpha=0.12, lw=0)
+        ax.set_xlabel(axis_label(data, layout.x))
+        ax.set_ylabel(f"linear growth rate [{unit}]")
+        ax.grid(alpha=0.3)
+        _panel_title(ax, data, layout, p)
+    ax0 = panels_ax[0][0]
+    if all_same:
+        values = data.axes[layout.curves]
+        ax0.legend([Line2D([], [], color="k", lw=1.6), Patch(color="C3", alpha=0.2)],
+                   [f"every {symbol(layout.curves)} ({values.size} values: no linear effect)",
+                    "linearly unstable"], loc="upper right", fontsize="small")
+    else:
+        _curve_legend(fig, data, Layout(layout.x, layout.curves, layout.panels, curve_index,
+                                        layout.panel_index), colors,
+                      extra_note="\nshaded: linearly unstable" if layout.curves else "")
+        if layout.curves is None:
+            ax0.legend([Patch(color="C3", alpha=0.2)], ["linearly unstable"], loc="upper right",
+                       fontsize="small")
+    set_title(fig, data, "linear stability (multiblade eigenvalues)")
+    return fig
+
+
+def _edges(v: np.ndarray, log: bool) -> np.ndarray:
+    """Cell edges around axis values (midpoints; log midpoints on a log axis)."""
+    if v.size == 1:
+        return np.array([v[0] * 0.9, v[0] * 1.1]) if v[0] else np.array([-0.5, 0.5])
+    w = np.log(v) if log else v
+    mid = 0.5 * (w[1:] + w[:-1])
+    e = np.concatenate([[w[0] - (mid[0] - w[0])], mid, [w[-1] + (w[-1] - mid[-1])]])
+    e = np.exp(e) if log else e
+    if v[0] >= 0 > e[0]:
+        e[0] = 0.0          # a non-negative parameter (a damper, a speed): no cell below zero
+    return e
+
+
+def _is_log_spaced(v: np.ndarray) -> bool:
+    if v.size < 3 or np.any(v <= 0):
+        return False
+    d, r = np.diff(v), np.diff(np.log(v))
+    return not np.allclose(d, d[0], rtol=1e-6) and np.allclose(r, r[0], rtol=1e-6)
+
+
+def _map_amplitude(data: SweepData, source: str | None):
+    """(grid array, colour-bar label) of the roll amplitude to colour a map with."""
+    has_hb, has_ode = data.has("hb/theta_x0"), data.has("ode/theta_x_amp")
+    if source is None:
+        # The harmonic balance does not see the initial disturbance; over theta_x0 only time
+        # integration tells the maps apart.
+        source = "ode" if has_ode and ("theta_x0" in data.dims or not has_hb) else ("hb" if has_hb else None)
+    if source == "hb":
+        data.require("map", "hb/theta_x0")
+        amp = hb_branches(data)[0][..., 0]
+        return amp, (f"largest limit-cycle roll amplitude $\\theta_{{x0}}$ "
+                     f"[{field_units(data, 'hb/theta_x0', 'rad')}]\n(harmonic balance; grey: none)")
+    if source == "ode":
+        data.require("map", "ode/theta_x_amp")
+        settled, _ = ode_status_masks(data)
+        amp = np.where(settled, np.asarray(data.fields["ode/theta_x_amp"], float), np.nan)
+        return amp, (f"roll amplitude over the final window "
+                     f"[{field_units(data, 'ode/theta_x_amp', 'rad')}]\n(time integration; grey: not settled)")
+    if source is not None:
+        raise ValueError(f"map plot: amplitude_source must be 'hb', 'ode' or None, got {source!r}")
+    return None, None
+
+
+def _overlay_boundary(ax, data: SweepData, x: str, y: str) -> bool:
+    b = data.boundary
+    if not b or x != "Omega" or b.get("axis") != y:
+        return False
+    values = np.asarray(b["values"], float)
+    lower = np.asarray(b["lower"], float).reshape(values.size, -1)
+    upper = np.asarray(b["upper"], float).reshape(values.size, -1)
+    for edges in (lower, upper):
+        for j in range(edges.shape[1]):
+            ax.plot(edges[:, j], values, **_BOUNDARY_STYLE)
+    return True
+
+
+def stability_map(data: SweepData, *, x: str | None = None, y: str | None = None,
+                  select: dict[str, float] | None = None, amplitude_source: str | None = None) -> Figure:
+    """2-D stability map over two grid axes (x = Omega when present): the ``map`` plot kind.
+
+    Panels, side by side, as the data allow: the roll amplitude as a heatmap (largest
+    harmonic-balance branch, or the time-integration amplitude where ``theta_x0`` is an axis or
+    there is no harmonic balance; ``amplitude_source`` = "hb" / "ode" overrides); the regime
+    (``map/regime``) in discrete colours with a legend of the code meanings; the linear growth
+    rate (diverging colours, only when there is neither amplitude nor regime). The edges of the
+    linearly unstable Omega band (``boundary``) are drawn over every panel as dashed curves.
+    """
+    data = _prepare(data, select)
+    dims = list(data.dims)
+    if len(dims) != 2:
+        hint = (f"; fix the others with select=, e.g. select={{{dims[2]!r}: {data.axes[dims[2]][0]:.4g}}}"
+                if len(dims) > 2 else "")
+        raise ValueError(f"map plot: needs a 2-D grid, this one has axes {dims}{hint}")
+    x = x or ("Omega" if "Omega" in dims else dims[0])
+    if x not in dims:
+        raise ValueError(f"map plot: x={x!r} is not a grid axis; the axes are {dims}")
+    y = y or next(d for d in dims if d != x)
+    if y not in dims or y == x:
+        raise ValueError(f"map plot: y={y!r} must be the other grid axis; the axes are {dims}")
+    transpose = dims.index(x) == 1
+
+    def grid(a):  # -> (y, x) for pcolormesh
+        return a if transpose else a.T
+
+    amp, amp_label = _map_amplitude(data, amplitude_source)
+    has_regime = data.has("map/regime")
+    panels = []
+    if amp is not None:
+        panels.append("amplitude")
+    if has_regime:
+        panels.append("regime")
+    if not panels:
+        if data.has("linear/growth_rate"):
+            panels.append("growth")
+        else:
+            data.require("map", "map/regime")
+    xv, yv = data.axes[x], data.axes[y]
+    xlog, ylog = _is_log_spaced(xv), _is_log_spaced(yv)
+    xe, ye = _edges(xv, xlog), _edges(yv, ylog)
+    fig = Figure(figsize=(5.6 * len(panels) + 1.0, 4.6), layout="constrained")
+    axs = fig.subplots(1, len(panels), squeeze=False, sharey=True)[0]
+    drew_boundary = False
+    for ax, panel in zip(axs, panels):
+        if panel == "amplitude":
+            cmap = colormaps["viridis"].with_extremes(bad="0.82")
+            mesh = ax.pcolormesh(xe, ye, grid(np.ma.masked_invalid(amp)), cmap=cmap, shading="flat",
+                                 vmin=0.0, **_MESH)
+            fig.colorbar(mesh, ax=ax, label=amp_label)
+            ax.set_title("roll amplitude", fontsize="medium")
+        elif panel == "growth":
+            g = np.asarray(data.fields["linear/growth_rate"], float)
+            lim = np.nanmax(np.abs(g)) if np.isfinite(g).any() else 1.0
+            mesh = ax.pcolormesh(xe, ye, grid(np.ma.masked_invalid(g)), cmap="RdBu_r", vmin=-lim,
+                                 vmax=lim, shading="flat", **_MESH)
+            fig.colorbar(mesh, ax=ax, label=f"linear growth rate [{field_units(data, 'linear/growth_rate', 'Hz')}]")
+            ax.set_title("linear growth rate", fontsize="medium")
+        else:
+            _regime_panel(fig, ax, data, xe, ye, grid)
+        if _overlay_boundary(ax, data, x, y):
+            drew_boundary = True
+        ax.set_xlabel(axis_label(data, x))
+        if xlog:
+            ax.set_xscale("log")
+        if ylog:
+            ax.set_yscale("log")
+        ax.set_xlim(xe[0], xe[-1])
+        ax.set_ylim(ye[0], ye[-1])
+    axs[0].set_ylabel(axis_label(data, y))
+    if drew_boundary:
+        axs[0].legend([Line2D([], [], **_BOUNDARY_STYLE)], [r"linear stability boundary ($\Omega$ band edges)"],
+                      loc="lower left", fontsize="small", framealpha=0.85)
+    set_title(fig, data, "stability map")
+    return fig
+
+
+def _regime_panel(fig, ax, data: SweepData, xe, ye, grid):
+    meanings = data.flag_meanings("map/regime", REGIME_DEFAULT)
+    meanings.setdefault(-1, "not_computed")
+    codes = sorted(meanings)
+    regime = np.asarray(data.fields["map/regime"]).astype(int)
+    spare = iter(colormaps["tab10"].colors)
+    colors = [REGIME_COLORS.get(meanings[c]) or next(spare) for c in codes]
+    # Colour by position in the code list, so codes need not be contiguous.
+    pos = np.searchsorted(codes, regime)
+    pos = np.where(np.isin(regime, codes), pos, codes.index(-1))
+    cmap = ListedColormap(colors)
+    norm = BoundaryNorm(np.arange(len(codes) + 1) - 0.5, len(codes))
+    ax.pcolormesh(xe, ye, grid(pos), cmap=cmap, norm=norm, shading="flat", **_MESH)
+    present = [c for c in codes if np.any(regime == c)]
+    handles = [Patch(facecolor=colors[codes.index(c)], edgecolor="0.5") for c in present]
+    labels = [meanings[c].replace("_", " ") for c in present]
+    ax.legend(handles, labels, title="regime", loc="upper left", bbox_to_anchor=(1.01, 1.0),
+              fontsize="small", title_fontsize="small", borderaxespad=0.0)
+    ax.set_title("regime", fontsize="medium")
+
+
+def hb_vs_ode(data: SweepData, *, x: str | None = None, curves: str | None = None,
+              select: dict[str, float] | None = None) -> Figure:
+    """Harmonic balance against time integration (the paper's Fig. 4): roll amplitude, and below it
+    the whirl frequency lambda (when ``hb/lam`` or ``ode/lam`` is there), against rotor speed.
+
+    Lines: every harmonic-balance branch; open circles: settled time integration. The title
+    quotes the largest relative amplitude difference between the two where both exist.
+
+    Args: as :func:`amplitude` (no panel axis); needs ``hb/theta_x0`` and ``ode/theta_x_amp``.
+    """
+    data = _prepare(data, select)
+    data.require("hb_vs_ode", "hb/theta_x0", "ode/theta_x_amp")
+    if len(data.dims) > 2:
+        raise ValueError(f"hb_vs_ode plot: at most two grid axes (x and curves), this grid has "
+                         f"{list(data.dims)}; fix the others with select=")
+    layout = line_layout(data, "hb_vs_ode", x, curves, None)
+    amp_b, lam_b = hb_branches(data, "hb/lam")
+    hb_amp, hb_lam = layout.arrange(data, amp_b), layout.arrange(data, lam_b)
+    ode_amp = layout.arrange(data, np.asarray(data.fields["ode/theta_x_amp"], float))
+    settled, growing = (layout.arrange(data, m) for m in ode_status_masks(data))
+    has_lam = data.has("hb/lam") or data.has("ode/lam")
+    colors = curve_colors(layout.curve_index.size)
+    fig = Figure(figsize=(6.8, 6.6 if has_lam else 4.4), layout="constrained")
+    axs = fig.subplots(2 if has_lam else 1, 1, squeeze=False, sharex=True)[:, 0]
+    ax = axs[0]
+    _amplitude_axes(ax, data, layout, 0, colors, hb_amp, ode_amp, settled, growing)
+    ax.set_ylabel(f"{ROLL_AMPLITUDE} [{field_units(data, 'hb/theta_x0', 'rad')}]")
+    if has_lam:
+        ax.set_xlabel("")
+        lax = axs[1]
+        xv = data.axes[layout.x]
+        ode_lam = (layout.arrange(data, np.asarray(data.fields["ode/lam"], float))
+                   if data.has("ode/lam") else None)
+        for color, c in zip(colors, layout.curve_index):
+            for b in range(hb_lam.shape[-1]):
+                gappy_line(lax, xv, hb_lam[0, c, :, b], color=color, lw=1.6)
+            if ode_lam is not None:
+                ok = settled[0, c] & (ode_amp[0, c] > 1e-4)
+                lax.plot(xv[ok], ode_lam[0, c][ok], ls="none", marker="o", ms=4.5, mfc="none",
+                         mew=1.2, color=color)
+        lax.set_xlabel(axis_label(data, layout.x))
+        lax.set_ylabel(f"{LAMBDA} [{field_units(data, 'hb/lam', 'Hz')}]")
+        lax.grid(alpha=0.3)
+    _curve_legend(fig, data, layout, colors)
+    _method_legend(fig, _method_entries(True, True, bool(growing.any())))
+    # Relative difference: each settled run against the harmonic-balance branch nearest to it.
+    diff = np.abs(hb_amp[0] - ode_amp[0][..., None])
+    diff = np.where(np.isfinite(diff), diff, np.inf).min(axis=-1)
+    ok = settled[0] & np.isfinite(diff) & (ode_amp[0] > 1e-4)
+    note = None
+    if ok.any():
+        rel = np.max(diff[ok] / ode_amp[0][ok])
+        note = f"largest |HB - time integration| / time integration: {100 * rel:.1f} % ({ok.sum()} points)"
+    set_title(fig, data, "harmonic balance vs time integration", note)
+    return fig
