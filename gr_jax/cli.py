@@ -1,0 +1,240 @@
+"""The ``gr-jax`` command: run, validate, inspect and plot sweeps; regenerate the paper's figures.
+
+Exit codes: 0 success, 1 failure, 2 bad input (a config error, or a file of another config).
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import os
+import sys
+
+EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="gr-jax", description="Helicopter ground-resonance sweeps with nonlinear dampers (Tang & Dowell 1986 and beyond).")
+    parser.add_argument("--version", action="version", version=f"gr-jax {_version()}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    run = sub.add_parser("run", help="run a sweep file and write its HDF5 stability map and plots",
+                         description="Run (or resume) the sweep of CONFIG; write the HDF5 file and its plots.")
+    run.add_argument("config", metavar="CONFIG", help="sweep file (YAML)")
+    run.add_argument("--out", metavar="PATH", help="HDF5 output path (default: the config's output)")
+    run.add_argument("--overwrite", action="store_true", help="replace an existing file written by another config")
+    run.add_argument("--chunk-size", type=int, metavar="N", help="grid points per compiled call (default: run.chunk_size or 256)")
+    run.add_argument("--plots", metavar="DIR", help="folder for the plots (default: beside the HDF5 file)")
+    run.add_argument("--no-plots", action="store_true", help="write the HDF5 file only")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    validate = sub.add_parser("validate", help="check a sweep file without running it",
+                              description="Validate CONFIG: exit 0 if it is runnable, 2 with one line naming the bad key otherwise.")
+    validate.add_argument("config", metavar="CONFIG")
+
+    info = sub.add_parser("info", help="describe a sweep file: axes, analyses, completion",
+                          description="Print the axes, datasets and completion of an HDF5 sweep file.")
+    info.add_argument("file", metavar="FILE")
+
+    plot = sub.add_parser("plot", help="plot an HDF5 sweep file",
+                          description="Draw the plots of FILE as PNG and PDF.")
+    plot.add_argument("file", metavar="FILE")
+    plot.add_argument("--kind", action="append", metavar="K",
+                      help="plot kind (repeatable): amplitude, growth_rate, map, hb_vs_ode, time_history, phase_plane, spectrum")
+    plot.add_argument("--out", metavar="DIR", help="output folder (default: beside FILE)")
+
+    figures = sub.add_parser("figures", help="regenerate the paper's figures from sweeps/",
+                             description="Run every paper-figure sweep (sweeps/fig*.yaml) and draw its plots into DIR.")
+    figures.add_argument("--out", metavar="DIR", required=True, help="output folder for the HDF5 files and figures")
+    figures.add_argument("--sweeps", metavar="DIR", default="sweeps", help="folder of the sweep files (default: sweeps)")
+    figures.add_argument("--only", action="append", metavar="NAME", help="run only this figure sweep (file stem; repeatable)")
+    return parser
+
+
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+def _fail(message: str, code: int) -> int:
+    print(f"gr-jax: {message}", file=sys.stderr)
+    return code
+
+
+def _plots_dir(h5_path: str, explicit: str | None) -> str:
+    if explicit:
+        return explicit
+    stem = os.path.splitext(os.path.abspath(h5_path))[0]
+    return stem + "_plots"
+
+
+def _draw(h5_path: str, kinds, out_dir: str) -> list[str]:
+    from .plots import default_kinds, render
+    from .plots.from_file import load_sweep_data
+
+    data = load_sweep_data(h5_path)
+    chosen = list(kinds) if kinds else default_kinds(data)
+    stem = os.path.splitext(os.path.basename(h5_path))[0]
+    return [str(p) for p in render(data, chosen, out_dir, stem=stem)]
+
+
+def cmd_run(args) -> int:
+    from .storage import ConfigMismatch, StorageError
+    from .sweep.runner import run_sweep
+    from .sweep.spec import ConfigError, load_spec
+
+    if args.chunk_size is not None and args.chunk_size <= 0:
+        return _fail(f"--chunk-size: must be a positive integer, got {args.chunk_size}", EXIT_BAD_INPUT)
+    try:
+        spec = load_spec(args.config)
+    except ConfigError as err:
+        return _fail(f"{args.config}: {err}", EXIT_BAD_INPUT)
+    try:
+        report = run_sweep(spec, output=args.out, overwrite=args.overwrite, chunk_size=args.chunk_size,
+                           progress=None if args.quiet else sys.stderr)
+    except ConfigMismatch as err:
+        return _fail(str(err), EXIT_BAD_INPUT)
+    except StorageError as err:
+        return _fail(str(err), EXIT_FAILURE)
+    print(f"wrote {report.path}: {report.points} points, {report.chunks_computed} of {report.chunks_total} chunks "
+          f"computed now{' (resumed)' if report.resumed else ''}; first chunk {report.compile_seconds:.1f} s "
+          f"(compilation), all {report.run_seconds:.1f} s")
+    if spec.n_points <= TABLE_POINTS:
+        print(summary_table(report.path))
+    if not args.no_plots:
+        paths = _draw(report.path, spec.plots, _plots_dir(report.path, args.plots))
+        for path in paths:
+            print(f"wrote {path}")
+    return EXIT_OK
+
+
+#: Sweeps up to this many points print a table of their results after the run.
+TABLE_POINTS = 120
+
+
+def summary_table(h5_path: str) -> str:
+    """One row per grid point: axis values, linear growth rate, largest limit cycle, outcome."""
+    import numpy as np
+
+    from .plots.from_file import load_sweep_data
+
+    data = load_sweep_data(h5_path)
+    names = list(data.axes)
+    grids = np.meshgrid(*data.axes.values(), indexing="ij")
+    columns = [(f"{n} [{data.axis_units.get(n, '')}]", g.reshape(-1)) for n, g in zip(names, grids)]
+    f = data.fields
+
+    def largest(path):
+        values = f[path].reshape(len(columns[0][1]), -1)
+        finite = np.where(np.isfinite(values), values, -np.inf).max(axis=1)
+        return np.where(np.isfinite(finite), finite, np.nan)
+
+    if "linear/growth_rate" in f:
+        columns.append(("growth [Hz]", f["linear/growth_rate"].reshape(-1)))
+    if "hb/theta_x0" in f:
+        columns.append(("HB theta_x0 [rad]", largest("hb/theta_x0")))
+        columns.append(("HB lam [Hz]", largest("hb/lam")))
+    if "ode/theta_x_amp" in f:
+        columns.append(("ODE theta_x [rad]", f["ode/theta_x_amp"].reshape(-1)))
+        columns.append(("ODE lag [deg]", f["ode/xi_amp_deg"].reshape(len(columns[0][1]), -1).max(axis=1)))
+    regime_names = data.flag_meanings("map/regime", {}) if "map/regime" in f else {}
+    widths = [max(len(name), 9) for name, _ in columns]
+    header = "  ".join(f"{name:>{w}}" for (name, _), w in zip(columns, widths)) + ("  regime" if "map/regime" in f else "")
+    lines = [header]
+    for i in range(len(columns[0][1])):
+        row = "  ".join(f"{values[i]:>{w}.4g}" for (_, values), w in zip(columns, widths))
+        if "map/regime" in f:
+            code = int(f["map/regime"].reshape(-1)[i])
+            row += f"  {regime_names.get(code, code)}"
+        lines.append(row)
+    return "\n".join(lines)
+
+
+def cmd_validate(args) -> int:
+    from .sweep.spec import ConfigError, load_spec
+
+    try:
+        spec = load_spec(args.config)
+    except ConfigError as err:
+        return _fail(f"{args.config}: {err}", EXIT_BAD_INPUT)
+    axes = ", ".join(f"{a.name}[{len(a.values)}]" for a in spec.axes)
+    print(f"{args.config}: valid; {spec.n_points} points ({axes}); analyses {', '.join(spec.analyses)}; "
+          f"output {spec.output}")
+    return EXIT_OK
+
+
+def cmd_info(args) -> int:
+    from .storage import StorageError, describe
+
+    if not os.path.exists(args.file):
+        return _fail(f"{args.file}: no such file", EXIT_BAD_INPUT)
+    try:
+        print(describe(args.file))
+    except StorageError as err:
+        return _fail(str(err), EXIT_BAD_INPUT)
+    return EXIT_OK
+
+
+def cmd_plot(args) -> int:
+    from .plots import PLOT_KINDS
+    from .storage import StorageError
+
+    if not os.path.exists(args.file):
+        return _fail(f"{args.file}: no such file", EXIT_BAD_INPUT)
+    for kind in args.kind or ():
+        if kind not in PLOT_KINDS:
+            return _fail(f"--kind: unknown plot kind {kind!r}; expected one of {', '.join(PLOT_KINDS)}", EXIT_BAD_INPUT)
+    try:
+        paths = _draw(args.file, args.kind, _plots_dir(args.file, args.out))
+    except StorageError as err:
+        return _fail(str(err), EXIT_BAD_INPUT)
+    except ValueError as err:
+        return _fail(f"{args.file}: {err}", EXIT_BAD_INPUT)
+    for path in paths:
+        print(f"wrote {path}")
+    return EXIT_OK
+
+
+def cmd_figures(args) -> int:
+    from .sweep.runner import run_sweep
+    from .sweep.spec import ConfigError, load_spec
+
+    files = sorted(glob.glob(os.path.join(args.sweeps, "fig*.yaml")))
+    if args.only:
+        files = [f for f in files if os.path.splitext(os.path.basename(f))[0] in args.only]
+    if not files:
+        return _fail(f"{args.sweeps}: no figure sweeps (fig*.yaml) found; give --sweeps DIR", EXIT_BAD_INPUT)
+    specs = []
+    for path in files:
+        try:
+            specs.append((path, load_spec(path)))
+        except ConfigError as err:
+            return _fail(f"{path}: {err}", EXIT_BAD_INPUT)
+    os.makedirs(args.out, exist_ok=True)
+    for path, spec in specs:
+        stem = os.path.splitext(os.path.basename(path))[0]
+        h5_path = os.path.join(args.out, stem + ".h5")
+        print(f"{stem}: {spec.title or path}")
+        report = run_sweep(spec, output=h5_path, overwrite=True, progress=None)
+        print(f"  {report.points} points in {report.run_seconds:.1f} s")
+        for written in _draw(h5_path, spec.plots, args.out):
+            print(f"  wrote {written}")
+    return EXIT_OK
+
+
+COMMANDS = {"run": cmd_run, "validate": cmd_validate, "info": cmd_info, "plot": cmd_plot, "figures": cmd_figures}
+
+
+def main(argv=None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    return COMMANDS[args.command](args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,44 @@
+"""Read a sweep file into the :class:`SweepData` that the plots draw."""
+
+from __future__ import annotations
+
+import ast
+
+import numpy as np
+
+from ..storage import read_sweep
+from .data import GRID_FREE_FIELDS, SweepData
+
+_BOUNDARY = "map/boundary/"
+
+
+def load_sweep_data(path: str) -> SweepData:
+    """The grid results, the boundary curves and the attributes of the HDF5 sweep at ``path``."""
+    stored = read_sweep(path)
+    fields = {p: stored.fields[p] for p in stored.grid_fields}
+    for extra in GRID_FREE_FIELDS:
+        if extra in stored.fields:
+            fields[extra] = stored.fields[extra]
+    attrs = dict(stored.attrs)
+    kappa = attrs.get("param_kappa")
+    if kappa is not None:
+        attrs["kappa"] = float(np.asarray(ast.literal_eval(str(kappa))).reshape(-1)[0])
+    boundary = None
+    if _BOUNDARY + "lower" in stored.fields:
+        axis = str(stored.field_attrs.get(_BOUNDARY + "lower", {}).get("axis", "")) or \
+            str(attrs.get("boundary_axis", ""))
+        axis = axis or _boundary_axis(stored)
+        if axis in stored.axes:
+            boundary = {
+                "axis": axis,
+                "values": stored.axes[axis],
+                "lower": stored.fields[_BOUNDARY + "lower"],
+                "upper": stored.fields[_BOUNDARY + "upper"],
+            }
+    return SweepData(axes=dict(stored.axes), axis_units=dict(stored.axis_units), fields=fields,
+                     field_attrs={p: stored.field_attrs.get(p, {}) for p in fields}, boundary=boundary, attrs=attrs)
+
+
+def _boundary_axis(stored) -> str:
+    dims = stored.field_dims.get(_BOUNDARY + "lower", ())
+    return dims[0] if dims else ""

@@ -1,0 +1,794 @@
+"""HDF5 sweep files: preallocated N-D result datasets over a parameter grid, written chunk by chunk.
+
+Layout (the names are a contract with users):
+
+``/`` (root attributes)
+    ``gr_jax_version``, ``config`` (the YAML text), ``config_hash``, ``created`` (ISO 8601, UTC),
+    ``gr_jax_format`` (``"gr_jax.sweep"``) and ``gr_jax_format_version``, plus every item of the
+    ``attrs`` given at creation (for instance the preset's assumed values).
+``/axes/<name>``
+    One 1-D dataset per grid axis (attribute ``units``), an HDF5 dimension scale attached to the
+    leading dimensions of every result dataset; the grid is the cartesian product of the axes in
+    the order of the ``/axes`` attribute ``grid_axes`` (C order: the first axis varies slowest).
+    Each trailing extra dimension of a result (``branch``, ``blade``, ...) has an index scale
+    ``/axes/<dim>`` = 0..size-1 too; the attribute ``extra_dims`` lists them.
+``/<analysis>/<name>`` (or deeper: ``/ode/history/theta_x``)
+    Result datasets such as ``/linear/growth_rate`` of shape ``grid_shape + extra dims``, with
+    attributes ``units``, ``description``, ``long_name`` and ``fill_value``. Points not computed
+    yet hold the fill value (NaN for floats). Booleans are stored as ``uint8``. Each result group
+    also holds soft links ``/<analysis>/<axis> -> /axes/<axis>`` (see ``_link_scales`` for why).
+    Integer codes carry CF ``flag_values`` and ``flag_meanings`` (see ``flag_attrs``).
+``/map/boundary``, ``/ode/history/t``, ...
+    Free-form datasets written after the sweep by ``SweepFile.write_group`` (with ``units``).
+``/progress/chunk_done``
+    Completion mask, one ``uint8`` per chunk (1 = written); attributes ``chunk_size``,
+    ``n_points``, ``n_chunks``. Chunk ``i`` covers the flat (C-order) grid indices
+    ``[i * chunk_size, min((i + 1) * chunk_size, n_points))``.
+
+Crash safety (a run killed with SIGKILL at any moment leaves a file that opens and resumes):
+
+* The file is built under a temporary name and renamed into place only when complete, so the
+  target path holds either the old file, or nothing, or a complete new layout.
+* Every dataset is contiguous and allocated with its fill value written at creation
+  (``ALLOC_TIME_EARLY`` + fill time ``alloc``), so writing results afterwards changes raw data
+  bytes only and never HDF5 metadata: a write cut short cannot corrupt the structure of the file.
+  (The test suite checks that writing a chunk leaves every byte outside the datasets' storage
+  unchanged.)
+* ``write_chunk`` writes a chunk's data, flushes, then sets its mask entry and flushes again.
+  A kill leaves at worst a chunk whose data is partly written and whose mask is unset; it is
+  recomputed on resume. Resuming changes no metadata either (the hash is checked read-only).
+* No ``libver='latest'``/SWMR: their superblock status flag makes a crashed file refuse to open.
+  With the default (superblock v0) HDF5 also sets a "file open for writing" flag byte while the
+  file is open r+, but ignores it when opening: a killed writer's file opens normally.
+
+Free-form writes (``write_group``, ``set_attrs``), for instance ``/map/boundary`` after a sweep,
+create HDF5 objects and so change metadata; they are meant for after the chunks are complete, and
+writing them again replaces the previous version, so a post-processing step cut short can rerun.
+Flushing hands the data to the operating system, which survives the death of the process (not a
+power cut: no fsync).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+import math
+import os
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import h5py
+import numpy as np
+
+__all__ = [
+    "ConfigMismatch",
+        "NotASweepFile",
+    "ResultField",
+    "StorageError",
+    "StoredSweep",
+    "SweepFile",
+    "SweepFileExists",
+    "describe",
+    "flag_attrs",
+    "read_sweep",
+]
+
+FORMAT_NAME = "gr_jax.sweep"
+FORMAT_VERSION = 1
+_RESERVED_ROOT_ATTRS = (
+    "gr_jax_version",
+    "config",
+    "config_hash",
+    "created",
+    "gr_jax_format",
+    "gr_jax_format_version",
+)
+# h5netcdf/netCDF-4 convention for a dimension that has no coordinate variable: the scale's NAME
+# starts with this text, and xarray then shows the dimension without coordinates.
+_NOT_A_VARIABLE = "This is a netCDF dimension but not a netCDF variable."
+
+
+class StorageError(Exception):
+    """Base class of the errors of the sweep-file layer."""
+
+
+class NotASweepFile(StorageError):
+    """The file does not exist as HDF5, or is HDF5 but not a gr_jax sweep file."""
+
+
+class ConfigMismatch(StorageError):
+    """The file was written by a different sweep configuration (its ``config_hash`` differs)."""
+
+
+class SweepFileExists(StorageError, FileExistsError):
+    """``SweepFile.create`` found a file at the path and ``overwrite`` was not given."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ResultField:
+    """Description of one result dataset over the grid.
+
+    Attributes:
+        path: "<analysis>/<name>", e.g. "linear/growth_rate", "hb/theta_x0", "map/regime".
+        dtype: numpy dtype of the values; bool is stored as uint8.
+        extra_dims: trailing dimensions after the grid axes, as (name, size) pairs,
+            e.g. (("branch", 4),) or (("blade", 3),). Each gets an index scale /axes/<name>.
+        units: units attribute ("Hz", "rad", "1" for dimensionless).
+        description: one sentence; also the CF ``long_name`` unless ``attrs`` gives one.
+        fill: value of points not computed yet. None means NaN for floats, -1 for signed
+            integers and the maximum for unsigned integers and bools (255).
+        attrs: further attributes written at creation, e.g. ``flag_attrs(...)`` for codes.
+    """
+
+    path: str
+    dtype: Any = np.float64
+    extra_dims: tuple[tuple[str, int], ...] = ()
+    units: str = "1"
+    description: str = ""
+    fill: Any = None
+    attrs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+    @property
+    def storage_dtype(self) -> np.dtype:
+        dtype = np.dtype(self.dtype)
+        return np.dtype(np.uint8) if dtype == np.bool_ else dtype
+
+    @property
+    def fill_value(self):
+        dtype = self.storage_dtype
+        if self.fill is not None:
+            return dtype.type(self.fill)
+        if np.issubdtype(dtype, np.inexact):
+            return dtype.type(np.nan)
+        if np.issubdtype(dtype, np.signedinteger):
+            return dtype.type(-1)
+        if np.issubdtype(dtype, np.unsignedinteger):
+            return dtype.type(np.iinfo(dtype).max)
+        raise ValueError(f"ResultField {self.path!r}: unsupported dtype {dtype}")
+
+
+def flag_attrs(meanings: Mapping[str, int]) -> dict[str, Any]:
+    """CF attributes for integer codes: ``{"stable": 0, "limit_cycle": 1}`` ->
+    ``{"flag_values": array([0, 1]), "flag_meanings": "stable limit_cycle"}``."""
+    for name in meanings:
+        if not name or any(c.isspace() for c in name):
+            raise ValueError(f"flag meaning {name!r}: must be a non-empty word without spaces")
+    return {
+        "flag_values": np.asarray(list(meanings.values()), dtype=np.int64),
+        "flag_meanings": " ".join(meanings),
+    }
+
+
+def _extra_dim_names(fields: Sequence[ResultField]) -> set[str]:
+    return {dim for field in fields for dim, _ in field.extra_dims}
+
+
+def _points_done(chunk_done: np.ndarray, chunk_size: int, n_points: int) -> int:
+    lengths = np.minimum(chunk_size, n_points - chunk_size * np.arange(len(chunk_done)))
+    return int(lengths[np.asarray(chunk_done, bool)].sum())
+
+
+def _flat_range_blocks(start: int, stop: int, shape: tuple[int, ...]):
+    """Hyperslabs (starts, counts) covering the flat C-order indices [start, stop) of `shape`,
+    in order: at most 2 * len(shape) - 1 blocks (a partial head row, full rows, a partial tail)."""
+    if start >= stop:
+        return []
+    if len(shape) == 1:
+        return [((start,), (stop - start,))]
+    inner = math.prod(shape[1:])
+    first, last = start // inner, (stop - 1) // inner
+    if first == last:
+        return [
+            ((first, *s), (1, *c))
+            for s, c in _flat_range_blocks(start - first * inner, stop - first * inner, shape[1:])
+        ]
+    blocks = []
+    full_begin = first
+    if start % inner:
+        blocks += [((first, *s), (1, *c)) for s, c in _flat_range_blocks(start % inner, inner, shape[1:])]
+        full_begin = first + 1
+    full_end = stop // inner
+    if full_end > full_begin:
+        blocks.append(((full_begin,) + (0,) * (len(shape) - 1), (full_end - full_begin, *shape[1:])))
+    if stop % inner:
+        blocks += [((full_end, *s), (1, *c)) for s, c in _flat_range_blocks(0, stop % inner, shape[1:])]
+    return blocks
+
+
+def _attr_str(value) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def _new_dataset(group: h5py.Group, name: str, shape, dtype, fill) -> h5py.Dataset:
+    """A contiguous dataset allocated at creation with `fill` written into it, so later writes
+    touch raw data only."""
+    dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
+    dcpl.set_alloc_time(h5py.h5d.ALLOC_TIME_EARLY)
+    return group.create_dataset(
+        name, shape=shape, dtype=dtype, fillvalue=fill, fill_time="alloc", dcpl=dcpl
+    )
+
+
+def _not_a_variable_dim(group: h5py.Group, name: str, size: int) -> h5py.Dataset:
+    dset = _new_dataset(group, name, (size,), np.float32, 0.0)
+    dset.make_scale(f"{_NOT_A_VARIABLE}{size:10d}")
+    return dset
+
+
+def _link_scales(group: h5py.Group, scales: Sequence[h5py.Dataset]) -> None:
+    """Make the /axes scales visible from `group` as soft links of the same name.
+
+    Why (checked with h5netcdf 1.8 and xarray 2026.9): h5netcdf names a dimension after the last
+    path component of the scale that DIMENSION_LIST references (here /axes/Omega -> "Omega"),
+    then looks that name up among the dimension scales of the variable's own group and its
+    parents only, netCDF-style. A scale in the sibling group /axes is not found, and
+    ``xr.open_dataset(path, engine="h5netcdf", group="linear")`` fails with KeyError 'Omega'.
+    Copies (or links) at the root make the dimension names resolve, but open_dataset of a group
+    does not inherit the parent's coordinate variables, so the dims come without coordinates.
+    A soft link /linear/Omega -> /axes/Omega in each result group gives labelled dims and
+    coordinates for open_dataset(group=...) and for open_datatree, while the data stays in one
+    place, /axes/<name>, and the DIMENSION_LIST references still point at /axes/<name>.
+    """
+    for scale in scales:
+        name = scale.name.rsplit("/", 1)[-1]
+        if name not in group:
+            group[name] = h5py.SoftLink(scale.name)
+
+
+class SweepFile:
+    """An open sweep file: the grid, the result fields, and the completion mask.
+
+    Make one with `SweepFile.create` or `SweepFile.open_for_resume`; use it as a context manager
+    or call `close()`.
+    """
+
+    def __init__(self, path: str | os.PathLike, h5file: h5py.File):
+        self.path = os.fspath(path)
+        self._file = h5file
+        root = h5file.attrs
+        if _attr_str(root.get("gr_jax_format", "")) != FORMAT_NAME or "progress" not in h5file:
+            h5file.close()
+            raise NotASweepFile(f"{self.path}: not a gr_jax sweep file (no gr_jax_format attribute)")
+        axes_group = h5file["axes"]
+        self.grid_axes: tuple[str, ...] = tuple(_attr_str(a) for a in axes_group.attrs["grid_axes"])
+        self.axes: dict[str, np.ndarray] = {name: axes_group[name][()] for name in self.grid_axes}
+        self.axis_units: dict[str, str] = {
+            name: _attr_str(axes_group[name].attrs.get("units", "")) for name in self.grid_axes
+        }
+        self.grid_shape: tuple[int, ...] = tuple(len(v) for v in self.axes.values())
+        progress = h5file["progress"]
+        self._mask_dset = progress["chunk_done"]
+        self.chunk_size = int(progress.attrs["chunk_size"])
+        self.n_points = int(progress.attrs["n_points"])
+        self.n_chunks = int(progress.attrs["n_chunks"])
+        self.field_paths: tuple[str, ...] = tuple(json.loads(_attr_str(progress.attrs["fields"])))
+        self._dsets = {p: h5file[p] for p in self.field_paths}
+        self._mask = self._mask_dset[()].astype(bool)
+        self.config_hash = _attr_str(root["config_hash"])
+
+    # ---------------------------------------------------------------- creation and opening
+    @classmethod
+    def create(
+        cls,
+        path: str | os.PathLike,
+        *,
+        axes: Mapping[str, np.ndarray],
+        axis_units: Mapping[str, str],
+        fields: Sequence[ResultField],
+        chunk_size: int,
+        config_text: str,
+        config_hash: str,
+        attrs: Mapping[str, Any] | None = None,
+        overwrite: bool = False,
+    ) -> SweepFile:
+        """Write a new sweep file with every result preallocated at its fill, and open it.
+
+        Args:
+            path: the HDF5 file. Built as "<path>.creating" and renamed into place when complete.
+            axes: grid axes in order (first varies slowest); each a non-empty 1-D array.
+            axis_units: units of each axis ("Hz", "1", ...).
+            fields: the result datasets.
+            chunk_size: grid points per chunk (positive).
+            config_text: the YAML text of the sweep, stored as root attribute ``config``.
+            config_hash: identifies the config; resuming requires the same hash.
+            attrs: further root attributes (e.g. the preset's assumed values); a
+                ``gr_jax_version`` here overrides the installed version.
+            overwrite: replace an existing file (atomically) instead of raising SweepFileExists.
+
+        Returns:
+            The file, open for writing chunks.
+        """
+        path = os.fspath(path)
+        attrs = dict(attrs or {})
+        if os.path.exists(path) and not overwrite:
+            raise SweepFileExists(f"{path}: file exists; pass --overwrite to replace it")
+        axes = {str(k): np.asarray(v) for k, v in axes.items()}
+        if not axes:
+            raise ValueError("a sweep needs at least one grid axis")
+        for name, values in axes.items():
+            if values.ndim != 1 or values.size == 0:
+                raise ValueError(f"axis {name!r}: must be a non-empty 1-D array, got shape {values.shape}")
+            if name not in axis_units:
+                raise ValueError(f"axis {name!r}: no units in axis_units")
+        if not isinstance(chunk_size, (int, np.integer)) or chunk_size <= 0:
+            raise ValueError(f"chunk_size: must be a positive integer, got {chunk_size!r}")
+        for key in attrs:
+            if key in _RESERVED_ROOT_ATTRS and key != "gr_jax_version":
+                raise ValueError(f"attrs: {key!r} is reserved for the sweep file itself")
+        extra_dims: dict[str, int] = {}
+        seen_paths = set()
+        for field in fields:
+            parts = field.path.split("/")
+            if len(parts) < 2 or not all(parts) or parts[0] in ("axes", "progress"):
+                raise ValueError(
+                    f"field path {field.path!r}: must be '<analysis>/<name>' (or deeper), not under axes/ or progress/"
+                )
+            if field.path in seen_paths:
+                raise ValueError(f"field path {field.path!r}: given twice")
+            if parts[-1] in axes or parts[-1] in _extra_dim_names(fields):
+                raise ValueError(f"field path {field.path!r}: the name is taken by a grid axis or an extra dim")
+            seen_paths.add(field.path)
+            field.fill_value  # noqa: B018  (validates the dtype)
+            for dim, size in field.extra_dims:
+                if dim in axes:
+                    raise ValueError(f"field {field.path!r}: extra dim {dim!r} is also a grid axis")
+                if int(size) <= 0 or extra_dims.setdefault(dim, int(size)) != int(size):
+                    raise ValueError(
+                        f"field {field.path!r}: extra dim {dim!r} has size {size}, "
+                        f"expected a positive size the same in every field ({extra_dims.get(dim)})"
+                    )
+        n_points = math.prod(len(v) for v in axes.values())
+        n_chunks = -(-n_points // int(chunk_size))
+        grid_shape = tuple(len(v) for v in axes.values())
+
+        version = attrs.pop("gr_jax_version", None)
+        if version is None:
+            from gr_jax import __version__ as version  # lazy: keeps this module importable alone
+
+        tmp = path + ".creating"
+        if os.path.exists(tmp):
+            os.remove(tmp)  # left by a creation that was killed
+        with h5py.File(tmp, "w") as f:
+            f.attrs["gr_jax_format"] = FORMAT_NAME
+            f.attrs["gr_jax_format_version"] = FORMAT_VERSION
+            f.attrs["gr_jax_version"] = str(version)
+            f.attrs["config"] = config_text
+            f.attrs["config_hash"] = config_hash
+            f.attrs["created"] = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+            for key, value in attrs.items():
+                f.attrs[key] = value
+
+            axes_group = f.create_group("axes")
+            axes_group.attrs["grid_axes"] = list(axes)
+            axes_group.attrs["extra_dims"] = json.dumps(extra_dims)
+            scales = {}
+            for name, values in axes.items():
+                scale = axes_group.create_dataset(name, data=values)
+                scale.make_scale(name)
+                scale.attrs["units"] = axis_units[name]
+                scale.attrs["long_name"] = name
+                scales[name] = scale
+            for name, size in extra_dims.items():
+                scale = axes_group.create_dataset(name, data=np.arange(size, dtype=np.int64))
+                scale.make_scale(name)
+                scale.attrs["units"] = "1"
+                scale.attrs["long_name"] = f"{name} index"
+                scales[name] = scale
+
+            for field in fields:
+                group_path, name = field.path.rsplit("/", 1)
+                group = f.require_group(group_path)
+                shape = grid_shape + tuple(int(s) for _, s in field.extra_dims)
+                dset = _new_dataset(group, name, shape, field.storage_dtype, field.fill_value)
+                dims = list(axes) + [d for d, _ in field.extra_dims]
+                for i, dim in enumerate(dims):
+                    dset.dims[i].attach_scale(scales[dim])
+                _link_scales(group, [scales[d] for d in dims])
+                dset.attrs["units"] = field.units
+                dset.attrs["description"] = field.description
+                dset.attrs["long_name"] = field.description or field.path
+                dset.attrs["fill_value"] = field.fill_value
+                if np.dtype(field.dtype) == np.bool_:
+                    dset.attrs["gr_jax_dtype"] = "bool"
+                for key, value in field.attrs.items():
+                    dset.attrs[key] = value
+
+            progress = f.create_group("progress")
+            chunk_dim = _not_a_variable_dim(progress, "chunk", n_chunks)
+            mask = _new_dataset(progress, "chunk_done", (n_chunks,), np.uint8, 0)
+            mask.dims[0].attach_scale(chunk_dim)
+            mask.attrs["units"] = "1"
+            mask.attrs["description"] = "1 where the chunk's results are written"
+            mask.attrs["long_name"] = "chunk done"
+            progress.attrs["chunk_size"] = int(chunk_size)
+            progress.attrs["n_points"] = int(n_points)
+            progress.attrs["n_chunks"] = int(n_chunks)
+            progress.attrs["fields"] = json.dumps([field.path for field in fields])
+            f.flush()
+        os.replace(tmp, path)
+        return cls(path, _open_for_writing(path))
+
+    @classmethod
+    def open_for_resume(cls, path: str | os.PathLike, config_hash: str) -> SweepFile:
+        """Open an existing sweep file for writing the chunks still pending.
+
+        Raises:
+            NotASweepFile: the path is missing, not HDF5, or not a gr_jax sweep.
+            ConfigMismatch: the file's config_hash differs from `config_hash`; the file is
+                left untouched (it is checked read-only first).
+        """
+        path = os.fspath(path)
+        stored = _read_config_hash(path)
+        if stored != config_hash:
+            raise ConfigMismatch(
+                f"{path} was written by a different config (config_hash {stored}, "
+                f"this config {config_hash}); pass --overwrite to replace it"
+            )
+        return cls(path, _open_for_writing(path))
+
+    # ---------------------------------------------------------------- chunks
+    def points_done(self) -> int:
+        """Grid points in the chunks written so far."""
+        return _points_done(self._mask, self.chunk_size, self.n_points)
+
+    def pending_chunks(self) -> list[int]:
+        """Sorted indices of the chunks not written yet."""
+        return [int(i) for i in np.flatnonzero(~self._mask)]
+
+    @property
+    def is_complete(self) -> bool:
+        return bool(self._mask.all())
+
+    def chunk_bounds(self, index: int) -> tuple[int, int]:
+        """Flat grid indices [start, stop) of chunk `index`."""
+        if not 0 <= index < self.n_chunks:
+            raise IndexError(f"chunk {index}: out of range 0..{self.n_chunks - 1}")
+        start = index * self.chunk_size
+        return start, min(start + self.chunk_size, self.n_points)
+
+    def chunk_coordinates(self, index: int) -> dict[str, np.ndarray]:
+        """Axis values of each point of chunk `index`: name -> (chunk_len,) array."""
+        start, stop = self.chunk_bounds(index)
+        multi = np.unravel_index(np.arange(start, stop), self.grid_shape)
+        return {name: self.axes[name][i] for name, i in zip(self.grid_axes, multi)}
+
+    def write_chunk(self, index: int, values: Mapping[str, np.ndarray]) -> None:
+        """Write the results of chunk `index`, then mark it done.
+
+        Args:
+            index: chunk index.
+            values: every field path -> array of shape (chunk_len, *extra dims). For the last
+                chunk an array padded to chunk_size points is accepted and its padding dropped.
+        """
+        start, stop = self.chunk_bounds(index)
+        n = stop - start
+        missing = set(self.field_paths) - set(values)
+        unknown = set(values) - set(self.field_paths)
+        if missing or unknown:
+            raise KeyError(
+                f"write_chunk({index}): missing fields {sorted(missing)}, unknown fields {sorted(unknown)}"
+            )
+        prepared = {}
+        for path, value in values.items():
+            dset = self._dsets[path]
+            extra = dset.shape[len(self.grid_shape) :]
+            array = np.asarray(value)
+            if array.shape[:1] == (self.chunk_size,) and n < self.chunk_size:
+                array = array[:n]
+            if array.shape != (n, *extra):
+                raise ValueError(f"write_chunk({index}): {path} has shape {array.shape}, expected {(n, *extra)}")
+            prepared[path] = np.ascontiguousarray(array, dtype=dset.dtype)
+        blocks = _flat_range_blocks(start, stop, self.grid_shape)
+        for path, array in prepared.items():
+            dset = self._dsets[path]
+            extra = dset.shape[len(self.grid_shape) :]
+            offset = 0
+            for starts, counts in blocks:
+                size = math.prod(counts)
+                region = tuple(slice(s, s + c) for s, c in zip(starts, counts))
+                dset[region] = array[offset : offset + size].reshape(*counts, *extra)
+                offset += size
+        self._file.flush()  # data reaches the OS before the mask says it is there
+        self._mask_dset[index] = 1
+        self._file.flush()
+        self._mask[index] = True
+
+    # ---------------------------------------------------------------- free-form writes
+    def write_group(
+        self,
+        path: str,
+        datasets: Mapping[str, np.ndarray],
+        *,
+        dataset_attrs: Mapping[str, Mapping[str, Any]],
+        dims: Mapping[str, Sequence[str]] | None = None,
+        attrs: Mapping[str, Any] | None = None,
+    ) -> None:
+        """Write free-form datasets into group `path` (created if needed), e.g. "map/boundary".
+
+        Each dataset replaces one of the same name, so a post-processing step can be rerun.
+        This changes HDF5 metadata: call it once the chunks are complete.
+
+        Args:
+            path: group path, e.g. "map/boundary".
+            datasets: name -> array (any shape, e.g. a curve of variable row count).
+            dataset_attrs: name -> attributes; each must include ``units``.
+            dims: name -> one dimension name per axis. A grid axis or extra dim of /axes with
+                the right size is attached (coordinates come with it); another name becomes a
+                dimension of the group without coordinates. Default "<name>_dim<i>".
+            attrs: attributes of the group.
+        """
+        path = path.strip("/")
+        if path.split("/")[0] in ("axes", "progress") or not path:
+            raise ValueError(f"write_group({path!r}): not a place for free-form datasets")
+        axes_group = self._file["axes"]
+        protected = {p.rsplit("/", 1)[1] for p in self.field_paths if p.rsplit("/", 1)[0] == path}
+        arrays, dim_names = {}, {}
+        for name, value in datasets.items():
+            if "units" not in dataset_attrs.get(name, {}):
+                raise ValueError(f"write_group({path!r}): dataset {name!r} needs a 'units' attribute")
+            if name in protected or name in axes_group:
+                raise ValueError(f"write_group({path!r}): {name!r} is a result field or an axis")
+            arrays[name] = np.asarray(value)
+            names = (dims or {}).get(name, [f"{name}_dim{i}" for i in range(arrays[name].ndim)])
+            dim_names[name] = tuple(names)
+            if len(dim_names[name]) != arrays[name].ndim:
+                raise ValueError(
+                    f"write_group({path!r}): {name!r} has {arrays[name].ndim} dims, got names {dim_names[name]}"
+                )
+        group = self._file.require_group(path)
+        for name, array in arrays.items():
+            if name in group:
+                del group[name]
+            group.create_dataset(name, data=array)
+            for key, attr in dataset_attrs[name].items():
+                group[name].attrs[key] = attr
+        for name, array in arrays.items():
+            if dim_names[name] == (name,):  # a coordinate variable, netCDF-style
+                group[name].make_scale(name)
+        for name, array in arrays.items():
+            if dim_names[name] == (name,):
+                continue
+            dset = group[name]
+            for i, (dim, size) in enumerate(zip(dim_names[name], array.shape)):
+                dset.dims[i].attach_scale(self._dimension(group, dim, size))
+        for key, attr in (attrs or {}).items():
+            group.attrs[key] = attr
+        self._file.flush()
+
+    def _dimension(self, group: h5py.Group, dim: str, size: int) -> h5py.Dataset:
+        """The scale for dimension `dim` of `size` seen from `group`: the group's own, else
+        /axes/<dim> (linked into the group), else a new dimension without coordinates."""
+        link = group.get(dim, getlink=True)
+        if link is not None and not isinstance(link, h5py.SoftLink):
+            scale = group[dim]
+            if _attr_str(scale.attrs.get("CLASS", "")) != "DIMENSION_SCALE":
+                raise ValueError(f"{group.name}/{dim}: a dataset of that name is in the way of dimension {dim!r}")
+            if scale.shape == (size,):
+                return scale
+            del group[dim]  # a dimension without coordinates of an older write
+            link = None
+        axes_group = self._file["axes"]
+        if dim in axes_group and axes_group[dim].shape == (size,):
+            if link is None:
+                _link_scales(group, [axes_group[dim]])
+            return axes_group[dim]
+        if link is not None:
+            raise ValueError(f"{group.name}/{dim}: has size {group[dim].shape}, the data needs {size}")
+        return _not_a_variable_dim(group, dim, size)
+
+    def set_attrs(self, path: str, attrs: Mapping[str, Any]) -> None:
+        """Set attributes on an existing group or dataset ("/" for the root). Changes metadata:
+        call it once the chunks are complete."""
+        obj = self._file[path]
+        for key, value in attrs.items():
+            obj.attrs[key] = value
+        self._file.flush()
+
+    # ---------------------------------------------------------------- lifetime
+    def close(self) -> None:
+        if self._file.id.valid:
+            self._file.close()
+
+    def __enter__(self) -> SweepFile:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        done = int(self._mask.sum())
+        return f"SweepFile({self.path!r}, grid={dict(zip(self.grid_axes, self.grid_shape))}, chunks {done}/{self.n_chunks})"
+
+
+def _open_for_writing(path: str) -> h5py.File:
+    try:
+        return h5py.File(path, "r+")
+    except OSError as e:
+        raise StorageError(f"{path}: cannot open for writing; is another run writing it? ({e})") from None
+
+
+def _open_readonly(path: str) -> h5py.File:
+    try:
+        return h5py.File(path, "r")
+    except FileNotFoundError:
+        raise NotASweepFile(f"{path}: no such file") from None
+    except OSError as e:
+        raise NotASweepFile(f"{path}: not a readable HDF5 file ({e})") from None
+
+
+def _read_config_hash(path: str) -> str:
+    with _open_readonly(path) as f:
+        if _attr_str(f.attrs.get("gr_jax_format", "")) != FORMAT_NAME or "config_hash" not in f.attrs:
+            raise NotASweepFile(f"{path}: not a gr_jax sweep file (no gr_jax_format attribute)")
+        return _attr_str(f.attrs["config_hash"])
+
+
+# -------------------------------------------------------------------- reading
+@dataclasses.dataclass
+class StoredSweep:
+    """A sweep file read into memory (see `read_sweep`).
+
+    Attributes:
+        path: the file.
+        axes: grid axis name -> values, in grid order (the first varies slowest).
+        axis_units: axis name -> units.
+        extra_dims: trailing dimension name -> size (branch, blade, ...).
+        fields: dataset path -> values, for the grid results ("linear/growth_rate", shape
+            grid_shape + extra dims) and the free-form datasets ("map/boundary/lower").
+        field_attrs: dataset path -> attributes (units, description, flag_values, ...).
+        field_dims: dataset path -> dimension names.
+        grid_fields: the paths of `fields` laid out over the grid.
+        chunk_done: completion mask, one bool per chunk.
+        chunk_size, n_points: as in /progress.
+        attrs: root attributes (config, config_hash, created, gr_jax_version, preset values).
+    """
+
+    path: str
+    axes: dict[str, np.ndarray]
+    axis_units: dict[str, str]
+    extra_dims: dict[str, int]
+    fields: dict[str, np.ndarray]
+    field_attrs: dict[str, dict[str, Any]]
+    field_dims: dict[str, tuple[str, ...]]
+    grid_fields: tuple[str, ...]
+    chunk_done: np.ndarray
+    chunk_size: int
+    n_points: int
+    attrs: dict[str, Any]
+
+    def __getitem__(self, path: str) -> np.ndarray:
+        """Values of a dataset, e.g. data["linear/growth_rate"]."""
+        return self.fields[path]
+
+    @property
+    def grid_shape(self) -> tuple[int, ...]:
+        return tuple(len(v) for v in self.axes.values())
+
+    @property
+    def n_chunks(self) -> int:
+        return len(self.chunk_done)
+
+    @property
+    def chunks_done(self) -> int:
+        return int(self.chunk_done.sum())
+
+    @property
+    def points_done(self) -> int:
+        """Grid points in completed chunks."""
+        return _points_done(self.chunk_done, self.chunk_size, self.n_points)
+
+    @property
+    def is_complete(self) -> bool:
+        return bool(self.chunk_done.all())
+
+    @property
+    def config_text(self) -> str:
+        return self.attrs["config"]
+
+    @property
+    def config_hash(self) -> str:
+        return self.attrs["config_hash"]
+
+
+def _decode_attrs(attrs) -> dict[str, Any]:
+    out = {}
+    for key, value in attrs.items():
+        if key in ("DIMENSION_LIST", "REFERENCE_LIST", "CLASS", "NAME"):
+            continue
+        out[key] = _attr_str(value) if isinstance(value, (bytes, str)) else value
+    return out
+
+
+def _dim_names(dset: h5py.Dataset) -> tuple[str, ...]:
+    return tuple(dim[-1].name.rsplit("/", 1)[-1] if len(dim) else f"dim_{i}" for i, dim in enumerate(dset.dims))
+
+
+def read_sweep(path: str | os.PathLike) -> StoredSweep:
+    """Read a sweep file: axes (in grid order), result fields and free-form datasets with their
+    attributes and dimension names, the completion mask and the root attributes. Points of
+    unfinished chunks hold their fields' fill values."""
+    path = os.fspath(path)
+    with _open_readonly(path) as f:
+        if _attr_str(f.attrs.get("gr_jax_format", "")) != FORMAT_NAME:
+            raise NotASweepFile(f"{path}: not a gr_jax sweep file (no gr_jax_format attribute)")
+        axes_group = f["axes"]
+        grid_axes = [_attr_str(a) for a in axes_group.attrs["grid_axes"]]
+        progress = f["progress"]
+        grid_fields = tuple(json.loads(_attr_str(progress.attrs["fields"])))
+        paths = list(grid_fields)
+
+        def visit(name, obj):
+            if (
+                isinstance(obj, h5py.Dataset)
+                and name.split("/")[0] not in ("axes", "progress")
+                and name not in grid_fields
+                and not _attr_str(obj.attrs.get("NAME", "")).startswith(_NOT_A_VARIABLE)
+            ):
+                paths.append(name)
+
+        f.visititems(visit)  # visits hard links only: the soft links to /axes are skipped
+        return StoredSweep(
+            path=path,
+            axes={name: axes_group[name][()] for name in grid_axes},
+            axis_units={name: _attr_str(axes_group[name].attrs.get("units", "")) for name in grid_axes},
+            extra_dims=json.loads(_attr_str(axes_group.attrs["extra_dims"])),
+            fields={p: f[p][()] for p in paths},
+            field_attrs={p: _decode_attrs(f[p].attrs) for p in paths},
+            field_dims={p: _dim_names(f[p]) for p in paths},
+            grid_fields=grid_fields,
+            chunk_done=progress["chunk_done"][()].astype(bool),
+            chunk_size=int(progress.attrs["chunk_size"]),
+            n_points=int(progress.attrs["n_points"]),
+            attrs=_decode_attrs(f.attrs),
+        )
+
+
+def _fmt(x) -> str:
+    return f"{x:.6g}" if isinstance(x, (float, np.floating)) else str(x)
+
+
+def describe(path: str | os.PathLike) -> str:
+    """A text summary for ``gr-jax info FILE``: grid axes (size, range, units), the analyses and
+    their datasets, completion (chunks and points), config hash and creation time."""
+    data = read_sweep(path)
+    a = data.attrs
+    lines = [
+        f"{data.path}: gr_jax sweep (gr_jax {a.get('gr_jax_version', '?')})",
+        f"  created      {a.get('created', '?')}",
+        f"  config_hash  {a.get('config_hash', '?')}",
+        f"grid: {' x '.join(map(str, data.grid_shape))} = {data.n_points} points "
+        f"({' x '.join(data.axes)})",
+    ]
+    lines.append("axes:")
+    width = max(len(n) for n in data.axes)
+    for name, values in data.axes.items():
+        units = data.axis_units[name]
+        units = f" {units}" if units and units != "1" else ""
+        span = f"{_fmt(values[0])}" if len(values) == 1 else f"{_fmt(values[0])} .. {_fmt(values[-1])}"
+        lines.append(f"  {name:<{width}}  {len(values):>6}  {span}{units}")
+    if data.extra_dims:
+        lines.append("extra dims: " + ", ".join(f"{k} ({v})" for k, v in data.extra_dims.items()))
+    lines.append("analyses:")
+    groups: dict[str, list[str]] = {}
+    for p, values in data.fields.items():
+        group, name = p.split("/", 1)
+        attrs = data.field_attrs[p]
+        units = attrs.get("units", "")
+        desc = f"{name}({', '.join(data.field_dims[p])}) {values.dtype}"
+        if units and units != "1":
+            desc += f" [{units}]"
+        if "flag_meanings" in attrs:
+            pairs = zip(np.atleast_1d(attrs["flag_values"]), str(attrs["flag_meanings"]).split())
+            desc += " {" + ", ".join(f"{v}={m}" for v, m in pairs) + "}"
+        groups.setdefault(group, []).append(desc)
+    for group, descs in groups.items():
+        lines.append(f"  {group}:")
+        lines.extend(f"    {d}" for d in descs)
+    pct = 100.0 * data.points_done / data.n_points
+    state = "complete" if data.is_complete else "incomplete (resume with gr-jax run on the same config)"
+    lines.append(
+        f"completion: {data.chunks_done}/{data.n_chunks} chunks of {data.chunk_size} points, "
+        f"{data.points_done}/{data.n_points} points ({pct:.1f}%), {state}"
+    )
+    return "\n".join(lines)

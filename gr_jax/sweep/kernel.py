@@ -1,0 +1,143 @@
+"""One compiled function per sweep: a chunk of grid points in, every requested result out.
+
+The kernel is ``jax.jit(jax.vmap(point))`` where ``point`` builds the rotor of one grid point
+from the base parameters and the axis values, and runs the requested analyses on it. Only the
+spec's structure is static, so one compilation serves every chunk (the last one padded).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..analyses.harmonic_balance import limit_cycles
+from ..analyses.linear import linear_stability
+from ..analyses.time_integration import STATUS_NAMES, simulate, simulate_history
+from ..parameters import PARAMETER_NAMES
+from ..storage import ResultField, flag_attrs
+from . import regimes
+from .spec import SweepSpec, integration_options
+
+DEFAULT_MAX_BRANCHES = 4
+
+
+def Field(path, dtype, extra_dims, units, description, fill, flags=()) -> ResultField:
+    """A result dataset: its HDF5 path, dtype, trailing dimensions, units, meaning and fill."""
+    attrs = flag_attrs({name: code for code, name in flags}) if flags else {}
+    return ResultField(path=path, dtype=np.dtype(dtype), extra_dims=tuple(extra_dims), units=units,
+                       description=description, fill=fill, attrs=attrs)
+
+
+def result_fields(spec: SweepSpec) -> list[Field]:
+    """Every dataset the sweep writes, in the order of the HDF5 layout."""
+    N = spec.structure["N"]
+    pitch = spec.structure["fuselage"] == "roll_pitch"
+    fields: list[Field] = []
+    if "linear" in spec.analyses:
+        fields += [
+            Field("linear/growth_rate", "f8", (), "Hz",
+                  "largest real part of the multiblade eigenvalues (amplitude ~ exp(2 pi g t))", np.nan),
+            Field("linear/stable", "u1", (), "1", "1 where every multiblade eigenvalue has a negative real part", 255),
+            Field("linear/critical_frequency", "f8", (), "Hz",
+                  "frequency of the least-stable coupled multiblade mode", np.nan),
+        ]
+    if "hb" in spec.analyses:
+        branch = (("branch", spec.analyses["hb"].get("max_branches", DEFAULT_MAX_BRANCHES)),)
+        fields += [
+            Field("hb/theta_x0", "f8", branch, "rad", "harmonic-balance roll amplitude of each limit cycle (NaN: none)", np.nan),
+            Field("hb/xi0", "f8", branch, "rad", "scaled lag amplitude xi~0 = kappa xi0 of each limit cycle", np.nan),
+            Field("hb/lam", "f8", branch, "Hz", "fuselage whirl frequency lambda of each limit cycle", np.nan),
+            Field("hb/converged", "u1", branch, "1", "1 where Newton converged to a non-trivial root", 255),
+            Field("hb/n_branches", "i2", (), "1", "number of distinct limit cycles found", -1),
+        ]
+        if pitch:
+            fields.append(Field("hb/theta_z0", "f8", branch, "rad", "harmonic-balance pitch amplitude", np.nan))
+    if "ode" in spec.analyses:
+        blade = (("blade", N),)
+        fields += [
+            Field("ode/theta_x_amp", "f8", (), "rad", "max |theta_x| over the final window", np.nan),
+            Field("ode/xi_amp", "f8", blade, "rad", "max |xi~_k| (scaled lag) over the final window, per blade", np.nan),
+            Field("ode/xi_amp_deg", "f8", blade, "deg", "physical lag amplitude xi~_k / kappa, per blade", np.nan),
+            Field("ode/lam", "f8", (), "Hz", "dominant fuselage frequency over the final window", np.nan),
+            Field("ode/inter_blade_phase", "f8", blade, "rad", "phase of blade k+1 minus blade k", np.nan),
+            Field("ode/growth_ratio", "f8", (), "1", "amplitude of the window's second half over its first half", np.nan),
+            Field("ode/status", "i1", (), "1", "outcome of the time integration", -1,
+                  tuple(enumerate(STATUS_NAMES))),
+        ]
+        if pitch:
+            fields.append(Field("ode/theta_z_amp", "f8", (), "rad", "max |theta_z| over the final window", np.nan))
+        if "history" in spec.analyses["ode"]:
+            time = (("time", spec.analyses["ode"]["history"]),)
+            fields += [
+                Field("ode/history/theta_x", "f8", time, "rad", "roll angle theta_x(t) at the times ode/history/t", np.nan),
+                Field("ode/history/xi", "f8", time + blade, "rad", "scaled lag angles xi~_k(t) = kappa xi_k(t)", np.nan),
+            ]
+            if pitch:
+                fields.append(Field("ode/history/theta_z", "f8", time, "rad", "pitch angle theta_z(t)", np.nan))
+    fields.append(Field("map/regime", "i1", (), "1", regimes.DESCRIPTION, -1, regimes.FLAGS))
+    return fields
+
+
+def make_chunk_kernel(spec: SweepSpec) -> Callable[[dict[str, jax.Array]], dict[str, jax.Array]]:
+    """A jitted function of {axis name: (chunk,) values} -> {dataset path: (chunk, ...) array}."""
+    base = spec.base_params
+    analyses = spec.analyses
+    param_axes = [a.name for a in spec.axes if a.name in PARAMETER_NAMES]
+    ode = analyses.get("ode")
+    options = integration_options(ode) if ode is not None else None
+    hb = dict(analyses.get("hb", {}))
+    if "hb" in analyses:
+        hb.setdefault("max_branches", DEFAULT_MAX_BRANCHES)
+
+    def point(values: dict[str, jax.Array]) -> dict[str, jax.Array]:
+        params = base.replace(**{name: values[name] for name in param_axes}) if param_axes else base
+        omega = values["Omega"]
+        out: dict[str, jax.Array] = {}
+        linear = hb_result = ode_result = None
+        if "linear" in analyses:
+            linear = linear_stability(params, omega)
+            out["linear/growth_rate"] = linear.growth_rate
+            out["linear/stable"] = linear.stable.astype(jnp.uint8)
+            out["linear/critical_frequency"] = linear.critical_frequency
+        if "hb" in analyses:
+            hb_result = limit_cycles(params, omega, **hb)
+            b = hb_result.branches
+            out["hb/theta_x0"] = b.theta_x0
+            out["hb/xi0"] = b.xi0
+            out["hb/lam"] = b.lam
+            out["hb/converged"] = b.converged.astype(jnp.uint8)
+            out["hb/n_branches"] = hb_result.n_branches.astype(jnp.int16)
+            if params.pitch:
+                out["hb/theta_z0"] = b.theta_z0
+        if ode is not None:
+            theta_x0 = values.get("theta_x0", ode.get("theta_x0", 0.1))
+            theta_z0 = values.get("theta_z0", ode.get("theta_z0", 0.0))
+            ode_result = simulate(params, omega, theta_x0, theta_z0, options=options)
+            out["ode/theta_x_amp"] = ode_result.theta_x_amplitude
+            out["ode/xi_amp"] = ode_result.lag_amplitude
+            out["ode/xi_amp_deg"] = ode_result.lag_amplitude_deg
+            out["ode/lam"] = ode_result.lam
+            out["ode/inter_blade_phase"] = ode_result.inter_blade_phase
+            out["ode/growth_ratio"] = ode_result.growth_ratio
+            out["ode/status"] = ode_result.status.astype(jnp.int8)
+            if params.pitch:
+                out["ode/theta_z_amp"] = ode_result.theta_z_amplitude
+            if "history" in ode:
+                history = simulate_history(params, omega, history_times(spec), theta_x0, theta_z0, options=options)
+                out["ode/history/theta_x"] = history.theta_x
+                out["ode/history/xi"] = history.xi
+                if params.pitch:
+                    out["ode/history/theta_z"] = history.theta_z
+        out["map/regime"] = regimes.classify(linear, hb_result, ode_result).astype(jnp.int8)
+        return out
+
+    return jax.jit(jax.vmap(point))
+
+
+def history_times(spec: SweepSpec) -> np.ndarray:
+    """Times [s] at which a sweep keeps its time histories: uniform over [0, t_end]."""
+    ode = spec.analyses["ode"]
+    return np.linspace(0.0, integration_options(ode).t_end, ode["history"])

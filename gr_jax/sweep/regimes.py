@@ -1,0 +1,68 @@
+"""What happens at a grid point, as one integer code: the regime of the stability map.
+
+Rules, first match wins:
+1. failed: the time integration failed (solver failure or NaN), or neither harmonic balance nor
+   time integration could say anything (harmonic balance alone with no converged Newton seed
+   inside the linear band counts as ``unbounded``, see 4).
+2. disturbance_dependent: harmonic balance finds more than one limit cycle (a small unstable
+   one, the threshold, and a larger one: dry friction, a subcritical fold), or, without time
+   integration, finds one where the linear analysis says the rest state is stable. The rest
+   state and a limit cycle coexist; the disturbance decides which one the rotor reaches.
+3. With time integration: unbounded (left the bound, or still growing at t_end), limit_cycle
+   (settled with a non-zero amplitude) or stable (at rest, or decaying).
+4. Without it: stable (linearly stable, no limit cycle), limit_cycle (a limit cycle found) or
+   unbounded (linearly unstable and no limit cycle: nothing bounds the growth).
+
+Harmonic balance keeps only the regressing whirl, so its onset lies about 1 % outside the exact
+multiblade boundary (MODEL.md section 6): in a map without time integration, the thin strip
+between the two shows as disturbance_dependent (a tiny harmonic-balance cycle beside a stable
+rest state). Time integration, where it runs, decides such points.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from ..analyses.time_integration import (
+    STATUS_DECAYING,
+    STATUS_GROWING,
+    STATUS_NAN,
+    STATUS_SETTLED,
+    STATUS_SOLVER_FAILURE,
+    STATUS_UNBOUNDED,
+)
+
+STABLE, LIMIT_CYCLE, UNBOUNDED, DISTURBANCE_DEPENDENT, FAILED = 0, 1, 2, 3, 4
+NAMES = ("stable", "limit_cycle", "unbounded", "disturbance_dependent", "failed")
+FLAGS = tuple(enumerate(NAMES))
+DESCRIPTION = ("regime of the point: " + ", ".join(f"{i} {n}" for i, n in FLAGS)
+               + " (-1: not computed); rules in gr_jax.sweep.regimes")
+#: A time-integration amplitude below this [rad] is at rest.
+REST_AMPLITUDE = 1e-4
+
+
+def classify(linear=None, hb=None, ode=None):
+    """Regime code of one point from the results of the analyses that ran (None: not run)."""
+    code = jnp.asarray(FAILED, dtype=jnp.int32)
+    if ode is not None:
+        status = ode.status
+        at_rest = ode.theta_x_amplitude < REST_AMPLITUDE
+        code = jnp.where((status == STATUS_SETTLED) & at_rest, STABLE, code)
+        code = jnp.where(status == STATUS_DECAYING, STABLE, code)
+        code = jnp.where((status == STATUS_SETTLED) & ~at_rest, LIMIT_CYCLE, code)
+        code = jnp.where((status == STATUS_UNBOUNDED) | (status == STATUS_GROWING), UNBOUNDED, code)
+        code = jnp.where((status == STATUS_SOLVER_FAILURE) | (status == STATUS_NAN), FAILED, code)
+    elif hb is not None:
+        has_cycle = hb.n_branches > 0
+        code = jnp.where(has_cycle, LIMIT_CYCLE, STABLE if linear is None else code)
+        if linear is not None:
+            code = jnp.where(~has_cycle & linear.stable, STABLE, code)
+            code = jnp.where(~has_cycle & ~linear.stable, UNBOUNDED, code)
+    elif linear is not None:
+        code = jnp.where(linear.stable, STABLE, UNBOUNDED)
+    if hb is not None:
+        several = hb.n_branches > 1
+        coexist = (hb.n_branches > 0) & (linear.stable if (linear is not None and ode is None) else False)
+        failed = code == FAILED
+        code = jnp.where((several | coexist) & ~failed, DISTURBANCE_DEPENDENT, code)
+    return code

@@ -1,0 +1,229 @@
+"""Run a sweep: chunk the grid, compute each chunk with one compiled kernel, write it to HDF5.
+
+Memory is bounded by the chunk size, not by the grid. Each finished chunk is written and marked
+in the file's completion mask, so a run that is killed resumes on the next ``run_sweep`` of the
+same config and recomputes only the unfinished chunks (the chunking is stored in the file, so a
+resumed run computes every chunk exactly as an uninterrupted run would).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import dataclass
+from typing import TextIO
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import __version__
+from ..analyses.linear import unstable_bands
+from ..parameters import PARAMETER_NAMES, TANG_DOWELL_1986_ASSUMED
+from ..storage import ConfigMismatch, SweepFile
+from . import regimes
+from .kernel import history_times, make_chunk_kernel, result_fields
+from .spec import SweepSpec
+
+#: Most Omega bands kept per boundary curve.
+MAX_BANDS = 4
+
+
+@dataclass(frozen=True)
+class RunReport:
+    """What a run did: the file, how many chunks it computed now, and how long it took [s]."""
+
+    path: str
+    chunks_computed: int
+    chunks_total: int
+    resumed: bool
+    compile_seconds: float
+    run_seconds: float
+    points: int
+
+
+class Progress:
+    """A one-line progress bar: points done, points per second, time left."""
+
+    def __init__(self, total: int, done: int, stream: TextIO | None):
+        self.total, self.done, self.stream = total, done, stream
+        self.start = time.perf_counter()
+        self.start_done = done
+        self.tty = bool(stream is not None and hasattr(stream, "isatty") and stream.isatty())
+        self.last_print = 0.0
+
+    def update(self, points: int) -> None:
+        self.done += points
+        if self.stream is None:
+            return
+        now = time.perf_counter()
+        if not self.tty and now - self.last_print < 2.0 and self.done < self.total:
+            return
+        self.last_print = now
+        elapsed = max(now - self.start, 1e-9)
+        rate = (self.done - self.start_done) / elapsed
+        left = (self.total - self.done) / rate if rate > 0 else float("inf")
+        width = 30
+        filled = int(width * self.done / max(self.total, 1))
+        line = (f"[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} points  "
+                f"{rate:,.1f} points/s  {_duration(left)} left")
+        self.stream.write(("\r" + line) if self.tty else (line + "\n"))
+        if self.tty and self.done >= self.total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def _duration(seconds: float) -> str:
+    if not np.isfinite(seconds):
+        return "?"
+    seconds = int(round(seconds))
+    return f"{seconds // 3600}h{seconds % 3600 // 60:02d}m" if seconds >= 3600 else f"{seconds // 60}m{seconds % 60:02d}s"
+
+
+def file_attributes(spec: SweepSpec) -> dict[str, str]:
+    """Root attributes of a sweep file: version, title, structure and the preset's assumed values."""
+    attrs = {"gr_jax_version": __version__, "title": spec.title, "preset": spec.preset}
+    attrs.update({k: str(v) for k, v in spec.structure.items()})
+    base = spec.base_params
+    for name in PARAMETER_NAMES:
+        value = np.asarray(getattr(base, name))
+        attrs[f"param_{name}"] = str(value.tolist())
+    for name, (value, why) in TANG_DOWELL_1986_ASSUMED.items():
+        if spec.preset == "tang_dowell_1986":
+            overridden = " (overridden by this config)" if name in spec.overrides or name in spec.axis_names else ""
+            attrs[f"assumed_{name}"] = f"{value}: {why}{overridden}"
+    return attrs
+
+
+def open_sweep_file(spec: SweepSpec, path: str, *, overwrite: bool, chunk_size: int) -> tuple[SweepFile, bool]:
+    """Create the sweep's file, or reopen it to resume. Returns (file, resumed).
+
+    An existing file of the same config resumes (with its own chunk size); one written by a
+    different config raises ``ConfigMismatch`` unless ``overwrite``. Nothing is changed on refusal.
+    """
+    if os.path.exists(path) and not overwrite:
+        return SweepFile.open_for_resume(path, spec.content_hash()), True
+    axes = {a.name: a.values for a in spec.axes}
+    units = {a.name: a.units for a in spec.axes}
+    f = SweepFile.create(path, axes=axes, axis_units=units, fields=result_fields(spec), chunk_size=chunk_size,
+                         config_text=spec.text, config_hash=spec.content_hash(), attrs=file_attributes(spec),
+                         overwrite=overwrite)
+    return f, False
+
+
+def _pad(values: np.ndarray, size: int) -> np.ndarray:
+    """Pad a chunk to the compiled size by repeating its last point (dropped when written)."""
+    if len(values) == size:
+        return values
+    return np.concatenate([values, np.repeat(values[-1:], size - len(values), axis=0)])
+
+
+def run_sweep(spec: SweepSpec, *, output: str | None = None, overwrite: bool = False,
+              chunk_size: int | None = None, progress: TextIO | None = sys.stderr) -> RunReport:
+    """Compute every unfinished chunk of the sweep and write it; then the stability boundaries.
+
+    output: the HDF5 path (default: the spec's); overwrite: replace a file of another config;
+    chunk_size: points per compiled call (default: the spec's run.chunk_size; a resumed file
+    keeps its own); progress: stream for the progress bar (None: silent).
+    """
+    path = output or spec.output
+    directory = os.path.dirname(os.path.abspath(path))
+    os.makedirs(directory, exist_ok=True)
+    size = min(int(chunk_size or spec.chunk_size), spec.n_points)
+    sweep_file, resumed = open_sweep_file(spec, path, overwrite=overwrite, chunk_size=size)
+    with sweep_file:
+        size = sweep_file.chunk_size
+        pending = sweep_file.pending_chunks()
+        total_chunks = sweep_file.n_chunks
+        if progress is not None:
+            state = f"resuming: {total_chunks - len(pending)} of {total_chunks} chunks already done" if resumed else \
+                f"{spec.n_points} points in {total_chunks} chunks of {size}"
+            progress.write(f"{path}: {state}\n")
+        kernel = make_chunk_kernel(spec)
+        bar = Progress(spec.n_points, sweep_file.points_done() if hasattr(sweep_file, "points_done") else
+                       (total_chunks - len(pending)) * size, progress)
+        compile_seconds = 0.0
+        t_start = time.perf_counter()
+        for count, index in enumerate(pending):
+            coords = sweep_file.chunk_coordinates(index)
+            n = len(next(iter(coords.values())))
+            batch = {name: jnp.asarray(_pad(np.asarray(v, dtype=float), size)) for name, v in coords.items()}
+            t0 = time.perf_counter()
+            results = jax.device_get(kernel(batch))
+            if count == 0:
+                compile_seconds = time.perf_counter() - t0
+            sweep_file.write_chunk(index, {k: np.asarray(v)[:n] for k, v in results.items()})
+            bar.update(n)
+        run_seconds = time.perf_counter() - t_start
+        if sweep_file.is_complete:
+            write_boundaries(spec, sweep_file)
+            if "ode" in spec.analyses and "history" in spec.analyses["ode"]:
+                sweep_file.write_group("ode/history", {"t": history_times(spec)},
+                                       dataset_attrs={"t": {"units": "s", "description": "times of the histories"}},
+                                       dims={"t": ("time",)})
+    return RunReport(path=path, chunks_computed=len(pending), chunks_total=total_chunks, resumed=resumed,
+                     compile_seconds=compile_seconds, run_seconds=run_seconds, points=spec.n_points)
+
+
+def boundary_curves(spec: SweepSpec) -> dict[str, np.ndarray] | None:
+    """Edges of the linearly unstable Omega band at each value of the map's other axis.
+
+    For grids of one or two axes with Omega among them and the linear analysis requested: the
+    band edges are refined by bisection on the multiblade growth rate to 1e-6 Hz within the
+    grid's Omega range. Returns None where no such curve is defined.
+    """
+    if "linear" not in spec.analyses or "Omega" not in spec.axis_names or len(spec.axes) > 2:
+        return None
+    omega = next(a for a in spec.axes if a.name == "Omega").values
+    if len(omega) < 2:
+        return None
+    others = [a for a in spec.axes if a.name != "Omega"]
+    base = spec.base_params
+    if others and others[0].name in PARAMETER_NAMES:
+        other = others[0]
+        batch = jax.vmap(lambda v: base.replace(**{other.name: v}))(jnp.asarray(other.values))
+        bands = jax.vmap(lambda p: unstable_bands(p, omega.min(), omega.max(), num=max(len(omega), 201),
+                                                  max_bands=MAX_BANDS))(batch)
+        values = other.values
+    else:
+        one = unstable_bands(base, omega.min(), omega.max(), num=max(len(omega), 201), max_bands=MAX_BANDS)
+        n = len(others[0].values) if others else 1
+        bands = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), one)
+        values = others[0].values if others else np.array([np.nan])
+    edges = np.asarray(bands.edges)
+    return {
+        "axis": others[0].name if others else "",
+        "values": np.asarray(values),
+        "lower": edges[..., 0],
+        "upper": edges[..., 1],
+        "open_lower": np.asarray(bands.open_lower),
+        "open_upper": np.asarray(bands.open_upper),
+        "count": np.asarray(bands.count),
+    }
+
+
+def write_boundaries(spec: SweepSpec, sweep_file: SweepFile) -> None:
+    """Store ``boundary_curves`` under /map/boundary (nothing for maps where none is defined)."""
+    curves = boundary_curves(spec)
+    if curves is None:
+        return
+    other = curves["axis"] or "point"
+    dims2 = (other, "band")
+    datasets = {k: curves[k] for k in ("lower", "upper", "open_lower", "open_upper", "count")}
+    datasets = {k: (v.astype(np.uint8) if v.dtype == bool else v) for k, v in datasets.items()}
+    attrs = {
+        "lower": {"units": "Hz", "description": "lower edge of each linearly unstable Omega band (NaN: none)"},
+        "upper": {"units": "Hz", "description": "upper edge of each linearly unstable Omega band (NaN: none)"},
+        "open_lower": {"units": "1", "description": "1 where the band reaches the lowest Omega of the grid"},
+        "open_upper": {"units": "1", "description": "1 where the band reaches the highest Omega of the grid"},
+        "count": {"units": "1", "description": "number of unstable bands"},
+    }
+    dims = {k: dims2 for k in ("lower", "upper", "open_lower", "open_upper")}
+    dims["count"] = (other,)
+    sweep_file.write_group("map/boundary", datasets, dataset_attrs=attrs, dims=dims,
+                           attrs={"axis": curves["axis"], "method": "bisection of the multiblade growth rate, xtol 1e-6 Hz",
+                                  "regime_codes": " ".join(f"{i}={n}" for i, n in regimes.FLAGS)})
+
+
+__all__ = ["run_sweep", "RunReport", "ConfigMismatch", "boundary_curves"]
