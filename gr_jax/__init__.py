@@ -1,5 +1,10 @@
 """gr_jax: helicopter ground-resonance analysis with nonlinear dampers, in JAX.
 
+The pipeline: ``parameters`` (one pytree of coefficients, the Tang & Dowell 1986 preset) ->
+``models`` (damper laws, equations of motion, multiblade and harmonic-balance forms) ->
+``analyses`` (linear stability, Floquet, harmonic balance, time integration) -> ``sweep``
+(YAML spec, chunked kernel) -> ``storage`` (HDF5) -> ``plots`` and the ``gr-jax`` CLI.
+
 Importing gr_jax turns on float64 in JAX (``jax_enable_x64``): the physics is float64 by default.
 """
 
@@ -7,11 +12,44 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
+__version__ = "0.1.0"
+
+from .analyses.floquet import (  # noqa: E402
+    FloquetResult as FloquetResult,
+    floquet_analysis as floquet_analysis,
+    floquet_growth_rate as floquet_growth_rate,
+    floquet_growth_rates as floquet_growth_rates,
+)
+from .analyses.harmonic_balance import (  # noqa: E402
+    HBOnset as HBOnset,
+    LimitCycle as LimitCycle,
+    LimitCycles as LimitCycles,
+    hb_onset as hb_onset,
+    limit_cycles as limit_cycles,
+    linear_seed as linear_seed,
+    solve_limit_cycle as solve_limit_cycle,
+)
+from .analyses.linear import (  # noqa: E402
+    LinearStability as LinearStability,
+    UnstableBands as UnstableBands,
+    critical_mode as critical_mode,
+    growth_rate as growth_rate,
+    linear_stability as linear_stability,
+    multiblade_eigenvalues as multiblade_eigenvalues,
+    unstable_bands as unstable_bands,
+)
+from .analyses.time_integration import (  # noqa: E402
+    STATUS_NAMES as STATUS_NAMES,
+    History as History,
+    IntegrationOptions as IntegrationOptions,
+    SimulationSummary as SimulationSummary,
+    simulate as simulate,
+    simulate_history as simulate_history,
+)
 from .parameters import (  # noqa: E402
+    TANG_DOWELL_1986_ASSUMED as TANG_DOWELL_1986_ASSUMED,
     RotorParams as RotorParams,
     in_seconds as in_seconds,
+    linearized as linearized,
     tang_dowell_1986 as tang_dowell_1986,
-    TANG_DOWELL_1986_ASSUMED as TANG_DOWELL_1986_ASSUMED,
 )
-
-__version__ = "0.1.0"

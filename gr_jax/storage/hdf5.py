@@ -229,11 +229,18 @@ def _link_scales(group: h5py.Group, scales: Sequence[h5py.Dataset]) -> None:
     A soft link /linear/Omega -> /axes/Omega in each result group gives labelled dims and
     coordinates for open_dataset(group=...) and for open_datatree, while the data stays in one
     place, /axes/<name>, and the DIMENSION_LIST references still point at /axes/<name>.
+
+    A result may share its name with a grid axis (``/hb/theta_x0``, the harmonic-balance roll
+    amplitude, in a sweep over the initial disturbance ``theta_x0``): that group cannot hold the
+    link, so the link goes to the root instead, where the dimension name still resolves (without
+    coordinates in that one group).
     """
     for scale in scales:
         name = scale.name.rsplit("/", 1)[-1]
         if name not in group:
             group[name] = h5py.SoftLink(scale.name)
+        elif group.get(name, getlink=True).__class__ is not h5py.SoftLink and name not in group.file:
+            group.file[name] = h5py.SoftLink(scale.name)
 
 
 class SweepFile:
@@ -326,8 +333,8 @@ class SweepFile:
                 )
             if field.path in seen_paths:
                 raise ValueError(f"field path {field.path!r}: given twice")
-            if parts[-1] in axes or parts[-1] in _extra_dim_names(fields):
-                raise ValueError(f"field path {field.path!r}: the name is taken by a grid axis or an extra dim")
+            if parts[-1] in _extra_dim_names(fields):
+                raise ValueError(f"field path {field.path!r}: the name is taken by an extra dim")
             seen_paths.add(field.path)
             field.fill_value  # noqa: B018  (validates the dtype)
             for dim, size in field.extra_dims:
@@ -380,6 +387,10 @@ class SweepFile:
                 group_path, name = field.path.rsplit("/", 1)
                 group = f.require_group(group_path)
                 shape = grid_shape + tuple(int(s) for _, s in field.extra_dims)
+                if isinstance(group.get(name, getlink=True), h5py.SoftLink):
+                    del group[name]  # an axis link of an earlier field: the result takes the name
+                    if name not in f:
+                        f[name] = h5py.SoftLink(scales[name].name)
                 dset = _new_dataset(group, name, shape, field.storage_dtype, field.fill_value)
                 dims = list(axes) + [d for d, _ in field.extra_dims]
                 for i, dim in enumerate(dims):
