@@ -87,6 +87,8 @@ def cmd_run(args) -> int:
 
     if args.chunk_size is not None and args.chunk_size <= 0:
         return _fail(f"--chunk-size: must be a positive integer, got {args.chunk_size}", EXIT_BAD_INPUT)
+    if args.out is not None and not args.out.endswith((".h5", ".hdf5")):
+        return _fail(f"--out: must end in .h5 or .hdf5, got {args.out!r}", EXIT_BAD_INPUT)
     try:
         spec = load_spec(args.config)
     except ConfigError as err:

@@ -1,11 +1,11 @@
 # Rotor speed x initial roll disturbance with dry-friction blade dampers: where the rotor returns
 # to rest and where it jumps to the large limit cycle (time integration), with the harmonic-
 # balance limit cycles for reference.
-title: "Basin map: rotor speed x roll disturbance, dry-friction blade dampers (m_db = 0.03)"
+title: "Basin map: rotor speed x roll disturbance, dry-friction blade dampers (m_db = 0.025)"
 model:
   preset: tang_dowell_1986
   blade_damper: dry_friction
-  params: {m_db: 0.03, m_hx: 0.5}
+  params: {m_db: 0.025, m_hx: 0.5}
 grid:
   Omega: {start: 1.2, stop: 2.6, num: 29}
   theta_x0: {start: 0.05, stop: 0.6, num: 23}

@@ -10,7 +10,6 @@ import pytest
 
 from gr_jax.parameters import (
     TANG_DOWELL_1986_ASSUMED,
-    RotorParams,
     in_seconds,
     linearized,
     require_cyclic_rotor,

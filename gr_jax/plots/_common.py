@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import textwrap
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -218,12 +220,17 @@ def ode_status_masks(data: SweepData):
 
 def set_title(fig, data: SweepData, what: str, note: str | None = None):
     """Figure title: the sweep's title when it has one, then what the figure shows."""
-    parts = [data.title] if data.title else []
-    parts.append(what)
-    text = ": ".join(parts)
+    # The sweep's title on its own line, then what the figure shows: long titles otherwise run
+    # off the figure or under a legend placed outside the axes.
+    lines = [data.title] if data.title else []
+    subject = what[:1].upper() + what[1:]
     fixed = [value_text(data, n, v) for n, v in data.attrs.get("selected", {}).items()]
     if fixed:
-        text += " (" + ", ".join(fixed) + ")"
+        subject += " (" + ", ".join(fixed) + ")"
+    lines.append(subject)
     if note:
-        text += "\n" + note
-    fig.suptitle(text, fontsize="medium")
+        lines.append(note)
+    # Left-aligned and wrapped to ~60 % of the width, clear of a legend outside the top right.
+    width = max(40, int(fig.get_figwidth() * 6.5))
+    text = "\n".join(textwrap.fill(line, width) for line in lines)
+    fig.suptitle(text, fontsize="medium", x=0.01, ha="left")

@@ -261,29 +261,38 @@ def _axis(name: str, raw, path: str) -> Axis:
     raise ConfigError(path, f"must be a list of values or a mapping {{start, stop, num}}, got {_show(raw)}")
 
 
+def _value_path(path: str, raw, index: int) -> str:
+    """YAML path of value ``index`` of an axis: path[i] for a list, path.start / path.stop for a range."""
+    if isinstance(raw, list):
+        return f"{path}[{index}]"
+    if isinstance(raw, dict):
+        return f"{path}.start" if index == 0 else f"{path}.stop"
+    return path
+
+
 def _grid_section(raw, base: RotorParams) -> tuple[Axis, ...]:
     grid = _mapping(raw, "grid")
     axes = []
     for name, value in grid.items():
         path = f"grid.{name}"
+        if name == "N":  # a contract name, but not an axis: checked first so it is not 'unknown'
+            raise ConfigError(path, "the number of blades is structure, not a value: run one sweep per N (model.N)")
         if name not in GRID_NAMES:
             raise ConfigError(path, f"unknown parameter{_suggest(name, GRID_NAMES)}; an axis is one of {', '.join(GRID_NAMES)}")
-        if name == "N":
-            raise ConfigError(path, "the number of blades is structure, not a value: run one sweep per N (model.N)")
         axis = _axis(name, value, path)
         if name in PARAMETER_NAMES and not base.uses(name):
             raise ConfigError(path, _unused_message(base, name))
         if name == "Omega" and np.any(axis.values <= 0):
-            bad = axis.values[axis.values <= 0][0]
-            raise ConfigError(path, f"rotor speeds must be > 0 Hz, got {bad!r}")
+            i = int(np.flatnonzero(axis.values <= 0)[0])
+            raise ConfigError(_value_path(path, value, i), f"rotor speeds must be > 0 Hz, got {float(axis.values[i])!r}")
         if name == "theta_z0" and not base.pitch:
             raise ConfigError(path, "fuselage 'roll' has no pitch disturbance (it needs fuselage: roll_pitch)")
         if name in PARAMETER_NAMES:
-            for v in (axis.values.min(), axis.values.max()):
+            for i in (int(np.argmin(axis.values)), int(np.argmax(axis.values))):
                 try:
-                    base.replace(**{name: float(v)})
+                    base.replace(**{name: float(axis.values[i])})
                 except ValueError as err:
-                    raise ConfigError(path, str(err).partition(": ")[2] or str(err)) from None
+                    raise ConfigError(_value_path(path, value, i), str(err).partition(": ")[2] or str(err)) from None
         axes.append(axis)
     return tuple(axes)
 
