@@ -373,6 +373,10 @@ def _regime_panel(fig, ax, data: SweepData, xe, ye, grid):
     ax.set_title("regime", fontsize="medium")
 
 
+#: A time-integration amplitude [rad] above which a settled run is on a limit cycle, not at rest.
+LIMIT_CYCLE_AMPLITUDE = 1e-2
+
+
 def hb_vs_ode(data: SweepData, *, x: str | None = None, curves: str | None = None,
               select: dict[str, float] | None = None) -> Figure:
     """Harmonic balance against time integration (the paper's Fig. 4): roll amplitude, and below it
@@ -418,10 +422,16 @@ def hb_vs_ode(data: SweepData, *, x: str | None = None, curves: str | None = Non
         lax.grid(alpha=0.3)
     _curve_legend(fig, data, layout, colors)
     _method_legend(fig, _method_entries(True, True, bool(growing.any())))
-    # Relative difference: each settled run against the harmonic-balance branch nearest to it.
+    # Relative difference: each run that settled on a limit cycle (not one still decaying towards
+    # rest, whose amplitude at t_end only says how slowly it decays) against the nearest
+    # harmonic-balance branch.
     diff = np.abs(hb_amp[0] - ode_amp[0][..., None])
     diff = np.where(np.isfinite(diff), diff, np.inf).min(axis=-1)
-    ok = settled[0] & np.isfinite(diff) & (ode_amp[0] > 1e-4)
+    on_cycle = ode_amp[0] > LIMIT_CYCLE_AMPLITUDE
+    if data.has("ode/status"):
+        codes = layout.arrange(data, np.asarray(data.fields["ode/status"]))[0]
+        on_cycle &= codes == 0
+    ok = settled[0] & np.isfinite(diff) & on_cycle
     note = None
     if ok.any():
         rel = np.max(diff[ok] / ode_amp[0][ok])

@@ -114,7 +114,8 @@ def open_sweep_file(spec: SweepSpec, path: str, *, overwrite: bool, chunk_size: 
 
 def _pad(values: np.ndarray, size: int) -> np.ndarray:
     """Pad a chunk to the compiled size by repeating its last point (dropped when written)."""
-    return values
+    if len(values) == size:
+        return values
     return np.concatenate([values, np.repeat(values[-1:], size - len(values), axis=0)])
 
 
@@ -133,7 +134,7 @@ def run_sweep(spec: SweepSpec, *, output: str | None = None, overwrite: bool = F
     sweep_file, resumed = open_sweep_file(spec, path, overwrite=overwrite, chunk_size=size)
     with sweep_file:
         size = sweep_file.chunk_size
-        pending = list(range(sweep_file.n_chunks))
+        pending = sweep_file.pending_chunks()
         total_chunks = sweep_file.n_chunks
         if progress is not None:
             state = f"resuming: {total_chunks - len(pending)} of {total_chunks} chunks already done" if resumed else \
