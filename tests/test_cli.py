@@ -22,8 +22,8 @@ import yaml
 
 matplotlib.use("Agg")
 
-from gr_jax import cli  # noqa: E402
-from gr_jax.sweep import runner  # noqa: E402
+from gr_jax import cli
+from gr_jax.sweep import runner
 
 TINY = {
     "title": "tiny CLI sweep",
@@ -69,7 +69,8 @@ def tiny_run(tmp_path_factory):
     stdout, stderr = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
         code = cli.main(["run", config, "--out", out])
-    return dict(code=code, out=out, config=config, folder=folder, stdout=stdout.getvalue(), stderr=stderr.getvalue())
+    return {"code": code, "out": out, "config": config, "folder": folder, "stdout": stdout.getvalue(),
+            "stderr": stderr.getvalue()}
 
 
 def _one_line(text: str) -> str:
@@ -160,7 +161,7 @@ def test_validate_good_config(tiny_run, capsys):
 def test_validate_bad_config_console_script(tmp_path):
     config = dict(TINY, grid={"Omega": {"start": 1.0, "stop": 2.0, "num": -3}})
     path = _write(tmp_path / "bad.yaml", config)
-    proc = subprocess.run(["gr-jax", "validate", path], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(["gr-jax", "validate", path], capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 2
     assert proc.stdout == ""
     line = _one_line(proc.stderr)

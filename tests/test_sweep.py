@@ -95,8 +95,8 @@ def main_run(tmp_path_factory, reuse_kernels):
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(regimes, "classify", counting)
         report = runner.run_sweep(spec, output=str(folder / "A.h5"), progress=None)
-    return dict(spec=spec, path=str(folder / "A.h5"), config=config, report=report, traces=len(traces),
-                kernel=reuse_kernels[_kernel_key(spec)], folder=folder)
+    return {"spec": spec, "path": str(folder / "A.h5"), "config": config, "report": report, "traces": len(traces),
+            "kernel": reuse_kernels[_kernel_key(spec)], "folder": folder}
 
 
 def _datasets(path) -> dict[str, np.ndarray]:
@@ -239,7 +239,7 @@ def test_bad_config_exits_2_and_leaves_existing_output_untouched(tmp_path):
     out.write_bytes(b"not yours to touch\x00" * 10)
     before = out.read_bytes()
     path = _write(tmp_path / "bad.yaml", config)
-    proc = subprocess.run(["gr-jax", "run", path, "--out", str(out)], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(["gr-jax", "run", path, "--out", str(out)], capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
@@ -322,7 +322,7 @@ KILLABLE = textwrap.dedent("""
 
 
 def test_kill_9_resume_matches_uninterrupted_run(main_run, tmp_path, monkeypatch, capsys):
-    spec, config = main_run["spec"], main_run["config"]
+    config = main_run["config"]
     out = str(tmp_path / "B.h5")
     script = tmp_path / "killable.py"
     script.write_text(KILLABLE)
@@ -367,7 +367,8 @@ def test_changed_config_refuses_to_resume_unless_overwrite(main_run, tmp_path, c
     out = str(tmp_path / "C.h5")
     assert cli.main(["run", main_run["config"], "--out", out, "--no-plots", "--quiet"]) == 0
     _assert_same_datasets(main_run["path"], out)
-    before = open(out, "rb").read()
+    with open(out, "rb") as fh:
+        before = fh.read()
     changed = copy.deepcopy(MAIN)
     changed["grid"]["Omega"]["stop"] = 2.5
     config = _write(tmp_path / "changed.yaml", changed)
@@ -375,7 +376,8 @@ def test_changed_config_refuses_to_resume_unless_overwrite(main_run, tmp_path, c
     assert cli.main(["run", config, "--out", out, "--no-plots", "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "--overwrite" in err and "different config" in err
-    assert open(out, "rb").read() == before
+    with open(out, "rb") as fh:
+        assert fh.read() == before
 
     assert cli.main(["run", config, "--out", out, "--no-plots", "--quiet", "--overwrite"]) == 0
     with h5py.File(out, "r") as f:
@@ -453,7 +455,10 @@ def test_boundaries_equal_unstable_bands_and_growth_changes_sign(tmp_path):
         np.testing.assert_allclose(upper[i], bands.edges[:, 1], atol=1e-6, equal_nan=True)
         lo, hi = lower[i, 0], upper[i, 0]
         assert 0.8 < lo < hi < 3.0
-        g = lambda w: float(linear_stability(params, w).growth_rate)  # noqa: E731
+
+        def g(w, params=params):
+            return float(linear_stability(params, w).growth_rate)
+
         assert g(lo - 1e-4) < 0 < g(lo + 1e-4)
         assert g(hi - 1e-4) > 0 > g(hi + 1e-4)
         assert abs(g(lo)) < 1e-4 and abs(g(hi)) < 1e-4
@@ -500,7 +505,8 @@ def test_xarray_opens_groups_with_labelled_dimensions(main_run):
 def test_root_attributes(main_run):
     with h5py.File(main_run["path"], "r") as f:
         attrs = dict(f.attrs)
-        assert attrs["config"] == open(main_run["config"]).read()
+        with open(main_run["config"]) as fh:
+            assert attrs["config"] == fh.read()
         for key in ("gr_jax_version", "created", "config_hash"):
             assert key in attrs
         assert any(k.startswith("assumed_") for k in attrs)

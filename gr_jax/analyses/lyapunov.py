@@ -144,8 +144,12 @@ def lyapunov_exponent(rhs: Callable, y0, args=None, *, t_transient: float, t_rec
     y0 = jnp.asarray(y0, dtype=jnp.result_type(float))
     if y0.ndim != 1:
         raise ValueError(f"y0: expected one state of shape (n,), got {tuple(y0.shape)}; map batches with jax.vmap")
-    return _lyapunov_core(rhs, y0, args, jnp.asarray(t0, dtype=y0.dtype), v0, float(dt), per_renorm,
-                          n_transient, n_record, n_blocks, bool(save_samples), position_size, float(bound))
+    if not isinstance(bound, (int, float)) or isinstance(bound, bool) or not bound > 0:
+        raise ValueError(f"bound: must be a number > 0 (inf for none), got {bound!r}")
+    # Step counts are static; dt, bound and t0 are traced (changing them does not recompile).
+    return _lyapunov_core(rhs, y0, args, jnp.asarray(t0, dtype=y0.dtype), v0, jnp.asarray(dt, dtype=y0.dtype),
+                          per_renorm, n_transient, n_record, n_blocks, bool(save_samples), position_size,
+                          jnp.asarray(bound, dtype=y0.dtype))
 
 
 @eqx.filter_jit
@@ -157,7 +161,7 @@ def _lyapunov_core(rhs, y0, args, t0, v0, dt, per_renorm, n_transient, n_record,
         v0 = jnp.full((n,), 1.0 / math.sqrt(n), dtype=dtype)
     v0 = jnp.asarray(v0, dtype=dtype)
     v0 = v0 / jnp.linalg.norm(v0)
-    h = jnp.asarray(dt, dtype=dtype)
+    h = dt
     npos = n if position_size is None else position_size
 
     def interval(carry, _):

@@ -414,7 +414,8 @@ def hb_vs_ode(data: SweepData, *, x: str | None = None, curves: str | None = Non
             for b in range(hb_lam.shape[-1]):
                 gappy_line(lax, xv, hb_lam[0, c, :, b], color=color, lw=1.6)
             if ode_lam is not None:
-                ok = settled[0, c] & (ode_amp[0, c] > 1e-4)
+                # A run at rest has no whirl: its window frequency is noise, not a limit cycle's.
+                ok = settled[0, c] & (ode_amp[0, c] > LIMIT_CYCLE_AMPLITUDE)
                 lax.plot(xv[ok], ode_lam[0, c][ok], ls="none", marker="o", ms=4.5, mfc="none",
                          mew=1.2, color=color)
         lax.set_xlabel(axis_label(data, layout.x))

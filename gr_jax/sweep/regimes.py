@@ -6,8 +6,11 @@ Rules, first match wins:
    inside the linear band counts as ``unbounded``, see 4).
 2. disturbance_dependent: harmonic balance finds more than one limit cycle (a small unstable
    one, the threshold, and a larger one: dry friction, a subcritical fold), or, without time
-   integration, finds one where the linear analysis says the rest state is stable. The rest
-   state and a limit cycle coexist; the disturbance decides which one the rotor reaches.
+   integration, finds one where the linear analysis says the rest state is stable. Two
+   attractors coexist and the disturbance decides which one the rotor reaches: rest or a
+   limit cycle where the rest state is linearly stable; where it is unstable (dry friction
+   inside the linear band, whose small-amplitude stickiness the linear analysis ignores), the
+   rest state held by friction or a limit cycle.
 3. With time integration: unbounded (left the bound, or still growing at t_end), limit_cycle
    (settled with a non-zero amplitude) or stable (at rest, or decaying).
 4. Without it: stable (linearly stable, no limit cycle), limit_cycle (a limit cycle found) or

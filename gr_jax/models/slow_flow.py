@@ -1,0 +1,285 @@
+"""Slow flow of the regressing lag whirl: averaged amplitude-and-phase equations (MODEL.md 2, 4, 5).
+
+The harmonic-balance equations (``models.harmonic_balance``) are the fixed points of this flow;
+its linearisation there says whether a limit cycle is stable.
+
+Derivation
+----------
+Time is the paper's: rates in Hz used as angular rates (tau = 2 pi t, t in s), so a slow-flow
+eigenvalue mu means amplitude ~ exp(2 pi Re(mu) t), like ``analyses.linear``. N >= 3 identical
+blades, linear geometry, psi_k = Omega t + 2 pi k / N, P = Omega - lam.
+
+1. Ansatz with slowly varying complex amplitudes. Every fixed-frame quantity is written
+   q(t) = c cos(lam t) + s sin(lam t) = Re(Q e^{i lam t}) with Q = c - i s:
+
+       theta_x = Re(X(t) e^{i lam t}),   X = theta_xc - i theta_xs
+       theta_z = Re(Z(t) e^{i lam t}),   Z = theta_zc - i theta_zs          (roll_pitch)
+       xi~_k   = Re(i S*(t) e^{i (P t + 2 pi k / N)}),   S = xi~c - i xi~s
+
+   For constant amplitudes with X real this is the HB ansatz of MODEL.md section 5
+   (xi~_k = xi~0 sin(P t + 2 pi k/N + phi0), theta_x = theta_x0 cos lam t), and the cyclic
+   multiblade lag coordinates are xi_s(t) = Re(S e^{i lam t}), xi_c(t) = Re(i S e^{i lam t}):
+   the regressing whirl only (xi_s - i xi_c = S e^{i lam t} carries no negative frequency).
+
+2. Derivatives. For a linear operator L(d/dt) with real coefficients,
+   L(d/dt)(A e^{i w t}) = e^{i w t} L(i w + d/dt) A ~ e^{i w t} [L(i w) A + L'(i w) A'],
+   dropping A'' and higher (for x'' this is (-w^2 A + 2 i w A'), the viscous term adds 2 n A').
+   The nonlinear dampers are replaced by their describing functions (MODEL.md section 4) at the
+   current amplitude, velocity amplitude |w| |A|, with the velocity's A' part neglected (it is
+   damping x slow rate, second order in the averaging; the viscous part of L' is kept because it
+   is exact and free). With the signed forms D = 2 n_b P + sign(P) N_b(xi~0 |P|) / xi~0,
+   C_x = 2 n_x lam + sign(lam) N_gx(theta_x0 |lam|) / theta_x0 (and C_z likewise).
+
+3. Substitution and first harmonic. The fuselage rows are exactly theta_x'' + ... = eps2 xi_s''
+   and theta_z'' + ... = -eps3 xi_c'' (the blade sums are multiblade derivatives). In the blade
+   rows eps1 theta_x'' sin psi_k and -eps1 theta_z'' cos psi_k have a component at
+   e^{i (P t + 2 pi k/N)} (kept: it drives the regressing whirl) and one at (Omega + lam)
+   (dropped, as in the HB). Conjugating the blade row and writing it for S gives, with
+   L_b(s) = s^2 + 2 n_b s + nu0^2 Omega^2 taken at s = i (lam - Omega), so L_b = K - 2 i n_b P,
+   K = nu0^2 Omega^2 - P^2:
+
+       F_b = (K - i D) S + (eps1/2) lam^2 (X + i Z)
+       F_x = (P_x^2 - lam^2 + i C_x) X + eps2 lam^2 S
+       F_z = (P_z^2 - lam^2 + i C_z) Z - i eps3 lam^2 S
+
+   and the slow flow  B(lam) q' = -F(q),  q = (S, X[, Z]),
+
+       B = [[2 n_b - 2 i P,  -i eps1 lam,        eps1 lam      ],
+            [-2 i eps2 lam,   2 n_x + 2 i lam,    0             ],
+            [-2 eps3 lam,     0,                  2 n_z + 2 i lam]]
+
+   (rows b, x, z: the derivatives of the symbols above with respect to i lam).
+
+4. Real form. The state is Y = (xi_c, xi_s, theta_xc, theta_xs[, theta_zc, theta_zs]) and the
+   residual R(Y) = (Re F_b, -Im F_b, Re F_x, Im F_x[, Re F_z, -Im F_z]); at theta_xs = 0 these
+   rows are exactly ``models.harmonic_balance.residual`` at x = (xi_c, xi_s, theta_x0[, theta_zc,
+   theta_zs], lam) (the tests check it). So the real slow flow is B_r(lam) Y' = -R(Y) and its
+   fixed points are the HB solutions.
+
+5. Phase symmetry. F(e^{i phi} q) = e^{i phi} F(q) (the dampers depend on moduli only), so
+   every fixed point comes with a circle of them (a time shift) and the Jacobian
+   J = dY'/dY = -B_r^{-1} dR/dY has the zero eigenvalue with eigenvector i q* (real form: each
+   (c, s) pair -> (s, -c)). It is removed exactly by deflation: with an orthonormal basis
+   [v0 / |v0|, W], J v0 = 0 makes Q^T J Q block upper-triangular, so the other eigenvalues are
+   those of W^T J W. A limit cycle is stable when all of these have negative real part.
+   (Working in the frame lam of the solution, a frequency change shows as a phase drift along
+   v0: the quotient accounts for it too.)
+
+Independent checks (tests/test_slow_flow.py): at the trivial state the slow flow is linear, and
+at the HB onset (``analyses.harmonic_balance.hb_onset``) it has a zero eigenvalue exactly; near
+it its growth rate approaches the multiblade growth rate of the regressing mode, not exactly:
+the slow flow is the first-order expansion about i lam of the regressing-whirl-only linear model
+(error O(mu^2)), and that model omits the advancing whirl that the multiblade equations keep
+(the ~1 % onset shift of MODEL.md section 6), a difference of order 1e-3 Hz in growth rate at
+the preset.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ..parameters import RotorParams
+from .harmonic_balance import blade_equivalent_damping, gear_equivalent_damping
+
+#: Names of the real slow-flow state, in order.
+ROLL_STATE = ("xi_c", "xi_s", "theta_xc", "theta_xs")
+ROLL_PITCH_STATE = ("xi_c", "xi_s", "theta_xc", "theta_xs", "theta_zc", "theta_zs")
+
+
+def state_names(params: RotorParams) -> tuple[str, ...]:
+    """Names of the real slow-flow state Y for this fuselage model."""
+    return ROLL_PITCH_STATE if params.pitch else ROLL_STATE
+
+
+def _safe_abs(z):
+    """|z| with a finite (zero) gradient at z = 0 (the double-where guard)."""
+    sq = jnp.real(z) ** 2 + jnp.imag(z) ** 2
+    positive = sq > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, sq, 1.0)), 0.0)
+
+
+def to_complex(params: RotorParams, Y):
+    """Complex amplitudes (S, X, Z) from the real state Y (Z = 0 for the roll fuselage)."""
+    Y = jnp.asarray(Y)
+    S = Y[..., 0] - 1j * Y[..., 1]
+    X = Y[..., 2] - 1j * Y[..., 3]
+    Z = Y[..., 4] - 1j * Y[..., 5] if params.pitch else jnp.zeros_like(S)
+    return S, X, Z
+
+
+def to_real(params: RotorParams, S, X, Z=None):
+    """Real state Y from complex amplitudes (inverse of ``to_complex``)."""
+    parts = [jnp.real(S), -jnp.imag(S), jnp.real(X), -jnp.imag(X)]
+    if params.pitch:
+        parts += [jnp.real(Z), -jnp.imag(Z)]
+    return jnp.stack(parts, axis=-1)
+
+
+def complex_residual(params: RotorParams, omega, lam, S, X, Z, *, scale=1.0):
+    """(F_b, F_x, F_z) of the module docstring [Hz^2 x amplitude].
+
+    omega, lam: rotor speed and frame frequency [Hz]; S, X, Z: complex amplitudes.
+    The damper describing functions are evaluated at amplitudes ``scale`` x |S|, |X|, |Z|:
+    with amplitudes already divided by ``scale`` (> 0) this is F(physical) / scale, the
+    amplitude-normalised form (F_z = 0 for the roll fuselage).
+    """
+    P = omega - lam
+    K = (params.nu0 * omega) ** 2 - P * P
+    lam2 = lam * lam
+    D = 2.0 * params.n_b * P + blade_equivalent_damping(params, scale * _safe_abs(S), P)
+    C_x = 2.0 * params.n_x * lam + gear_equivalent_damping(params.m_hx, params.m_dx, scale * _safe_abs(X), lam)
+    F_b = (K - 1j * D) * S + 0.5 * params.eps1 * lam2 * (X + 1j * Z)
+    F_x = (params.P_x**2 - lam2 + 1j * C_x) * X + params.eps2 * lam2 * S
+    if params.pitch:
+        C_z = 2.0 * params.n_z * lam + gear_equivalent_damping(params.m_hz, params.m_dz, scale * _safe_abs(Z), lam)
+        F_z = (params.P_z**2 - lam2 + 1j * C_z) * Z - 1j * params.eps3 * lam2 * S
+    else:
+        F_z = jnp.zeros_like(F_b)
+    return F_b, F_x, F_z
+
+
+def complex_rate_matrix(params: RotorParams, omega, lam):
+    """B(lam) of the module docstring: B q' = -F(q), q = (S, X[, Z]); 2 x 2 or 3 x 3 complex."""
+    P = omega - lam
+    e1 = params.eps1 * lam
+    zero = jnp.zeros_like(P * e1) + 0j
+    rows = [
+        [2.0 * params.n_b - 2j * P, -1j * e1, e1],
+        [-2j * params.eps2 * lam, 2.0 * params.n_x + 2j * lam, zero],
+        [-2.0 * params.eps3 * lam, zero, 2.0 * params.n_z + 2j * lam],
+    ]
+    n = 3 if params.pitch else 2
+    return jnp.stack([jnp.stack([jnp.asarray(v) + zero for v in row[:n]]) for row in rows[:n]])
+
+
+def _real_rows(params: RotorParams, F_b, F_x, F_z):
+    rows = [jnp.real(F_b), -jnp.imag(F_b), jnp.real(F_x), jnp.imag(F_x)]
+    if params.pitch:
+        rows += [jnp.real(F_z), -jnp.imag(F_z)]
+    return jnp.stack(rows, axis=-1)
+
+
+def residual(params: RotorParams, omega, lam, Y, *, scale=1.0):
+    """Real slow-flow residual R(Y) (rows as ``models.harmonic_balance.residual``).
+
+    params: one RotorParams; omega, lam [Hz]; Y: real state (``state_names``). At
+    theta_xs = 0 this equals the HB residual at (xi_c, xi_s, theta_x0 = theta_xc[, theta_zc,
+    theta_zs], lam). ``scale``: see ``complex_residual``.
+    """
+    S, X, Z = to_complex(params, Y)
+    return _real_rows(params, *complex_residual(params, omega, lam, S, X, Z, scale=scale))
+
+
+def rate_matrix(params: RotorParams, omega, lam):
+    """Real B_r(lam) with B_r Y' = -R(Y) (n x n, n = 4 roll, 6 roll_pitch)."""
+    Bc = complex_rate_matrix(params, omega, lam)
+    n = 2 * Bc.shape[0]
+
+    def apply(dY):
+        dq = jnp.stack(to_complex(params, dY)[: Bc.shape[0]])
+        w = Bc @ dq
+        F_z = w[2] if params.pitch else jnp.zeros_like(w[0])
+        return _real_rows(params, w[0], w[1], F_z)
+
+    return jax.vmap(apply, in_axes=1, out_axes=1)(jnp.eye(n))
+
+
+def vector_field(params: RotorParams, omega, lam, Y, *, scale=1.0):
+    """Y' = -B_r^{-1} R(Y): the slow flow in the frame rotating at lam [state per unit tau]."""
+    return -jnp.linalg.solve(rate_matrix(params, omega, lam), residual(params, omega, lam, Y, scale=scale))
+
+
+def jacobian(params: RotorParams, omega, lam, Y, *, scale=1.0):
+    """dY'/dY of the slow flow at Y (autodiff)."""
+    return jax.jacfwd(lambda y: vector_field(params, omega, lam, y, scale=scale))(jnp.asarray(Y))
+
+
+def phase_direction(params: RotorParams, Y):
+    """Real form of i q: the tangent of the phase-shift circle of fixed points through Y."""
+    S, X, Z = to_complex(params, Y)
+    return to_real(params, 1j * S, 1j * X, 1j * Z)
+
+
+class SlowFlowStability(NamedTuple):
+    """Stability of a harmonic-balance solution from its slow flow.
+
+    eigenvalues: the n - 1 eigenvalues [Hz] left after removing the phase-shift zero
+        eigenvalue, sorted by real part descending (amplitude ~ exp(2 pi Re t), t in s).
+    growth_rate: their largest real part [Hz].
+    stable: growth_rate < 0.
+    """
+
+    eigenvalues: jax.Array
+    growth_rate: jax.Array
+    stable: jax.Array
+
+
+def _deflated_eigenvalues(J, v0):
+    n = J.shape[0]
+    basis = jnp.concatenate([v0[:, None] / jnp.linalg.norm(v0), jnp.eye(n)], axis=1)
+    Q, _ = jnp.linalg.qr(basis)
+    W = Q[:, 1:n]
+    eig = jnp.linalg.eigvals(W.T @ J @ W)
+    order = jnp.lexsort((-jnp.imag(eig), -jnp.real(eig)))
+    return eig[order]
+
+
+def _stability(params, omega, lam, Y_hat, scale):
+    J = jacobian(params, omega, lam, Y_hat, scale=scale)
+    eig = _deflated_eigenvalues(J, phase_direction(params, Y_hat))
+    rate = jnp.real(eig[0])
+    return SlowFlowStability(eigenvalues=eig, growth_rate=rate, stable=rate < 0)
+
+
+def _hb_state(params: RotorParams, x):
+    """Real slow-flow state and lam from the HB physical unknowns x."""
+    x = jnp.asarray(x)
+    zero = jnp.zeros_like(x[..., 0])
+    parts = [x[..., 0], x[..., 1], x[..., 2], zero]
+    if params.pitch:
+        parts += [x[..., 3], x[..., 4]]
+    return jnp.stack(parts, axis=-1), x[..., -1]
+
+
+def stability(params: RotorParams, omega, x) -> SlowFlowStability:
+    """Slow-flow stability of the HB solution x = (xi_c, xi_s, theta_x0[, theta_zc, theta_zs], lam).
+
+    params: one RotorParams (N >= 3, linear geometry, identical blades); omega [Hz]; x in the
+    physical unknowns of ``models.harmonic_balance`` (theta_x0 > 0). The flow is linearised in
+    the frame of the solution's lam and the phase-shift eigenvalue is removed (module docstring).
+    """
+    Y, lam = _hb_state(params, x)
+    return _stability(params, omega, lam, Y, 1.0)
+
+
+def normalized_stability(params: RotorParams, omega, v) -> SlowFlowStability:
+    """As ``stability``, for v = (u, w[, z_c, z_s], theta_x0, lam): lag and pitch divided by theta_x0.
+
+    Well defined at theta_x0 = 0 (the onset), where the phase direction is taken from the
+    normalised shape; the Jacobian there is that of the trivial state.
+    """
+    v = jnp.asarray(v)
+    n = v.shape[-1]
+    a = v[..., n - 2]
+    shape = v.at[..., n - 2].set(1.0)
+    Y_hat, lam = _hb_state(params, shape)
+    # The flow at Y = a * Y_hat: jacobian in Y_hat coordinates with scale a equals the one in Y
+    # (F is homogeneous of degree one apart from the damper amplitudes).
+    return _stability(params, omega, lam, Y_hat, a)
+
+
+def trivial_eigenvalues(params: RotorParams, omega, lam):
+    """Eigenvalues [Hz] of the slow flow linearised at the trivial state, in the frame lam.
+
+    With the nonlinear dampers' zero slope at rest (hydraulic laws), these are the first-order
+    approximations mu of the regressing-whirl-only linear model's roots s = i lam + mu. Each
+    appears twice (with its conjugate) in the real form; sorted by real part descending.
+    """
+    n = 6 if params.pitch else 4
+    J = jacobian(params, omega, lam, jnp.zeros((n,)))
+    eig = jnp.linalg.eigvals(J)
+    order = jnp.lexsort((-jnp.imag(eig), -jnp.real(eig)))
+    return eig[order]
