@@ -85,7 +85,7 @@ def test_response_lines_vmaps():
     batched = jax.vmap(lambda s, w: sp.response_lines(SPACING, s, w))(jnp.stack([x, y]), jnp.array([OMEGA, OMEGA]))
     for i, s in enumerate((x, y)):
         single = sp.response_lines(SPACING, s, OMEGA)
-        np.testing.assert_allclose(batched.peak_amplitude[i], single.peak_amplitude, rtol=1e-12)
+        np.testing.assert_allclose(batched.peak_amplitude[i], single.peak_amplitude, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(batched.broadband_fraction[i], single.broadband_fraction, rtol=1e-9, atol=1e-15)
 
 

@@ -16,7 +16,8 @@ fraction is small (leakage of the taper only, ~1e-4 or less for records of many 
 chaotic response has a continuous spectrum and a fraction of order 0.1 or more. The bands have a
 half-width of ``halfwidth_bins`` resolution bins 1 / T (the Hann main lobe is +/- 2 bins).
 
-``response_lines`` does all of this for a sampled roll history. Pure jnp: jit- and vmap-able.
+``response_lines`` does all of this for a sampled roll history (jitted; Python numbers among its
+arguments are static). Pure jnp: jit- and vmap-able.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -134,6 +136,7 @@ def broadband_fraction(freqs, amplitude, lines, halfwidth):
     return outside / jnp.where(total > 0, total, 1.0), total
 
 
+@eqx.filter_jit
 def response_lines(spacing, signal, omega_hz, *, lam=None, pad: int = 4, tolerance=None, threshold=1e-3,
                    order: int = 6, halfwidth_bins: float = 3.0) -> LineReport:
     """Fig. 7 lines and the broadband fraction of a steady roll response.
