@@ -16,7 +16,12 @@ import numpy as np
 import pytest
 
 from gr_jax.analyses.linear import growth_rate
-from gr_jax.analyses.lyapunov import STATUS_OK, STATUS_UNBOUNDED, largest_lyapunov, lyapunov_exponent
+from gr_jax.analyses.lyapunov import (
+    STATUS_OK,
+    STATUS_UNBOUNDED,
+    largest_lyapunov,
+    lyapunov_exponent,
+)
 from gr_jax.parameters import TANG_DOWELL_1986_OMEGA, linearized, tang_dowell_1986
 
 LORENZ_EXPONENT = 0.9056
@@ -67,7 +72,7 @@ def test_argument_checks():
 # The ground-resonance model (linear geometry, hydraulic blade damper: the preset)
 
 OMEGA = TANG_DOWELL_1986_OMEGA
-RECORD = dict(t_transient=100.0, t_record=200.0, dt=0.005, renorm_interval=0.05)
+RECORD = {"t_transient": 100.0, "t_record": 200.0, "dt": 0.005, "renorm_interval": 0.05}
 
 
 def test_limit_cycle_exponent_is_zero_within_the_bound():
@@ -98,7 +103,7 @@ def test_stable_rotor_decays_at_the_multiblade_growth_rate():
 
 def test_vmap_over_rotor_speeds_equals_single_calls():
     p = tang_dowell_1986()
-    opts = dict(t_transient=10.0, t_record=20.0, dt=0.005, renorm_interval=0.05, n_blocks=4)
+    opts = {"t_transient": 10.0, "t_record": 20.0, "dt": 0.005, "renorm_interval": 0.05, "n_blocks": 4}
     omegas = jnp.array([1.5, 1.78])
     batched = jax.vmap(lambda w: largest_lyapunov(p, w, 0.1, **opts))(omegas)
     for i, w in enumerate((1.5, 1.78)):

@@ -37,7 +37,7 @@ def test_amplitude_spectrum_gives_the_sine_amplitude():
 
 
 def test_fig7_lines_identified_with_amplitudes():
-    x, lines = _fig7_signal()
+    x, _ = _fig7_signal()
     r = sp.response_lines(SPACING, x, OMEGA)
     assert float(r.lam) == pytest.approx(LAM, abs=1e-4)
     np.testing.assert_allclose(r.line_frequency, [LAM, OMEGA, 2 * OMEGA - LAM, 2 * OMEGA, 2 * OMEGA + LAM], atol=1e-4)

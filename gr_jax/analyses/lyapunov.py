@@ -31,8 +31,9 @@ step count is static (a Python int from the times), every other number is traced
 whole computation vmaps over parameter batches, rotor speeds and disturbances. Step size: RK4's
 phase error per step is about (h w)^5 / 120 for an oscillation of angular frequency w; the
 ground-resonance responses have lines up to 2 Omega + lambda (about 5 Hz at the preset), and
-dt = 0.005 s gives h w = 0.16 there (error ~1e-6 per step; the exponents change by < 1e-4 1/s
-when dt is halved, see docs/chaos.md). Non-smooth damper laws: jvp differentiates sign() as
+dt = 0.005 s gives h w = 0.16 there (error ~1e-6 per step). Halving dt changed the exponent of
+the preset's sigma~ = 0 response (quadratic and exact geometry, 1.78 Hz) by < 1e-4 1/s, and
+that of chaotic responses by less than their bound (docs/chaos.md). Non-smooth damper laws: jvp differentiates sign() as
 0, so dry friction without ``sign_smoothing`` misses the friction jump; use a smoothed sign for
 Lyapunov exponents of dry-friction rotors.
 """
@@ -40,7 +41,8 @@ Lyapunov exponents of dry-friction rotors.
 from __future__ import annotations
 
 import math
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -68,9 +70,11 @@ class LyapunovResult(NamedTuple):
     samples: (n_renorm, n) state at the end of each renormalisation interval of the record
         (sample spacing = renorm_interval), for spectra and phase planes; (0, n) if not saved.
     sample_spacing: renorm_interval [time unit].
-    max_position: largest |component| of the position part (first half of the state for the
-        rotor; all of y for ``position_size=None``) over transient and record.
-    status: 0 ok, 3 unbounded (max_position > bound), 5 non-finite. Exponents are NaN unless 0.
+    max_position: largest finite |component| of the position part (first half of the state
+        for the rotor; all of y for ``position_size=None``) at the renormalisation instants of
+        transient and record.
+    status: 0 ok, 3 unbounded (max_position > bound, also when the state overflowed after
+        passing it), 5 non-finite otherwise. Exponents are NaN unless 0.
     """
 
     exponent: jax.Array
@@ -85,7 +89,7 @@ class LyapunovResult(NamedTuple):
 
 def _steps(name: str, interval: float, dt: float) -> int:
     n = interval / dt
-    k = int(round(n))
+    k = round(n)
     if k < 1 or abs(n - k) > 1e-6 * max(1.0, n):
         raise ValueError(f"{name}: must be a positive whole multiple of dt={dt!r}, got {interval!r}")
     return k
@@ -130,7 +134,7 @@ def lyapunov_exponent(rhs: Callable, y0, args=None, *, t_transient: float, t_rec
     for name, value in (("t_transient", t_transient), ("t_record", t_record), ("dt", dt),
                         ("renorm_interval", renorm_interval)):
         if isinstance(value, jax.core.Tracer) or not isinstance(value, (int, float)) or isinstance(value, bool):
-            raise ValueError(f"{name}: must be a Python number (it fixes the number of steps), got {value!r}")
+            raise ValueError(f"{name}: must be a Python number (it fixes the number of steps), got {value!r}")  # noqa: TRY004
         if not math.isfinite(value) or value < 0 or (value == 0 and name != "t_transient"):
             raise ValueError(f"{name}: must be finite and > 0 (t_transient >= 0), got {value!r}")
     per_renorm = _steps("renorm_interval", renorm_interval, dt)
@@ -176,7 +180,8 @@ def _lyapunov_core(rhs, y0, args, t0, v0, dt, per_renorm, n_transient, n_record,
         norm = jnp.linalg.norm(v)
         # A zero or non-finite norm leaves NaN in the log: reported as STATUS_NAN.
         v = v / norm
-        size = jnp.maximum(size, jnp.max(jnp.abs(y[:npos])))
+        # fmax ignores NaN: a trajectory that passed the bound and then overflowed is UNBOUNDED.
+        size = jnp.fmax(size, jnp.max(jnp.abs(y[:npos])))
         out = (jnp.log(norm), y if save_samples else jnp.zeros((0,), dtype))
         return (t, y, v, size), out
 
@@ -190,7 +195,7 @@ def _lyapunov_core(rhs, y0, args, t0, v0, dt, per_renorm, n_transient, n_record,
     blocks = jnp.sum(logs.reshape(n_blocks, -1), axis=1) / ((n_record // n_blocks) * t_r)
     stderr = jnp.std(blocks, ddof=1) / math.sqrt(n_blocks)
     finite = jnp.all(jnp.isfinite(logs)) & jnp.all(jnp.isfinite(y_end))
-    status = jnp.where(~finite, STATUS_NAN, jnp.where(size > bound, STATUS_UNBOUNDED, STATUS_OK)).astype(jnp.int32)
+    status = jnp.where(size > bound, STATUS_UNBOUNDED, jnp.where(finite, STATUS_OK, STATUS_NAN)).astype(jnp.int32)
     good = status == STATUS_OK
     nan = jnp.asarray(jnp.nan, dtype)
     return LyapunovResult(
