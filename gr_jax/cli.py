@@ -75,9 +75,13 @@ def _draw(h5_path: str, kinds, out_dir: str) -> list[str]:
     from .plots.from_file import load_sweep_data
 
     data = load_sweep_data(h5_path)
-    chosen = list(kinds) if kinds else default_kinds(data)
+    chosen, options = [], {}
+    for entry in kinds or default_kinds(data):
+        kind, opts = (entry, {}) if isinstance(entry, str) else entry
+        chosen.append(kind)
+        options[kind] = opts
     stem = os.path.splitext(os.path.basename(h5_path))[0]
-    return [str(p) for p in render(data, chosen, out_dir, stem=stem)]
+    return [str(p) for p in render(data, chosen, out_dir, stem=stem, options=options)]
 
 
 def cmd_run(args) -> int:
@@ -141,13 +145,18 @@ def summary_table(h5_path: str) -> str:
     if "ode/theta_x_amp" in f:
         columns.append(("ODE theta_x [rad]", f["ode/theta_x_amp"].reshape(-1)))
         columns.append(("ODE lag [deg]", f["ode/xi_amp_deg"].reshape(len(columns[0][1]), -1).max(axis=1)))
-    regime_names = data.flag_meanings("map/regime", {}) if "map/regime" in f else {}
+    if "lyapunov/exponent" in f:
+        columns.append(("Lyapunov [1/s]", f["lyapunov/exponent"].reshape(-1)))
+        columns.append(("+/- [1/s]", f["lyapunov/stderr"].reshape(-1)))
+        columns.append(("broadband", f["lyapunov/broadband_fraction"].reshape(-1)))
+    has_regime = "map/regime" in f and bool(np.any(f["map/regime"] >= 0))
+    regime_names = data.flag_meanings("map/regime", {}) if has_regime else {}
     widths = [max(len(name), 9) for name, _ in columns]
-    header = "  ".join(f"{name:>{w}}" for (name, _), w in zip(columns, widths)) + ("  regime" if "map/regime" in f else "")
+    header = "  ".join(f"{name:>{w}}" for (name, _), w in zip(columns, widths)) + ("  regime" if has_regime else "")
     lines = [header]
     for i in range(len(columns[0][1])):
         row = "  ".join(f"{values[i]:>{w}.4g}" for (_, values), w in zip(columns, widths))
-        if "map/regime" in f:
+        if has_regime:
             code = int(f["map/regime"].reshape(-1)[i])
             row += f"  {regime_names.get(code, code)}"
         lines.append(row)

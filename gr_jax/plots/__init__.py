@@ -10,6 +10,7 @@ from .figures import (
     amplitude as amplitude,
     growth_rate as growth_rate,
     hb_vs_ode as hb_vs_ode,
+    lyapunov as lyapunov,
     stability_map as stability_map,
 )
 from .histories import (

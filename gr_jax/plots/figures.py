@@ -439,3 +439,48 @@ def hb_vs_ode(data: SweepData, *, x: str | None = None, curves: str | None = Non
         note = f"largest |HB - time integration| / time integration: {100 * rel:.1f} % ({ok.sum()} points)"
     set_title(fig, data, "harmonic balance vs time integration", note)
     return fig
+
+
+#: A largest Lyapunov exponent this many standard errors above zero counts as chaotic.
+CHAOS_SIGMAS = 3.0
+
+
+def lyapunov(data: SweepData, *, x: str | None = None, curves: str | None = None,
+             panels: str | None = None, select: dict[str, float] | None = None) -> Figure:
+    """Largest Lyapunov exponent [1/s] against the x axis, with a 2-standard-error band.
+
+    Filled markers where the exponent exceeds ``CHAOS_SIGMAS`` standard errors above zero
+    (chaos); open markers elsewhere (0: a torus, < 0: a locked periodic response). Curves per
+    value of the second grid axis, panels per value of a third. Needs ``lyapunov/exponent`` and
+    ``lyapunov/stderr``.
+    """
+    data = _prepare(data, select)
+    data.require("lyapunov", "lyapunov/exponent", "lyapunov/stderr")
+    layout = line_layout(data, "lyapunov", x, curves, panels)
+    exponent = layout.arrange(data, np.asarray(data.fields["lyapunov/exponent"], float))
+    stderr = layout.arrange(data, np.asarray(data.fields["lyapunov/stderr"], float))
+    xv = data.axes[layout.x]
+    unit = field_units(data, "lyapunov/exponent", "1/s")
+    fig, panels_ax = panel_figure(layout.panel_index.size)
+    colors = curve_colors(layout.curve_index.size)
+    for p, (ax,) in enumerate(panels_ax):
+        ax.axhline(0.0, color="0.4", lw=0.8)
+        for color, c in zip(colors, layout.curve_index):
+            e, s = exponent[p, c], stderr[p, c]
+            gappy_line(ax, xv, e, color=color, lw=1.2)
+            ax.fill_between(xv, e - 2 * s, e + 2 * s, color=color, alpha=0.15, lw=0)
+            chaotic = np.isfinite(e) & (e > CHAOS_SIGMAS * s) & (e > 0)
+            ax.plot(xv[chaotic], e[chaotic], ls="none", marker="o", ms=5, color=color)
+            ax.plot(xv[~chaotic], e[~chaotic], ls="none", marker="o", ms=5, mfc="none", mew=1.1, color=color)
+        ax.set_xlabel(axis_label(data, layout.x))
+        ax.set_ylabel(f"largest Lyapunov exponent [{unit}]")
+        ax.grid(alpha=0.3)
+        _panel_title(ax, data, layout, p)
+    _curve_legend(fig, data, layout, colors)
+    fig.legend([Line2D([], [], ls="none", marker="o", ms=5, color="k"),
+                Line2D([], [], ls="none", marker="o", ms=5, mfc="none", color="k"),
+                Patch(color="k", alpha=0.15)],
+               [f"chaotic (> {CHAOS_SIGMAS:g} standard errors above 0)", "torus (0) or locked (< 0)",
+                "2 standard errors"], loc="outside right lower", fontsize="small")
+    set_title(fig, data, "chaos indicator: largest Lyapunov exponent (tangent equations)")
+    return fig

@@ -15,11 +15,13 @@ import numpy as np
 
 from ..analyses.harmonic_balance import limit_cycles
 from ..analyses.linear import linear_stability
+from ..analyses.lyapunov import largest_lyapunov
+from ..analyses.spectrum import FIG7_LINE_NAMES, response_lines
 from ..analyses.time_integration import STATUS_NAMES, simulate, simulate_history
 from ..parameters import PARAMETER_NAMES
 from ..storage import ResultField, flag_attrs
 from . import regimes
-from .spec import SweepSpec, integration_options
+from .spec import LYAPUNOV_DEFAULTS, SweepSpec, integration_options
 
 DEFAULT_MAX_BRANCHES = 4
 
@@ -77,6 +79,21 @@ def result_fields(spec: SweepSpec) -> list[Field]:
             ]
             if pitch:
                 fields.append(Field("ode/history/theta_z", "f8", time, "rad", "pitch angle theta_z(t)", np.nan))
+    if "lyapunov" in spec.analyses:
+        line = (("line", len(FIG7_LINE_NAMES)),)
+        fields += [
+            Field("lyapunov/exponent", "f8", (), "1/s",
+                  "largest Lyapunov exponent from the tangent equations (> 0: chaos; 0: torus; < 0: locked)", np.nan),
+            Field("lyapunov/stderr", "f8", (), "1/s", "standard error of the mean of the block exponents", np.nan),
+            Field("lyapunov/broadband_fraction", "f8", (), "1",
+                  "fraction of the roll spectral power away from every line |m lambda + n Omega|", np.nan),
+            Field("lyapunov/lam", "f8", (), "Hz", "dominant roll frequency of the record", np.nan),
+            Field("lyapunov/lines_present", "u1", line, "1",
+                  "Fig. 7 lines found in the roll spectrum: " + ", ".join(FIG7_LINE_NAMES), 255),
+            Field("lyapunov/max_angle", "f8", (), "rad", "largest |angle| (scaled lag or fuselage) over the record", np.nan),
+            Field("lyapunov/status", "i1", (), "1", "outcome of the tangent integration", -1,
+                  ((0, "ok"), (3, "unbounded"), (5, "nan"))),
+        ]
     fields.append(Field("map/regime", "i1", (), "1", regimes.DESCRIPTION, -1, regimes.FLAGS))
     return fields
 
@@ -89,6 +106,7 @@ def make_chunk_kernel(spec: SweepSpec) -> Callable[[dict[str, jax.Array]], dict[
     ode = analyses.get("ode")
     options = integration_options(ode) if ode is not None else None
     hb = dict(analyses.get("hb", {}))
+    lyapunov = analyses.get("lyapunov")
     if "hb" in analyses:
         hb.setdefault("max_branches", DEFAULT_MAX_BRANCHES)
 
@@ -131,6 +149,19 @@ def make_chunk_kernel(spec: SweepSpec) -> Callable[[dict[str, jax.Array]], dict[
                 out["ode/history/xi"] = history.xi
                 if params.pitch:
                     out["ode/history/theta_z"] = history.theta_z
+        if lyapunov is not None:
+            theta_x0 = values.get("theta_x0", lyapunov.get("theta_x0", 0.1))
+            theta_z0 = values.get("theta_z0", lyapunov.get("theta_z0", 0.0))
+            settings = {**LYAPUNOV_DEFAULTS, **{k: v for k, v in lyapunov.items() if k not in ("theta_x0", "theta_z0")}}
+            result = largest_lyapunov(params, omega, theta_x0, theta_z0, save_samples=True, **settings)
+            lines = response_lines(result.sample_spacing, result.samples[:, params.N], omega)
+            out["lyapunov/exponent"] = result.exponent
+            out["lyapunov/stderr"] = result.stderr
+            out["lyapunov/broadband_fraction"] = lines.broadband_fraction
+            out["lyapunov/lam"] = lines.lam
+            out["lyapunov/lines_present"] = lines.present.astype(jnp.uint8)
+            out["lyapunov/max_angle"] = result.max_position
+            out["lyapunov/status"] = result.status.astype(jnp.int8)
         out["map/regime"] = regimes.classify(linear, hb_result, ode_result).astype(jnp.int8)
         return out
 

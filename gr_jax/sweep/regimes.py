@@ -45,7 +45,12 @@ REST_AMPLITUDE = 1e-4
 
 
 def classify(linear=None, hb=None, ode=None):
-    """Regime code of one point from the results of the analyses that ran (None: not run)."""
+    """Regime code of one point from the results of the analyses that ran (None: not run).
+
+    -1 when none of linear, hb or ode ran (a Lyapunov-only sweep has no regime).
+    """
+    if linear is None and hb is None and ode is None:
+        return jnp.asarray(-1, dtype=jnp.int32)
     code = jnp.asarray(FAILED, dtype=jnp.int32)
     if ode is not None:
         status = ode.status

@@ -40,8 +40,9 @@ UNITS = {
     "m_dz": "Hz^2", "kappa": "1", "sigma": "1/rad", "m_db": "Hz^2", "m0": "Hz^2", "d": "Hz",
     "theta_x0": "rad", "theta_z0": "rad", "N": "1",
 }
-PLOT_KINDS = ("amplitude", "growth_rate", "map", "hb_vs_ode", "time_history", "phase_plane", "spectrum")
-ANALYSES = ("linear", "hb", "ode")
+PLOT_KINDS = ("amplitude", "growth_rate", "map", "hb_vs_ode", "time_history", "phase_plane", "spectrum",
+              "lyapunov")
+ANALYSES = ("linear", "hb", "ode", "lyapunov")
 
 _TOP_KEYS = ("model", "grid", "analyses", "output", "plots", "run", "title")
 _MODEL_KEYS = ("preset", "blade_damper", "fuselage", "geometry", "N", "params")
@@ -51,6 +52,8 @@ _ODE_KEYS = ("t_end", "window", "theta_x0", "theta_z0", "dt", "method", "rtol", 
              "sign_smoothing", "samples", "bound", "history")
 #: Most grid points for which a sweep may keep time histories (each is a second integration).
 MAX_HISTORY_POINTS = 64
+_LYAPUNOV_KEYS = ("t_transient", "t_record", "dt", "renorm_interval", "n_blocks", "theta_x0", "theta_z0",
+                  "sign_smoothing", "bound")
 _RUN_KEYS = ("chunk_size",)
 DEFAULT_CHUNK_SIZE = 256
 
@@ -86,7 +89,7 @@ class SweepSpec:
     axes: tuple[Axis, ...]
     analyses: dict[str, dict[str, Any]]
     output: str
-    plots: tuple[str, ...]
+    plots: tuple  # plot kinds, or (kind, {option: value}) pairs
     chunk_size: int
     text: str = ""
     title: str = ""
@@ -301,7 +304,7 @@ def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[st
     analyses = _mapping(raw, "analyses")
     _check_keys(analyses, ANALYSES, "analyses")
     if not analyses:
-        raise ConfigError("analyses", "give at least one of linear, hb, ode")
+        raise ConfigError("analyses", "give at least one of linear, hb, ode, lyapunov")
     names = {a.name for a in axes}
     out: dict[str, dict] = {}
     for name, settings in analyses.items():
@@ -329,6 +332,8 @@ def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[st
                     raise ConfigError(f"{path}.seed_amplitudes", f"must be a non-empty list of amplitudes, got {_show(seeds)}")
                 hb["seed_amplitudes"] = [_number(v, f"{path}.seed_amplitudes[{i}]", positive=True) for i, v in enumerate(seeds)]
             out[name] = hb
+        elif name == "lyapunov":
+            out[name] = _lyapunov_section(settings, path, base, names)
         else:
             _check_keys(settings, _ODE_KEYS, path)
             if base.N < 2:
@@ -361,6 +366,37 @@ def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[st
                 raise _option_error(err, path) from None
             out[name] = ode
     return out
+
+
+def _lyapunov_section(settings: dict, path: str, base: RotorParams, grid_names: set) -> dict:
+    _check_keys(settings, _LYAPUNOV_KEYS, path)
+    if base.N < 2:
+        raise ConfigError("model.N", "analyses.lyapunov needs N >= 2 blades")
+    out: dict[str, Any] = {}
+    for key in ("theta_x0", "theta_z0"):
+        if key in settings:
+            if key in grid_names:
+                raise ConfigError(f"{path}.{key}", f"also a grid axis (grid.{key}); set it in one place")
+            out[key] = _number(settings[key], f"{path}.{key}")
+    for key in ("t_transient", "t_record", "dt", "renorm_interval", "sign_smoothing", "bound"):
+        if key in settings:
+            out[key] = _number(settings[key], f"{path}.{key}", positive=True)
+    if "n_blocks" in settings:
+        out["n_blocks"] = _positive_int(settings["n_blocks"], f"{path}.n_blocks")
+    full = {**LYAPUNOV_DEFAULTS, **out}
+    for key in ("t_transient", "t_record", "renorm_interval"):
+        steps = full[key] / full["dt"]
+        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+            raise ConfigError(f"{path}.{key}", f"must be a whole number of steps dt={full['dt']!r}, got {full[key]!r}")
+    blocks = full["t_record"] / full["renorm_interval"] / full["n_blocks"]
+    if abs(blocks - round(blocks)) > 1e-6 * max(1.0, blocks) or round(blocks) < 1:
+        raise ConfigError(f"{path}.n_blocks", f"t_record / renorm_interval must split into {full['n_blocks']} "
+                          f"equal blocks, got {full['t_record']!r} / {full['renorm_interval']!r}")
+    return out
+
+
+#: Defaults of analyses.lyapunov (seconds; rad).
+LYAPUNOV_DEFAULTS = {"t_transient": 100.0, "t_record": 200.0, "dt": 0.005, "renorm_interval": 0.05, "n_blocks": 10}
 
 
 def _option_error(err: ValueError, path: str) -> ConfigError:
@@ -415,7 +451,7 @@ def parse_spec(text: str, *, source: str = "<config>") -> SweepSpec:
     plots_raw = raw.get("plots", [])
     if not isinstance(plots_raw, list):
         raise ConfigError("plots", f"must be a list of plot kinds, got {_show(plots_raw)}")
-    plots = tuple(_choice(k, PLOT_KINDS, f"plots[{i}]") for i, k in enumerate(plots_raw))
+    plots = tuple(_plot_entry(k, f"plots[{i}]", axes) for i, k in enumerate(plots_raw))
     run = _mapping(raw.get("run"), "run")
     _check_keys(run, _RUN_KEYS, "run")
     chunk_size = _positive_int(run["chunk_size"], "run.chunk_size") if "chunk_size" in run else DEFAULT_CHUNK_SIZE
@@ -424,6 +460,32 @@ def parse_spec(text: str, *, source: str = "<config>") -> SweepSpec:
         raise ConfigError("title", f"must be a string, got {_show(title)}")
     return SweepSpec(structure=structure, preset=preset, overrides=overrides, axes=axes, analyses=analyses,
                      output=output, plots=plots, chunk_size=chunk_size, text=text, title=title, base_params=base)
+
+
+_PLOT_OPTION_KEYS = ("kind", "x", "curves", "panels", "select")
+
+
+def _plot_entry(entry, path: str, axes: tuple[Axis, ...]):
+    """A plot kind, or a mapping {kind, x, curves, panels, select} choosing how the grid is drawn."""
+    if isinstance(entry, str):
+        return _choice(entry, PLOT_KINDS, path)
+    if not isinstance(entry, dict):
+        raise ConfigError(path, f"must be a plot kind or a mapping with 'kind', got {_show(entry)}")
+    _check_keys(entry, _PLOT_OPTION_KEYS, path)
+    if "kind" not in entry:
+        raise ConfigError(f"{path}.kind", "missing")
+    kind = _choice(entry["kind"], PLOT_KINDS, f"{path}.kind")
+    names = [a.name for a in axes]
+    options = {}
+    for key in ("x", "curves", "panels"):
+        if key in entry:
+            options[key] = _choice(entry[key], tuple(names), f"{path}.{key}")
+    if "select" in entry:
+        select = _mapping(entry["select"], f"{path}.select")
+        for name, value in select.items():
+            _choice(name, tuple(names), f"{path}.select")
+            options.setdefault("select", {})[name] = _number(value, f"{path}.select.{name}")
+    return (kind, options)
 
 
 def load_spec(path: str) -> SweepSpec:
