@@ -14,8 +14,9 @@ leaves of ``RotorParams``, as in ``harmonic_balance.limit_cycles``):
 - ``disturbance_threshold(params, omega, ...)``: the smallest disturbance that sends the rotor to
   the large cycle, by bisection on time integration (``DisturbanceThreshold``).
 - ``basin_map(params, disturbances, omega=..., m_db=...)``: outcome over a grid of disturbance
-  sizes x rotor speeds (or x blade friction m_db), the threshold per column and the HB threshold
-  overlaid, with a per-column "harmonic balance applies" flag (``BasinMap``).
+  sizes x rotor speeds (or x blade friction m_db), the threshold and the unstable cycle's
+  amplitude per column, the HB threshold overlaid, and a per-column "harmonic balance applies"
+  flag (``BasinMap``).
 - ``outcome(summary, scale)``: the classification of one trajectory (``OUTCOME_*`` codes).
 
 Disturbance shapes (``SHAPES``), both linear in the disturbance size ``a`` [rad], which is
@@ -29,14 +30,24 @@ always the initial roll angle theta_x(0):
   threshold with the HB one like for like.
 
 Outcome rule (``outcome``). From the final window of ``time_integration.simulate`` with fuselage
-amplitude A = max(theta_x, theta_z amplitude) and a scale s [rad]:
-GROWS if the trajectory passed ``options.bound`` (UNBOUNDED) or A >= grow_factor s;
-DECAYS if A <= decay_fraction s; UNDECIDED between (still near the unstable cycle at t_end, or
-settled on a cycle not much larger than s); FAILED for a solver failure or NaN. The scale is the
-HB threshold amplitude where it exists and the disturbance size a where it does not. Decaying
-trajectories are at ~1e-8 rad at t_end (the fuselage loses energy at the gear's rate,
-2 pi n_x ~ 0.2 /s, and the blades stick), growing ones at the large cycle (~20 x the threshold at
-1.78 Hz) or past the bound, so the defaults 0.1 and 2 leave a wide margin on both sides.
+amplitude A = max(theta_x, theta_z amplitude), the threshold-cycle scale s [rad] and the
+amplitude b of the stable state below it (0 for rest): GROWS if the trajectory passed
+``options.bound`` (UNBOUNDED) or A >= grow_factor s; DECAYS if A <= b + decay_fraction (s - b);
+UNDECIDED between (still near the unstable cycle at t_end); FAILED for a solver failure or NaN.
+s and b come from harmonic balance (``hb_threshold``) where it has a threshold cycle; elsewhere
+s is the disturbance size a and b = 0. With dry friction, decaying trajectories are at ~1e-9 rad
+at t_end = 100 s (the fuselage loses energy at the gear's rate, 2 pi n_x ~ 0.2 /s, and the blades
+stick) and growing ones pass the bound or sit on the large cycle (~20 s at 1.78 Hz), so the
+defaults decay_fraction = 0.5 and grow_factor = 2 leave a wide margin on both sides, and a
+trajectory still shadowing the unstable cycle (A ~ 0.93 s) is UNDECIDED, not misclassified.
+
+Edge tracking (``disturbance_threshold(..., edge=True)``). The two trajectories from a narrow
+final bracket both run onto the unstable (saddle) limit cycle along its stable manifold and
+shadow it until they part; the fuselage amplitude while they shadow it is the time-domain
+counterpart of the HB threshold cycle, independent of the disturbance shape. The disturbance
+threshold itself is not: it is where the line of scaled states a * shape crosses the stable
+manifold. Harmonic balance "applies" where the edge amplitude is within 10 % of the HB
+threshold (``HB_AGREEMENT``; measured figures in docs/thresholds.md).
 
 Units: Omega and lam in Hz, angles in rad (xi~ is the scaled lag kappa xi), times in s, rates in
 the state in rad/s (as in ``time_integration``).
@@ -52,9 +63,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..models.equations_of_motion import state_size
-from ..parameters import RotorParams
+from ..parameters import RotorParams, linearized
 from . import harmonic_balance as hb
 from . import time_integration as ti
+from .linear import growth_rate
 
 TWO_PI = 2.0 * np.pi
 
@@ -75,12 +87,13 @@ THRESHOLD_FAILED = 4         #: a simulation at an end of the range failed (solv
 #: Name of each threshold status code, indexed by the code.
 THRESHOLD_STATUS_NAMES = ("found", "always_decays", "always_grows", "no_cycle", "failed")
 
-#: Harmonic balance "applies" in a column of a basin map when the cycle-shaped time-integration
-#: threshold is within this relative distance of the HB threshold (the issue's 10 %).
+#: Harmonic balance "applies" in a column of a basin map when the time-domain unstable cycle
+#: (``DisturbanceThreshold.edge_amplitude``) is within this relative distance of the HB
+#: threshold cycle (the issue's 10 %).
 HB_AGREEMENT = 0.10
 
 #: Integration options for threshold work. t_end 100 s: decay at ~0.2 /s leaves 1e-9 of the
-#: disturbance; growth from 1.1 x the threshold reaches the bound in < 60 s at 1.78 Hz. Smoothed
+#: disturbance; growth from 1.005 x the threshold passes the bound in ~40 s at 1.78 Hz. Smoothed
 #: sign (0.01 rad/s, converged to 1e-4 in tests/test_time_integration.py). bound 4 rad: above any
 #: disturbance a threshold search needs (<= 2 rad) and its transients, below the large cycle's
 #: lag (xi~ ~ 17 at 1.78 Hz), so a growing trajectory stops early (UNBOUNDED = GROWS).
@@ -97,17 +110,19 @@ def _float(x):
 
 
 class HBThreshold(eqx.Module):
-    """The harmonic-balance threshold cycle (the smallest of >= 2 non-trivial limit cycles).
+    """The harmonic-balance threshold cycle (see ``hb_threshold`` for which branch it is).
 
     Attributes (shape ``batch``; NaN where ``exists`` is False):
         theta_x0: roll amplitude of the threshold cycle [rad].
         xi0, phi0: its scaled lag amplitude xi~0 [rad] and phase [rad] (harmonic_balance ansatz).
         lam: its whirl frequency [Hz].
         theta_zc, theta_zs: its pitch amplitudes [rad] (0 for the roll fuselage).
-        large_theta_x0: roll amplitude of the largest cycle found [rad] (where the rotor goes).
+        below_theta_x0: roll amplitude of the next smaller cycle [rad] (a stable small cycle the
+            rotor stays on below the threshold), 0 when there is none (the rotor returns to rest).
+        large_theta_x0: roll amplitude of the largest cycle [rad] (where the rotor goes above
+            the threshold); NaN when HB found none above the threshold cycle.
         n_branches: number of distinct non-trivial HB cycles found.
-        exists: n_branches >= 2 (a small cycle below a larger one: with friction in the blades
-            the rest state is stable, so the small one is the unstable threshold).
+        exists: whether a threshold cycle was identified.
     """
 
     theta_x0: jax.Array
@@ -116,6 +131,7 @@ class HBThreshold(eqx.Module):
     lam: jax.Array
     theta_zc: jax.Array
     theta_zs: jax.Array
+    below_theta_x0: jax.Array
     large_theta_x0: jax.Array
     n_branches: jax.Array
     exists: jax.Array
@@ -136,6 +152,10 @@ class DisturbanceThreshold(eqx.Module):
         n_failed: evaluations that FAILED (counted as "did not grow").
         scale: the scale s of the outcome rule at the threshold [rad] (HB threshold where it
             exists, else NaN: the disturbance size itself was used).
+        edge_amplitude: fuselage amplitude [rad] of the unstable (saddle) cycle that the
+            trajectories from the bracket's ends shadow before they part (``edge_amplitude``);
+            NaN when not computed or when the bracket was too wide for them to linger.
+        edge_blocks: number of blocks the amplitude was measured over (0: not measured).
         shape: the disturbance shape (static).
     """
 
@@ -148,6 +168,8 @@ class DisturbanceThreshold(eqx.Module):
     n_undecided: jax.Array
     n_failed: jax.Array
     scale: jax.Array
+    edge_amplitude: jax.Array
+    edge_blocks: jax.Array
     shape: str = eqx.field(static=True, default="roll")
 
 
@@ -162,15 +184,15 @@ class BasinMap(eqx.Module):
         final_amplitude: fuselage amplitude of the final window [rad] (NaN when UNBOUNDED),
             shape (n_d, n_c).
         status: ``time_integration`` status per grid point, shape (n_d, n_c).
-        threshold: ``DisturbanceThreshold`` per column with the map's shape, shape (n_c,).
-        cycle_threshold: ``DisturbanceThreshold`` per column with shape='cycle' (the like-for-like
-            check of harmonic balance), shape (n_c,); the same object as ``threshold`` when the
-            map's shape is 'cycle'.
+        threshold: ``DisturbanceThreshold`` per column with the map's shape, with the saddle
+            cycle's amplitude (``edge_amplitude``), shape (n_c,).
         hb: ``HBThreshold`` per column, shape (n_c,).
-        hb_relative_difference: cycle_threshold.threshold / hb.theta_x0 - 1 (NaN where either
-            is missing), shape (n_c,).
-        hb_applies: |hb_relative_difference| <= HB_AGREEMENT, shape (n_c,); False where either
-            threshold is missing.
+        threshold_relative_difference: threshold.threshold / hb.theta_x0 - 1 (the disturbance
+            threshold of the map's shape against HB), shape (n_c,).
+        hb_relative_difference: threshold.edge_amplitude / hb.theta_x0 - 1 (the time-domain
+            unstable cycle against the HB one: like for like), shape (n_c,).
+        hb_applies: |hb_relative_difference| <= HB_AGREEMENT (10 %), shape (n_c,); False where
+            either is missing (no HB threshold, no threshold in range, bracket too wide).
         shape: the map's disturbance shape (static).
     """
 
@@ -181,8 +203,8 @@ class BasinMap(eqx.Module):
     final_amplitude: jax.Array
     status: jax.Array
     threshold: DisturbanceThreshold
-    cycle_threshold: DisturbanceThreshold
     hb: HBThreshold
+    threshold_relative_difference: jax.Array
     hb_relative_difference: jax.Array
     hb_applies: jax.Array
     shape: str = eqx.field(static=True, default="roll")
@@ -197,19 +219,21 @@ def fuselage_amplitude(summary: ti.SimulationSummary):
     return jnp.maximum(summary.theta_x_amplitude, summary.theta_z_amplitude)
 
 
-def outcome(summary: ti.SimulationSummary, scale, *, decay_fraction=0.1, grow_factor=2.0):
+def outcome(summary: ti.SimulationSummary, scale, *, below=0.0, decay_fraction=0.5, grow_factor=2.0):
     """Classify a trajectory: ``OUTCOME_GROWS | DECAYS | UNDECIDED | FAILED`` (int32).
 
     summary: ``time_integration.simulate`` result (any batch shape); scale: the amplitude s [rad]
-    that separates rest from the large cycle (the HB threshold, or the disturbance size).
-    GROWS: UNBOUNDED, or final fuselage amplitude >= grow_factor s. DECAYS: amplitude <=
-    decay_fraction s. FAILED: solver failure or NaN status. UNDECIDED otherwise.
+    of the threshold cycle (the HB threshold, or the disturbance size); below: the amplitude b
+    [rad] of the stable state below it (0: rest; a small stable cycle for the combined damper).
+    GROWS: UNBOUNDED, or final fuselage amplitude A >= grow_factor s. DECAYS (to rest or to the
+    small cycle): A <= b + decay_fraction (s - b). FAILED: solver failure or NaN status, or a
+    non-finite scale. UNDECIDED otherwise (near the threshold cycle at t_end).
     """
     amplitude = fuselage_amplitude(summary)
     status = summary.status
     failed = (status == ti.STATUS_SOLVER_FAILURE) | (status == ti.STATUS_NAN)
     grows = (status == ti.STATUS_UNBOUNDED) | (amplitude >= grow_factor * scale)
-    decays = amplitude <= decay_fraction * scale
+    decays = amplitude <= below + decay_fraction * (scale - below)
     code = jnp.where(grows, OUTCOME_GROWS, jnp.where(decays, OUTCOME_DECAYS, OUTCOME_UNDECIDED))
     return jnp.where(failed | ~jnp.isfinite(scale), OUTCOME_FAILED, code).astype(jnp.int32)
 
@@ -218,28 +242,55 @@ def outcome(summary: ti.SimulationSummary, scale, *, decay_fraction=0.1, grow_fa
 # Harmonic-balance threshold and disturbance shapes
 
 
-def _hb_from_cycles(cycles: hb.LimitCycles) -> HBThreshold:
+#: Damper laws with friction at rest: the rest state is stable at any rotor speed, so the
+#: smallest non-trivial cycle is always the unstable threshold.
+FRICTION_AT_REST = ("dry_friction", "hydraulic_dry")
+
+
+def _hb_from_cycles(cycles: hb.LimitCycles, rest_stable) -> HBThreshold:
     b = cycles.branches
     n = cycles.n_branches
-    exists = n >= 2
-    first = lambda v: jnp.where(exists, v[..., 0], jnp.nan)  # noqa: E731
-    last = jnp.take_along_axis(b.theta_x0, jnp.clip(n - 1, 0, None)[..., None], axis=-1)[..., 0]
+    index = jnp.where(rest_stable, 0, jnp.clip(n - 2, 0, None))
+    exists = jnp.where(rest_stable, n >= 1, n >= 2)
+    pick = lambda v, i: jnp.take_along_axis(v, jnp.clip(i, 0, None)[..., None], axis=-1)[..., 0]
+    at = lambda v: jnp.where(exists, pick(v, index), jnp.nan)
+    below = jnp.where(exists & (index >= 1), pick(b.theta_x0, index - 1), 0.0)
+    large = jnp.where(exists & (n - 1 > index), pick(b.theta_x0, n - 1), jnp.nan)
     return HBThreshold(
-        theta_x0=first(b.theta_x0), xi0=first(b.xi0), phi0=first(b.phi0), lam=first(b.lam),
-        theta_zc=first(b.theta_zc), theta_zs=first(b.theta_zs),
-        large_theta_x0=jnp.where(exists, last, jnp.nan), n_branches=n, exists=exists,
+        theta_x0=at(b.theta_x0), xi0=at(b.xi0), phi0=at(b.phi0), lam=at(b.lam),
+        theta_zc=at(b.theta_zc), theta_zs=at(b.theta_zs),
+        below_theta_x0=jnp.where(exists, below, jnp.nan), large_theta_x0=large, n_branches=n, exists=exists,
     )
+
+
+def rest_is_stable(params: RotorParams, omega):
+    """Whether the rest state is stable: friction at rest in the blades (``FRICTION_AT_REST``),
+    or a negative linear growth rate (multiblade, viscous part only) at ``omega`` [Hz]."""
+    if params.blade_damper in FRICTION_AT_REST:
+        return jnp.ones(hb._batch_shape(params, _float(omega)), dtype=bool)
+    omega = _float(omega)
+    shape = hb._batch_shape(params, omega)
+    flat = hb._flatten_params(linearized(params), shape)
+    rate = jax.vmap(growth_rate)(flat, jnp.broadcast_to(omega, shape).reshape(-1))
+    return (rate < 0).reshape(shape)
 
 
 def hb_threshold(params: RotorParams, omega, **limit_cycle_options) -> HBThreshold:
     """The harmonic-balance threshold at rotor speed(s) ``omega`` [Hz].
 
-    The smallest non-trivial limit cycle of ``harmonic_balance.limit_cycles`` (every branch,
-    ascending theta_x0), reported when at least two exist (``exists``). Extra keyword arguments
-    go to ``limit_cycles``. Batches as ``limit_cycles`` (params' leading axes broadcast with
-    omega); also usable inside a user's jit / vmap.
+    From every branch of ``harmonic_balance.limit_cycles`` (ascending theta_x0). Where the rest
+    state is stable (``rest_is_stable``: friction at rest in the blades, or outside the linear
+    unstable band) the smallest cycle is the threshold (it exists when one is found; the larger
+    one where the rotor goes may be missing where HB's seeds miss it). Where rest is linearly
+    unstable (the combined damper is hydraulic below its knee, so a small stable cycle grows out
+    of rest) the threshold is the second largest cycle, the one below the large stable cycle
+    (it exists when >= 2 cycles are found). Stability of the cycles is not computed: this is the
+    alternation stable / unstable of branches ordered by amplitude. Extra keyword arguments go
+    to ``limit_cycles`` (e.g. more ``seed_amplitudes`` where branches are missed). Batches as
+    ``limit_cycles``.
     """
-    return _hb_from_cycles(hb.limit_cycles(params, _float(omega), **limit_cycle_options))
+    cycles = hb.limit_cycles(params, _float(omega), **limit_cycle_options)
+    return _hb_from_cycles(cycles, rest_is_stable(params, omega))
 
 
 def roll_state(params: RotorParams):
@@ -290,43 +341,80 @@ def _check(params: RotorParams, shape: str, options: ti.IntegrationOptions, n_bi
         raise ValueError(f"n_bisect: must be an integer >= 0, got {n_bisect!r}")
 
 
-def _simulate_sizes(params, omega, y_unit, sizes, options):
-    """simulate from sizes[i] * y_unit, vmapped over sizes (one batched solve)."""
-    return jax.vmap(lambda a: ti.simulate(params, omega, 0.0, y0=a * y_unit, options=options))(sizes)
+def _classify(summary, sizes, hb_scale, hb_below, decay_fraction, grow_factor):
+    """``outcome`` with the HB threshold as scale, or the disturbance size where HB has none."""
+    have = jnp.isfinite(hb_scale)
+    scale = jnp.where(have, hb_scale, sizes)
+    below = jnp.where(have, hb_below, 0.0)
+    return outcome(summary, scale, below=below, decay_fraction=decay_fraction, grow_factor=grow_factor)
 
 
-def _classify(summary, sizes, hb_scale, decay_fraction, grow_factor):
-    scale = jnp.where(jnp.isfinite(hb_scale), hb_scale, sizes)
-    return outcome(summary, scale, decay_fraction=decay_fraction, grow_factor=grow_factor)
+#: Edge tracking: block length [s] (~4 periods of the whirl at lam ~ 1 Hz) and samples per block.
+EDGE_BLOCK = 4.0
+EDGE_SAMPLES_PER_BLOCK = 128
+#: Two trajectories still shadow the same cycle while their block amplitudes agree to this.
+EDGE_AGREEMENT = 0.01
 
 
-def _bisect_column(params, omega, y_unit, hb_scale, lower, upper, decay_fraction, grow_factor,
-                   *, n_bisect, options, shape):
+def _edge_amplitude(params, omega, y_unit, lo, hi, options):
+    """Amplitude of the saddle cycle between the outcomes, from the bracket's two trajectories.
+
+    Trajectories started just below and just above the threshold both approach the unstable
+    limit cycle along its stable manifold and shadow it until their distance, growing at the
+    cycle's Floquet rate, parts them. Per block of EDGE_BLOCK s: the fuselage amplitude (peak
+    refined) of each; the cycle's amplitude is the median over the blocks after the first (the
+    approach) in which the two agree within EDGE_AGREEMENT, and at least two such blocks are
+    needed (a bracket of relative width ~1e-6 gives ~15 blocks at 1.78 Hz).
+    Returns (amplitude [rad] or NaN, number of blocks used).
+    """
+    n_blocks = max(int(options.t_end // EDGE_BLOCK), 2)
+    m = EDGE_SAMPLES_PER_BLOCK
+    ts = jnp.linspace(0.0, n_blocks * EDGE_BLOCK, n_blocks * m + 1)[1:]
+    N = params.N
+
+    def blocks(a):
+        h = ti.simulate_history(params, omega, ts, y0=a * y_unit, options=options)
+        fus = jnp.abs(h.ys[:, N:N + 1 + int(params.pitch)])
+        amp = jnp.max(fus, axis=-1).reshape(n_blocks, m)
+        return jax.vmap(ti.peak_amplitude)(amp)
+
+    amp = jax.vmap(blocks)(jnp.stack([lo, hi]))
+    a_lo, a_hi = amp[0], amp[1]
+    close = jnp.isfinite(a_lo) & jnp.isfinite(a_hi) & (jnp.abs(a_hi / a_lo - 1.0) <= EDGE_AGREEMENT)
+    # Only the blocks before the first parting count (after parting they may meet again at rest).
+    together = jnp.cumprod(close.astype(jnp.int32)).astype(bool) & (jnp.arange(n_blocks) >= 1)
+    n_used = jnp.sum(together).astype(jnp.int32)
+    value = jnp.nanmedian(jnp.where(together, 0.5 * (a_lo + a_hi), jnp.nan))
+    return jnp.where(n_used >= 2, value, jnp.nan), n_used
+
+
+def _bisect_column(params, omega, y_unit, hb_scale, hb_below, lower, upper, decay_fraction, grow_factor,
+                   n_bisect, *, options, edge):
     lower, upper = _float(lower), _float(upper)
-    ends = jnp.stack([lower, upper])
-    code = _classify(_simulate_sizes(params, omega, y_unit, ends, options), ends, hb_scale,
-                     decay_fraction, grow_factor)
-    out_lo, out_hi = code[0], code[1]
-    bracketed = (out_lo != OUTCOME_GROWS) & (out_hi == OUTCOME_GROWS)
-    count = lambda c, k: jnp.sum(c == k).astype(jnp.int32)  # noqa: E731
 
-    def step(_, carry):
-        lo, hi, o_lo, o_hi, n_und, n_fail = carry
-        mid = jnp.sqrt(lo * hi)  # geometric: the same relative precision at any size
-        c = _classify(_simulate_sizes(params, omega, y_unit, mid[None], options), mid[None], hb_scale,
-                      decay_fraction, grow_factor)[0]
+    # One loop, one simulate per pass (a single diffrax solve in the compiled graph): pass 0 tries
+    # the lower end, pass 1 the upper end, the rest bisect the bracket when the ends bracket one.
+    def step(i, carry):
+        lo, hi, out_lo, out_hi, n_und, n_fail = carry
+        bracketed = (out_lo != OUTCOME_GROWS) & (out_hi == OUTCOME_GROWS)
+        a = jnp.where(i == 0, lower, jnp.where(i == 1, upper, jnp.sqrt(lo * hi)))  # geometric
+        s = ti.simulate(params, omega, 0.0, y0=a * y_unit, options=options)
+        c = _classify(s, a, hb_scale, hb_below, decay_fraction, grow_factor)
         grows = c == OUTCOME_GROWS
-        move = bracketed  # outside a bracket the loop still runs (vmap), but changes nothing
-        lo = jnp.where(move & ~grows, mid, lo)
-        hi = jnp.where(move & grows, mid, hi)
-        o_lo = jnp.where(move & ~grows, c, o_lo)
-        o_hi = jnp.where(move & grows, c, o_hi)
-        n_und = n_und + (move & (c == OUTCOME_UNDECIDED)).astype(jnp.int32)
-        n_fail = n_fail + (move & (c == OUTCOME_FAILED)).astype(jnp.int32)
-        return lo, hi, o_lo, o_hi, n_und, n_fail
+        move = (i >= 2) & bracketed  # outside a bracket the loop still runs (vmap) but changes nothing
+        out_lo = jnp.where(i == 0, c, jnp.where(move & ~grows, c, out_lo))
+        out_hi = jnp.where(i == 1, c, jnp.where(move & grows, c, out_hi))
+        lo = jnp.where(move & ~grows, a, lo)
+        hi = jnp.where(move & grows, a, hi)
+        counted = (i < 2) | move
+        n_und = n_und + (counted & (c == OUTCOME_UNDECIDED)).astype(jnp.int32)
+        n_fail = n_fail + (counted & (c == OUTCOME_FAILED)).astype(jnp.int32)
+        return lo, hi, out_lo, out_hi, n_und, n_fail
 
-    carry = (lower, upper, out_lo, out_hi, count(code, OUTCOME_UNDECIDED), count(code, OUTCOME_FAILED))
-    lo, hi, o_lo, o_hi, n_und, n_fail = jax.lax.fori_loop(0, n_bisect, step, carry)
+    zero = jnp.zeros((), jnp.int32)
+    carry = (lower, upper, zero + OUTCOME_FAILED, zero + OUTCOME_FAILED, zero, zero)
+    lo, hi, out_lo, out_hi, n_und, n_fail = jax.lax.fori_loop(0, n_bisect + 2, step, carry)
+    o_lo, o_hi = out_lo, out_hi
 
     no_cycle = ~jnp.all(jnp.isfinite(y_unit))
     status = jnp.where(out_lo == OUTCOME_GROWS, THRESHOLD_ALWAYS_GROWS,
@@ -335,29 +423,38 @@ def _bisect_column(params, omega, y_unit, hb_scale, lower, upper, decay_fraction
     status = jnp.where((out_lo == OUTCOME_FAILED) & (out_hi != OUTCOME_GROWS), THRESHOLD_FAILED, status)
     status = jnp.where(no_cycle, THRESHOLD_NO_CYCLE, status).astype(jnp.int32)
     found = status == THRESHOLD_FOUND
+    if edge:
+        edge_amp, edge_blocks = _edge_amplitude(params, omega, y_unit, lo, hi, options)
+        edge_amp = jnp.where(found, edge_amp, jnp.nan)
+        edge_blocks = jnp.where(found, edge_blocks, 0)
+    else:
+        edge_amp, edge_blocks = jnp.full_like(lo, jnp.nan), jnp.zeros((), jnp.int32)
     return DisturbanceThreshold(
         threshold=jnp.where(found, jnp.sqrt(lo * hi), jnp.nan), lower=lo, upper=hi, status=status,
         outcome_lower=o_lo, outcome_upper=o_hi, n_undecided=n_und, n_failed=n_fail,
-        scale=hb_scale, shape=shape,
+        scale=hb_scale, edge_amplitude=edge_amp, edge_blocks=edge_blocks,
     )
 
 
+@functools.partial(jax.jit, static_argnames=("shape",))
 def _column_inputs(params, omega, hb_result: HBThreshold, shape):
-    """Unit disturbance state and outcome scale for one column."""
-    y_unit = _unit_state(params, omega, hb_result, shape)
-    scale = jnp.where(hb_result.exists, hb_result.theta_x0, jnp.nan)
-    return y_unit, scale
+    """Unit disturbance states (n_c, state), outcome scales and below-amplitudes (n_c,) of a flat
+    column batch (NaN scale where HB has no threshold: ``outcome`` then uses the disturbance)."""
+    def one(p, w, h):
+        return (_unit_state(p, w, h, shape), jnp.where(h.exists, h.theta_x0, jnp.nan),
+                jnp.where(h.exists, h.below_theta_x0, 0.0))
+
+    return jax.vmap(one)(params, omega, hb_result)
 
 
-@functools.partial(jax.jit, static_argnames=("n_bisect", "options", "shape"))
-def _threshold_core(params, omega, hb_result, lower, upper, decay_fraction, grow_factor, *,
-                    n_bisect, options, shape):
-    def column(p, w, h, lo, hi):
-        y_unit, scale = _column_inputs(p, w, h, shape)
-        return _bisect_column(p, w, y_unit, scale, lo, hi, decay_fraction, grow_factor,
-                              n_bisect=n_bisect, options=options, shape=shape)
+@functools.partial(jax.jit, static_argnames=("options", "edge"))
+def _threshold_core(params, omega, y_unit, scale, below, lower, upper, decay_fraction, grow_factor, n_bisect, *,
+                    options, edge):
+    def column(p, w, y, sc, bl, lo, hi):
+        return _bisect_column(p, w, y, sc, bl, lo, hi, decay_fraction, grow_factor, n_bisect,
+                              options=options, edge=edge)
 
-    return jax.vmap(column)(params, omega, hb_result, lower, upper)
+    return jax.vmap(column)(params, omega, y_unit, scale, below, lower, upper)
 
 
 def disturbance_threshold(
@@ -369,9 +466,10 @@ def disturbance_threshold(
     n_bisect: int = 8,
     options: ti.IntegrationOptions = THRESHOLD_OPTIONS,
     shape: str = "roll",
-    decay_fraction=0.1,
+    decay_fraction=0.5,
     grow_factor=2.0,
     hb_result: HBThreshold | None = None,
+    edge: bool = False,
 ) -> DisturbanceThreshold:
     """The smallest disturbance theta_x(0) [rad] that sends the rotor to the large cycle.
 
@@ -386,12 +484,15 @@ def disturbance_threshold(
             omega, lower and upper); every column is bisected in the same batched solve.
         omega: rotor speed(s) [Hz].
         lower, upper: the range of disturbance sizes [rad], 0 < lower < upper.
-        n_bisect: bisection steps (static).
+        n_bisect: bisection steps (a traced loop count: changing it does not recompile).
         options: ``IntegrationOptions`` (static); the default ``THRESHOLD_OPTIONS``.
-        shape: 'roll' or 'cycle' (static).
+        shape: 'roll' or 'cycle'.
         decay_fraction, grow_factor: the outcome rule's thresholds.
         hb_result: the ``hb_threshold`` of these columns, if already computed (it sets the
             outcome scale and, for shape='cycle', the disturbance shape).
+        edge: also measure the amplitude of the unstable cycle that the bracket's trajectories
+            shadow (``edge_amplitude``; two more solves with histories; static). It needs a
+            narrow bracket: n_bisect >~ 20 for a range ratio upper / lower ~ 5.
 
     Returns:
         ``DisturbanceThreshold`` with fields of the batch shape. status ALWAYS_GROWS / ALWAYS_DECAYS
@@ -405,27 +506,31 @@ def disturbance_threshold(
     bshape = hb._batch_shape(params, omega, lower, upper, hb_result.theta_x0)
     size = int(np.prod(bshape, dtype=int))
     flat = hb._flatten_params(params, bshape)
-    b = lambda x: jnp.broadcast_to(x, bshape).reshape((size,))  # noqa: E731
+    b = lambda x: jnp.broadcast_to(x, bshape).reshape((size,))
     hb_flat = jax.tree_util.tree_map(b, hb_result)
-    out = _threshold_core(flat, b(omega), hb_flat, b(lower), b(upper), _float(decay_fraction),
-                          _float(grow_factor), n_bisect=int(n_bisect), options=options, shape=shape)
-    return hb._unflatten(out, bshape)
+    omega_flat = b(omega)
+    y_unit, scale, below = _column_inputs(flat, omega_flat, hb_flat, shape)
+    out = _threshold_core(flat, omega_flat, y_unit, scale, below, b(lower), b(upper), _float(decay_fraction),
+                          _float(grow_factor), jnp.asarray(int(n_bisect), jnp.int32), options=options,
+                          edge=bool(edge))
+    out = hb._unflatten(out, bshape)
+    return DisturbanceThreshold(**{f: getattr(out, f) for f in DisturbanceThreshold.__dataclass_fields__
+                                   if f != "shape"}, shape=shape)
 
 
 # --------------------------------------------------------------------------------------------
 # Basin maps
 
 
-@functools.partial(jax.jit, static_argnames=("options", "shape"))
-def _grid_core(params, omega, hb_result, disturbances, decay_fraction, grow_factor, *, options, shape):
-    def column(p, w, h):
-        y_unit, scale = _column_inputs(p, w, h, shape)
-        s = _simulate_sizes(p, w, y_unit, disturbances, options)
-        code = _classify(s, disturbances, scale, decay_fraction, grow_factor)
-        return code, fuselage_amplitude(s), s.status
+@functools.partial(jax.jit, static_argnames=("options",))
+def _grid_core(params, omega, y_unit, scale, below, disturbances, decay_fraction, grow_factor, *, options):
+    def point(p, w, y, sc, bl, a):
+        s = ti.simulate(p, w, 0.0, y0=a * y, options=options)
+        return _classify(s, a, sc, bl, decay_fraction, grow_factor), fuselage_amplitude(s), s.status
 
     # vmap over columns of a vmap over disturbances: one batched solve of the whole grid.
-    code, amplitude, status = jax.vmap(column)(params, omega, hb_result)
+    column = lambda p, w, y, sc, bl: jax.vmap(lambda a: point(p, w, y, sc, bl, a))(disturbances)
+    code, amplitude, status = jax.vmap(column)(params, omega, y_unit, scale, below)
     return code.T, amplitude.T, status.T
 
 
@@ -461,11 +566,10 @@ def basin_map(
     shape: str = "roll",
     lower=0.05,
     upper=2.0,
-    n_bisect: int = 8,
+    n_bisect: int = 26,
     options: ti.IntegrationOptions = THRESHOLD_OPTIONS,
-    decay_fraction=0.1,
+    decay_fraction=0.5,
     grow_factor=2.0,
-    check_hb: bool = True,
 ) -> BasinMap:
     """Outcome of time integration over (disturbance size, rotor speed) or (size, m_db).
 
@@ -477,15 +581,15 @@ def basin_map(
             (1-D; broadcast with omega). Needs a damper law that uses m_db.
         shape: disturbance shape of the map, 'roll' or 'cycle'.
         lower, upper, n_bisect: range and steps of the per-column threshold bisection
-            (``disturbance_threshold``).
+            (``disturbance_threshold``, with ``edge=True``); the default 26 steps narrow a range
+            ratio of 40 to ~6e-8, which the edge amplitude needs.
         options, decay_fraction, grow_factor: as in ``disturbance_threshold``.
-        check_hb: also bisect with shape='cycle' (when the map's shape is 'roll') to decide
-            where harmonic balance applies; False skips it (cycle_threshold is then the map's
-            threshold and hb_applies compares the map's shape with HB).
 
     Returns a ``BasinMap``: the grid outcome is one batched solve of every point; each bisection
-    step is one batched solve of every column. "HB applies" in a column when the cycle-shaped
-    threshold is within ``HB_AGREEMENT`` (10 %) of the HB threshold.
+    step is one batched solve of every column. Harmonic balance "applies" in a column when the
+    amplitude of the time-domain unstable cycle (the edge amplitude, whichever the disturbance
+    shape) is within ``HB_AGREEMENT`` (10 %) of the HB threshold cycle. The disturbance threshold
+    itself is not the criterion: it depends on the shape of the disturbance (docs/thresholds.md).
     """
     _check(params, shape, options, n_bisect)
     disturbances = _float(disturbances)
@@ -493,17 +597,16 @@ def basin_map(
         raise ValueError(f"disturbances: expected a 1-D array of sizes [rad], got shape {tuple(disturbances.shape)}")
     batch, omega_c, m_db_c = _columns(params, omega, m_db)
     hb_result = hb_threshold(batch, omega_c)
-    code, amplitude, status = _grid_core(batch, omega_c, hb_result, disturbances, _float(decay_fraction),
-                                         _float(grow_factor), options=options, shape=shape)
-    kw = dict(lower=lower, upper=upper, n_bisect=n_bisect, options=options, decay_fraction=decay_fraction,
-              grow_factor=grow_factor, hb_result=hb_result)
-    threshold = disturbance_threshold(batch, omega_c, shape=shape, **kw)
-    if shape == "cycle" or not check_hb:
-        cycle = threshold
-    else:
-        cycle = disturbance_threshold(batch, omega_c, shape="cycle", **kw)
-    rel = cycle.threshold / hb_result.theta_x0 - 1.0
+    y_unit, scale, below = _column_inputs(batch, omega_c, hb_result, shape)
+    code, amplitude, status = _grid_core(batch, omega_c, y_unit, scale, below, disturbances, _float(decay_fraction),
+                                         _float(grow_factor), options=options)
+    threshold = disturbance_threshold(batch, omega_c, shape=shape, lower=lower, upper=upper, n_bisect=n_bisect,
+                                      options=options, decay_fraction=decay_fraction, grow_factor=grow_factor,
+                                      hb_result=hb_result, edge=True)
+    rel_threshold = threshold.threshold / hb_result.theta_x0 - 1.0
+    rel = threshold.edge_amplitude / hb_result.theta_x0 - 1.0
     applies = jnp.isfinite(rel) & (jnp.abs(rel) <= HB_AGREEMENT)
     return BasinMap(disturbances=disturbances, omega=omega_c, m_db=m_db_c, outcome=code,
-                    final_amplitude=amplitude, status=status, threshold=threshold, cycle_threshold=cycle,
-                    hb=hb_result, hb_relative_difference=rel, hb_applies=applies, shape=shape)
+                    final_amplitude=amplitude, status=status, threshold=threshold, hb=hb_result,
+                    threshold_relative_difference=rel_threshold, hb_relative_difference=rel,
+                    hb_applies=applies, shape=shape)
