@@ -273,6 +273,20 @@ def _overlay_boundary(ax, data: SweepData, x: str, y: str) -> bool:
     return True
 
 
+def _overlay_threshold(ax, data: SweepData, x: str, y: str) -> bool:
+    """Disturbance thresholds over a (column axis, theta_x0) map: time integration and HB."""
+    t = data.attrs.get("threshold")
+    if not t or y != "theta_x0" or t.get("axis") != x:
+        return False
+    values = np.asarray(t["values"], float)
+    ax.plot(values, np.asarray(t["threshold"], float), color="k", lw=1.6, marker="s", ms=3.5)
+    hb = np.asarray(t["hb_threshold"], float)
+    applies = np.asarray(t["hb_applies"], bool)
+    ax.plot(values, hb, color="w", lw=1.4, ls="--")
+    ax.plot(values[applies], hb[applies], ls="none", marker="o", ms=4, mfc="w", mec="k")
+    return True
+
+
 def stability_map(data: SweepData, *, x: str | None = None, y: str | None = None,
                   select: dict[str, float] | None = None, amplitude_source: str | None = None) -> Figure:
     """2-D stability map over two grid axes (x = Omega when present): the ``map`` plot kind.
@@ -337,6 +351,7 @@ def stability_map(data: SweepData, *, x: str | None = None, y: str | None = None
             _regime_panel(fig, ax, data, xe, ye, grid)
         if _overlay_boundary(ax, data, x, y):
             drew_boundary = True
+        drew_threshold = _overlay_threshold(ax, data, x, y)
         ax.set_xlabel(axis_label(data, x))
         if xlog:
             ax.set_xscale("log")
@@ -345,9 +360,17 @@ def stability_map(data: SweepData, *, x: str | None = None, y: str | None = None
         ax.set_xlim(xe[0], xe[-1])
         ax.set_ylim(ye[0], ye[-1])
     axs[0].set_ylabel(axis_label(data, y))
+    handles, labels = [], []
     if drew_boundary:
-        axs[0].legend([Line2D([], [], **_BOUNDARY_STYLE)], [r"linear stability boundary ($\Omega$ band edges)"],
-                      loc="lower left", fontsize="small", framealpha=0.85)
+        handles.append(Line2D([], [], **_BOUNDARY_STYLE))
+        labels.append(r"linear stability boundary ($\Omega$ band edges)")
+    if drew_threshold:
+        handles += [Line2D([], [], color="k", lw=1.6, marker="s", ms=3.5), Line2D([], [], color="0.5", lw=1.4, ls="--"),
+                    Line2D([], [], ls="none", marker="o", ms=4, mfc="w", mec="k")]
+        labels += ["disturbance threshold (time integration, bisection)", "harmonic-balance threshold cycle",
+                   "HB cycle within 10 % of the time-domain one"]
+    if handles:
+        axs[0].legend(handles, labels, loc="lower left", fontsize="small", framealpha=0.85)
     set_title(fig, data, "stability map")
     return fig
 

@@ -35,6 +35,17 @@ def load_sweep_data(path: str) -> SweepData:
                 "lower": stored.fields[_BOUNDARY + "lower"],
                 "upper": stored.fields[_BOUNDARY + "upper"],
             }
+    if "threshold/threshold" in stored.fields:
+        axes = stored.field_dims.get("threshold/threshold", ())
+        if len(axes) == 1 and axes[0] in stored.axes:
+            attrs["threshold"] = {
+                "axis": axes[0],
+                "values": stored.axes[axes[0]],
+                "threshold": stored.fields["threshold/threshold"],
+                "hb_threshold": stored.fields["threshold/hb_threshold"],
+                "hb_applies": stored.fields["threshold/hb_applies"].astype(bool),
+                "shape": str(stored.attrs.get("threshold_shape", "roll")),
+            }
     return SweepData(axes=dict(stored.axes), axis_units=dict(stored.axis_units), fields=fields,
                      field_attrs={p: stored.field_attrs.get(p, {}) for p in fields}, boundary=boundary, attrs=attrs)
 

@@ -4,15 +4,16 @@ Rules, first match wins:
 1. failed: the time integration failed (solver failure or NaN), or neither harmonic balance nor
    time integration could say anything (harmonic balance alone with no converged Newton seed
    inside the linear band counts as ``unbounded``, see 4).
-2. disturbance_dependent: harmonic balance finds more than one limit cycle (a small unstable
-   one, the threshold, and a larger one: dry friction, a subcritical fold), or, without time
-   integration, finds one where the linear analysis says the rest state is stable. Two
+2. Without time integration, disturbance_dependent: harmonic balance finds more than one limit
+   cycle (a small unstable one, the threshold, and a larger one: dry friction, a subcritical
+   fold), or finds one where the linear analysis says the rest state is stable. Two
    attractors coexist and the disturbance decides which one the rotor reaches: rest or a
    limit cycle where the rest state is linearly stable; where it is unstable (dry friction
    inside the linear band, whose small-amplitude stickiness the linear analysis ignores), the
    rest state held by friction or a limit cycle.
-3. With time integration: unbounded (left the bound, or still growing at t_end), limit_cycle
-   (settled with a non-zero amplitude) or stable (at rest, or decaying).
+3. With time integration, what happened from the point's disturbance: unbounded (left the
+   bound, or still growing at t_end), limit_cycle (settled with a non-zero amplitude) or stable
+   (at rest, or decaying). A basin map over theta_x0 shows the disturbance dependence itself.
 4. Without it: stable (linearly stable, no limit cycle), limit_cycle (a limit cycle found) or
    unbounded (linearly unstable and no limit cycle: nothing bounds the growth).
 
@@ -68,9 +69,9 @@ def classify(linear=None, hb=None, ode=None):
             code = jnp.where(~has_cycle & ~linear.stable, UNBOUNDED, code)
     elif linear is not None:
         code = jnp.where(linear.stable, STABLE, UNBOUNDED)
-    if hb is not None:
+    if hb is not None and ode is None:
         several = hb.n_branches > 1
-        coexist = (hb.n_branches > 0) & (linear.stable if (linear is not None and ode is None) else False)
+        coexist = (hb.n_branches > 0) & (linear.stable if linear is not None else False)
         failed = code == FAILED
         code = jnp.where((several | coexist) & ~failed, DISTURBANCE_DEPENDENT, code)
     return code

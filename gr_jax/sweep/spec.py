@@ -42,7 +42,7 @@ UNITS = {
 }
 PLOT_KINDS = ("amplitude", "growth_rate", "map", "hb_vs_ode", "time_history", "phase_plane", "spectrum",
               "lyapunov")
-ANALYSES = ("linear", "hb", "ode", "lyapunov")
+ANALYSES = ("linear", "hb", "ode", "lyapunov", "threshold")
 
 _TOP_KEYS = ("model", "grid", "analyses", "output", "plots", "run", "title")
 _MODEL_KEYS = ("preset", "blade_damper", "fuselage", "geometry", "N", "params")
@@ -54,6 +54,7 @@ _ODE_KEYS = ("t_end", "window", "theta_x0", "theta_z0", "dt", "method", "rtol", 
 MAX_HISTORY_POINTS = 64
 _LYAPUNOV_KEYS = ("t_transient", "t_record", "dt", "renorm_interval", "n_blocks", "theta_x0", "theta_z0",
                   "sign_smoothing", "bound")
+_THRESHOLD_KEYS = ("shape", "lower", "upper", "n_bisect", "t_end", "sign_smoothing")
 _RUN_KEYS = ("chunk_size",)
 DEFAULT_CHUNK_SIZE = 256
 
@@ -334,6 +335,8 @@ def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[st
             out[name] = hb
         elif name == "lyapunov":
             out[name] = _lyapunov_section(settings, path, base, names)
+        elif name == "threshold":
+            out[name] = _threshold_section(settings, path, base, axes)
         else:
             _check_keys(settings, _ODE_KEYS, path)
             if base.N < 2:
@@ -392,6 +395,26 @@ def _lyapunov_section(settings: dict, path: str, base: RotorParams, grid_names: 
     if abs(blocks - round(blocks)) > 1e-6 * max(1.0, blocks) or round(blocks) < 1:
         raise ConfigError(f"{path}.n_blocks", f"t_record / renorm_interval must split into {full['n_blocks']} "
                           f"equal blocks, got {full['t_record']!r} / {full['renorm_interval']!r}")
+    return out
+
+
+def _threshold_section(settings: dict, path: str, base: RotorParams, axes) -> dict:
+    _check_keys(settings, _THRESHOLD_KEYS, path)
+    if base.N < 3 or base.geometry != "linear":
+        raise ConfigError(path, "the threshold is compared with harmonic balance: it needs N >= 3 and geometry 'linear'")
+    if len([a for a in axes if a.name != "theta_x0"]) > 2:
+        raise ConfigError(path, "thresholds are computed per column of at most two axes besides theta_x0")
+    out: dict[str, Any] = {}
+    if "shape" in settings:
+        out["shape"] = _choice(settings["shape"], ("roll", "cycle"), f"{path}.shape")
+    for key in ("lower", "upper", "t_end", "sign_smoothing"):
+        if key in settings:
+            out[key] = _number(settings[key], f"{path}.{key}", positive=True)
+    if "n_bisect" in settings:
+        out["n_bisect"] = _positive_int(settings["n_bisect"], f"{path}.n_bisect")
+    lower, upper = out.get("lower", 0.05), out.get("upper", 2.0)
+    if lower >= upper:
+        raise ConfigError(f"{path}.upper", f"must be above lower ({lower!r}), got {upper!r}")
     return out
 
 
