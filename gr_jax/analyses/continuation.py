@@ -36,7 +36,7 @@ bound theta_x0 = 0 at the next onset. Each point carries the slow-flow stability
 from __future__ import annotations
 
 import functools
-from typing import Callable
+from collections.abc import Callable
 
 import equinox as eqx
 import jax
@@ -45,7 +45,11 @@ import numpy as np
 
 from ..models import harmonic_balance as hbm
 from ..models import slow_flow as sfm
-from ..parameters import BLADE_COEFFICIENTS, PARAMETER_NAMES, SCALAR_COEFFICIENTS, RotorParams
+from ..parameters import (
+    BLADE_COEFFICIENTS,
+    PARAMETER_NAMES,
+    RotorParams,
+)
 from . import harmonic_balance as hba
 
 #: End reasons (``Curve.end_reason``; ``END_REASONS[code]``).
@@ -99,7 +103,7 @@ class ContinuationOptions(eqx.Module):
                 raise ValueError(f"{name}: must be > 0, got {value!r}")
 
     def _numbers(self):
-        f = lambda x: jnp.asarray(x, dtype=jnp.result_type(float))  # noqa: E731
+        f = lambda x: jnp.asarray(x, dtype=jnp.result_type(float))
         return dict(step=f(self.step), min_step=f(self.min_step), max_step=f(self.max_step), tol=f(self.tol),
                     residual_tol=f(self.residual_tol), target=f(self.target_iterations),
                     cos_turn=jnp.cos(f(self.max_turn)), max_correction=f(self.max_correction))
@@ -206,7 +210,7 @@ def _continue(G, z0, direction, lower, upper, fix_index, numbers, *, max_points,
     def body(s):
         z, t, h = s["z"], s["t"], s["h"]
         z_pred = z + h * t
-        H = lambda y: jnp.concatenate([G(y), jnp.dot(t, y - z_pred)[None]])  # noqa: E731
+        H = lambda y: jnp.concatenate([G(y), jnp.dot(t, y - z_pred)[None]])
         y, k, good = _newton(H, z_pred, tol, max_newton)
         good = good & (max_res(y) < res_tol)
         tau = _tangent(Gz(y), t)
@@ -361,10 +365,8 @@ def branch_residual(v, value, args):
     """
     params, omega, name = args
     params, omega = with_parameter(params, omega, name, value)
-    n = v.shape[0]
-    shape = v.at[n - 2].set(1.0)
-    Y, lam = sfm._hb_state(params, shape)
-    return sfm.residual(params, omega, lam, Y, scale=v[n - 2])
+    Y_hat, a, lam = sfm.normalized_state(params, v)
+    return sfm.residual(params, omega, lam, Y_hat, scale=a)
 
 
 class LimitCycleBranch(eqx.Module):
@@ -375,13 +377,16 @@ class LimitCycleBranch(eqx.Module):
         omega: rotor speed [Hz] (= parameter for an Omega continuation).
         theta_x0 [rad], xi0 (scaled lag), phi0 [rad], lam [Hz], theta_z0 [rad] (0 for roll),
         xi_c, xi_s, theta_zc, theta_zs: the HB solution (MODEL.md section 5).
-        stable: slow-flow stable (every eigenvalue left after removing the phase one has Re < 0).
+        stable: slow-flow stable (every eigenvalue left after removing the phase one has Re < 0);
+            False at an onset point (theta_x0 = 0), where the branch meets the trivial solution
+            and one eigenvalue is zero.
         growth_rate: largest real part of those eigenvalues [Hz].
         converged: corrector converged (max |residual / theta_x0| < residual_tol) and the root is
             physical (theta_x0 >= 0, 0 < lam < omega).
         v: the continuation unknowns (u, w[, z_c, z_s], theta_x0, lam).
-    Folds (``batch + (max_folds,)``): fold_parameter, fold_theta_x0, fold_lam, fold_converged,
-        n_folds (found; more than max_folds are counted but not stored).
+    Folds (``batch + (max_folds,)``, located by Newton on the Moore-Spence system): fold_parameter,
+        fold_v (its unknowns v), fold_theta_x0, fold_lam, fold_converged, n_folds (found; more
+        than max_folds are counted but not stored).
     n_points, end_reason (``END_REASONS``; ``bound`` = the branch ended at an onset, theta_x0 = 0).
     """
 
@@ -401,6 +406,7 @@ class LimitCycleBranch(eqx.Module):
     converged: jax.Array
     v: jax.Array
     fold_parameter: jax.Array
+    fold_v: jax.Array
     fold_theta_x0: jax.Array
     fold_lam: jax.Array
     fold_converged: jax.Array
@@ -428,7 +434,7 @@ def _package_branch(params, omega, name, curve: Curve) -> LimitCycleBranch:
     else:
         zc = zs = jnp.zeros_like(a)
     ok = stored & curve.converged & (a >= 0) & (lam > 0) & (lam < omegas)
-    mask = lambda x: jnp.where(ok, x, jnp.nan)  # noqa: E731
+    mask = lambda x: jnp.where(ok, x, jnp.nan)
     rate = jnp.where(ok, rate, jnp.nan)
 
     def fold_point(zf):
@@ -439,8 +445,8 @@ def _package_branch(params, omega, name, curve: Curve) -> LimitCycleBranch:
         parameter=mask(value), omega=mask(omegas), theta_x0=mask(a), xi0=mask(jnp.hypot(xi_c, xi_s)),
         phi0=mask(jnp.arctan2(xi_s, xi_c)), lam=mask(lam), theta_z0=mask(jnp.hypot(zc, zs)),
         xi_c=mask(xi_c), xi_s=mask(xi_s), theta_zc=mask(zc), theta_zs=mask(zs),
-        stable=ok & (rate < 0), growth_rate=rate, converged=ok, v=jnp.where(ok[:, None], v, jnp.nan),
-        fold_parameter=fp, fold_theta_x0=fa, fold_lam=flam, fold_converged=curve.fold_converged,
+        stable=ok & (rate < 0) & (a > 0), growth_rate=rate, converged=ok, v=jnp.where(ok[:, None], v, jnp.nan),
+        fold_parameter=fp, fold_v=curve.folds[:, :n], fold_theta_x0=fa, fold_lam=flam, fold_converged=curve.fold_converged,
         n_folds=curve.n_folds, n_points=curve.n_points, end_reason=curve.end_reason,
     )
 
@@ -511,6 +517,10 @@ def limit_cycle_branch(
 
     Returns ``LimitCycleBranch``. A branch from the lower onset of a hydraulic rotor crosses the
     band, folds, and ends (``end_reason`` = ``bound``) at the next onset on its unstable part.
+
+    The arclength is measured in the plain Euclidean norm of (v, parameter), so the step limits
+    of ``options`` are in those units: with amplitudes of order 100 rad (m_hx = 0) raise
+    ``max_step`` accordingly, or the parameter advances very slowly.
     """
     hba._check(params)
     if parameter not in OMEGA_NAMES and parameter not in PARAMETER_NAMES:
@@ -519,7 +529,7 @@ def limit_cycle_branch(
         raise ValueError(f"parameter: blade_damper={params.blade_damper!r} does not use {parameter}")
     if parameter in ("eps3", "P_z", "n_z", "m_hz", "m_dz") and not params.pitch:
         raise ValueError(f"parameter: {parameter} enters only the roll_pitch fuselage")
-    f = lambda x: jnp.asarray(x, dtype=jnp.result_type(float))  # noqa: E731
+    f = lambda x: jnp.asarray(x, dtype=jnp.result_type(float))
     from_onset = start is None
     if from_onset and parameter not in OMEGA_NAMES:
         raise ValueError("start: a continuation in a parameter other than Omega needs a start solution "
@@ -549,6 +559,13 @@ def limit_cycle_branch(
 
 
 __all__ = [
-    "ContinuationOptions", "Curve", "LimitCycleBranch", "END_REASONS", "continue_curve", "limit_cycle_branch",
-    "branch_residual", "with_parameter", "parameter_value", "SCALAR_COEFFICIENTS",
+    "END_REASONS",
+    "ContinuationOptions",
+    "Curve",
+    "LimitCycleBranch",
+    "branch_residual",
+    "continue_curve",
+    "limit_cycle_branch",
+    "parameter_value",
+    "with_parameter",
 ]
