@@ -14,6 +14,12 @@ _jax.config.update("jax_enable_x64", True)
 
 __version__ = "0.1.0"
 
+from .analyses.continuation import (  # noqa: E402
+    ContinuationOptions as ContinuationOptions,
+    LimitCycleBranch as LimitCycleBranch,
+    continue_curve as continue_curve,
+    limit_cycle_branch as limit_cycle_branch,
+)
 from .analyses.floquet import (  # noqa: E402
     FloquetResult as FloquetResult,
     floquet_analysis as floquet_analysis,
@@ -37,6 +43,16 @@ from .analyses.linear import (  # noqa: E402
     linear_stability as linear_stability,
     multiblade_eigenvalues as multiblade_eigenvalues,
     unstable_bands as unstable_bands,
+)
+from .analyses.lyapunov import (  # noqa: E402
+    LyapunovResult as LyapunovResult,
+    largest_lyapunov as largest_lyapunov,
+    lyapunov_exponent as lyapunov_exponent,
+)
+from .analyses.thresholds import (  # noqa: E402
+    basin_map as basin_map,
+    disturbance_threshold as disturbance_threshold,
+    hb_threshold as hb_threshold,
 )
 from .analyses.time_integration import (  # noqa: E402
     STATUS_NAMES as STATUS_NAMES,

@@ -139,7 +139,7 @@ def _lines_with_data(ax):
 
 def test_plot_kinds_are_the_contract():
     assert PLOT_KINDS == ("amplitude", "growth_rate", "map", "hb_vs_ode", "time_history",
-                          "phase_plane", "spectrum", "lyapunov")
+                          "phase_plane", "spectrum", "lyapunov", "bifurcation")
 
 
 @pytest.mark.parametrize("kind,which", [

@@ -8,6 +8,7 @@ beyond writing images with :func:`render`.
 from .data import SweepData as SweepData
 from .figures import (
     amplitude as amplitude,
+    bifurcation as bifurcation,
     growth_rate as growth_rate,
     hb_vs_ode as hb_vs_ode,
     lyapunov as lyapunov,

@@ -507,3 +507,65 @@ def lyapunov(data: SweepData, *, x: str | None = None, curves: str | None = None
                 "2 standard errors"], loc="outside right lower", fontsize="small")
     set_title(fig, data, "chaos indicator: largest Lyapunov exponent (tangent equations)")
     return fig
+
+
+def bifurcation(data: SweepData, *, select: dict[str, float] | None = None) -> Figure:
+    """Bifurcation diagram: limit-cycle roll amplitude of every continued branch against Omega.
+
+    Stable parts (slow flow) solid, unstable parts dashed, folds marked; one colour per value
+    of the grid's other axis; time-integration amplitudes (``ode/theta_x_amp``) as circles when
+    the sweep ran them. Needs the sweep's ``branches`` analysis (``attrs["branches"]``).
+    """
+    data = _prepare(data, select)
+    branches = data.attrs.get("branches")
+    if branches is None:
+        raise ValueError("bifurcation plot: needs dataset 'branches/theta_x0' (analyses.branches), "
+                         f"which this sweep does not hold (it holds: {', '.join(sorted(data.fields))})")
+    axis = branches["axis"]
+    values = np.asarray(branches["values"], float)
+    p = np.asarray(branches["parameter"], float)
+    a = np.asarray(branches["theta_x0"], float)
+    stable = np.asarray(branches["stable"]).astype(bool)
+    colors = curve_colors(values.size)
+    fig = Figure(figsize=(7.6, 4.8), layout="constrained")
+    ax = fig.subplots()
+    for c, color in enumerate(colors):
+        for b in range(p.shape[1]):
+            ok = np.isfinite(p[c, b]) & np.isfinite(a[c, b])
+            if not ok.any():
+                continue
+            # Each point's class drawn on the segments next to it, so a change shows at the point.
+            st = np.where(ok & stable[c, b], a[c, b], np.nan)
+            un = np.where(ok & ~stable[c, b], a[c, b], np.nan)
+            for seg, ls in ((st, "-"), (un, "--")):
+                grown = seg.copy()
+                grown[1:] = np.where(np.isnan(grown[1:]) & np.isfinite(seg[:-1]) & ok[1:], a[c, b, 1:], grown[1:])
+                ax.plot(p[c, b], grown, ls=ls, color=color, lw=1.6)
+        fp = np.asarray(branches["fold_parameter"], float)[c].reshape(-1)
+        fa = np.asarray(branches["fold_theta_x0"], float)[c].reshape(-1)
+        ax.plot(fp, fa, ls="none", marker="x", ms=7, mew=1.6, color=color)
+    if data.has("ode/theta_x_amp") and "Omega" in data.axes:
+        amp = np.asarray(data.fields["ode/theta_x_amp"], float)
+        dims = list(data.dims)
+        if axis and axis in dims:
+            amp = np.moveaxis(amp, [dims.index(axis), dims.index("Omega")], [0, 1])
+        else:
+            amp = amp.reshape(1, -1)
+        for c, color in enumerate(colors[: amp.shape[0]]):
+            ax.plot(data.axes["Omega"], amp[c], ls="none", marker="o", ms=4.5, mfc="none", mew=1.1, color=color)
+    ax.set_xlabel(axis_label(data, "Omega"))
+    ax.set_ylabel(f"{ROLL_AMPLITUDE} [rad]")
+    ax.set_ylim(bottom=0.0)
+    ax.grid(alpha=0.3)
+    handles = [Line2D([], [], color="k", lw=1.6), Line2D([], [], color="k", lw=1.6, ls="--"),
+               Line2D([], [], ls="none", marker="x", ms=7, mew=1.6, color="k")]
+    labels = ["stable limit cycle (slow flow)", "unstable limit cycle", "fold"]
+    if data.has("ode/theta_x_amp"):
+        handles.append(Line2D([], [], ls="none", marker="o", ms=4.5, mfc="none", color="k"))
+        labels.append("time integration")
+    fig.legend(handles, labels, loc="outside right lower", fontsize="small")
+    if axis:
+        fig.legend([Line2D([], [], color=col, lw=1.6) for col in colors],
+                   [value_text(data, axis, v) for v in values], loc="outside right upper", fontsize="small")
+    set_title(fig, data, "bifurcation diagram: harmonic-balance branches by continuation")
+    return fig

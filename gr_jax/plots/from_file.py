@@ -37,15 +37,27 @@ def load_sweep_data(path: str) -> SweepData:
             }
     if "threshold/threshold" in stored.fields:
         axes = stored.field_dims.get("threshold/threshold", ())
-        if len(axes) == 1 and axes[0] in stored.axes:
+        # A curve over one column axis; axes of one value (a fixed rotor speed) are squeezed out.
+        long_axes = [a for a in axes if a in stored.axes and len(stored.axes[a]) > 1]
+        if len(long_axes) == 1 and all(a in stored.axes for a in axes):
+            squeeze = lambda v: np.asarray(v).reshape(-1)  # noqa: E731
             attrs["threshold"] = {
-                "axis": axes[0],
-                "values": stored.axes[axes[0]],
-                "threshold": stored.fields["threshold/threshold"],
-                "hb_threshold": stored.fields["threshold/hb_threshold"],
-                "hb_applies": stored.fields["threshold/hb_applies"].astype(bool),
+                "axis": long_axes[0],
+                "values": stored.axes[long_axes[0]],
+                "threshold": squeeze(stored.fields["threshold/threshold"]),
+                "hb_threshold": squeeze(stored.fields["threshold/hb_threshold"]),
+                "hb_applies": squeeze(stored.fields["threshold/hb_applies"]).astype(bool),
                 "shape": str(stored.attrs.get("threshold_shape", "roll")),
             }
+    if "branches/theta_x0" in stored.fields:
+        dims = stored.field_dims.get("branches/theta_x0", ())
+        column_axis = dims[0] if dims and dims[0] in stored.axes else ""
+        attrs["branches"] = {
+            "axis": column_axis,
+            "values": stored.axes[column_axis] if column_axis else np.array([np.nan]),
+            **{name: stored.fields[f"branches/{name}"] for name in
+               ("parameter", "theta_x0", "lam", "stable", "fold_parameter", "fold_theta_x0", "n_points")},
+        }
     return SweepData(axes=dict(stored.axes), axis_units=dict(stored.axis_units), fields=fields,
                      field_attrs={p: stored.field_attrs.get(p, {}) for p in fields}, boundary=boundary, attrs=attrs)
 

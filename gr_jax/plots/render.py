@@ -10,12 +10,12 @@ from matplotlib.figure import Figure
 
 from ._common import MAX_PANELS
 from .data import SweepData
-from .figures import amplitude, growth_rate, hb_vs_ode, lyapunov, stability_map
+from .figures import amplitude, bifurcation, growth_rate, hb_vs_ode, lyapunov, stability_map
 from .histories import phase_plane, spectrum, time_history
 
 #: The plot kinds, by the names the CLI and the YAML ``plots`` key use.
 PLOT_KINDS = ("amplitude", "growth_rate", "map", "hb_vs_ode", "time_history", "phase_plane", "spectrum",
-              "lyapunov")
+              "lyapunov", "bifurcation")
 
 PLOTTERS: dict[str, Callable[..., Figure]] = {
     "amplitude": amplitude,
@@ -26,6 +26,7 @@ PLOTTERS: dict[str, Callable[..., Figure]] = {
     "phase_plane": phase_plane,
     "spectrum": spectrum,
     "lyapunov": lyapunov,
+    "bifurcation": bifurcation,
 }
 assert tuple(PLOTTERS) == PLOT_KINDS
 
@@ -63,6 +64,8 @@ def default_kinds(data: SweepData) -> list[str]:
     if (len(dims) == 2 and min(data.grid_shape) > 1
             and (data.has("map/regime") or has_hb or has_ode or data.has("linear/growth_rate"))):
         kinds.append("map")
+    if data.attrs.get("branches") is not None:
+        kinds.append("bifurcation")
     if lines and data.has("lyapunov/exponent"):
         kinds.append("lyapunov")
     if data.has("ode/history/t", "ode/history/theta_x") and np.isfinite(

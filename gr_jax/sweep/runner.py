@@ -160,6 +160,10 @@ def run_sweep(spec: SweepSpec, *, output: str | None = None, overwrite: bool = F
             write_boundaries(spec, sweep_file)
             if "threshold" in spec.analyses:
                 write_thresholds(spec, sweep_file)
+            if "branches" in spec.analyses:
+                from .branches import write_branches
+
+                write_branches(spec, sweep_file)
             if "ode" in spec.analyses and "history" in spec.analyses["ode"]:
                 sweep_file.write_group("ode/history", {"t": history_times(spec)},
                                        dataset_attrs={"t": {"units": "s", "description": "times of the histories"}},

@@ -41,8 +41,8 @@ UNITS = {
     "theta_x0": "rad", "theta_z0": "rad", "N": "1",
 }
 PLOT_KINDS = ("amplitude", "growth_rate", "map", "hb_vs_ode", "time_history", "phase_plane", "spectrum",
-              "lyapunov")
-ANALYSES = ("linear", "hb", "ode", "lyapunov", "threshold")
+              "lyapunov", "bifurcation")
+ANALYSES = ("linear", "hb", "ode", "lyapunov", "threshold", "branches")
 
 _TOP_KEYS = ("model", "grid", "analyses", "output", "plots", "run", "title")
 _MODEL_KEYS = ("preset", "blade_damper", "fuselage", "geometry", "N", "params")
@@ -55,6 +55,7 @@ MAX_HISTORY_POINTS = 64
 _LYAPUNOV_KEYS = ("t_transient", "t_record", "dt", "renorm_interval", "n_blocks", "theta_x0", "theta_z0",
                   "sign_smoothing", "bound")
 _THRESHOLD_KEYS = ("shape", "lower", "upper", "n_bisect", "t_end", "sign_smoothing")
+_BRANCH_KEYS = ("parameter", "start_omega", "stop_omega", "start", "max_points")
 _RUN_KEYS = ("chunk_size",)
 DEFAULT_CHUNK_SIZE = 256
 
@@ -337,6 +338,8 @@ def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[st
             out[name] = _lyapunov_section(settings, path, base, names)
         elif name == "threshold":
             out[name] = _threshold_section(settings, path, base, axes)
+        elif name == "branches":
+            out[name] = _branches_section(settings, path, base, axes)
         else:
             _check_keys(settings, _ODE_KEYS, path)
             if base.N < 2:
@@ -418,6 +421,28 @@ def _threshold_section(settings: dict, path: str, base: RotorParams, axes) -> di
     return out
 
 
+def _branches_section(settings: dict, path: str, base: RotorParams, axes) -> dict:
+    _check_keys(settings, _BRANCH_KEYS, path)
+    if base.N < 3 or base.geometry != "linear":
+        raise ConfigError(path, "branches are harmonic-balance solutions: they need N >= 3 and geometry 'linear'")
+    if settings.get("parameter", "Omega") != "Omega":
+        raise ConfigError(f"{path}.parameter", f"sweeps continue in Omega; got {settings['parameter']!r} "
+                          "(continue in other parameters with gr_jax.analyses.continuation)")
+    others = [a for a in axes if a.name != "Omega"]
+    if len(others) > 1 or (others and others[0].name not in PARAMETER_NAMES):
+        raise ConfigError(path, "branches take a grid of Omega and at most one model parameter "
+                          f"(one branch family per value); got axes {[a.name for a in axes]}")
+    out: dict[str, Any] = {"parameter": "Omega"}
+    for key in ("start_omega", "stop_omega", "start"):
+        if key in settings:
+            out[key] = _number(settings[key], f"{path}.{key}", positive=True)
+    if "max_points" in settings:
+        out["max_points"] = _positive_int(settings["max_points"], f"{path}.max_points")
+        if out["max_points"] < 2:
+            raise ConfigError(f"{path}.max_points", f"must be >= 2, got {out['max_points']}")
+    return out
+
+
 #: Defaults of analyses.lyapunov (seconds; rad).
 LYAPUNOV_DEFAULTS = {"t_transient": 100.0, "t_record": 200.0, "dt": 0.005, "renorm_interval": 0.05, "n_blocks": 10}
 
@@ -485,11 +510,12 @@ def parse_spec(text: str, *, source: str = "<config>") -> SweepSpec:
                      output=output, plots=plots, chunk_size=chunk_size, text=text, title=title, base_params=base)
 
 
-_PLOT_OPTION_KEYS = ("kind", "x", "curves", "panels", "select")
+_PLOT_OPTION_KEYS = ("kind", "x", "y", "curves", "panels", "select")
 
 
 def _plot_entry(entry, path: str, axes: tuple[Axis, ...]):
-    """A plot kind, or a mapping {kind, x, curves, panels, select} choosing how the grid is drawn."""
+    """A plot kind, or a mapping {kind, x, y, curves, panels, select} choosing how the grid is drawn
+    (``y`` for maps; ``curves`` and ``panels`` for line plots; ``select`` fixes axes at a value)."""
     if isinstance(entry, str):
         return _choice(entry, PLOT_KINDS, path)
     if not isinstance(entry, dict):
@@ -500,7 +526,7 @@ def _plot_entry(entry, path: str, axes: tuple[Axis, ...]):
     kind = _choice(entry["kind"], PLOT_KINDS, f"{path}.kind")
     names = [a.name for a in axes]
     options = {}
-    for key in ("x", "curves", "panels"):
+    for key in ("x", "y", "curves", "panels"):
         if key in entry:
             options[key] = _choice(entry[key], tuple(names), f"{path}.{key}")
     if "select" in entry:

@@ -1,0 +1,134 @@
+"""Limit-cycle branches of a sweep: pseudo-arclength continuation in Omega, stored under /branches.
+
+For each value of the grid's other axis (at most one, besides Omega), every harmonic-balance
+branch over the Omega interval is followed through its folds (``analyses.continuation``), with
+its slow-flow stability per point:
+
+- rotors with a small-amplitude onset (viscous, hydraulic, combined blade dampers) start at
+  each harmonic-balance onset inside the interval (``hb_onset``);
+- rotors with blade dry friction have no onset (the friction holds small motions): the branches
+  start from the harmonic-balance solutions at ``start`` [Hz] (every branch found there), each
+  followed downwards and upwards in Omega.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..analyses.continuation import ContinuationOptions, limit_cycle_branch
+from ..analyses.harmonic_balance import hb_onset, limit_cycles
+from ..parameters import PARAMETER_NAMES
+from .spec import SweepSpec
+
+#: Blade dampers whose limit cycles grow from zero amplitude at an onset.
+ONSET_DAMPERS = ("viscous", "hydraulic", "combined")
+#: Branch slots per column: two onsets, or up to MAX_SEEDS solutions x two directions.
+MAX_SEEDS = 2
+FIELDS = ("parameter", "theta_x0", "xi0", "lam", "stable", "growth_rate", "converged")
+
+
+def _interval(spec: SweepSpec) -> tuple[float, float]:
+    settings = spec.analyses["branches"]
+    omega = next(a for a in spec.axes if a.name == "Omega").values
+    return float(settings.get("start_omega", omega.min())), float(settings.get("stop_omega", omega.max()))
+
+
+def branch_columns(spec: SweepSpec) -> dict:
+    """Every branch of every column: arrays (column, branch, point) and folds (column, branch, fold)."""
+    settings = spec.analyses["branches"]
+    options = ContinuationOptions(max_points=settings.get("max_points", 256))
+    lo, hi = _interval(spec)
+    others = [a for a in spec.axes if a.name != "Omega" and a.name in PARAMETER_NAMES]
+    other = others[0] if others else None
+    base = spec.base_params
+    values = other.values if other is not None else np.array([np.nan])
+    batch = (jax.vmap(lambda v: base.replace(**{other.name: v}))(jnp.asarray(values)) if other is not None
+             else jax.tree_util.tree_map(lambda x: x[None], base))
+    runs = []
+    if base.blade_damper in ONSET_DAMPERS:
+        # Widen the onset search a little: an onset just outside [lo, hi] still starts a branch
+        # that crosses the interval, and the continuation stops at the interval's ends.
+        for index in range(2):
+            runs.append(jax.vmap(lambda p, i=index: limit_cycle_branch(
+                p, "Omega", interval=(lo, hi), onset=i, options=options))(batch))
+    else:
+        omega0 = float(settings.get("start", 0.5 * (lo + hi)))
+        seeds = limit_cycles(batch, jnp.full(values.shape, omega0), max_branches=MAX_SEEDS)
+        for b in range(MAX_SEEDS):
+            y = seeds.branches.y[:, b]
+            for direction in (-1.0, 1.0):
+                runs.append(jax.vmap(lambda p, yy, d=direction: limit_cycle_branch(
+                    p, "Omega", interval=(lo, hi), omega=omega0, start=yy, direction=d, options=options))(batch, y))
+    stack = lambda name: np.stack([np.asarray(getattr(r, name)) for r in runs], axis=1)  # noqa: E731
+    out = {name: stack(name) for name in FIELDS}
+    for name in ("fold_parameter", "fold_theta_x0", "fold_lam", "fold_converged", "n_points", "n_folds", "end_reason"):
+        out[name] = stack(name)
+    # An empty start (no onset in range, no seed solution) leaves NaN rows: keep them, flagged
+    # by n_points = 0, so the branch axis has a fixed size.
+    valid = out["converged"].astype(bool)
+    if base.blade_damper in ONSET_DAMPERS:
+        # A branch from the lower onset that ends on the upper one is the branch from the upper
+        # onset traversed backwards: keep one copy.
+        n = out["n_points"]
+        for c in range(values.size):
+            if n[c, 0] > 0 and n[c, 1] > 0:
+                end0 = out["parameter"][c, 0, n[c, 0] - 1]
+                start1 = out["parameter"][c, 1, 0]
+                if abs(end0 - start1) < 1e-6 * max(1.0, abs(start1)):
+                    valid[c, 1] = False
+                    out["n_points"][c, 1] = 0
+                    out["n_folds"][c, 1] = 0
+                    out["fold_converged"][c, 1] = False
+    for name in ("parameter", "theta_x0", "xi0", "lam", "growth_rate"):
+        out[name] = np.where(valid, out[name], np.nan)
+    out["fold_parameter"] = np.where(out["fold_converged"].astype(bool), out["fold_parameter"], np.nan)
+    out["fold_theta_x0"] = np.where(out["fold_converged"].astype(bool), out["fold_theta_x0"], np.nan)
+    out["axis"] = other.name if other is not None else ""
+    out["values"] = values
+    return out
+
+
+def write_branches(spec: SweepSpec, sweep_file) -> None:
+    """Store ``branch_columns`` under /branches with units and descriptions."""
+    curves = branch_columns(spec)
+    axis = curves.pop("axis") or "column"
+    curves.pop("values")
+    fold_names = ("fold_parameter", "fold_theta_x0", "fold_lam", "fold_converged")
+    datasets, dims, attrs = {}, {}, {}
+    describe = {
+        "parameter": ("Hz", "rotor speed Omega of each branch point"),
+        "theta_x0": ("rad", "roll amplitude of the limit cycle"),
+        "xi0": ("rad", "scaled lag amplitude xi~0 of the limit cycle"),
+        "lam": ("Hz", "whirl frequency lambda"),
+        "stable": ("1", "1 where the slow-flow eigenvalues (phase mode removed) all have Re < 0"),
+        "growth_rate": ("Hz", "largest real part of the slow-flow eigenvalues (phase mode removed)"),
+        "converged": ("1", "1 where the corrector converged to a physical root"),
+        "fold_parameter": ("Hz", "rotor speed of each fold (Moore-Spence Newton, to 1e-6 Hz or better)"),
+        "fold_theta_x0": ("rad", "roll amplitude at each fold"),
+        "fold_lam": ("Hz", "whirl frequency at each fold"),
+        "fold_converged": ("1", "1 where the fold was located"),
+        "n_points": ("1", "points on each branch"),
+        "n_folds": ("1", "folds found on each branch"),
+        "end_reason": ("1", "why the branch ended: " + ", ".join(
+            f"{i} {n}" for i, n in enumerate(("running", "bound (an onset)", "interval", "max_points",
+                                               "step_failure", "start_failure")))),
+    }
+    for name, value in curves.items():
+        array = np.asarray(value)
+        if array.dtype == bool:
+            array = array.astype(np.uint8)
+        datasets[name] = array
+        if name in fold_names:
+            dims[name] = (axis, "branch_index", "fold")
+        elif array.ndim == 3:
+            dims[name] = (axis, "branch_index", "point")
+        else:
+            dims[name] = (axis, "branch_index")
+        units, text = describe[name]
+        attrs[name] = {"units": units, "description": text}
+    lo, hi = _interval(spec)
+    sweep_file.write_group("branches", datasets, dataset_attrs=attrs, dims=dims,
+                           attrs={"parameter": "Omega", "interval": np.array([lo, hi]), "axis": axis,
+                                  "start": "onset" if spec.base_params.blade_damper in ONSET_DAMPERS else "solutions"})
