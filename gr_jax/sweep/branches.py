@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..analyses.continuation import ContinuationOptions, limit_cycle_branch
-from ..analyses.harmonic_balance import hb_onset, limit_cycles
+from ..analyses.harmonic_balance import limit_cycles
 from ..parameters import PARAMETER_NAMES
 from .spec import SweepSpec
 

@@ -344,14 +344,7 @@ def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[st
             _check_keys(settings, _ODE_KEYS, path)
             if base.N < 2:
                 raise ConfigError("model.N", "analyses.ode needs N >= 2 blades (one blade is an unbalanced rotor the model omits)")
-            ode: dict[str, Any] = {}
-            for key in ("theta_x0", "theta_z0"):
-                if key in settings:
-                    if key in names:
-                        raise ConfigError(f"{path}.{key}", f"also a grid axis (grid.{key}); set it in one place")
-                    if key == "theta_z0" and not base.pitch:
-                        raise ConfigError(f"{path}.{key}", "fuselage 'roll' has no pitch disturbance")
-                    ode[key] = _number(settings[key], f"{path}.{key}")
+            ode: dict[str, Any] = _disturbances(settings, path, base, names)
             if "method" in settings:
                 ode["method"] = _choice(settings["method"], ("tsit5", "dopri5", "dopri8", "rk4"), f"{path}.method")
             for key in ("t_end", "window", "dt", "rtol", "atol", "sign_smoothing", "bound"):
@@ -374,16 +367,24 @@ def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[st
     return out
 
 
-def _lyapunov_section(settings: dict, path: str, base: RotorParams, grid_names: set) -> dict:
-    _check_keys(settings, _LYAPUNOV_KEYS, path)
-    if base.N < 2:
-        raise ConfigError("model.N", "analyses.lyapunov needs N >= 2 blades")
+def _disturbances(settings: dict, path: str, base: RotorParams, grid_names: set) -> dict:
+    """The initial roll / pitch disturbances [rad] of an analysis that integrates in time."""
     out: dict[str, Any] = {}
     for key in ("theta_x0", "theta_z0"):
         if key in settings:
             if key in grid_names:
                 raise ConfigError(f"{path}.{key}", f"also a grid axis (grid.{key}); set it in one place")
+            if key == "theta_z0" and not base.pitch:
+                raise ConfigError(f"{path}.{key}", "fuselage 'roll' has no pitch disturbance")
             out[key] = _number(settings[key], f"{path}.{key}")
+    return out
+
+
+def _lyapunov_section(settings: dict, path: str, base: RotorParams, grid_names: set) -> dict:
+    _check_keys(settings, _LYAPUNOV_KEYS, path)
+    if base.N < 2:
+        raise ConfigError("model.N", "analyses.lyapunov needs N >= 2 blades")
+    out: dict[str, Any] = _disturbances(settings, path, base, grid_names)
     for key in ("t_transient", "t_record", "dt", "renorm_interval", "sign_smoothing", "bound"):
         if key in settings:
             out[key] = _number(settings[key], f"{path}.{key}", positive=True)
