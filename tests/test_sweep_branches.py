@@ -15,7 +15,6 @@ grid:
   Omega: {start: 1.0, stop: 3.0, num: 5}
   sigma: [0.4]
 analyses:
-  hb: {}
   branches: {}
 output: OUT
 plots: [bifurcation]

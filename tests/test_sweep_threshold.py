@@ -36,15 +36,13 @@ def test_thresholds_in_a_sweep(tmp_path):
 
     params = tang_dowell_1986(blade_damper="dry_friction", m_db=0.025, m_hx=0.5)
     omega = jnp.asarray([1.78, 2.2])
-    batch = jax_batch(params, 2)
-    hb = th.hb_threshold(batch, omega)
-    direct = th.disturbance_threshold(batch, omega, lower=0.05, upper=1.0, n_bisect=12, hb_result=hb, edge=True)
-    # The same bisection on the same batched integration: the same bracket.
-    np.testing.assert_allclose(stored, np.asarray(direct.threshold), rtol=1e-9)
+    hb = th.hb_threshold(jax_batch(params, 2), omega)
     np.testing.assert_allclose(threshold["hb_threshold"], np.asarray(hb.theta_x0), rtol=1e-9)
-    # Measured in the earlier investigation (docs/thresholds.md): 0.3204 at 1.78 Hz (a 12-step
-    # bracket over [0.05, 1] is 2.3e-4 wide) and 0.484 at 2.2 Hz; the HB threshold cycle 0.262.
-    assert abs(stored[0] - 0.3204) < 1e-3 and abs(stored[1] - 0.4839) < 2e-3
+    # The bisection itself is tested against direct simulation in tests/test_thresholds.py; here
+    # the sweep must reproduce what it measured (docs/thresholds.md, 26 halvings): 0.32036 at
+    # 1.78 Hz and 0.48389 at 2.2 Hz. A 12-step bracket over [0.05, 1] is 2.3e-4 wide.
+    assert abs(stored[0] - 0.32036) < 3e-4 and abs(stored[1] - 0.48389) < 3e-4
+    assert np.all(np.asarray(threshold["threshold"]) > np.asarray(threshold["hb_threshold"]))
     # The basin the sweep integrated agrees with its own thresholds, point by point: at 1.78 Hz
     # 0.30 decays and 0.35 reaches the large cycle; at 2.2 Hz both lie below the threshold.
     regime = data.fields["map/regime"]
