@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..analyses.continuation import ContinuationOptions, limit_cycle_branch
+from ..analyses.continuation import END_REASONS, ContinuationOptions, limit_cycle_branch
 from ..analyses.harmonic_balance import limit_cycles
 from ..parameters import PARAMETER_NAMES
 from .spec import SweepSpec
@@ -111,9 +111,8 @@ def write_branches(spec: SweepSpec, sweep_file) -> None:
         "fold_converged": ("1", "1 where the fold was located"),
         "n_points": ("1", "points on each branch"),
         "n_folds": ("1", "folds found on each branch"),
-        "end_reason": ("1", "why the branch ended: " + ", ".join(
-            f"{i} {n}" for i, n in enumerate(("running", "bound (an onset)", "interval", "max_points",
-                                               "step_failure", "start_failure")))),
+        "end_reason": ("1", "why the branch ended (bound: at an onset, amplitude 0): " + ", ".join(
+            f"{i} {n}" for i, n in enumerate(END_REASONS))),
     }
     for name, value in curves.items():
         array = np.asarray(value)
