@@ -18,8 +18,12 @@ from .objectives import sizing_quantities as sizing_quantities
 from .objectives import smooth_max_gap_bound as smooth_max_gap_bound
 from .objectives import smooth_max_lse as smooth_max_lse
 from .objectives import smooth_max_pnorm as smooth_max_pnorm
+from .objectives import smooth_min_pnorm as smooth_min_pnorm
+from .objectives import SMOOTHED as SMOOTHED
 from .optimizer import DEFAULT_OPTIMIZER as DEFAULT_OPTIMIZER
 from .optimizer import History as History
+from .optimizer import Sharpness as Sharpness
+from .optimizer import smoothing_gaps as smoothing_gaps
 from .optimizer import SizingProblem as SizingProblem
 from .optimizer import SizingResult as SizingResult
 from .optimizer import minimize_augmented_lagrangian as minimize_augmented_lagrangian

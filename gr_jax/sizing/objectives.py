@@ -51,7 +51,13 @@ QUANTITIES = {
     "peak_lag_deg": "deg (p-norm smooth max of the largest physical lag xi0/kappa)",
     "peak_growth_rate": "Hz (log-sum-exp smooth max of the multiblade growth rate)",
     "size": "weighted sum of the design coefficients",
+    "disturbance_threshold": "rad (smooth min over the operating points of the smallest roll disturbance that "
+                             "reaches the large limit cycle, by time integration)",
 }
+#: Quantities given by a smooth maximum (or minimum) over speeds, with the exact value beside
+#: them in ``sizing_quantities`` as ``<name>_exact``.
+SMOOTHED = ("peak_roll_amplitude", "peak_lag_deg", "peak_growth_rate", "disturbance_threshold")
+HB_QUANTITIES = ("peak_roll_amplitude", "peak_lag_deg")
 
 
 def _float(x):
@@ -81,6 +87,12 @@ def smooth_max_pnorm(values: jax.Array, p=DEFAULT_P) -> jax.Array:
     # ratio_sum >= 1 whenever top > 0; the guard keeps the all-zero case finite (0^(1/p)' = inf).
     safe_sum = jnp.where(top[..., 0] > 0, ratio_sum, 1.0)
     return jnp.where(top[..., 0] > 0, safe_top[..., 0] * safe_sum ** (1.0 / p), 0.0)
+
+
+def smooth_min_pnorm(values: jax.Array, p=DEFAULT_P) -> jax.Array:
+    """Smooth minimum of positive ``values`` (last axis), 1 / p-norm(1 / a):
+    min / n^(1/p) <= s <= min, homogeneous of degree 1 like ``smooth_max_pnorm``."""
+    return 1.0 / smooth_max_pnorm(1.0 / _float(values), p)
 
 
 def smooth_max_lse(values: jax.Array, beta=DEFAULT_BETA) -> jax.Array:
@@ -169,18 +181,45 @@ def damper_size(design: Mapping[str, jax.Array], weights: Mapping[str, float] | 
     return sum(_float(weights.get(k, 1.0)) * _float(v) for k, v in sorted(design.items()))
 
 
-def sizing_quantities(params, design, omega, *, weights=None, p=DEFAULT_P, beta=DEFAULT_BETA,
-                      hb_options=None) -> dict[str, jax.Array]:
-    """Every quantity of ``QUANTITIES`` from one harmonic-balance solve over ``omega`` [Hz].
+def sizing_quantities(params, design, omega, *, points=None, used=None, weights=None, p=DEFAULT_P,
+                      beta=DEFAULT_BETA, hb_options=None, threshold_options=None) -> dict[str, jax.Array]:
+    """The sizing quantities of ``QUANTITIES`` at one design, from one harmonic-balance solve over
+    ``omega`` [Hz] and, for ``disturbance_threshold``, time integration at ``points`` [Hz].
 
-    Under ``jit`` the ones not used are removed by XLA, so asking for all costs nothing extra.
+    Args:
+        used: the quantities wanted (default: every one but ``disturbance_threshold``, which
+            needs ``points``); ``size`` is always returned. For each smoothed quantity the exact
+            maximum (minimum for the threshold) over the grid is returned as ``<name>_exact``
+            (for the tightening of the sharpness and for reports; not differentiable at kinks).
+        points: operating points [Hz] of ``disturbance_threshold`` (1-D).
+        weights, p, beta: damper-size weights and smooth-maximum sharpness (module docstring).
+        hb_options: options of ``limit_cycles``; threshold_options: keyword options of
+            ``disturbance.roll_disturbance_threshold``.
     """
-    omega = _float(omega)
+    if used is None:
+        used = [q for q in QUANTITIES if q != "disturbance_threshold"]
+    unknown = sorted(set(used) - set(QUANTITIES))
+    if unknown:
+        raise ValueError(f"{unknown[0]}: unknown sizing quantity; expected one of {', '.join(QUANTITIES)}")
     rotor = apply_design(params, design)
-    roll, lag = limit_cycle_amplitudes(rotor, omega, **(hb_options or {}))
-    return {
-        "peak_roll_amplitude": smooth_max_pnorm(roll, p),
-        "peak_lag_deg": smooth_max_pnorm(lag, p),
-        "peak_growth_rate": smooth_max_lse(growth_rates(rotor, omega), beta),
-        "size": damper_size(design, weights),
-    }
+    out = {"size": damper_size(design, weights)}
+    if any(q in used for q in HB_QUANTITIES):
+        roll, lag = limit_cycle_amplitudes(rotor, _float(omega), **(hb_options or {}))
+        for name, values in (("peak_roll_amplitude", roll), ("peak_lag_deg", lag)):
+            if name in used:
+                out[name] = smooth_max_pnorm(values, p)
+                out[name + "_exact"] = jnp.max(values)
+    if "peak_growth_rate" in used:
+        rates = growth_rates(rotor, _float(omega))
+        out["peak_growth_rate"] = smooth_max_lse(rates, beta)
+        out["peak_growth_rate_exact"] = jnp.max(rates)
+    if "disturbance_threshold" in used:
+        if points is None:
+            raise ValueError("disturbance_threshold: needs operating points (rotor speeds in Hz)")
+        from .disturbance import roll_disturbance_threshold
+
+        found = roll_disturbance_threshold(rotor, _float(points).reshape(-1), **(threshold_options or {}))
+        out["disturbance_threshold"] = smooth_min_pnorm(found.threshold, p)
+        out["disturbance_threshold_exact"] = jnp.min(found.threshold)
+        out["disturbance_threshold_status"] = jnp.max(found.status)
+    return out
