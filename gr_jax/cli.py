@@ -1,4 +1,5 @@
-"""The ``gr-jax`` command: run, validate, inspect and plot sweeps; regenerate the paper's figures.
+"""The ``gr-jax`` command: run, validate, inspect and plot sweeps; size dampers; regenerate the
+paper's figures.
 
 Exit codes: 0 success, 1 failure, 2 bad input (a config error, or a file of another config).
 """
@@ -43,6 +44,19 @@ def _parser() -> argparse.ArgumentParser:
     plot.add_argument("--kind", action="append", metavar="K",
                       help="plot kind (repeatable): amplitude, growth_rate, map, hb_vs_ode, time_history, phase_plane, spectrum")
     plot.add_argument("--out", metavar="DIR", help="output folder (default: beside FILE)")
+
+    size = sub.add_parser("size", help="size dampers: solve a sizing file, check the optimum, write HDF5 and plots",
+                          description="Solve the damper-sizing problem of CONFIG by gradient-based optimisation, confirm "
+                                      "the optimum by time integration (and a brute-force grid with --check-grid), and "
+                                      "write the HDF5 record and its plots.")
+    size.add_argument("config", metavar="CONFIG", help="sizing file (YAML)")
+    size.add_argument("--out", metavar="PATH", help="HDF5 output path (default: the config's output)")
+    size.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+    size.add_argument("--check-grid", type=int, metavar="N",
+                      help="also run a brute-force grid of N points per design variable (overrides check.grid; 0: none)")
+    size.add_argument("--plots", metavar="DIR", help="folder for the plots (default: beside the HDF5 file)")
+    size.add_argument("--no-plots", action="store_true", help="write the HDF5 file only")
+    size.add_argument("--quiet", action="store_true", help="no progress lines")
 
     figures = sub.add_parser("figures", help="regenerate the paper's figures from sweeps/",
                              description="Run every paper-figure sweep (sweeps/fig*.yaml) and draw its plots into DIR.")
@@ -163,9 +177,96 @@ def summary_table(h5_path: str) -> str:
     return "\n".join(lines)
 
 
+def _is_sizing_config(path: str) -> bool:
+    """A sizing file has a top-level ``design`` key (a sweep file has ``grid``)."""
+    import yaml
+
+    try:
+        with open(path, encoding="utf-8") as fh:
+            raw = yaml.safe_load(fh)
+    except (OSError, yaml.YAMLError):
+        return False
+    return isinstance(raw, dict) and "design" in raw and "grid" not in raw
+
+
+def cmd_size(args) -> int:
+    import dataclasses
+
+    from .storage.sizing_file import SizingFileExists, check_output, read_sizing_file
+    from .sizing.config import load_sizing
+    from .sizing.driver import run_sizing
+    from .sweep.spec import ConfigError
+
+    if args.out is not None and not args.out.endswith((".h5", ".hdf5")):
+        return _fail(f"--out: must end in .h5 or .hdf5, got {args.out!r}", EXIT_BAD_INPUT)
+    try:
+        spec = load_sizing(args.config)
+    except ConfigError as err:
+        return _fail(f"{args.config}: {err}", EXIT_BAD_INPUT)
+    if args.check_grid is not None:
+        if args.check_grid != 0 and args.check_grid < 3:
+            return _fail(f"--check-grid: needs 0 or >= 3 points per design variable, got {args.check_grid}", EXIT_BAD_INPUT)
+        spec = dataclasses.replace(spec, check={**spec.check, "grid": int(args.check_grid)})
+    path = args.out or spec.output
+    try:
+        check_output(path, args.overwrite)
+    except SizingFileExists as err:
+        return _fail(str(err), EXIT_BAD_INPUT)
+    try:
+        report = run_sizing(spec, output=path, overwrite=args.overwrite, progress=None if args.quiet else sys.stderr)
+    except SizingFileExists as err:
+        return _fail(str(err), EXIT_BAD_INPUT)
+    result = report.result
+    print(f"wrote {report.path}: {'converged' if result.converged else 'NOT converged'} in {result.iterations} "
+          f"iterations, {report.seconds:.1f} s")
+    print(sizing_summary(read_sizing_file(report.path)))
+    if not args.no_plots and spec.plots:
+        from .plots.sizing import render_sizing
+
+        stem = os.path.splitext(os.path.basename(report.path))[0]
+        for written in render_sizing(read_sizing_file(report.path), spec.plots, _plots_dir(report.path, args.plots), stem=stem):
+            print(f"wrote {written}")
+    return EXIT_OK if result.converged else EXIT_FAILURE
+
+
+def sizing_summary(record) -> str:
+    """The optimum, its quantities (smooth and exact), and the checks, as lines of text."""
+    s = record["sizing"]
+    attrs = s["@attrs"]
+    lines = [f"objective: minimise {attrs['objective']}"]
+    for name in attrs["design_variables"]:
+        lines.append(f"  {name:<24s} {float(s['initial'][name]):12.6g} -> {float(s['optimum'][name]):12.6g}")
+    constraints = attrs.get("constraints") or {}
+    used = [attrs["objective"], *[c for c in constraints if c != attrs["objective"]]]
+    for name in used:
+        exact = s["optimum"].get(name + "_exact")
+        limit = f"  ({constraints[name][0]} {constraints[name][1]:g})" if name in constraints else ""
+        lines.append(f"  {name:<24s} {float(s['optimum'][name]):12.6g} smooth"
+                     + (f", {float(exact):.6g} exact" if exact is not None else "") + limit)
+    check = s.get("check", {})
+    for name, c in (check.get("time_integration", {}).get("@attrs", {}).get("constraints") or {}).items():
+        lines.append(f"  time integration: {name} {c['value']:.6g}, {c['ratio']:.4f} x the limit: "
+                     f"{'holds' if c['holds'] else 'VIOLATED'}")
+    grid = check.get("grid", {}).get("@attrs")
+    if grid:
+        lines.append(f"  brute-force grid: best feasible {grid['best']}, objective {grid['best_objective']:.6g} = "
+                     f"{grid['ratio']:.5f} x the optimum (resolution {grid['resolution']:.2%}, {grid['better']} better)")
+    return "\n".join(lines)
+
+
 def cmd_validate(args) -> int:
     from .sweep.spec import ConfigError, load_spec
 
+    if _is_sizing_config(args.config):
+        from .sizing.config import load_sizing
+
+        try:
+            sizing = load_sizing(args.config)
+        except ConfigError as err:
+            return _fail(f"{args.config}: {err}", EXIT_BAD_INPUT)
+        print(f"{args.config}: valid sizing file; minimise {sizing.objective} over {', '.join(sizing.names)}; "
+              f"{len(sizing.speeds)} speeds; constraints {', '.join(sizing.constraints) or 'none'}; output {sizing.output}")
+        return EXIT_OK
     try:
         spec = load_spec(args.config)
     except ConfigError as err:
@@ -181,6 +282,12 @@ def cmd_info(args) -> int:
 
     if not os.path.exists(args.file):
         return _fail(f"{args.file}: no such file", EXIT_BAD_INPUT)
+    from .storage.sizing_file import is_sizing_file, read_sizing_file
+
+    if is_sizing_file(args.file):
+        print(f"{args.file}: gr_jax sizing file")
+        print(sizing_summary(read_sizing_file(args.file)))
+        return EXIT_OK
     try:
         print(describe(args.file))
     except StorageError as err:
@@ -194,6 +301,19 @@ def cmd_plot(args) -> int:
 
     if not os.path.exists(args.file):
         return _fail(f"{args.file}: no such file", EXIT_BAD_INPUT)
+    from .storage.sizing_file import is_sizing_file, read_sizing_file
+
+    if is_sizing_file(args.file):
+        from .plots.sizing import SIZING_KINDS, render_sizing
+
+        kinds = args.kind or list(SIZING_KINDS)
+        for kind in kinds:
+            if kind not in SIZING_KINDS:
+                return _fail(f"--kind: unknown sizing plot {kind!r}; expected one of {', '.join(SIZING_KINDS)}", EXIT_BAD_INPUT)
+        stem = os.path.splitext(os.path.basename(args.file))[0]
+        for path in render_sizing(read_sizing_file(args.file), kinds, _plots_dir(args.file, args.out), stem=stem):
+            print(f"wrote {path}")
+        return EXIT_OK
     for kind in args.kind or ():
         if kind not in PLOT_KINDS:
             return _fail(f"--kind: unknown plot kind {kind!r}; expected one of {', '.join(PLOT_KINDS)}", EXIT_BAD_INPUT)
@@ -235,7 +355,7 @@ def cmd_figures(args) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"run": cmd_run, "validate": cmd_validate, "info": cmd_info, "plot": cmd_plot, "figures": cmd_figures}
+COMMANDS = {"run": cmd_run, "size": cmd_size, "validate": cmd_validate, "info": cmd_info, "plot": cmd_plot, "figures": cmd_figures}
 
 
 def main(argv=None) -> int:

@@ -1,0 +1,273 @@
+"""Proof of a sizing optimum (issue 5, item 4): time integration and a brute-force grid.
+
+``time_integration_check`` integrates the rotor at the optimal design in time (adaptive Tsit5,
+``analyses.time_integration``): for the limit-cycle quantities it starts on the largest
+harmonic-balance cycle at the speeds where the peaks are and at evenly spaced speeds between,
+and reads the settled amplitudes; for the disturbance threshold it bisects on the outcome of
+time integration (``analyses.thresholds.disturbance_threshold``, an independent method: the
+outcome rule, not the smooth decision function of ``sizing.disturbance``). A constraint
+"holds within 5 %" when the time-domain value is within ``TIME_INTEGRATION_TOLERANCE`` of the
+limit on its side (harmonic balance keeps one harmonic: the ODE amplitudes of this model are
+2-4 % above it, see the README).
+
+``grid_check`` runs a brute-force grid over the same design variables through the sweep engine
+(``sweep.runner.run_sweep`` on a generated sweep file): nested grids, each ``num`` points per
+variable (log-spaced where the lower bound is > 0), the first over the bounds, each next over
+the cells next to the best feasible point of the one before, until its step is below
+``GRID_RESOLUTION`` relative. Feasibility and the objective are computed from the sweep's
+datasets with exact maxima over the speeds (no smoothing).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import yaml
+
+from ..analyses import thresholds as th
+from ..analyses import time_integration as ti
+from ..analyses.harmonic_balance import limit_cycles
+from .objectives import HB_QUANTITIES, apply_design, growth_rates
+
+#: Relative tolerance of the time-integration confirmation of a constraint (issue 5).
+TIME_INTEGRATION_TOLERANCE = 0.05
+#: The nested brute-force grids stop refining when their relative step is below this.
+GRID_RESOLUTION = 0.005
+#: Most nested levels of the brute-force grid.
+GRID_LEVELS = 6
+
+
+# --------------------------------------------------------------------------------------------
+# Curves against rotor speed
+
+
+def design_curves(params, speeds, design, hb_options=None) -> dict[str, np.ndarray]:
+    """Every harmonic-balance branch (roll theta_x0 [rad], lag [deg], lambda [Hz]) and the linear
+    growth rate [Hz] against rotor speed at one design; arrays (n_speeds, branch) / (n_speeds,)."""
+    rotor = apply_design(params, {k: jnp.asarray(v) for k, v in design.items()})
+    speeds = jnp.asarray(speeds)
+    out: dict[str, np.ndarray] = {}
+    if rotor.N >= 3 and rotor.geometry == "linear":
+        cycles = limit_cycles(rotor, speeds, **(hb_options or {}))
+        b = cycles.branches
+        found = np.asarray(b.converged)
+        out["theta_x0"] = np.where(found, np.asarray(b.theta_x0), np.nan)
+        out["lag_deg"] = np.where(found, np.rad2deg(np.asarray(b.xi0) / float(rotor.kappa)), np.nan)
+        out["lam"] = np.where(found, np.asarray(b.lam), np.nan)
+        out["n_branches"] = np.asarray(cycles.n_branches).astype(np.int32)
+    if rotor.N >= 3:
+        out["growth_rate"] = np.asarray(growth_rates(rotor, speeds))
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Time integration
+
+
+def _check_speeds(curves, speeds, count: int) -> np.ndarray:
+    """Indices of the speeds to integrate: the roll and lag peaks and evenly spaced speeds with a
+    limit cycle, ``count`` in all at most."""
+    roll = np.nan_to_num(np.nanmax(curves["theta_x0"], axis=-1, initial=0.0), nan=0.0)
+    lag = np.nan_to_num(np.nanmax(curves["lag_deg"], axis=-1, initial=0.0), nan=0.0)
+    have = np.flatnonzero(roll > 0)
+    if have.size == 0:
+        return have
+    chosen = [int(np.argmax(roll)), int(np.argmax(lag))]
+    rest = have[np.round(np.linspace(0, have.size - 1, max(count - 2, 1))).astype(int)]
+    for i in rest:
+        if len(set(chosen)) >= count:
+            break
+        chosen.append(int(i))
+    return np.asarray(sorted(set(chosen)))
+
+
+def _limit_check(values, sense, limit):
+    value = float(np.nanmax(values)) if sense == "max" else float(np.nanmin(values))
+    ratio = value / limit if limit != 0 else np.nan
+    if sense == "max":
+        holds = value <= limit * (1 + TIME_INTEGRATION_TOLERANCE) if limit > 0 else value <= limit
+    else:
+        holds = value >= limit * (1 - TIME_INTEGRATION_TOLERANCE)
+    return value, ratio, bool(holds)
+
+
+def time_integration_check(params, speeds, design, constraints, *, curves=None, points=None, count=9,
+                           hb_options=None, disturbance=None) -> dict:
+    """Confirm the constraints of a design by time integration (see the module docstring).
+
+    Returns a dict of arrays and a ``constraints`` dict {quantity: {value, limit, ratio, holds}}.
+    """
+    rotor = apply_design(params, {k: jnp.asarray(v) for k, v in design.items()})
+    out: dict = {"constraints": {}}
+    wanted_hb = [q for q in constraints if q in HB_QUANTITIES]
+    if wanted_hb:
+        curves = curves or design_curves(params, speeds, design, hb_options)
+        idx = _check_speeds(curves, np.asarray(speeds), count)
+        out["Omega"] = np.asarray(speeds)[idx]
+        if idx.size:
+            # The largest cycle per chosen speed, as the initial state (theta_x(0) = theta_x0).
+            cycles = limit_cycles(rotor, jnp.asarray(out["Omega"]), **(hb_options or {}))
+            last = jnp.clip(cycles.n_branches - 1, 0, None)
+            rows = jnp.arange(last.shape[0])
+            pick = lambda v: v[rows, last]  # noqa: E731  (the largest branch; v may have trailing dims)
+            largest = jax.tree_util.tree_map(pick, cycles.branches)
+            y0 = jax.vmap(lambda w, c: th.cycle_state(rotor, w, c) * c.theta_x0)(jnp.asarray(out["Omega"]), largest)
+            summary = jax.jit(jax.vmap(lambda w, y: ti.simulate(rotor, w, 0.0, y0=y)))(jnp.asarray(out["Omega"]), y0)
+            out["roll_amplitude"] = np.asarray(summary.theta_x_amplitude)
+            out["lag_deg"] = np.asarray(jnp.max(summary.lag_amplitude_deg, axis=-1))
+            out["status"] = np.asarray(summary.status).astype(np.int8)
+            out["hb_roll_amplitude"] = np.asarray(largest.theta_x0)
+            out["hb_lag_deg"] = np.rad2deg(np.asarray(largest.xi0) / float(rotor.kappa))
+        for name, column in (("peak_roll_amplitude", "roll_amplitude"), ("peak_lag_deg", "lag_deg")):
+            if name in constraints:
+                sense, limit = constraints[name]
+                values = out.get(column, np.zeros(0))
+                if values.size == 0:  # no limit cycle anywhere: nothing to integrate, amplitude 0
+                    out["constraints"][name] = {"value": 0.0, "limit": limit, "ratio": 0.0, "holds": sense == "max"}
+                    continue
+                settled = np.isin(out["status"], (ti.STATUS_SETTLED, ti.STATUS_DECAYING))
+                value, ratio, holds = _limit_check(np.where(settled, values, np.inf), sense, limit)
+                out["constraints"][name] = {"value": value, "limit": limit, "ratio": ratio, "holds": holds}
+    if "disturbance_threshold" in constraints:
+        sense, limit = constraints["disturbance_threshold"]
+        settings = {k: v for k, v in (disturbance or {}).items() if k in ("lower", "upper")}
+        found = th.disturbance_threshold(rotor, jnp.asarray(points), shape="roll", n_bisect=24, **settings)
+        status = np.asarray(found.status)
+        value = np.where(status == th.THRESHOLD_FOUND, np.asarray(found.threshold),
+                         np.where(status == th.THRESHOLD_ALWAYS_DECAYS, np.asarray(found.upper), np.nan))
+        out["points"] = np.asarray(points)
+        out["threshold"] = value
+        out["threshold_status"] = status.astype(np.int8)
+        # The disturbance the rotor must survive, integrated as it is: its outcome at each point.
+        summary = jax.vmap(lambda w: ti.simulate(rotor, w, limit, options=th.THRESHOLD_OPTIONS))(jnp.asarray(points))
+        out["limit_outcome"] = np.asarray(th.outcome(summary, jnp.full(len(points), limit))).astype(np.int8)
+        v, ratio, holds = _limit_check(np.where(np.isfinite(value), value, -np.inf), sense, limit)
+        out["constraints"]["disturbance_threshold"] = {"value": v, "limit": limit, "ratio": ratio, "holds": holds}
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Brute-force grid through the sweep engine
+
+
+def _level_values(lower, upper, num, log):
+    return np.geomspace(lower, upper, num) if log else np.linspace(lower, upper, num)
+
+
+def _sweep_text(spec, values: dict[str, np.ndarray], output: str) -> str:
+    model = {"preset": spec.preset, **spec.structure}
+    if spec.overrides:
+        model["params"] = dict(spec.overrides)
+    grid = {name: [float(v) for v in vals] for name, vals in values.items()}
+    if "disturbance_threshold" in spec.used:
+        grid["Omega"] = [float(w) for w in spec.points]
+        analyses = {"threshold": {**{k: float(v) for k, v in spec.disturbance.items()}}}
+    else:
+        grid["Omega"] = [float(w) for w in spec.speeds]
+        analyses = {}
+        if any(q in HB_QUANTITIES for q in spec.used):
+            analyses["hb"] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in spec.hb.items()}
+        if "peak_growth_rate" in spec.used:
+            analyses["linear"] = {}
+    text = {"title": "brute-force grid of a sizing problem", "model": model, "grid": grid, "analyses": analyses,
+            "output": output, "run": {"chunk_size": 2048}}
+    return yaml.safe_dump(text, sort_keys=False)
+
+
+def _grid_quantities(spec, stored, shape) -> dict[str, np.ndarray]:
+    """Exact sizing quantities at every design point of a sweep (design axes first, Omega last)."""
+    from ..storage import read_sweep  # noqa: F401  (type only)
+
+    out = {}
+    kappa = float(spec.base_params.kappa)
+    if "hb/theta_x0" in stored.fields:
+        roll = np.nan_to_num(stored["hb/theta_x0"], nan=0.0)  # (design..., Omega, branch)
+        lag = np.nan_to_num(np.rad2deg(stored["hb/xi0"] / kappa), nan=0.0)
+        out["peak_roll_amplitude"] = roll.max(axis=(-1, -2))
+        out["peak_lag_deg"] = lag.max(axis=(-1, -2))
+    if "linear/growth_rate" in stored.fields:
+        out["peak_growth_rate"] = stored["linear/growth_rate"].max(axis=-1)
+    if "threshold/threshold" in stored.fields:
+        thr = stored["threshold/threshold"]
+        status = stored["threshold/status"]
+        thr = np.where(status == th.THRESHOLD_ALWAYS_DECAYS, stored["threshold/upper"], thr)
+        out["disturbance_threshold"] = np.nan_to_num(thr, nan=-np.inf).min(axis=-1)
+    return {k: v.reshape(shape) for k, v in out.items()}
+
+
+def _objective_values(spec, mesh, quantities):
+    if spec.objective == "size":
+        return sum(spec.weights.get(n, 1.0) * mesh[n] for n in spec.names)
+    return quantities[spec.objective]
+
+
+def _feasible(spec, quantities):
+    ok = True
+    for name, (sense, limit) in spec.constraints.items():
+        q = quantities[name]
+        ok = ok & ((q <= limit) if sense == "max" else (q >= limit))
+    return np.asarray(ok)
+
+
+def grid_check(spec, optimum: dict[str, float], optimum_objective: float, *, num: int, workdir: str | None = None,
+               progress=None) -> dict:
+    """The brute-force nested grids of the module docstring, each run by the sweep engine.
+
+    Returns: per level the design values, objective and feasibility; the best feasible point,
+    its objective, the ratio best / optimum and the finest relative step ``resolution``;
+    ``better`` = the number of feasible grid points whose objective is below the optimum's by
+    more than the grid's resolution (0 for a proof).
+    """
+    from ..storage import read_sweep
+    from ..sweep.runner import run_sweep
+    from ..sweep.spec import parse_spec
+
+    names = spec.names
+    log = {v.name: v.lower > 0 for v in spec.design}
+    ranges = {v.name: (v.lower, v.upper) for v in spec.design}
+    levels = []
+    best = None
+    resolution = np.inf
+    with tempfile.TemporaryDirectory(dir=workdir) as tmp:
+        for level in range(GRID_LEVELS):
+            values = {n: _level_values(*ranges[n], num, log[n]) for n in names}
+            path = os.path.join(tmp, f"level{level}.h5")
+            sweep = parse_spec(_sweep_text(spec, values, path), source=f"grid level {level}")
+            run_sweep(sweep, output=path, progress=progress)
+            stored = read_sweep(path)
+            shape = tuple(num for _ in names)
+            mesh = dict(zip(names, np.meshgrid(*[values[n] for n in names], indexing="ij")))
+            quantities = _grid_quantities(spec, stored, shape)
+            objective = _objective_values(spec, mesh, quantities)
+            feasible = _feasible(spec, quantities)
+            levels.append({"values": values, "objective": objective, "feasible": feasible, "quantities": quantities})
+            if not feasible.any():
+                break
+            flat = np.where(feasible, objective, np.inf)
+            index = np.unravel_index(int(np.argmin(flat)), shape)
+            point = {n: float(values[n][i]) for n, i in zip(names, index)}
+            if best is None or flat[index] < best[1]:
+                best = (point, float(flat[index]))
+            steps = []
+            for n, i in zip(names, index):
+                v = values[n]
+                lo, hi = v[max(i - 1, 0)], v[min(i + 1, num - 1)]
+                steps.append((v[1] / v[0] - 1) if log[n] else (v[1] - v[0]) / max(abs(v[i]), 1e-300))
+                ranges[n] = (float(lo), float(hi))
+            resolution = max(steps)
+            if resolution <= GRID_RESOLUTION:
+                break
+    out = {"levels": levels, "resolution": resolution}
+    if best is None:
+        out.update(best=None, best_objective=np.nan, ratio=np.nan, better=0)
+        return out
+    better = 0
+    for lv in levels:
+        f = np.where(lv["feasible"], lv["objective"], np.inf)
+        better += int(np.sum(f < optimum_objective * (1 - resolution)))
+    out.update(best=best[0], best_objective=best[1], ratio=best[1] / optimum_objective, better=better)
+    return out
