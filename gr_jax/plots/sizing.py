@@ -45,7 +45,7 @@ def _attrs_units(group, name) -> str:
 def _title(fig: Figure, record, what: str) -> None:
     title = record["@attrs"].get("title", "")
     lines = ([title] if title else []) + [what]
-    width = max(40, int(fig.get_figwidth() * 9))
+    width = max(40, int(fig.get_figwidth() * 12))  # characters per line at 10 pt
     fig.suptitle("\n".join(textwrap.fill(line, width) for line in lines), fontsize="medium", x=0.01, ha="left")
 
 

@@ -1,6 +1,8 @@
-"""Damper sizing: differentiable objectives over a rotor-speed grid and an augmented-Lagrangian
-optimiser (issue 5). YAML configs, the ``gr-jax size`` command, HDF5 output and plots are not
-here yet; everything below is library code on arrays and ``RotorParams``."""
+"""Damper sizing (issue 5): differentiable objectives over a rotor-speed grid (``objectives``) and
+at operating points by time integration (``disturbance``), an augmented-Lagrangian optimiser
+(``optimizer``), the sizing file (``config``), the proof of an optimum by time integration and a
+brute-force grid (``checks``), and the run that records it all (``driver``, ``gr-jax size``).
+The names below are the library API on arrays and ``RotorParams``."""
 
 from .objectives import DEFAULT_BETA as DEFAULT_BETA
 from .objectives import DEFAULT_P as DEFAULT_P

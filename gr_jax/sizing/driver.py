@@ -68,7 +68,8 @@ def run_sizing(spec: SizingSpec, *, output: str | None = None, overwrite: bool =
     limits = ", ".join(f"{n} {relation[sense]} {v:g}" for n, (sense, v) in spec.constraints.items())
     say(f"{path}: minimise {spec.objective} over {', '.join(spec.names)}"
         + (f" subject to {limits}" if limits else "")
-        + f"; {len(spec.speeds)} speeds {spec.speeds[0]:g}-{spec.speeds[-1]:g} Hz")
+        + f"; {len(spec.speeds)} speeds {spec.speeds[0]:g}-{spec.speeds[-1]:g} Hz"
+        + ("" if spec.points is None else f", operating points {', '.join(f'{w:g}' for w in spec.points)} Hz"))
     shown = problem.used
     result = size_dampers(
         params, spec.speeds, problem, spec.init, spec.bounds, points=spec.points, sharpness=spec.sharpness,
