@@ -6,9 +6,21 @@ The pipeline: ``parameters`` (one pytree of coefficients, the Tang & Dowell 1986
 (YAML spec, chunked kernel) -> ``storage`` (HDF5) -> ``plots`` and the ``gr-jax`` CLI.
 
 Importing gr_jax turns on float64 in JAX (``jax_enable_x64``): the physics is float64 by default.
+
+In the ``gr-jax`` command (only there), equinox's runtime checks inside diffrax, optimistix and
+lineax return NaN instead of raising (``EQX_ON_ERROR=nan``, unless set otherwise): a point that
+fails inside a sweep is then recorded by its status while the sweep goes on, and the compiled
+sweep kernel has no host callback, so JAX's persistent compilation cache can keep it
+(``sweep.kernel``). Library users keep equinox's default.
 """
 
-import jax as _jax
+import os as _os
+import sys as _sys
+
+if _sys.argv and _os.path.basename(_sys.argv[0]) == "gr-jax" and "equinox" not in _sys.modules:
+    _os.environ.setdefault("EQX_ON_ERROR", "nan")
+
+import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
 

@@ -120,7 +120,7 @@ def cmd_run(args) -> int:
         return _fail(str(err), EXIT_FAILURE)
     print(f"wrote {report.path}: {report.points} points, {report.chunks_computed} of {report.chunks_total} chunks "
           f"computed now{' (resumed)' if report.resumed else ''}; first chunk {report.compile_seconds:.1f} s "
-          f"(compilation), all {report.run_seconds:.1f} s")
+          f"(with compilation, or its load from the cache), all {report.run_seconds:.1f} s")
     if spec.n_points <= TABLE_POINTS:
         print(summary_table(report.path))
     if not args.no_plots:

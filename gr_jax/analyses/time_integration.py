@@ -32,6 +32,13 @@ Status codes (``SimulationSummary.status``; ``STATUS_NAMES[code]``):
 
 Runtime failures never raise (diffrax ``throw=False``): under vmap, one bad element does not
 stop a sweep.
+
+Integrators: the adaptive methods and constant-step tsit5 / dopri5 / dopri8 are diffrax's;
+constant-step ``rk4`` is ``analyses.rk4``, the same scheme, time grid and interpolation as
+diffrax's written to vectorise across a batch (structure of arrays, one sin / cos pair per 32
+steps, no dense output), several times faster on a CPU and equal to rounding. With ``rk4`` the
+state may also be float32 (``precision="float32"``): about twice the throughput, with the
+amplitude error that benchmarks/RESULTS.md reports.
 """
 
 from __future__ import annotations
@@ -47,6 +54,7 @@ import numpy as np
 
 from ..models.equations_of_motion import initial_state, rotating_frame_rhs, state_size
 from ..parameters import PARAMETER_NAMES, RotorParams, in_seconds
+from . import rk4 as _rk4
 
 TWO_PI = 2.0 * math.pi
 
@@ -63,6 +71,8 @@ ADAPTIVE_METHODS = ("tsit5", "dopri5", "dopri8")
 #: Methods for a constant step dt. rk4 is the classical 4th-order Runge-Kutta scheme.
 CONSTANT_STEP_METHODS = ("rk4", "tsit5", "dopri5", "dopri8")
 METHODS = ("tsit5", "dopri5", "dopri8", "rk4")
+#: Precisions of the integrated state (float32 with rk4 only).
+PRECISIONS = ("float64", "float32")
 
 _DEFAULT_RTOL = 1e-8
 _DEFAULT_ATOL = 1e-10
@@ -80,7 +90,11 @@ _rk4_tableau = diffrax.ButcherTableau(
 
 
 class RK4(diffrax.AbstractERK):
-    """Classical 4th-order Runge-Kutta (no error estimate: use with a constant step)."""
+    """Classical 4th-order Runge-Kutta as a diffrax solver (no error estimate: constant step only).
+
+    ``simulate`` integrates ``method="rk4"`` with ``analyses.rk4`` instead (the same results,
+    faster); this is the diffrax form it is checked against.
+    """
 
     tableau: ClassVar[diffrax.ButcherTableau] = _rk4_tableau
     interpolation_cls: ClassVar = diffrax.ThirdOrderHermitePolynomialInterpolation.from_k
@@ -120,6 +134,8 @@ class IntegrationOptions(eqx.Module):
         growth_tolerance: relative change of the amplitude between the window's halves that
             counts as GROWING or DECAYING.
         rest_amplitude: amplitude [rad] below which a trajectory is at rest (SETTLED).
+        precision: ``float64`` or ``float32``, the dtype of the integrated state (float32 with
+            ``rk4`` only; times and the azimuth's anchors stay in float64 under x64).
 
     The options are plain Python values (every field is static, so an options object can be a
     static argument of a user's jit). Inside ``simulate`` the numbers are passed on as traced
@@ -139,6 +155,7 @@ class IntegrationOptions(eqx.Module):
     bound: float = eqx.field(static=True, default=100.0)
     growth_tolerance: float = eqx.field(static=True, default=0.01)
     rest_amplitude: float = eqx.field(static=True, default=1e-6)
+    precision: str = eqx.field(static=True, default="float64")
 
     def __check_init__(self):
         for name in ("t_end", "window", "bound", "growth_tolerance", "rest_amplitude"):
@@ -164,6 +181,11 @@ class IntegrationOptions(eqx.Module):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
                 raise ValueError(f"{name}: must be an integer >= {least}, got {value!r}")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"precision: unknown precision {self.precision!r}; expected one of {', '.join(PRECISIONS)}")
+        if self.precision != "float64" and self.method != "rk4":
+            raise ValueError(f"precision: {self.precision!r} needs method 'rk4' with a constant step dt, got method "
+                             f"{self.method!r} (an adaptive controller's tolerances are below float32 resolution)")
         if self.dt is not None and self.t_end / self.dt > self.max_steps:
             raise ValueError(f"max_steps: a constant step dt={self.dt!r} needs {math.ceil(self.t_end / self.dt)} steps "
                              f"to reach t_end={self.t_end!r}, more than max_steps={self.max_steps}")
@@ -174,7 +196,7 @@ class IntegrationOptions(eqx.Module):
 
     def _static(self) -> tuple:
         return (self.method, int(self.max_steps), int(self.n_samples), self.dt is None,
-                self.sign_smoothing is not None)
+                self.sign_smoothing is not None, self.precision)
 
     def _numbers(self) -> dict:
         f = lambda x: jnp.asarray(x, dtype=jnp.result_type(float))  # noqa: E731
@@ -307,9 +329,9 @@ def phase_at(ts, signals, frequency):
 
 
 def _window_summary(ts, ys, params: RotorParams, rest_amplitude, growth_tolerance):
-    """Amplitudes, frequencies, phases and growth ratio of the sampled window."""
+    """Amplitudes, frequencies, phases and growth ratio of the sampled window (ys: the angles)."""
     N = params.N
-    nq = ys.shape[-1] // 2
+    nq = ys.shape[-1]
     spacing = ts[1] - ts[0]
     xi = ys[:, :N].T  # (N, n)
     th_x = ys[:, N]
@@ -382,10 +404,17 @@ def _sanitise(params: RotorParams, omega_hz, y0):
     return safe, jnp.where(finite, omega_hz, 1.0), jnp.where(finite, y0, 0.0), finite
 
 
-def _solve(params: RotorParams, omega_hz, y0, ts, t_end, numbers, static):
-    method, max_steps, _, adaptive, smoothed = static
+def _solve(params: RotorParams, omega_hz, y0, ts, t_end, numbers, static, save_rates=True):
+    """(samples at ts, status, t_final, num_steps); samples of the angles only unless save_rates."""
+    method, max_steps, _, adaptive, smoothed, precision = static
     nq = y0.shape[0] // 2
     smoothing = numbers["sign_smoothing"] if smoothed else None
+    if method == "rk4":
+        dtype = jnp.dtype(precision)
+        # The state's precision; rotor speed and times stay in the time precision (float64).
+        state_params = jax.tree.map(lambda x: x.astype(dtype), in_seconds(params))
+        return _rk4.solve(state_params, TWO_PI * omega_hz, y0.astype(dtype), ts, t_end, numbers["dt"],
+                          numbers["bound"], smoothing, save_rates=save_rates)
 
     def vector_field(t, y, args):
         p, omega = args
@@ -401,7 +430,8 @@ def _solve(params: RotorParams, omega_hz, y0, ts, t_end, numbers, static):
     else:
         controller = diffrax.ConstantStepSize()
         dt0 = numbers["dt"]
-    saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)])
+    window = diffrax.SubSaveAt(ts=ts) if save_rates else diffrax.SubSaveAt(ts=ts, fn=lambda t, y, args: y[:nq])
+    saveat = diffrax.SaveAt(subs=[window, diffrax.SubSaveAt(t1=True)])
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(vector_field), _solver(method), t0=0.0, t1=t_end, dt0=dt0, y0=y0,
         args=(in_seconds(params), TWO_PI * omega_hz), saveat=saveat, stepsize_controller=controller,
@@ -425,7 +455,8 @@ def _window_times(numbers, n_samples):
 def _simulate_core(params, omega_hz, y0, numbers, static):
     params, omega_hz, y0, finite = _sanitise(params, omega_hz, y0)
     ts = _window_times(numbers, static[2])
-    ys, status, t_final, num_steps = _solve(params, omega_hz, y0, ts, numbers["t_end"], numbers, static)
+    ys, status, t_final, num_steps = _solve(params, omega_hz, y0, ts, numbers["t_end"], numbers, static,
+                                            save_rates=False)
     summary, trend = _window_summary(ts, ys, params, numbers["rest_amplitude"], numbers["growth_tolerance"])
     window_finite = jnp.all(jnp.isfinite(ys))
     status = jnp.where(status == STATUS_SETTLED, jnp.where(window_finite, trend, STATUS_NAN), status)

@@ -20,9 +20,19 @@ Substituting the blade rows into the fuselage rows leaves a 2 x 2 (1 x 1 for rol
 the fuselage accelerations, solved in closed form: no matrix factorisation in the step.
 
 Time is in seconds: pass ``in_seconds(params)`` and Omega in rad/s.
+
+Two forms of the same equations: ``accelerations`` / ``rotating_frame_rhs`` on a state vector
+(diffrax, Floquet, Lyapunov), and a component form (``blade_azimuth_terms``, ``blade_terms``,
+``fuselage_accelerations``, ``blade_accelerations``) on sequences of same-shape arrays, one per
+state component, from the sine and cosine of one azimuth: elementwise operations only, so that a
+batch of trajectories is a structure of arrays that vectorises (the constant-step integrator of
+``analyses.rk4``).
 """
 
 from __future__ import annotations
+
+import math
+from typing import NamedTuple, Sequence
 
 import jax.numpy as jnp
 
@@ -55,7 +65,20 @@ def initial_state(params: RotorParams, theta_x0=0.0, theta_z0=0.0, xi0=None):
 
 def geometry_terms(geometry: str, psi, xi, xid, omega, kappa):
     """(R, Q, Bx, Bz) per blade for the chosen geometry (see the module docstring)."""
-    s, c = jnp.sin(psi), jnp.cos(psi)
+    if geometry == "exact":
+        a = psi + xi / kappa
+        R, Q = jnp.sin(a), jnp.cos(a)
+        w = omega + xid / kappa
+        return R, Q, kappa * w * w * Q, -kappa * w * w * R
+    return geometry_terms_sc(geometry, jnp.sin(psi), jnp.cos(psi), xi, xid, omega, kappa)
+
+
+def geometry_terms_sc(geometry: str, s, c, xi, xid, omega, kappa):
+    """``geometry_terms`` from s = sin psi, c = cos psi instead of the azimuth psi.
+
+    Exact geometry takes sin / cos (psi + xi) by the angle-addition formulas (one sin / cos pair
+    of xi / kappa); the other geometries need no further trigonometry.
+    """
     w2 = omega * omega
     if geometry == "linear":
         R, Q = s, c
@@ -70,8 +93,9 @@ def geometry_terms(geometry: str, psi, xi, xid, omega, kappa):
         Bz = (-w2 * c * xi - 2.0 * omega * s * xid
               + (0.5 * w2 * s * xi * xi - 2.0 * omega * c * xi * xid - s * xid * xid) / kappa)
     elif geometry == "exact":
-        a = psi + xi / kappa
-        R, Q = jnp.sin(a), jnp.cos(a)
+        g = xi / kappa
+        sg, cg = jnp.sin(g), jnp.cos(g)
+        R, Q = s * cg + c * sg, c * cg - s * sg
         w = omega + xid / kappa
         Bx = kappa * w * w * Q
         Bz = -kappa * w * w * R
@@ -128,3 +152,88 @@ def rotating_frame_rhs(t, y, params: RotorParams, omega, sign_smoothing=None):
     """dy/dt of the first-order system (seconds, rad/s; see ``accelerations``)."""
     nq = y.shape[0] // 2
     return jnp.concatenate([y[nq:], accelerations(t, y, params, omega, sign_smoothing)])
+
+
+# --------------------------------------------------------------------------------------------
+# Component form (structure of arrays)
+
+
+def blade_azimuth_terms(sin_a, cos_a, N: int):
+    """sin psi_k and cos psi_k, psi_k = a + 2 pi k / N, from sin a and cos a: two lists of N arrays.
+
+    The blade offsets are rotations by constants, so one sin / cos pair serves every blade.
+    """
+    sin_psi, cos_psi = [sin_a], [cos_a]
+    for k in range(1, N):
+        ck, sk = math.cos(2.0 * math.pi * k / N), math.sin(2.0 * math.pi * k / N)
+        sin_psi.append(sin_a * ck + cos_a * sk)
+        cos_psi.append(cos_a * ck - sin_a * sk)
+    return sin_psi, cos_psi
+
+
+class BladeTerms(NamedTuple):
+    """Per-blade terms of the equations (lists of N arrays; module docstring).
+
+    F: blade restoring and damping acceleration F_k; R, Q: sin / cos of the blade's
+    lag-displaced azimuth; Bx, Bz: the blade's inertia terms in the fuselage rows.
+    """
+
+    F: list
+    R: list
+    Q: list
+    Bx: list
+    Bz: list
+
+
+def blade_terms(params: RotorParams, sin_psi: Sequence, cos_psi: Sequence, xi: Sequence, xid: Sequence, omega,
+                sign_smoothing=None) -> BladeTerms:
+    """F_k, R_k, Q_k, Bx_k, Bz_k of each blade from its azimuth's sine and cosine, lag xi~_k and rate.
+
+    params: in seconds (``in_seconds``), leaves that broadcast against the state components
+    (per-blade coefficients (..., N)); omega [rad/s]; sequences of N arrays of one shape.
+    """
+    F, R, Q, Bx, Bz = [], [], [], [], []
+    spring = (params.nu0 * omega) ** 2
+    for k in range(params.N):
+        r, q, bx, bz = geometry_terms_sc(params.geometry, sin_psi[k], cos_psi[k], xi[k], xid[k], omega, params.kappa)
+        moment = blade_damper_moment(params.blade_damper, xid[k], params.sigma[..., k], params.m_db[..., k],
+                                     params.m0[..., k], params.d[..., k], sign_smoothing)
+        F.append(-(2.0 * params.n_b * xid[k] + moment + spring * xi[k]))
+        R.append(r)
+        Q.append(q)
+        Bx.append(bx)
+        Bz.append(bz)
+    return BladeTerms(F, R, Q, Bx, Bz)
+
+
+def fuselage_accelerations(params: RotorParams, terms: BladeTerms, th_x, thd_x, th_z=None, thd_z=None,
+                           sign_smoothing=None):
+    """(theta_x'', theta_z'') from the blade terms: the closed-form 1 x 1 (roll) or 2 x 2 solve.
+
+    theta_z'' is None for the roll-only fuselage. Same equations as ``accelerations``.
+    """
+    N = params.N
+    G_x = -(2.0 * params.n_x * thd_x + gear_damper_moment(thd_x, params.m_hx, params.m_dx, sign_smoothing)
+            + params.P_x**2 * th_x)
+    c_x = 2.0 * params.eps2 / N
+    a11 = 1.0 - c_x * params.eps1 * sum(r * r for r in terms.R)
+    b1 = G_x + c_x * (sum(r * f for r, f in zip(terms.R, terms.F)) + sum(terms.Bx))
+    if not params.pitch:
+        return b1 / a11, None
+    G_z = -(2.0 * params.n_z * thd_z + gear_damper_moment(thd_z, params.m_hz, params.m_dz, sign_smoothing)
+            + params.P_z**2 * th_z)
+    c_z = 2.0 * params.eps3 / N
+    rq = sum(r * q for r, q in zip(terms.R, terms.Q))
+    a12 = c_x * params.eps1 * rq
+    a21 = c_z * params.eps1 * rq
+    a22 = 1.0 - c_z * params.eps1 * sum(q * q for q in terms.Q)
+    b2 = G_z - c_z * (sum(q * f for q, f in zip(terms.Q, terms.F)) + sum(terms.Bz))
+    det = a11 * a22 - a12 * a21
+    return (b1 * a22 - a12 * b2) / det, (a11 * b2 - a21 * b1) / det
+
+
+def blade_accelerations(params: RotorParams, terms: BladeTerms, thdd_x, thdd_z=None) -> list:
+    """xi~_k'' = F_k + eps1 (R_k theta_x'' - Q_k theta_z'') for each blade (a list of N arrays)."""
+    if thdd_z is None:
+        return [f + params.eps1 * r * thdd_x for f, r in zip(terms.F, terms.R)]
+    return [f + params.eps1 * (r * thdd_x - q * thdd_z) for f, r, q in zip(terms.F, terms.R, terms.Q)]

@@ -3,10 +3,20 @@
 The kernel is ``jax.jit(jax.vmap(point))`` where ``point`` builds the rotor of one grid point
 from the base parameters and the axis values, and runs the requested analyses on it. Only the
 spec's structure is static, so one compilation serves every chunk (the last one padded).
+
+Compilation is paid once: kernels are kept in this process, keyed on the model structure, the
+analyses with their settings and the axis names (the base parameters are an argument, so sweeps
+that differ only in parameter values share one), and XLA's executables are kept on disk by JAX's
+persistent compilation cache, so a second ``gr-jax run`` of a config skips compilation. The cache
+folder is ``$GR_JAX_CACHE_DIR``, by default ``gr_jax/xla`` under the user's cache folder
+(``$XDG_CACHE_HOME`` or ``~/.cache``); ``GR_JAX_CACHE_DIR=off`` turns it off, and a cache folder
+the user gave JAX (``jax_compilation_cache_dir``) is left as it is.
 """
 
 from __future__ import annotations
 
+import json
+import os
 from typing import Callable
 
 import jax
@@ -24,6 +34,35 @@ from . import regimes
 from .spec import LYAPUNOV_DEFAULTS, SweepSpec, integration_options
 
 DEFAULT_MAX_BRANCHES = 4
+
+#: Environment variable: the persistent compilation cache folder ("off": none).
+CACHE_DIR_ENV = "GR_JAX_CACHE_DIR"
+def compilation_cache_dir() -> str | None:
+    """The persistent compilation cache folder for sweeps (None: off)."""
+    setting = os.environ.get(CACHE_DIR_ENV)
+    if setting is not None:
+        setting = setting.strip()
+        return None if setting.lower() in ("", "0", "off", "none", "false") else os.path.expanduser(setting)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "gr_jax", "xla")
+
+
+def enable_compilation_cache() -> str | None:
+    """Turn on JAX's persistent compilation cache in ``compilation_cache_dir()`` (unless the user
+    configured one); every compilation is kept, however short. Returns the folder in use."""
+    if jax.config.jax_compilation_cache_dir:
+        return jax.config.jax_compilation_cache_dir
+    folder = compilation_cache_dir()
+    if folder is None:
+        return None
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError:
+        return None
+    jax.config.update("jax_compilation_cache_dir", folder)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return folder
 
 
 def Field(path, dtype, extra_dims, units, description, fill, flags=()) -> ResultField:
@@ -98,9 +137,62 @@ def result_fields(spec: SweepSpec) -> list[Field]:
     return fields
 
 
-def make_chunk_kernel(spec: SweepSpec) -> Callable[[dict[str, jax.Array]], dict[str, jax.Array]]:
-    """A jitted function of {axis name: (chunk,) values} -> {dataset path: (chunk, ...) array}."""
-    base = spec.base_params
+class _Compiled:
+    """The compiled vmapped point function of one kernel key: ``jax.jit(jax.vmap(point))`` with
+    the base parameters an argument (one compilation per chunk shape)."""
+
+    def __init__(self, point: Callable):
+        self.jitted = jax.jit(jax.vmap(point, in_axes=(None, 0)))
+
+    def cache_size(self) -> int:
+        return self.jitted._cache_size()
+
+    def __call__(self, base, values: dict) -> dict:
+        return self.jitted(base, values)
+
+
+class ChunkKernel:
+    """The compiled kernel of a sweep, bound to its base parameters.
+
+    ``kernel(values)``: {axis name: (chunk,) values} -> {dataset path: (chunk, ...) array}.
+    """
+
+    def __init__(self, compiled: _Compiled, base):
+        self.compiled = compiled
+        self.base = base
+
+    def __call__(self, values: dict[str, jax.Array]) -> dict[str, jax.Array]:
+        return self.compiled(self.base, values)
+
+    def _cache_size(self) -> int:
+        """Compiled variants of the kernel (one per chunk shape, as ``jax.jit`` counts them)."""
+        return self.compiled.cache_size()
+
+
+#: Compiled kernels of this process, by ``kernel_key``.
+_KERNELS: dict[str, _Compiled] = {}
+
+
+def kernel_key(spec: SweepSpec) -> str:
+    """What a compiled kernel depends on: the model structure, the analyses and the axis names."""
+    return json.dumps([spec.structure, spec.analyses, list(spec.axis_names)], sort_keys=True, default=str)
+
+
+def make_chunk_kernel(spec: SweepSpec) -> ChunkKernel:
+    """The kernel of a sweep: {axis name: (chunk,) values} -> {dataset path: (chunk, ...) array}.
+
+    One compilation per kernel key and chunk shape in a process (and on disk across processes:
+    the persistent compilation cache); the spec's base parameters are bound as an argument.
+    """
+    enable_compilation_cache()
+    key = kernel_key(spec)
+    if key not in _KERNELS:
+        _KERNELS[key] = _Compiled(_point_function(spec))
+    return ChunkKernel(_KERNELS[key], spec.base_params)
+
+
+def _point_function(spec: SweepSpec) -> Callable:
+    """point(base parameters, {axis name: value}) -> {dataset path: value}: every analysis of one point."""
     analyses = spec.analyses
     param_axes = [a.name for a in spec.axes if a.name in PARAMETER_NAMES]
     ode = analyses.get("ode")
@@ -109,8 +201,9 @@ def make_chunk_kernel(spec: SweepSpec) -> Callable[[dict[str, jax.Array]], dict[
     lyapunov = analyses.get("lyapunov")
     if "hb" in analyses:
         hb.setdefault("max_branches", DEFAULT_MAX_BRANCHES)
+    times = history_times(spec) if ode is not None and "history" in ode else None
 
-    def point(values: dict[str, jax.Array]) -> dict[str, jax.Array]:
+    def point(base, values: dict[str, jax.Array]) -> dict[str, jax.Array]:
         params = base.replace(**{name: values[name] for name in param_axes}) if param_axes else base
         omega = values["Omega"]
         out: dict[str, jax.Array] = {}
@@ -144,7 +237,7 @@ def make_chunk_kernel(spec: SweepSpec) -> Callable[[dict[str, jax.Array]], dict[
             if params.pitch:
                 out["ode/theta_z_amp"] = ode_result.theta_z_amplitude
             if "history" in ode:
-                history = simulate_history(params, omega, history_times(spec), theta_x0, theta_z0, options=options)
+                history = simulate_history(params, omega, times, theta_x0, theta_z0, options=options)
                 out["ode/history/theta_x"] = history.theta_x
                 out["ode/history/xi"] = history.xi
                 if params.pitch:
@@ -165,7 +258,7 @@ def make_chunk_kernel(spec: SweepSpec) -> Callable[[dict[str, jax.Array]], dict[
         out["map/regime"] = regimes.classify(linear, hb_result, ode_result).astype(jnp.int8)
         return out
 
-    return jax.jit(jax.vmap(point))
+    return point
 
 
 def history_times(spec: SweepSpec) -> np.ndarray:

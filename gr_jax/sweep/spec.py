@@ -49,7 +49,7 @@ _MODEL_KEYS = ("preset", "blade_damper", "fuselage", "geometry", "N", "params")
 _AXIS_KEYS = ("start", "stop", "num", "spacing")
 _HB_KEYS = ("max_branches", "n_modes", "seed_amplitudes", "rtol", "atol", "max_steps")
 _ODE_KEYS = ("t_end", "window", "theta_x0", "theta_z0", "dt", "method", "rtol", "atol", "max_steps",
-             "sign_smoothing", "samples", "bound", "history")
+             "sign_smoothing", "samples", "bound", "history", "precision")
 #: Most grid points for which a sweep may keep time histories (each is a second integration).
 MAX_HISTORY_POINTS = 64
 _LYAPUNOV_KEYS = ("t_transient", "t_record", "dt", "renorm_interval", "n_blocks", "theta_x0", "theta_z0",
@@ -347,6 +347,8 @@ def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[st
             ode: dict[str, Any] = _disturbances(settings, path, base, names)
             if "method" in settings:
                 ode["method"] = _choice(settings["method"], ("tsit5", "dopri5", "dopri8", "rk4"), f"{path}.method")
+            if "precision" in settings:
+                ode["precision"] = _choice(settings["precision"], ("float64", "float32"), f"{path}.precision")
             for key in ("t_end", "window", "dt", "rtol", "atol", "sign_smoothing", "bound"):
                 if key in settings:
                     ode[key] = _number(settings[key], f"{path}.{key}", positive=True)

@@ -1,0 +1,275 @@
+"""Constant-step classical RK4 of the rotating-frame equations, written for vectorised sweeps.
+
+``time_integration.simulate`` and ``simulate_history`` integrate with this for ``method="rk4"``.
+It computes what the diffrax solve with ``ConstantStepSize`` and the RK4 tableau computes -- the
+same time grid (the first step dt, then t_m = t_end m / M with M = ceil(t_end / dt), as diffrax
+lays it), the same four stages, samples from the third-order Hermite interpolant on the first and
+last stage (diffrax's ``ThirdOrderHermitePolynomialInterpolation.from_k``), the bound checked at
+the end of every step and inf for samples after it -- and agrees with it to rounding
+(tests/test_performance.py). What makes it faster, on a CPU, than a general solver:
+
+- Structure of arrays. The state is a tuple of 2 (N + 1) (+2 with pitch) scalars per trajectory,
+  so under ``jax.vmap`` every state component is one contiguous vector over the batch and every
+  operation is elementwise (``equations_of_motion``'s component form).
+- Trigonometry once per 32 steps. The azimuth's sine and cosine at the stage times follow from
+  those at the step's start by rotations with per-trajectory constants (cos, sin of Omega h / 2 and
+  Omega h), and the start's are carried from step to step the same way; every 32nd step (and the
+  first two, whose lengths differ on diffrax's grid) takes them afresh from sin / cos of Omega t in
+  the time precision (float64 under x64, also for a float32 state). The blades' azimuths are
+  rotations by the constants 2 pi k / N.
+- The mass-matrix solve in closed form (``fuselage_accelerations``).
+- No dense output: a step keeps only its Hermite data, and the samples are written as the
+  integration passes them (the final window of ``simulate`` is 1024 samples, not every step).
+- Shared values stored once. XLA's CPU backend fuses chains of elementwise operations into loops
+  that each produce one array, and it recomputes a value shared by several such loops inside
+  every one of them: the 8 state components of an RK4 step of the N = 3 roll model would each
+  recompute the whole step (measured: 8 copies of every stage, 8x the work). The stage's
+  fuselage accelerations, its blade accelerations and the azimuth terms are therefore computed
+  inside ``lax.cond`` with a predicate that is true at run time but unknown to the compiler: a
+  conditional's results are buffers that the consumers read, so each is computed once.
+
+Under ``jax.vmap`` the step counters and times stay unbatched (shared by the batch), so the loops
+are plain while loops over the whole batch. A trajectory that passes the bound is recorded at
+that step (time, step count, finiteness) and integrated on with the batch; its results are
+discarded (status UNBOUNDED or NAN), as its window is in ``simulate``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from ..models.equations_of_motion import (
+    blade_accelerations,
+    blade_azimuth_terms,
+    blade_terms,
+    fuselage_accelerations,
+)
+from ..parameters import RotorParams
+
+#: Steps between fresh sin / cos evaluations of the azimuth (rotations in between).
+ANCHOR_INTERVAL = 32
+
+_SETTLED, _UNBOUNDED, _NAN = 0, 3, 5
+
+
+class _Escape(NamedTuple):
+    """First step whose end state is beyond the bound (or not finite), per trajectory."""
+
+    escaped: jax.Array
+    t: jax.Array
+    steps: jax.Array
+    finite: jax.Array
+
+
+def _stored(pred, fn, *operands):
+    """fn(*operands) computed once into buffers (``pred`` is True; see the module docstring)."""
+    shapes = jax.eval_shape(fn, *operands)
+    return lax.cond(pred, fn, lambda *_: jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes), *operands)
+
+
+def num_steps(t_end, dt):
+    """Steps of the constant-step grid to t_end, as diffrax counts them: ceil(t_end / dt)."""
+    return jnp.ceil(t_end / jnp.nextafter(dt, jnp.inf)).astype(jnp.int32)
+
+
+def solve(params: RotorParams, omega, y0, ts, t_end, dt, bound, sign_smoothing=None, save_rates: bool = True):
+    """Integrate one trajectory with constant-step RK4 and sample it at ``ts``.
+
+    Args:
+        params: the rotor in seconds (``in_seconds``); its dtype (and y0's) is the working
+            precision of the state.
+        omega: rotor speed [rad/s] in the time precision (float64 under x64).
+        y0: initial state (layout of ``equations_of_motion``).
+        ts: (n,) non-decreasing sample times in [0, t_end] [s]; t_end: end time [s];
+            dt: the step [s]; bound: largest |angle| before the trajectory is unbounded [rad].
+        sign_smoothing: None (exact sign) or the tanh width [rad/s] (a traced scalar).
+        save_rates: sample the whole state (True) or the angles only (False).
+
+    Returns (samples (n, 2 nq or nq), status 0 / 3 (UNBOUNDED) / 5 (NAN), t_final, num_steps),
+    as ``time_integration``'s diffrax solve returns them. Under ``jax.vmap`` over the rotor,
+    rotor speed and initial state (times and options shared), the batch is integrated as one
+    structure of arrays (``solve_batch``); a single call is a batch of one.
+    """
+    smoothed = sign_smoothing is not None
+    smoothing = jnp.asarray(sign_smoothing if smoothed else 0.0, y0.dtype)
+
+    def batch_of(params, omega, y0, ts, t_end, dt, bound, smoothing):
+        return solve_batch(params, omega, y0, ts, t_end, dt, bound, smoothing if smoothed else None, save_rates)
+
+    def single(params, omega, y0, ts, t_end, dt, bound, smoothing):
+        one = jax.tree.map(lambda x: x[None], (params, omega, y0))
+        return jax.tree.map(lambda x: x[0], batch_of(*one, ts, t_end, dt, bound, smoothing))
+
+    @jax.custom_batching.custom_vmap
+    def solve_one(params, omega, y0, ts, t_end, dt, bound, smoothing):
+        return single(params, omega, y0, ts, t_end, dt, bound, smoothing)
+
+    @solve_one.def_vmap
+    def _batched(axis_size, in_batched, params, omega, y0, ts, t_end, dt, bound, smoothing):
+        args = (params, omega, y0, ts, t_end, dt, bound, smoothing)
+        shared = in_batched[3:]
+        if any(jax.tree.leaves(shared)):
+            # Times or options that differ across the batch: the generic batching of one solve.
+            in_axes = jax.tree.map(lambda b: 0 if b else None, in_batched)
+            out = jax.vmap(single, in_axes=tuple(in_axes), axis_size=axis_size)(*args)
+        else:
+            rotor_batched, omega_batched, y0_batched = in_batched[:3]
+            omega = omega if omega_batched else jnp.broadcast_to(omega, (axis_size,) + jnp.shape(omega))
+            y0 = y0 if y0_batched else jnp.broadcast_to(y0, (axis_size,) + jnp.shape(y0))
+            # Unbatched coefficients stay scalars (per-blade ones (N,)): they broadcast.
+            params = jax.tree.map(lambda x, b: x if b else x[None], params, rotor_batched)
+            out = batch_of(params, omega, y0, ts, t_end, dt, bound, smoothing)
+        return out, jax.tree.map(lambda _: True, out)
+
+    return solve_one(params, omega, y0, ts, t_end, dt, bound, smoothing)
+
+
+def solve_batch(params: RotorParams, omega, y0, ts, t_end, dt, bound, sign_smoothing=None, save_rates: bool = True):
+    """``solve`` for a batch: params leaves (B,) or (1,) (per-blade (B, N) or (1, N)), omega (B,),
+    y0 (B, 2 nq); ts, t_end, dt, bound and sign_smoothing shared. Returns samples (B, n, saved),
+    status, t_final, num_steps (B,)."""
+    dtype = y0.dtype
+    time_dtype = jnp.result_type(omega, t_end)
+    nq = y0.shape[-1] // 2
+    batch = y0.shape[:-1]
+    N, pitch = params.N, params.pitch
+    t_end = jnp.asarray(t_end, time_dtype)
+    dt = jnp.asarray(dt, time_dtype)
+    M = num_steps(t_end, dt)
+    Mf = M.astype(time_dtype)
+    omega = jnp.asarray(omega, time_dtype)
+    omega_state = omega.astype(dtype)
+    bound = jnp.asarray(bound, dtype)
+    smoothing = None if sign_smoothing is None else jnp.asarray(sign_smoothing, dtype)
+    # A scalar coefficient of shape (1,) broadcasts like a scalar; per-blade (1, N) likewise.
+
+    def time(m):
+        # diffrax's ConstantStepSize: the first step is dt, then t_end * m / M, the last t_end.
+        t = t_end * (m.astype(time_dtype) / Mf)
+        t = jnp.where(m == 1, jnp.minimum(dt, t_end), t)
+        return jnp.where(m >= M, t_end, t)
+
+    h_nominal = t_end / Mf
+    half_turn = omega * (0.5 * h_nominal)
+    cos_half, sin_half = jnp.cos(half_turn).astype(dtype), jnp.sin(half_turn).astype(dtype)
+    cos_full, sin_full = jnp.cos(2.0 * half_turn).astype(dtype), jnp.sin(2.0 * half_turn).astype(dtype)
+
+    def azimuths(m, pred, sin_a, cos_a):
+        """sin, cos of Omega t at the step's start, middle and end."""
+
+        def afresh(sin_a, cos_a):
+            t0, t1 = time(m), time(m + 1)
+            angles = (omega * t0, omega * (t0 + 0.5 * (t1 - t0)), omega * t1)
+            return tuple(f(a).astype(dtype) for a in angles for f in (jnp.sin, jnp.cos))
+
+        def rotated(sin_a, cos_a):
+            return (sin_a, cos_a, sin_a * cos_half + cos_a * sin_half, cos_a * cos_half - sin_a * sin_half,
+                    sin_a * cos_full + cos_a * sin_full, cos_a * cos_full - sin_a * sin_full)
+
+        fresh = (m < 2) | (m % ANCHOR_INTERVAL == 0)
+        return lax.cond(fresh & pred, afresh, rotated, sin_a, cos_a)
+
+    def split(z):
+        q, r = z[:nq], z[nq:]
+        fuselage = (q[N], r[N], q[N + 1], r[N + 1]) if pitch else (q[N], r[N])
+        return q[:N], r[:N], fuselage
+
+    def terms_of(sin_a, cos_a, z):
+        sin_psi, cos_psi = blade_azimuth_terms(sin_a, cos_a, N)
+        xi, xid, _ = split(z)
+        return blade_terms(params, sin_psi, cos_psi, xi, xid, omega_state, smoothing)
+
+    def fuselage_part(sin_a, cos_a, z):
+        _, _, fuselage = split(z)
+        thdd_x, thdd_z = fuselage_accelerations(params, terms_of(sin_a, cos_a, z), *fuselage,
+                                                sign_smoothing=smoothing)
+        return (thdd_x,) if thdd_z is None else (thdd_x, thdd_z)
+
+    def blade_part(sin_a, cos_a, z, thdd):
+        return tuple(blade_accelerations(params, terms_of(sin_a, cos_a, z), *thdd))
+
+    def derivative(pred, sin_a, cos_a, z):
+        thdd = _stored(pred, fuselage_part, sin_a, cos_a, z)
+        xidd = _stored(pred, blade_part, sin_a, cos_a, z, thdd)
+        return tuple(z[nq:]) + xidd + thdd
+
+    def step(m, y, sin_cos):
+        """One RK4 step from t_m: (y_{m+1}, k1, k4 (h f of the first and last stage), sin_cos_{m+1})."""
+        pred = m < M  # true wherever a step is taken; not known to the compiler
+        s0, c0, s1, c1, s2, c2 = azimuths(m, pred, *sin_cos)
+        h = (time(m + 1) - time(m)).astype(dtype)
+        k1 = tuple(h * f for f in derivative(pred, s0, c0, y))
+        k2 = tuple(h * f for f in derivative(pred, s1, c1, tuple(a + 0.5 * k for a, k in zip(y, k1))))
+        k3 = tuple(h * f for f in derivative(pred, s1, c1, tuple(a + 0.5 * k for a, k in zip(y, k2))))
+        k4 = tuple(h * f for f in derivative(pred, s2, c2, tuple(a + k for a, k in zip(y, k3))))
+        y_next = tuple(a + (b / 6.0 + c / 3.0 + d / 3.0 + e / 6.0) for a, b, c, d, e in zip(y, k1, k2, k3, k4))
+        return y_next, k1, k4, (s2, c2)
+
+    def check(m, y_next, escape: _Escape) -> _Escape:
+        inside = jnp.abs(y_next[0]) <= bound
+        for q in y_next[1:nq]:
+            inside = inside & (jnp.abs(q) <= bound)
+        first = ~inside & ~escape.escaped  # ~(|q| <= bound) is also True for NaN
+        return _Escape(
+            escaped=escape.escaped | ~inside,
+            t=jnp.where(first, time(m + 1), escape.t),
+            steps=jnp.where(first, m + 1, escape.steps),
+            finite=jnp.where(first, jnp.isfinite(sum(y_next)), escape.finite),
+        )
+
+    saved = 2 * nq if save_rates else nq
+    n = ts.shape[0]
+
+    def step_and_sample(carry):
+        m, y, sin_cos, escape, j, samples = carry
+        y_next, k1, k4, sin_cos = step(m, y, sin_cos)
+        escape = check(m, y_next, escape)
+        t0, t1 = time(m), time(m + 1)
+
+        def write(inner):
+            # Hermite interpolation on [t0, t1] at every sample time <= t1, as diffrax saves them;
+            # samples are time-major (n, B): one contiguous row per sample.
+            j, samples = inner
+            tj = ts[j]
+            s = jnp.clip((tj - t0) / (t1 - t0), 0.0, 1.0).astype(dtype)
+            gone = escape.escaped & (tj > escape.t)
+            out = []
+            for i in range(saved):
+                a = k1[i] + k4[i] + 2 * y[i] - 2 * y_next[i]
+                b = -2 * k1[i] - k4[i] - 3 * y[i] + 3 * y_next[i]
+                value = ((a * s + b) * s + k1[i]) * s + y[i]
+                out.append(lax.dynamic_update_index_in_dim(samples[i], jnp.where(gone, jnp.inf, value), j, 0))
+            return j + 1, tuple(out)
+
+        j, samples = lax.while_loop(lambda c: (c[0] < n) & (ts[jnp.minimum(c[0], n - 1)] <= t1), write, (j, samples))
+        return m + 1, y_next, sin_cos, escape, j, samples
+
+    def going(carry):
+        # Stop at t_end, or once every trajectory of the batch has passed the bound.
+        return (carry[0] < M) & ~jnp.all(carry[3].escaped)
+
+    carry = (
+        jnp.zeros((), jnp.int32),
+        tuple(y0[..., i] for i in range(2 * nq)),
+        (jnp.zeros(batch, dtype), jnp.ones(batch, dtype)),
+        _Escape(jnp.zeros(batch, bool), jnp.full(batch, t_end), jnp.full(batch, M), jnp.ones(batch, bool)),
+        jnp.zeros((), jnp.int32),
+        tuple(jnp.full(ts.shape + batch, jnp.inf, dtype) for _ in range(saved)),
+    )
+    def step_only(carry):
+        m, y, sin_cos, escape, j, samples = carry
+        y_next, _, _, sin_cos = step(m, y, sin_cos)
+        return m + 1, y_next, sin_cos, check(m, y_next, escape), j, samples
+
+    # Up to the step that holds the first sample, no sampling; then step and sample.
+    carry = lax.while_loop(lambda c: going(c) & (time(c[0] + 1) < ts[0]), step_only, carry)
+    _, _, _, escape, _, samples = lax.while_loop(going, step_and_sample, carry)
+
+    status = jnp.where(escape.escaped, jnp.where(escape.finite, _UNBOUNDED, _NAN), _SETTLED)
+    t_final = jnp.where(escape.escaped, escape.t, t_end)
+    steps = jnp.where(escape.escaped, escape.steps, M)
+    return jnp.moveaxis(jnp.stack(samples, axis=-1), 0, -2), status, t_final, steps
