@@ -1,0 +1,41 @@
+"""One measurement in a fresh process, printed as one JSON line (for ``harness.py``).
+
+    python benchmarks/probe.py sweep CONFIG_YAML_FILE   # run_sweep: seconds, peak RSS
+
+Peak resident memory is ``getrusage(RUSAGE_SELF).ru_maxrss`` at the end (the process's high-water
+mark, JAX and XLA included).
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import sys
+import time
+
+
+def _peak_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
+
+
+def main(argv) -> int:
+    kind, rest = argv[0], argv[1:]
+    t0 = time.perf_counter()
+    if kind != "sweep":
+        raise SystemExit(f"unknown probe {kind!r}")
+    from gr_jax.sweep.runner import run_sweep
+    from gr_jax.sweep.spec import load_spec
+
+    spec = load_spec(rest[0])
+    report = run_sweep(spec, overwrite=True, progress=None)
+    out = {"seconds": time.perf_counter() - t0, "compile_seconds": report.compile_seconds,
+           "run_seconds": report.run_seconds, "points": report.points}
+    import jax
+
+    out.update(peak_mib=_peak_mib(), devices=len(jax.devices()))
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
