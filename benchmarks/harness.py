@@ -1,0 +1,411 @@
+"""The performance harness of issue 6: the engine side by side with its baselines, in one run.
+
+    python benchmarks/harness.py                 # everything; writes benchmarks/RESULTS.md
+    python benchmarks/harness.py --quick --repeats 2 --out /tmp/results.md   # small sizes, a smoke run
+
+Everything in-process runs on the same grid: the preset rotor (hydraulic blade dampers,
+sigma = 0.4, m_hx = 0.5) from theta_x(0) = 0.1 rad at 4096 rotor speeds from 1.2 to 2.6 Hz,
+6e4 steps of dt = 0.01 / (2 pi) s (the numba reference's step 0.01 in its time unit; 95.5 s),
+the steady amplitude over the last 20000 steps (31.8 s). Compile time is reported apart (the
+first call less the median of the next ones); every figure is a median of ``--repeats`` (>= 5)
+runs. Memory and the 1-core run are measured in fresh processes (``probe.py``), the quickstart
+with the installed ``gr-jax`` command. Engine runs go through ``sweep.runner.run_sweep``, the
+code ``gr-jax run`` runs, HDF5 writes included. Needs the ``bench`` extra (scipy, numba).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+import yaml  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import baselines  # noqa: E402
+
+from gr_jax.analyses.time_integration import peak_amplitude  # noqa: E402
+from gr_jax.parameters import tang_dowell_1986  # noqa: E402
+from gr_jax.storage import read_sweep  # noqa: E402
+from gr_jax.sweep.runner import run_sweep  # noqa: E402
+from gr_jax.sweep.spec import parse_spec  # noqa: E402
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+TWO_PI = 2.0 * math.pi
+SIGMA, M_HX, THETA0 = 0.4, 0.5, 0.1
+DT_REF = 0.01                      # the numba reference's step (time unit 1 / (2 pi) s)
+DT = DT_REF / TWO_PI               # the engine's step [s]
+ANALYSIS_MARKER = "<!-- analysis: kept by harness.py -->"
+
+
+def say(*args):
+    print(*args, file=sys.stderr, flush=True)
+
+
+def median_time(fn, repeats):
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), times
+
+
+class Sizes:
+    def __init__(self, quick: bool):
+        self.trajectories = 256 if quick else 4096
+        self.steps = 6_000 if quick else 60_000
+        self.window_steps = self.steps // 3
+        self.baseline_steps = self.steps // 10        # plain diffrax: same grid, a tenth of the span
+        self.scipy_trajectories = 4 if quick else 16
+        self.reference_trajectories = 2 if quick else 8
+        self.hb_points = (64, 64) if quick else (256, 128)     # 1e6 points take ~10 min here
+        self.scipy_hb_points = 4 if quick else 20
+        self.memory_hb = (10**3, 10**4) if quick else (10**4, 10**5)
+        self.memory_ode = (256, 1024) if quick else (10**3, 10**4)
+
+    @property
+    def t_end(self):
+        return self.steps * DT
+
+    @property
+    def window(self):
+        return self.window_steps * DT
+
+
+def rotor():
+    return tang_dowell_1986(blade_damper="hydraulic", sigma=SIGMA, m_hx=M_HX)
+
+
+def ode_sweep_text(omegas, t_end, window, output, *, precision="float64", chunk_size=4096, samples=1024, dt=DT):
+    omegas = np.asarray(omegas)
+    grid = {"Omega": {"start": float(omegas[0]), "stop": float(omegas[-1]), "num": len(omegas)}}
+    ode = {"method": "rk4", "dt": dt, "t_end": t_end, "window": window, "theta_x0": THETA0, "samples": samples,
+           "max_steps": int(math.ceil(t_end / dt)) + 8}
+    if precision != "float64":
+        ode["precision"] = precision
+    return yaml.safe_dump({
+        "model": {"preset": "tang_dowell_1986", "blade_damper": "hydraulic", "params": {"sigma": SIGMA, "m_hx": M_HX}},
+        "grid": grid, "analyses": {"ode": ode}, "output": output, "run": {"chunk_size": chunk_size}}, sort_keys=False)
+
+
+def hb_sweep_text(n_omega, n_sigma, output, chunk_size=8192):
+    return yaml.safe_dump({
+        "model": {"preset": "tang_dowell_1986", "blade_damper": "hydraulic", "params": {"m_hx": M_HX}},
+        "grid": {"Omega": {"start": 1.2, "stop": 2.6, "num": n_omega},
+                 "sigma": {"start": 0.1, "stop": 2.0, "num": n_sigma}},
+        "analyses": {"hb": {}}, "output": output, "run": {"chunk_size": chunk_size}}, sort_keys=False)
+
+
+def engine_sweep(text, repeats):
+    """(cold seconds, warm median, warm runs, stored result) of run_sweep on a sweep text."""
+    spec = parse_spec(text)
+    path = spec.output
+    t0 = time.perf_counter()
+    run_sweep(spec, overwrite=True, progress=None)
+    cold = time.perf_counter() - t0
+    warm, runs = median_time(lambda: (os.remove(path), run_sweep(spec, overwrite=True, progress=None)), repeats)
+    return cold, warm, runs, read_sweep(path)
+
+
+# --------------------------------------------------------------------------------------------
+# Sections
+
+
+def section_ode(sizes, repeats, tmp, results):
+    omegas = np.linspace(1.2, 2.6, sizes.trajectories)
+    traj_steps = sizes.trajectories * sizes.steps
+    out = results.setdefault("ode", {})
+
+    say("(a) engine ODE sweep, float64 ...")
+    text = ode_sweep_text(omegas, sizes.t_end, sizes.window, os.path.join(tmp, "ode.h5"))
+    cold, warm, runs, stored = engine_sweep(text, repeats)
+    engine_amp = stored["ode/theta_x_amp"]
+    out["engine"] = {"cold": cold, "warm": warm, "runs": runs, "compile": cold - warm, "rate": traj_steps / warm}
+
+    say("    at the step that matches scipy's accuracy (10 x dt) ...")
+    matched_dt = 10 * DT
+    text_m = ode_sweep_text(omegas, sizes.t_end, sizes.window, os.path.join(tmp, "ode_matched.h5"), dt=matched_dt)
+    cold_m, warm_m, runs_m, stored_m = engine_sweep(text_m, repeats)
+    amp_m = stored_m["ode/theta_x_amp"]
+    out["engine_matched"] = {"dt": matched_dt, "cold": cold_m, "warm": warm_m, "runs": runs_m,
+                             "per_trajectory": warm_m / sizes.trajectories}
+
+    say("    float32 ...")
+    text32 = ode_sweep_text(omegas, sizes.t_end, sizes.window, os.path.join(tmp, "ode32.h5"), precision="float32")
+    cold32, warm32, runs32, stored32 = engine_sweep(text32, repeats)
+    amp32 = stored32["ode/theta_x_amp"]
+    moving = engine_amp > 1e-3
+    err32 = np.abs(amp32[moving] / engine_amp[moving] - 1)
+    out["float32"] = {"cold": cold32, "warm": warm32, "runs": runs32, "rate": traj_steps / warm32,
+                      "max_rel_err": float(err32.max()), "median_rel_err": float(np.median(err32)),
+                      "max_abs_err": float(np.max(np.abs(amp32 - engine_amp)))}
+
+    say("(b) plain jax.jit(jax.vmap(diffrax.diffeqsolve)) ...")
+    params = rotor()
+    t_b = sizes.baseline_steps * DT
+    win_b = t_b - np.linspace(sizes.window / 10, 0, 1024)
+    w = jnp.asarray(omegas)
+    for name, adaptive in (("diffrax_constant", False), ("diffrax_pid", True)):
+        fn = baselines.plain_diffrax_sweep(params, t_b, DT, win_b, adaptive=adaptive)
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(w))
+        first = time.perf_counter() - t0
+        med, runs_b = median_time(lambda: jax.block_until_ready(fn(w)), repeats)
+        _, steps = fn(w)
+        steps = np.asarray(steps)
+        # Throughput in the engine's units: trajectory-steps of the fixed grid per second.
+        out[name] = {"cold": first, "warm": med, "runs": runs_b, "compile": first - med,
+                     "rate": sizes.trajectories * sizes.baseline_steps / med,
+                     "span_steps": sizes.baseline_steps, "solver_steps_median": float(np.median(steps))}
+
+    say("(c) scipy solve_ivp, one trajectory at a time ...")
+    window_times = sizes.t_end - sizes.window + sizes.window * np.arange(1024) / 1023
+    picks = np.round(np.linspace(0, sizes.trajectories - 1, sizes.scipy_trajectories)).astype(int)
+    per, fevals, matched = [], [], []
+    for i in picks:
+        t0 = time.perf_counter()
+        amp, nfev, _ = baselines.scipy_trajectory(params, omegas[i], sizes.t_end, window_times, rtol=1e-7, atol=1e-9)
+        per.append(time.perf_counter() - t0)
+        fevals.append(nfev)
+        matched.append(amp)
+    out["scipy"] = {"per_trajectory": statistics.median(per), "runs": per, "nfev_median": statistics.median(fevals),
+                    "method": "DOP853 rtol 1e-7 atol 1e-9", "trajectories": len(picks)}
+
+    say("    accuracy: DOP853 at rtol 1e-11 ...")
+    ref_picks = picks[:: max(1, len(picks) // sizes.reference_trajectories)][: sizes.reference_trajectories]
+    rows = []
+    for i in ref_picks:
+        _, _, samples = baselines.scipy_trajectory(params, omegas[i], sizes.t_end, window_times, rtol=1e-11, atol=1e-13)
+        ref = float(peak_amplitude(jnp.asarray(samples)))
+        j = list(picks).index(i)
+        rows.append({"Omega": float(omegas[i]), "reference": ref, "engine": float(engine_amp[i]),
+                     "engine_matched": float(amp_m[i]), "float32": float(amp32[i]),
+                     "scipy_matched": float(matched[j])})
+    out["accuracy"] = rows
+
+    say("(d) numba reference ...")
+    try:
+        ref_module = baselines.numba_reference()
+    except (FileNotFoundError, ImportError) as err:
+        out["numba"] = {"error": str(err)}
+        return
+    t0 = time.perf_counter()
+    ref_module.sweep(np.linspace(1.2, 2.6, 4), THETA0, SIGMA, M_HX, DT_REF, 100, 10)
+    first = time.perf_counter() - t0
+    args = (omegas, THETA0, SIGMA, M_HX, DT_REF, sizes.steps, sizes.window_steps)
+    med, runs_n = median_time(lambda: ref_module.sweep(*args), repeats)
+    numba_amp = ref_module.sweep(*args)
+    threads = int(ref_module.nb.get_num_threads())
+    ref_module.nb.set_num_threads(1)
+    one_thread, _ = median_time(lambda: ref_module.sweep(*args), 1)
+    ref_module.nb.set_num_threads(threads)
+    for row, i in zip(rows, ref_picks):
+        row["numba"] = float(numba_amp[i])
+    agree = np.abs(numba_amp[moving] / engine_amp[moving] - 1)
+    out["numba"] = {"compile": first, "warm": med, "runs": runs_n, "rate": traj_steps / med,
+                    "engine_vs_numba_max_rel": float(agree.max()), "threads": threads,
+                    "rate_one_thread": traj_steps / one_thread}
+
+
+def section_hb(sizes, repeats, tmp, results):
+    out = results.setdefault("hb", {})
+    n_omega, n_sigma = sizes.hb_points
+    say(f"(e) engine harmonic-balance grid, {n_omega * n_sigma} points ...")
+    text = hb_sweep_text(n_omega, n_sigma, os.path.join(tmp, "hb.h5"))
+    cold, warm, runs, stored = engine_sweep(text, repeats)
+    points = n_omega * n_sigma
+    out["engine"] = {"points": points, "cold": cold, "warm": warm, "runs": runs, "compile": cold - warm,
+                     "per_point": warm / points}
+    say("    scipy.optimize.root loop ...")
+    solver = baselines.ScipyHarmonicBalance(rotor())
+    rng = np.random.default_rng(0)
+    picks = rng.choice(points, sizes.scipy_hb_points, replace=False)
+    omegas = np.linspace(1.2, 2.6, n_omega)
+    sigmas = np.linspace(0.1, 2.0, n_sigma)
+    solver.solve_point(1.78, 0.4, solver.seeds(1.78, 0.4)[:1])  # compile the residual and Jacobian
+    per, agree = [], []
+    engine_theta = stored["hb/theta_x0"]
+    for k in picks:
+        i, j = divmod(int(k), n_sigma)
+        seeds = solver.seeds(omegas[i], sigmas[j])
+        t0 = time.perf_counter()
+        found, _ = solver.solve_point(omegas[i], sigmas[j], seeds)
+        per.append(time.perf_counter() - t0)
+        # Every scipy root (theta_x0 > 1e-6) is one of the engine's branches at that point.
+        branches = engine_theta[i, j][np.isfinite(engine_theta[i, j])]
+        agree.append(all(branches.size and np.min(np.abs(branches / a - 1)) < 1e-6 for a in found if a > 1e-6))
+    from gr_jax.analyses.harmonic_balance import DEFAULT_SEED_AMPLITUDES
+
+    out["scipy"] = {"per_point": statistics.median(per), "runs": per, "points": len(picks),
+                    "branches_agree": int(sum(agree)), "seeds": len(DEFAULT_SEED_AMPLITUDES)}
+
+
+def section_hb_profile(sizes, repeats, tmp, results):
+    """Where the harmonic-balance time goes: cost against the Newton step cap, seeds, one solve."""
+    from gr_jax.analyses import harmonic_balance as hb
+
+    say("    harmonic-balance profile ...")
+    n_side = 32 if sizes.trajectories < 4096 else 64
+    omegas, sigmas = [a.ravel() for a in jnp.meshgrid(jnp.linspace(1.2, 2.6, n_side), jnp.linspace(0.1, 2.0, n_side),
+                                                         indexing="ij")]
+    n = n_side * n_side
+    batch = jax.vmap(lambda s: rotor().replace(sigma=s))(sigmas)
+
+    def per_point(fn, *args):
+        jax.block_until_ready(fn(*args))
+        return median_time(lambda: jax.block_until_ready(fn(*args)), repeats)[0] / n
+
+    out = {"points": n, "max_steps": {}}
+    for cap in (16, 32, 64):
+        fn = jax.jit(lambda b, w, cap=cap: hb.limit_cycles(b, w, max_steps=cap))
+        out["max_steps"][cap] = per_point(fn, batch, omegas)
+    seeds = jax.jit(jax.vmap(lambda p, w: hb._mode_seeds(p, w, 2)))
+    out["seeds"] = per_point(seeds, batch, omegas)
+    y0 = seeds(batch, omegas)[:, 0].at[:, 2].set(0.0)  # the least-stable mode at theta_x0 = 1 rad
+    one = jax.jit(jax.vmap(lambda p, w, y: hb._solve_point(p, w, y, 1e-10, 1e-10, 64)))
+    out["one_solve"] = per_point(one, batch, omegas, y0)
+    full = hb.limit_cycles(batch, omegas)
+    out["solves_per_point"] = 2 * len(hb.DEFAULT_SEED_AMPLITUDES)
+    out["branches_median"] = float(np.median(np.asarray(full.n_branches)))
+    results.setdefault("hb", {})["profile"] = out
+
+
+def _probe(args, env=None, taskset=None):
+    cmd = ([shutil.which("taskset"), "-c", taskset] if taskset else []) + [sys.executable, os.path.join(HERE, "probe.py")] + args
+    proc = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, **(env or {})}, cwd=ROOT)
+    if proc.returncode != 0:
+        raise RuntimeError(f"probe {args} failed:\n{proc.stderr[-3000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def section_processes(sizes, repeats, tmp, results):
+    out = results.setdefault("processes", {})
+    cache = os.path.join(tmp, "xla-cache")
+    env = {"GR_JAX_CACHE_DIR": cache}
+    say("(f) peak memory against grid size ...")
+    memory = []
+    for n in sizes.memory_hb:
+        n_omega = int(round(math.sqrt(n)))
+        path = os.path.join(tmp, f"mem_hb_{n}.yaml")
+        with open(path, "w") as fh:
+            fh.write(hb_sweep_text(n_omega, n // n_omega, os.path.join(tmp, f"mem_hb_{n}.h5")))
+        memory.append({"kind": "hb", **_probe(["sweep", path], env)})
+    for n in sizes.memory_ode:
+        path = os.path.join(tmp, f"mem_ode_{n}.yaml")
+        with open(path, "w") as fh:
+            fh.write(ode_sweep_text(np.linspace(1.2, 2.6, n), sizes.baseline_steps * DT, sizes.window / 10,
+                                    os.path.join(tmp, f"mem_ode_{n}.h5")))
+        memory.append({"kind": "ode", **_probe(["sweep", path], env)})
+    out["memory"] = memory
+
+    say("    the quickstart from a cold start, then with the compilation cache ...")
+    quick = os.path.join(ROOT, "sweeps", "quickstart.yaml")
+    fresh = os.path.join(tmp, "quickstart-cache")
+    target = os.path.join(tmp, "quickstart.h5")
+    command = os.path.join(os.path.dirname(sys.executable), "gr-jax")
+
+    def quickstart(cache):
+        # The installed command itself, wall-clock from the shell's point of view, plots included.
+        t0 = time.perf_counter()
+        proc = subprocess.run([command, "run", quick, "--out", target, "--overwrite", "--quiet"], cwd=tmp,
+                              capture_output=True, text=True, env={**os.environ, "GR_JAX_CACHE_DIR": cache})
+        if proc.returncode != 0:
+            raise RuntimeError(proc.stderr[-3000:])
+        return {"seconds": time.perf_counter() - t0}
+
+    first, second = quickstart(fresh), quickstart(fresh)
+    off = quickstart("off")
+    out["quickstart"] = {"cold": first, "cached": second, "no_cache": off}
+
+    say("    one core against two ...")
+    path = os.path.join(tmp, "cores.yaml")
+    n = min(sizes.trajectories, 4096)
+    with open(path, "w") as fh:
+        fh.write(ode_sweep_text(np.linspace(1.2, 2.6, n), sizes.baseline_steps * DT * 2, sizes.window / 5,
+                                os.path.join(tmp, "cores.h5")))
+    runs = {"one": [], "two": []}
+    for _ in range(max(3, repeats // 2)):
+        runs["one"].append(_probe(["sweep", path], env, taskset="0")["run_seconds"])
+        runs["two"].append(_probe(["sweep", path], env)["run_seconds"])
+    out["cores"] = {"trajectories": n, "steps": 2 * sizes.baseline_steps, "one": statistics.median(runs["one"]),
+                    "two": statistics.median(runs["two"]), "runs": runs}
+
+
+# --------------------------------------------------------------------------------------------
+# Report
+
+
+def machine() -> dict:
+    import diffrax
+    import numba
+    import scipy
+
+    cpu = platform.processor() or ""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            cpu = next(line.split(":", 1)[1].strip() for line in fh if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {"cpu": cpu, "cores": len(os.sched_getaffinity(0)), "python": platform.python_version(),
+            "jax": jax.__version__, "diffrax": diffrax.__version__, "numba": numba.__version__,
+            "scipy": scipy.__version__, "numpy": np.__version__, "devices": [str(d) for d in jax.devices()]}
+
+
+SECTIONS = {"ode": section_ode, "hb": section_hb, "hb_profile": section_hb_profile, "processes": section_processes}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="small sizes (a smoke run)")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--sections", default=",".join(SECTIONS))
+    parser.add_argument("--out", default=os.path.join(HERE, "RESULTS.md"))
+    parser.add_argument("--json", default=None, help="also write the raw figures here")
+    args = parser.parse_args(argv)
+    if args.repeats < 5 and not args.quick:
+        parser.error("--repeats: medians of at least 5 runs")
+    unknown = [s for s in args.sections.split(",") if s not in SECTIONS]
+    if unknown:
+        parser.error(f"--sections: unknown {unknown[0]!r}; expected some of {', '.join(SECTIONS)}")
+    sizes = Sizes(args.quick)
+    results: dict = {"machine": machine(), "command": "python benchmarks/harness.py " + " ".join(argv or sys.argv[1:]),
+                     "date": time.strftime("%Y-%m-%d"), "sizes": dict(vars(sizes), t_end=sizes.t_end, window=sizes.window)}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in args.sections.split(","):
+            SECTIONS[name](sizes, args.repeats, tmp, results)
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(results, fh, indent=1, default=float)
+    from report import render
+
+    # The hand-written analysis below the marker survives a rerun.
+    analysis = ""
+    if os.path.exists(args.out):
+        with open(args.out) as fh:
+            text = fh.read()
+        if ANALYSIS_MARKER in text:
+            analysis = text[text.index(ANALYSIS_MARKER):]
+    with open(args.out, "w") as fh:
+        fh.write(render(results) + ("\n" + analysis if analysis else ""))
+    say(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
