@@ -1,0 +1,166 @@
+"""RESULTS.md from the harness's figures: every comparison of issue 6 beside its target."""
+
+from __future__ import annotations
+
+
+def _s(x: float) -> str:
+    return f"{x:.3g} s" if x >= 1e-3 else f"{x * 1e6:.3g} us"
+
+
+def _rate(x: float) -> str:
+    return f"{x:.3g}"
+
+
+def _met(ok: bool) -> str:
+    return "met" if ok else "**missed**"
+
+
+def render(r: dict) -> str:
+    m, z = r["machine"], r["sizes"]
+    lines = [
+        "# Benchmarks",
+        "",
+        f"Measured {r['date']} with `{r['command']}` (every figure a median of the runs; compile time = the "
+        "first call less the median). The machines are shared: compare ratios.",
+        "",
+        f"Machine: {m['cpu']}, {m['cores']} cores available; Python {m['python']}, jax {m['jax']}, "
+        f"diffrax {m['diffrax']}, numba {m['numba']}, scipy {m['scipy']}, numpy {m['numpy']}; "
+        f"JAX devices: {len(m['devices'])} x {m['devices'][0].split(':')[0] if m['devices'] else '?'}. No GPU was lent.",
+        "",
+        f"Grid: the preset rotor (hydraulic blade dampers, sigma = 0.4, m_hx = 0.5), theta_x(0) = 0.1 rad, "
+        f"{z['trajectories']} rotor speeds from 1.2 to 2.6 Hz, {z['steps']} steps of dt = 0.01 / (2 pi) s "
+        f"({z['t_end']:.1f} s), steady amplitude over the last {z['window_steps']} steps ({z['window']:.1f} s).",
+        "",
+    ]
+    ode = r.get("ode")
+    if ode:
+        e = ode["engine"]
+        lines += ["## ODE sweep (float64)", "",
+                  "| | compile | run (median) | trajectory-steps / s | engine / this |", "|---|---|---|---|---|"]
+        lines.append(f"| (a) engine, `gr-jax run` code path (`method: rk4`) | {_s(e['compile'])} | {_s(e['warm'])} | "
+                     f"{_rate(e['rate'])} | 1 |")
+        for key, label in (("diffrax_constant", "(b) plain vmapped diffrax, Tsit5 constant step"),
+                           ("diffrax_pid", "(b) plain vmapped diffrax, Tsit5 + PID (rtol 1e-7)")):
+            b = ode[key]
+            lines.append(f"| {label}, {b['span_steps']} steps | {_s(b['compile'])} | {_s(b['warm'])} | {_rate(b['rate'])} "
+                         f"| {e['rate'] / b['rate']:.2f} |")
+        n = ode.get("numba", {})
+        if "rate" in n:
+            lines.append(f"| (d) numba reference ({n['threads']} threads) | {_s(n['compile'])} | {_s(n['warm'])} | "
+                         f"{_rate(n['rate'])} | {e['rate'] / n['rate']:.2f} |")
+            lines.append(f"| (d) numba reference, 1 thread (one run) | | | {_rate(n['rate_one_thread'])} | "
+                         f"{e['rate'] / n['rate_one_thread']:.2f} |")
+        s = ode["scipy"]
+        per_engine = e["warm"] / z["trajectories"]
+        em = ode["engine_matched"]
+        pid = ode["diffrax_pid"]
+        lines += ["",
+                  f"(c) scipy `solve_ivp` ({s['method']}, plain-Python right-hand side), {s['trajectories']} trajectories "
+                  f"of the grid, one at a time: {_s(s['per_trajectory'])} per trajectory (median {s['nfev_median']:.0f} "
+                  f"evaluations). The engine at the grid's step: {_s(per_engine)} per trajectory, "
+                  f"**{s['per_trajectory'] / per_engine:.3g}x**; at a 10x step (dt = {em['dt']:.4g} s, still more accurate "
+                  f"than scipy here, table below): {_s(em['per_trajectory'])}, **{s['per_trajectory'] / em['per_trajectory']:.3g}x**.",
+                  "",
+                  "For the PID row the rate counts the fixed grid's steps over the same span (the adaptive solver took "
+                  f"a median of {pid['solver_steps_median']:.0f} steps for {pid['span_steps']}).",
+                  ""]
+        lines += ["Accuracy: steady amplitude max |theta_x| of the final window against scipy DOP853 at rtol 1e-11 "
+                  "(same sample times, the engine's peak refinement):", "",
+                  "| Omega [Hz] | DOP853 1e-11 | engine | rel. | engine, 10 dt | rel. | float32 | rel. | scipy rtol 1e-7 | rel. "
+                  "| numba (running max) | rel. |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for row in ode["accuracy"]:
+            ref = row["reference"]
+            rel = lambda v: (v / ref - 1) if ref > 1e-3 else float("nan")  # noqa: E731
+            nb = row.get("numba", float("nan"))
+            lines.append(f"| {row['Omega']:.4f} | {ref:.6g} | {row['engine']:.6g} | {rel(row['engine']):.1e} | "
+                         f"{row['engine_matched']:.6g} | {rel(row['engine_matched']):.1e} | "
+                         f"{row['float32']:.6g} | {rel(row['float32']):.1e} | {row['scipy_matched']:.6g} | "
+                         f"{rel(row['scipy_matched']):.1e} | {nb:.6g} | {rel(nb):.1e} |")
+        f32 = ode["float32"]
+        lines += ["",
+                  "## float32 (the rk4 state in float32, `analyses.ode.precision: float32`)", "",
+                  f"Run {_s(f32['warm'])} (compile {_s(f32['cold'] - f32['warm'])}): {_rate(f32['rate'])} trajectory-steps / s, "
+                  f"{f32['rate'] / e['rate']:.2f}x float64. Steady amplitude against float64 over the whole grid "
+                  f"(amplitudes > 1e-3): median relative error {f32['median_rel_err']:.1e}, largest "
+                  f"{f32['max_rel_err']:.1e} (largest absolute {f32['max_abs_err']:.1e} rad).", ""]
+    hb = r.get("hb")
+    if hb and "engine" in hb:
+        e, s = hb["engine"], hb["scipy"]
+        lines += ["## Harmonic-balance grid", "",
+                  f"(e) Engine (`analyses.hb` defaults: every branch from {s['seeds']} seed amplitudes of each of the 2 "
+                  f"least-stable modes, up to 4 branches), {e['points']} points (Omega x sigma): compile {_s(e['compile'])}, "
+                  f"run {_s(e['warm'])} ({_s(e['per_point'])} per point, HDF5 writes included). scipy `optimize.root` "
+                  f"(hybr, jitted residual and Jacobian) from the {s['seeds']} seeds of the least-stable mode, "
+                  f"{s['points']} random points: {_s(s['per_point'])} per point, **{s['per_point'] / e['per_point']:.3g}x** "
+                  f"the engine; its roots are among the engine's branches at {s['branches_agree']} of {s['points']} points.",
+                  ""]
+    prof = (hb or {}).get("profile")
+    if prof:
+        caps = prof["max_steps"]
+        lines += [f"Profile ({prof['points']} points; {prof['solves_per_point']} Newton solves per point, 2 modes x "
+                  f"10 amplitudes, median {prof['branches_median']:.0f} branches found): per point "
+                  + ", ".join(f"{_s(v)} with at most {k} Newton steps" for k, v in caps.items())
+                  + f"; the seeds (one eig per point) {_s(prof['seeds'])}; one solve from the least-stable mode "
+                  f"{_s(prof['one_solve'])}.", ""]
+    p = r.get("processes")
+    if p:
+        lines += ["## Memory (peak resident set of a fresh process, `probe.py`)", "",
+                  "| sweep | points | peak RSS [MiB] | run [s] |", "|---|---|---|---|"]
+        for row in p["memory"]:
+            lines.append(f"| {row['kind']} | {row['points']} | {row['peak_mib']:.0f} | {row['run_seconds']:.2f} |")
+        q = p["quickstart"]
+        lines += ["", "## Quickstart (`gr-jax run sweeps/quickstart.yaml`, plots included)", "",
+                  f"Cold (empty compilation cache): {q['cold']['seconds']:.1f} s; second run with the persistent cache: "
+                  f"{q['cached']['seconds']:.1f} s; cache off: {q['no_cache']['seconds']:.1f} s "
+                  "(wall-clock of the installed `gr-jax` command, interpreter start and imports included).", ""]
+        c = p["cores"]
+        lines += ["## Cores", "",
+                  f"ODE sweep of {c['trajectories']} trajectories x {c['steps']} steps: one core (taskset -c 0) "
+                  f"{c['one']:.2f} s, both cores available {c['two']:.2f} s: **{c['one'] / c['two']:.2f}x**.", ""]
+    lines += targets(r)
+    return "\n".join(lines) + "\n"
+
+
+def targets(r: dict) -> list[str]:
+    out = ["## Targets (issue 6)", "", "| target | measured | |", "|---|---|---|"]
+    ode, hb, p = r.get("ode"), r.get("hb"), r.get("processes")
+    if ode:
+        e = ode["engine"]
+        if "rate" in ode.get("numba", {}):
+            ratio = e["rate"] / ode["numba"]["rate"]
+            out.append(f"| ODE sweep >= numba reference (aim 2x) | {ratio:.2f}x | {_met(ratio >= 1)} |")
+        ratio = e["rate"] / ode["diffrax_constant"]["rate"]
+        out.append(f"| ODE sweep >= 3x plain vmapped diffrax (constant step) | {ratio:.2f}x | {_met(ratio >= 3)} |")
+        ratio = e["rate"] / ode["diffrax_pid"]["rate"]
+        out.append(f"| ... and against diffrax + PID | {ratio:.2f}x | {_met(ratio >= 3)} |")
+        ratio = ode["scipy"]["per_trajectory"] / (e["warm"] / r["sizes"]["trajectories"])
+        out.append(f"| >= 1000x solve_ivp per trajectory (the grid's step) | {ratio:.3g}x | {_met(ratio >= 1000)} |")
+        ratio = ode["scipy"]["per_trajectory"] / ode["engine_matched"]["per_trajectory"]
+        out.append(f"| ... at matched accuracy (10x step) | {ratio:.3g}x | {_met(ratio >= 1000)} |")
+        errs = [abs(row["engine"] / row["reference"] - 1) for row in ode["accuracy"] if row["reference"] > 1e-3]
+        if errs:
+            out.append(f"| steady amplitude within 1e-3 of DOP853 (rtol 1e-11) | largest {max(errs):.1e} | "
+                       f"{_met(max(errs) < 1e-3)} |")
+    if hb and "engine" in hb:
+        e, s = hb["engine"], hb["scipy"]
+        scaled = e["per_point"] * 1e6
+        out.append(f"| 10^6-point HB grid <= 10 s after compilation | {scaled:.0f} s (from {e['points']} points, linear) | "
+                   f"{_met(scaled <= 10)} |")
+        ratio = s["per_point"] / e["per_point"]
+        out.append(f"| >= 1000x the scipy root loop per point | {ratio:.3g}x | {_met(ratio >= 1000)} |")
+    if p:
+        for kind in ("hb", "ode"):
+            rows = [row for row in p["memory"] if row["kind"] == kind]
+            if rows:
+                peak = max(row["peak_mib"] for row in rows)
+                spread = peak / min(row["peak_mib"] for row in rows)
+                out.append(f"| {kind} sweep peak memory <= 1.5 GB, flat in size (up to {rows[-1]['points']} points) | "
+                           f"{peak:.0f} MiB, largest / smallest {spread:.2f} | {_met(peak * 1.048576 <= 1500)} |")
+        q = p["quickstart"]["cold"]["seconds"]
+        out.append(f"| quickstart cold <= 30 s, compilation included | {q:.1f} s | {_met(q <= 30)} |")
+        out.append(f"| second quickstart skips compilation (persistent cache) | {p['quickstart']['cached']['seconds']:.1f} s "
+                   f"vs {q:.1f} s | reported |")
+        c = p["cores"]
+        out.append(f"| both cores busy (1-core / 2-core ratio) | {c['one'] / c['two']:.2f}x | reported |")
+    return out + [""]
