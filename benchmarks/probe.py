@@ -2,8 +2,8 @@
 
     python benchmarks/probe.py sweep CONFIG_YAML_FILE   # run_sweep: seconds, peak RSS
 
-Peak resident memory is ``getrusage(RUSAGE_SELF).ru_maxrss`` at the end (the process's high-water
-mark, JAX and XLA included).
+Peak resident memory is VmHWM of ``/proc/self/status`` at the end (the process's high-water mark,
+JAX and XLA included).
 """
 
 from __future__ import annotations
@@ -15,7 +15,16 @@ import time
 
 
 def _peak_mib() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
+    # VmHWM: this process image's high-water mark (getrusage's ru_maxrss would include the parent's
+    # peak, which Linux carries over fork and exec).
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def main(argv) -> int:
