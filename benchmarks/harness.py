@@ -51,6 +51,7 @@ SIGMA, M_HX, THETA0 = 0.4, 0.5, 0.1
 DT_REF = 0.01                      # the numba reference's step (time unit 1 / (2 pi) s)
 DT = DT_REF / TWO_PI               # the engine's step [s]
 ANALYSIS_MARKER = "<!-- analysis: kept by harness.py -->"
+MEMORY_CHUNK = 1024                # chunk of the ODE memory probes (memory scales with it)
 
 
 def say(*args):
@@ -77,7 +78,7 @@ class Sizes:
         self.hb_points = (64, 64) if quick else (256, 128)     # 1e6 points take ~10 min here
         self.scipy_hb_points = 4 if quick else 20
         self.memory_hb = (10**3, 10**4) if quick else (10**4, 10**5)
-        self.memory_ode = (256, 1024) if quick else (10**3, 10**4)
+        self.memory_ode = (2048, 8192) if quick else (10**4, 4 * 10**4)
 
     @property
     def t_end(self):
@@ -174,29 +175,15 @@ def section_ode(sizes, repeats, tmp, results):
                      "rate": sizes.trajectories * sizes.baseline_steps / med,
                      "span_steps": sizes.baseline_steps, "solver_steps_median": float(np.median(steps))}
 
-    say("(c) scipy solve_ivp, one trajectory at a time ...")
-    window_times = sizes.t_end - sizes.window + sizes.window * np.arange(1024) / 1023
-    picks = np.round(np.linspace(0, sizes.trajectories - 1, sizes.scipy_trajectories)).astype(int)
-    per, fevals, matched = [], [], []
-    for i in picks:
-        t0 = time.perf_counter()
-        amp, nfev, _ = baselines.scipy_trajectory(params, omegas[i], sizes.t_end, window_times, rtol=1e-7, atol=1e-9)
-        per.append(time.perf_counter() - t0)
-        fevals.append(nfev)
-        matched.append(amp)
-    out["scipy"] = {"per_trajectory": statistics.median(per), "runs": per, "nfev_median": statistics.median(fevals),
-                    "method": "DOP853 rtol 1e-7 atol 1e-9", "trajectories": len(picks)}
-
     say("    accuracy: DOP853 at rtol 1e-11 ...")
+    window_times = sizes.t_end - sizes.window + sizes.window * np.arange(1024) / 1023
+    picks = scipy_picks(sizes)
     ref_picks = picks[:: max(1, len(picks) // sizes.reference_trajectories)][: sizes.reference_trajectories]
     rows = []
     for i in ref_picks:
         _, _, samples = baselines.scipy_trajectory(params, omegas[i], sizes.t_end, window_times, rtol=1e-11, atol=1e-13)
-        ref = float(peak_amplitude(jnp.asarray(samples)))
-        j = list(picks).index(i)
-        rows.append({"Omega": float(omegas[i]), "reference": ref, "engine": float(engine_amp[i]),
-                     "engine_matched": float(amp_m[i]), "float32": float(amp32[i]),
-                     "scipy_matched": float(matched[j])})
+        rows.append({"index": int(i), "Omega": float(omegas[i]), "reference": float(peak_amplitude(jnp.asarray(samples))),
+                     "engine": float(engine_amp[i]), "engine_matched": float(amp_m[i]), "float32": float(amp32[i])})
     out["accuracy"] = rows
 
     say("(d) numba reference ...")
@@ -215,12 +202,41 @@ def section_ode(sizes, repeats, tmp, results):
     ref_module.nb.set_num_threads(1)
     one_thread, _ = median_time(lambda: ref_module.sweep(*args), 1)
     ref_module.nb.set_num_threads(threads)
-    for row, i in zip(rows, ref_picks):
-        row["numba"] = float(numba_amp[i])
+    for row in rows:
+        row["numba"] = float(numba_amp[row["index"]])
     agree = np.abs(numba_amp[moving] / engine_amp[moving] - 1)
     out["numba"] = {"compile": first, "warm": med, "runs": runs_n, "rate": traj_steps / med,
                     "engine_vs_numba_max_rel": float(agree.max()), "threads": threads,
                     "rate_one_thread": traj_steps / one_thread}
+
+
+def scipy_picks(sizes):
+    return np.round(np.linspace(0, sizes.trajectories - 1, sizes.scipy_trajectories)).astype(int)
+
+
+def section_scipy(sizes, repeats, tmp, results):
+    """(c) solve_ivp one trajectory at a time, at two tolerances; its amplitudes beside the
+    accuracy table of section_ode (same sample times and peak refinement)."""
+    say("(c) scipy solve_ivp, one trajectory at a time ...")
+    params = rotor()
+    omegas = np.linspace(1.2, 2.6, sizes.trajectories)
+    window_times = sizes.t_end - sizes.window + sizes.window * np.arange(1024) / 1023
+    picks = scipy_picks(sizes)
+    rows = {int(row.get("index", round((row["Omega"] - 1.2) / 1.4 * (sizes.trajectories - 1)))): row
+            for row in results.get("ode", {}).get("accuracy", [])}
+    out = results.setdefault("ode", {})
+    for key, rtol in (("scipy", 1e-7), ("scipy_loose", 1e-5)):
+        per, fevals = [], []
+        for i in picks:
+            t0 = time.perf_counter()
+            _, nfev, samples = baselines.scipy_trajectory(params, omegas[i], sizes.t_end, window_times, rtol=rtol,
+                                                          atol=rtol * 1e-2)
+            per.append(time.perf_counter() - t0)
+            fevals.append(nfev)
+            if int(i) in rows:
+                rows[int(i)][key] = float(peak_amplitude(jnp.asarray(samples)))
+        out[key] = {"per_trajectory": statistics.median(per), "runs": per, "nfev_median": statistics.median(fevals),
+                    "method": f"DOP853 rtol {rtol:g} atol {rtol * 1e-2:g}", "trajectories": len(picks)}
 
 
 def section_hb(sizes, repeats, tmp, results):
@@ -310,7 +326,7 @@ def section_processes(sizes, repeats, tmp, results):
         path = os.path.join(tmp, f"mem_ode_{n}.yaml")
         with open(path, "w") as fh:
             fh.write(ode_sweep_text(np.linspace(1.2, 2.6, n), sizes.baseline_steps * DT, sizes.window / 10,
-                                    os.path.join(tmp, f"mem_ode_{n}.h5")))
+                                    os.path.join(tmp, f"mem_ode_{n}.h5"), chunk_size=MEMORY_CHUNK))
         memory.append({"kind": "ode", **_probe(["sweep", path], env)})
     out["memory"] = memory
 
@@ -367,7 +383,7 @@ def machine() -> dict:
             "scipy": scipy.__version__, "numpy": np.__version__, "devices": [str(d) for d in jax.devices()]}
 
 
-SECTIONS = {"ode": section_ode, "hb": section_hb, "hb_profile": section_hb_profile, "processes": section_processes}
+SECTIONS = {"ode": section_ode, "scipy": section_scipy, "hb": section_hb, "hb_profile": section_hb_profile, "processes": section_processes}
 
 
 def main(argv=None) -> int:
@@ -377,6 +393,8 @@ def main(argv=None) -> int:
     parser.add_argument("--sections", default=",".join(SECTIONS))
     parser.add_argument("--out", default=os.path.join(HERE, "RESULTS.md"))
     parser.add_argument("--json", default=None, help="also write the raw figures here")
+    parser.add_argument("--merge", default=None, metavar="JSON",
+                        help="start from these figures and replace only the sections run (then render all)")
     args = parser.parse_args(argv)
     if args.repeats < 5 and not args.quick:
         parser.error("--repeats: medians of at least 5 runs")
@@ -384,8 +402,14 @@ def main(argv=None) -> int:
     if unknown:
         parser.error(f"--sections: unknown {unknown[0]!r}; expected some of {', '.join(SECTIONS)}")
     sizes = Sizes(args.quick)
-    results: dict = {"machine": machine(), "command": "python benchmarks/harness.py " + " ".join(argv or sys.argv[1:]),
-                     "date": time.strftime("%Y-%m-%d"), "sizes": dict(vars(sizes), t_end=sizes.t_end, window=sizes.window)}
+    results: dict = {}
+    if args.merge:
+        with open(args.merge) as fh:
+            results = json.load(fh)
+    command = "python benchmarks/harness.py " + " ".join(argv or sys.argv[1:])
+    results.update({"machine": machine(), "date": time.strftime("%Y-%m-%d"),
+                    "sizes": dict(vars(sizes), t_end=sizes.t_end, window=sizes.window),
+                    "command": command if not args.merge else results.get("command", "") + "; then " + command})
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.sections.split(","):
             SECTIONS[name](sizes, args.repeats, tmp, results)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 
 def _s(x: float) -> str:
+    if x < 0:
+        return "~0 (below the noise)"  # a compile time: first call less the median, on a shared machine
     return f"{x:.3g} s" if x >= 1e-3 else f"{x * 1e6:.3g} us"
 
 
@@ -50,33 +52,36 @@ def render(r: dict) -> str:
                          f"{_rate(n['rate'])} | {e['rate'] / n['rate']:.2f} |")
             lines.append(f"| (d) numba reference, 1 thread (one run) | | | {_rate(n['rate_one_thread'])} | "
                          f"{e['rate'] / n['rate_one_thread']:.2f} |")
-        s = ode["scipy"]
+        s, sl = ode["scipy"], ode["scipy_loose"]
         per_engine = e["warm"] / z["trajectories"]
         em = ode["engine_matched"]
         pid = ode["diffrax_pid"]
         lines += ["",
-                  f"(c) scipy `solve_ivp` ({s['method']}, plain-Python right-hand side), {s['trajectories']} trajectories "
-                  f"of the grid, one at a time: {_s(s['per_trajectory'])} per trajectory (median {s['nfev_median']:.0f} "
-                  f"evaluations). The engine at the grid's step: {_s(per_engine)} per trajectory, "
-                  f"**{s['per_trajectory'] / per_engine:.3g}x**; at a 10x step (dt = {em['dt']:.4g} s, still more accurate "
-                  f"than scipy here, table below): {_s(em['per_trajectory'])}, **{s['per_trajectory'] / em['per_trajectory']:.3g}x**.",
+                  f"(c) scipy `solve_ivp` (plain-Python right-hand side), {s['trajectories']} trajectories of the grid, one "
+                  f"at a time: {s['method']} {_s(s['per_trajectory'])} per trajectory (median {s['nfev_median']:.0f} "
+                  f"evaluations); {sl['method']} {_s(sl['per_trajectory'])} ({sl['nfev_median']:.0f}). The engine at the "
+                  f"grid's step: {_s(per_engine)} per trajectory, **{s['per_trajectory'] / per_engine:.3g}x** / "
+                  f"**{sl['per_trajectory'] / per_engine:.3g}x**; at a 10x step (dt = {em['dt']:.4g} s; accuracy in the "
+                  f"table below): {_s(em['per_trajectory'])}, **{s['per_trajectory'] / em['per_trajectory']:.3g}x** / "
+                  f"**{sl['per_trajectory'] / em['per_trajectory']:.3g}x**.",
                   "",
                   "For the PID row the rate counts the fixed grid's steps over the same span (the adaptive solver took "
                   f"a median of {pid['solver_steps_median']:.0f} steps for {pid['span_steps']}).",
                   ""]
         lines += ["Accuracy: steady amplitude max |theta_x| of the final window against scipy DOP853 at rtol 1e-11 "
                   "(same sample times, the engine's peak refinement):", "",
-                  "| Omega [Hz] | DOP853 1e-11 | engine | rel. | engine, 10 dt | rel. | float32 | rel. | scipy rtol 1e-7 | rel. "
-                  "| numba (running max) | rel. |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "| Omega [Hz] | DOP853 1e-11 | engine | rel. | engine, 10 dt | rel. | float32 | rel. | scipy 1e-7 | rel. "
+                  "| scipy 1e-5 | rel. | numba (running max) | rel. |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for row in ode["accuracy"]:
             ref = row["reference"]
             rel = lambda v: (v / ref - 1) if ref > 1e-3 else float("nan")  # noqa: E731
             nb = row.get("numba", float("nan"))
             lines.append(f"| {row['Omega']:.4f} | {ref:.6g} | {row['engine']:.6g} | {rel(row['engine']):.1e} | "
                          f"{row['engine_matched']:.6g} | {rel(row['engine_matched']):.1e} | "
-                         f"{row['float32']:.6g} | {rel(row['float32']):.1e} | {row['scipy_matched']:.6g} | "
-                         f"{rel(row['scipy_matched']):.1e} | {nb:.6g} | {rel(nb):.1e} |")
+                         f"{row['float32']:.6g} | {rel(row['float32']):.1e} | {row['scipy']:.6g} | "
+                         f"{rel(row['scipy']):.1e} | {row['scipy_loose']:.6g} | {rel(row['scipy_loose']):.1e} | "
+                         f"{nb:.6g} | {rel(nb):.1e} |")
         f32 = ode["float32"]
         lines += ["",
                   "## float32 (the rk4 state in float32, `analyses.ode.precision: float32`)", "",
@@ -137,7 +142,9 @@ def targets(r: dict) -> list[str]:
         ratio = ode["scipy"]["per_trajectory"] / (e["warm"] / r["sizes"]["trajectories"])
         out.append(f"| >= 1000x solve_ivp per trajectory (the grid's step) | {ratio:.3g}x | {_met(ratio >= 1000)} |")
         ratio = ode["scipy"]["per_trajectory"] / ode["engine_matched"]["per_trajectory"]
-        out.append(f"| ... at matched accuracy (10x step) | {ratio:.3g}x | {_met(ratio >= 1000)} |")
+        out.append(f"| ... engine at a 10x step, scipy rtol 1e-7 (both within 1e-4) | {ratio:.3g}x | {_met(ratio >= 1000)} |")
+        ratio = ode["scipy_loose"]["per_trajectory"] / ode["engine_matched"]["per_trajectory"]
+        out.append(f"| ... scipy at rtol 1e-5 | {ratio:.3g}x | {_met(ratio >= 1000)} |")
         errs = [abs(row["engine"] / row["reference"] - 1) for row in ode["accuracy"] if row["reference"] > 1e-3]
         if errs:
             out.append(f"| steady amplitude within 1e-3 of DOP853 (rtol 1e-11) | largest {max(errs):.1e} | "
