@@ -73,6 +73,7 @@ def _stored(pred, fn, *operands):
 
 def num_steps(t_end, dt):
     """Steps of the constant-step grid to t_end, as diffrax counts them: ceil(t_end / dt)."""
+    t_end, dt = lax.stop_gradient((t_end, dt))  # an integer count: no derivative
     return jnp.ceil(t_end / jnp.nextafter(dt, jnp.inf)).astype(jnp.int32)
 
 

@@ -37,8 +37,11 @@ Integrators: the adaptive methods and constant-step tsit5 / dopri5 / dopri8 are 
 constant-step ``rk4`` is ``analyses.rk4``, the same scheme, time grid and interpolation as
 diffrax's written to vectorise across a batch (structure of arrays, one sin / cos pair per 32
 steps, no dense output), several times faster on a CPU and equal to rounding. With ``rk4`` the
-state may also be float32 (``precision="float32"``): about twice the throughput, with the
-amplitude error that benchmarks/RESULTS.md reports.
+state may also be float32 (``precision="float32"``): about three times the throughput, with the
+amplitude error that benchmarks/RESULTS.md reports. ``rk4`` is differentiable in forward mode
+(``jax.jvp``, ``jacfwd``) only: its loops are while loops. For reverse-mode gradients through a
+constant-step solve use ``tsit5`` (or ``dopri5``, ``dopri8``) with ``dt``: diffrax's checkpointed
+adjoint (``sizing.disturbance`` does).
 """
 
 from __future__ import annotations
