@@ -97,3 +97,15 @@ def test_simulate_with_rk4_and_float32():
     np.testing.assert_allclose(a64, np.asarray(adaptive.theta_x_amplitude), rtol=3e-6)
     with pytest.raises(ValueError, match="precision"):
         ti.IntegrationOptions(precision="float32")
+
+
+def test_forward_mode_derivative_through_rk4():
+    # d(amplitude)/d(sigma) by jax.jvp through the fast path against a central difference
+    # (h = 1e-5: truncation ~h^2 f'''/f' ~ 1e-10, rounding ~1e-13 / 1e-5 = 1e-8; measured 3e-10).
+    params = tang_dowell_1986(sigma=0.4, m_hx=0.5)
+    options = ti.IntegrationOptions(t_end=10.0, window=2.0, method="rk4", dt=0.01, max_steps=1100)
+    amplitude = jax.jit(lambda s: ti.simulate(params.replace(sigma=s), 1.78, 0.1, options=options).theta_x_amplitude)
+    _, slope = jax.jvp(amplitude, (0.4,), (1.0,))
+    h = 1e-5
+    fd = (amplitude(0.4 + h) - amplitude(0.4 - h)) / (2 * h)
+    np.testing.assert_allclose(float(slope), float(fd), rtol=1e-5)
