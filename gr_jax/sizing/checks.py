@@ -179,9 +179,8 @@ def _sweep_text(spec, values: dict[str, np.ndarray], output: str) -> str:
 
 
 def _grid_quantities(spec, stored, shape) -> dict[str, np.ndarray]:
-    """Exact sizing quantities at every design point of a sweep (design axes first, Omega last)."""
-    from ..storage import read_sweep  # noqa: F401  (type only)
-
+    """Exact sizing quantities at every design point of a sweep (``storage.StoredSweep``; design
+    axes first, Omega last)."""
     out = {}
     kappa = float(spec.base_params.kappa)
     if "hb/theta_x0" in stored.fields:

@@ -37,6 +37,8 @@ DEFAULT_MAX_BRANCHES = 4
 
 #: Environment variable: the persistent compilation cache folder ("off": none).
 CACHE_DIR_ENV = "GR_JAX_CACHE_DIR"
+
+
 def compilation_cache_dir() -> str | None:
     """The persistent compilation cache folder for sweeps (None: off)."""
     setting = os.environ.get(CACHE_DIR_ENV)
