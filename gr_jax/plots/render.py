@@ -99,13 +99,18 @@ def render(data: SweepData, kinds: str | Iterable[str] | None, out_dir, *,
             raise ValueError(f"unknown plot kind {k!r}; the kinds are {', '.join(PLOT_KINDS)}")
     options = options or {}
     # Build every figure first, so a kind that cannot be drawn writes nothing.
-    figures = [(k, plot(data, k, **options.get(k, {}))) for k in kinds]
+    figures = [(f"{stem}_{k}", plot(data, k, **options.get(k, {}))) for k in kinds]
+    return save_figures(figures, out_dir, formats, dpi)
+
+
+def save_figures(figures, out_dir, formats, dpi: int) -> list[Path]:
+    """Write each (name, figure) to ``out_dir/<name>.<format>`` (folder created); the paths written."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for k, fig in figures:
+    for name, fig in figures:
         for f in formats:
-            path = out / f"{stem}_{k}.{f}"
+            path = out / f"{name}.{f}"
             fig.savefig(path, dpi=dpi)
             written.append(path)
     return written

@@ -15,6 +15,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from ._common import SYMBOLS
+from .render import save_figures
 
 SIZING_KINDS = ("amplitude", "convergence")
 _LABELS = {
@@ -187,13 +188,5 @@ def render_sizing(record, kinds, out_dir, *, stem: str = "size", formats=("png",
     for k in kinds:
         if k not in PLOTTERS:
             raise ValueError(f"unknown sizing plot {k!r}; the kinds are {', '.join(SIZING_KINDS)}")
-    figures = [(k, PLOTTERS[k](record)) for k in kinds]
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for k, fig in figures:
-        for f in formats:
-            path = out / f"{stem}_sizing_{k}.{f}"
-            fig.savefig(path, dpi=dpi)
-            written.append(path)
-    return written
+    figures = [(f"{stem}_sizing_{k}", PLOTTERS[k](record)) for k in kinds]
+    return save_figures(figures, out_dir, formats, dpi)

@@ -217,20 +217,9 @@ def _is_plain_number(x) -> bool:
 
 
 def _hb_section(raw) -> dict[str, Any]:
-    settings = _mapping(raw, "hb")
-    _check_keys(settings, ("n_modes", "max_branches", "seed_amplitudes", "rtol", "atol", "max_steps"), "hb")
-    out: dict[str, Any] = {}
-    for key in ("max_branches", "n_modes", "max_steps"):
-        if key in settings:
-            out[key] = _positive_int(settings[key], f"hb.{key}")
-    for key in ("rtol", "atol"):
-        if key in settings:
-            out[key] = _number(settings[key], f"hb.{key}", positive=True)
-    if "seed_amplitudes" in settings:
-        seeds = settings["seed_amplitudes"]
-        if not isinstance(seeds, list) or not seeds:
-            raise ConfigError("hb.seed_amplitudes", f"must be a non-empty list of amplitudes, got {_show(seeds)}")
-        out["seed_amplitudes"] = tuple(_number(v, f"hb.seed_amplitudes[{i}]", positive=True) for i, v in enumerate(seeds))
+    out = sweep_spec.hb_options(_mapping(raw, "hb"), "hb")
+    if "seed_amplitudes" in out:
+        out["seed_amplitudes"] = tuple(out["seed_amplitudes"])  # the spec is frozen and hashed
     return out
 
 

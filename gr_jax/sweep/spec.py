@@ -321,19 +321,7 @@ def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[st
             _check_keys(settings, _HB_KEYS, path)
             if base.geometry != "linear":
                 raise ConfigError("model.geometry", f"analyses.hb is derived for geometry 'linear', got {base.geometry!r}")
-            hb = {}
-            for key in ("max_branches", "n_modes", "max_steps"):
-                if key in settings:
-                    hb[key] = _positive_int(settings[key], f"{path}.{key}")
-            for key in ("rtol", "atol"):
-                if key in settings:
-                    hb[key] = _number(settings[key], f"{path}.{key}", positive=True)
-            if "seed_amplitudes" in settings:
-                seeds = settings["seed_amplitudes"]
-                if not isinstance(seeds, list) or not seeds:
-                    raise ConfigError(f"{path}.seed_amplitudes", f"must be a non-empty list of amplitudes, got {_show(seeds)}")
-                hb["seed_amplitudes"] = [_number(v, f"{path}.seed_amplitudes[{i}]", positive=True) for i, v in enumerate(seeds)]
-            out[name] = hb
+            out[name] = hb_options(settings, path)
         elif name == "lyapunov":
             out[name] = _lyapunov_section(settings, path, base, names)
         elif name == "threshold":
@@ -444,6 +432,25 @@ def _branches_section(settings: dict, path: str, base: RotorParams, axes) -> dic
         if out["max_points"] < 2:
             raise ConfigError(f"{path}.max_points", f"must be >= 2, got {out['max_points']}")
     return out
+
+
+def hb_options(settings: dict, path: str) -> dict[str, Any]:
+    """The options of harmonic balance (``limit_cycles``) from a mapping at ``path``: max_branches,
+    n_modes, max_steps, rtol, atol, seed_amplitudes (a list). Shared by sweep and sizing files."""
+    _check_keys(settings, _HB_KEYS, path)
+    hb: dict[str, Any] = {}
+    for key in ("max_branches", "n_modes", "max_steps"):
+        if key in settings:
+            hb[key] = _positive_int(settings[key], f"{path}.{key}")
+    for key in ("rtol", "atol"):
+        if key in settings:
+            hb[key] = _number(settings[key], f"{path}.{key}", positive=True)
+    if "seed_amplitudes" in settings:
+        seeds = settings["seed_amplitudes"]
+        if not isinstance(seeds, list) or not seeds:
+            raise ConfigError(f"{path}.seed_amplitudes", f"must be a non-empty list of amplitudes, got {_show(seeds)}")
+        hb["seed_amplitudes"] = [_number(v, f"{path}.seed_amplitudes[{i}]", positive=True) for i, v in enumerate(seeds)]
+    return hb
 
 
 #: Defaults of analyses.lyapunov (seconds; rad).
