@@ -17,6 +17,8 @@ from typing import TextIO
 
 import numpy as np
 
+from ..analyses import thresholds as th
+from ..analyses import time_integration as ti
 from ..storage.sizing_file import Dataset, check_output, write_sizing_file
 from . import checks
 from .config import SizingSpec
@@ -108,6 +110,11 @@ def run_sizing(spec: SizingSpec, *, output: str | None = None, overwrite: bool =
     return SizingReport(path=path, result=result, check=check, seconds=time.perf_counter() - t0)
 
 
+def _codes(names) -> str:
+    """'0 settled, 1 growing, ...' from a tuple of status names indexed by code."""
+    return ", ".join(f"{code} {name}" for code, name in enumerate(names))
+
+
 def _design_datasets(spec: SizingSpec, values: dict[str, float]) -> dict:
     return {v.name: Dataset(float(values[v.name]), units=v.units, lower=v.lower, upper=v.upper,
                             description=f"design variable {v.name}") for v in spec.design}
@@ -186,13 +193,14 @@ def _record(spec, problem, result: SizingResult, gaps, curves, check) -> dict:
             "Omega": ("Hz", "rotor speeds integrated (from the largest harmonic-balance cycle)"),
             "roll_amplitude": ("rad", "settled roll amplitude by time integration"),
             "lag_deg": ("deg", "settled physical lag amplitude by time integration (largest blade)"),
-            "status": ("1", "time-integration status (0 settled, 1 growing, 2 decaying, 3 unbounded, 4 solver failure, 5 nan)"),
+            "status": ("1", f"time-integration status ({_codes(ti.STATUS_NAMES)})"),
             "hb_roll_amplitude": ("rad", "harmonic-balance roll amplitude at the same speeds"),
             "hb_lag_deg": ("deg", "harmonic-balance lag amplitude at the same speeds"),
             "points": ("Hz", "operating points"),
             "threshold": ("rad", "roll disturbance threshold by bisection on the outcome of time integration"),
-            "threshold_status": ("1", "0 found, 1 always decays (threshold above the range), 2 always grows, 3 no cycle, 4 failed"),
-            "limit_outcome": ("1", "outcome of the limit disturbance itself: 0 decays, 1 grows, 2 undecided, 3 failed"),
+            "threshold_status": ("1", f"threshold status ({_codes(th.THRESHOLD_STATUS_NAMES)}; always_decays: "
+                                      "the threshold is above the range)"),
+            "limit_outcome": ("1", f"outcome of the limit disturbance itself ({_codes(th.OUTCOME_NAMES)})"),
         }
         for key, (units, what) in descriptions.items():
             if key in c:

@@ -37,6 +37,7 @@ import jax.numpy as jnp
 from ..analyses.harmonic_balance import limit_cycles
 from ..models.multiblade import coupled_state_matrix
 from ..parameters import PARAMETER_NAMES, RotorParams, require_cyclic_rotor
+from .disturbance import roll_disturbance_threshold
 
 #: Default p of the p-norm smooth maximum of amplitudes (see the module docstring).
 DEFAULT_P = 64.0
@@ -216,8 +217,6 @@ def sizing_quantities(params, design, omega, *, points=None, used=None, weights=
     if "disturbance_threshold" in used:
         if points is None:
             raise ValueError("disturbance_threshold: needs operating points (rotor speeds in Hz)")
-        from .disturbance import roll_disturbance_threshold
-
         found = roll_disturbance_threshold(rotor, _float(points).reshape(-1), **(threshold_options or {}))
         out["disturbance_threshold"] = smooth_min_pnorm(found.threshold, p)
         out["disturbance_threshold_exact"] = jnp.min(found.threshold)
