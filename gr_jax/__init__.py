@@ -7,8 +7,8 @@ The pipeline: ``parameters`` (one pytree of coefficients, the Tang & Dowell 1986
 
 Importing gr_jax turns on float64 in JAX (``jax_enable_x64``): the physics is float64 by default.
 
-In the ``gr-jax`` command (only there), equinox's runtime checks inside diffrax, optimistix and
-lineax return NaN instead of raising (``EQX_ON_ERROR=nan``, unless set otherwise): a point that
+In the ``gr-jax`` command and in Dask worker processes (only there), equinox's runtime checks
+inside diffrax, optimistix and lineax return NaN instead of raising (``EQX_ON_ERROR=nan``, unless set otherwise): a point that
 fails inside a sweep is then recorded by its status while the sweep goes on, and the compiled
 sweep kernel has no host callback, so JAX's persistent compilation cache can keep it
 (``sweep.kernel``). Library users keep equinox's default.
@@ -17,7 +17,17 @@ sweep kernel has no host callback, so JAX's persistent compilation cache can kee
 import os as _os
 import sys as _sys
 
-if _sys.argv and _os.path.basename(_sys.argv[0]) == "gr-jax" and "equinox" not in _sys.modules:
+
+def _computes_sweep_chunks() -> bool:
+    """True in the ``gr-jax`` command and in a Dask worker process (where ``gr-jax run
+    --scheduler`` sends its chunks; distributed imported and a Worker alive in this process)."""
+    if _sys.argv and _os.path.basename(_sys.argv[0]) == "gr-jax":
+        return True
+    worker = getattr(_sys.modules.get("distributed.worker"), "Worker", None)
+    return bool(getattr(worker, "_instances", None))
+
+
+if "equinox" not in _sys.modules and _computes_sweep_chunks():
     _os.environ.setdefault("EQX_ON_ERROR", "nan")
 
 import jax as _jax  # noqa: E402

@@ -29,6 +29,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--plots", metavar="DIR", help="folder for the plots (default: beside the HDF5 file)")
     run.add_argument("--no-plots", action="store_true", help="write the HDF5 file only")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--devices", type=int, metavar="N",
+                     help="local JAX devices the chunks are dealt out to (default: all)")
+    run.add_argument("--scheduler", metavar="ADDRESS",
+                     help="run the chunks as tasks on the Dask cluster of this scheduler (tcp://host:port, or a "
+                          "scheduler file); this process writes the file")
 
     validate = sub.add_parser("validate", help="check a sweep file without running it",
                               description="Validate CONFIG: exit 0 if it is runnable, 2 with one line naming the bad key otherwise.")
@@ -100,11 +105,23 @@ def _draw(h5_path: str, kinds, out_dir: str) -> list[str]:
 
 def cmd_run(args) -> int:
     from .storage import ConfigMismatch, StorageError
+    from .sweep.cluster import ChunksFailed, SchedulerUnreachable
+    from .sweep.kernel import sweep_devices
     from .sweep.runner import run_sweep
     from .sweep.spec import ConfigError, load_spec
 
     if args.chunk_size is not None and args.chunk_size <= 0:
         return _fail(f"--chunk-size: must be a positive integer, got {args.chunk_size}", EXIT_BAD_INPUT)
+    if args.devices is not None:
+        if args.devices <= 0:
+            return _fail(f"--devices: must be a positive integer, got {args.devices}", EXIT_BAD_INPUT)
+        if args.scheduler is not None:
+            return _fail("--devices: not with --scheduler (each Dask worker computes on its first device; "
+                         "start one worker per device)", EXIT_BAD_INPUT)
+        try:
+            sweep_devices(args.devices)
+        except ValueError as err:
+            return _fail(f"--{err}", EXIT_BAD_INPUT)
     if args.out is not None and not args.out.endswith((".h5", ".hdf5")):
         return _fail(f"--out: must end in .h5 or .hdf5, got {args.out!r}", EXIT_BAD_INPUT)
     try:
@@ -113,9 +130,12 @@ def cmd_run(args) -> int:
         return _fail(f"{args.config}: {err}", EXIT_BAD_INPUT)
     try:
         report = run_sweep(spec, output=args.out, overwrite=args.overwrite, chunk_size=args.chunk_size,
-                           progress=None if args.quiet else sys.stderr)
-    except ConfigMismatch as err:
+                           progress=None if args.quiet else sys.stderr, devices=args.devices,
+                           scheduler=args.scheduler)
+    except (ConfigMismatch, SchedulerUnreachable) as err:
         return _fail(str(err), EXIT_BAD_INPUT)
+    except ChunksFailed as err:
+        return _fail(str(err), EXIT_FAILURE)
     except StorageError as err:
         return _fail(str(err), EXIT_FAILURE)
     print(f"wrote {report.path}: {report.points} points, {report.chunks_computed} of {report.chunks_total} chunks "

@@ -29,6 +29,7 @@ from gr_jax.analyses.time_integration import simulate
 from gr_jax.storage import SweepFile
 from gr_jax.sweep import regimes, runner
 from gr_jax.sweep.spec import ConfigError, integration_options, load_spec, parse_spec
+from sweep_files import assert_same_datasets as _assert_same_datasets
 
 # --------------------------------------------------------------------------------------------
 # Configs
@@ -97,32 +98,6 @@ def main_run(tmp_path_factory, reuse_kernels):
         report = runner.run_sweep(spec, output=str(folder / "A.h5"), progress=None)
     return {"spec": spec, "path": str(folder / "A.h5"), "config": config, "report": report, "traces": len(traces),
             "kernel": reuse_kernels[_kernel_key(spec)], "folder": folder}
-
-
-def _datasets(path) -> dict[str, np.ndarray]:
-    out = {}
-    with h5py.File(path, "r") as f:
-        def visit(name, obj):
-            if isinstance(obj, h5py.Dataset):
-                out[name] = (obj[()], {k: obj.attrs[k] for k in obj.attrs if k not in ("DIMENSION_LIST", "REFERENCE_LIST")})
-        f.visititems(visit)
-    return out
-
-
-def _assert_same_datasets(path_a, path_b):
-    a, b = _datasets(path_a), _datasets(path_b)
-    assert sorted(a) == sorted(b)
-    for name in a:
-        (va, attrs_a), (vb, attrs_b) = a[name], b[name]
-        assert va.dtype == vb.dtype and va.shape == vb.shape, name
-        if va.dtype.kind == "f":
-            assert np.array_equal(va, vb, equal_nan=True), name
-        else:
-            assert np.array_equal(va, vb), name
-        assert attrs_a.keys() == attrs_b.keys(), name
-        for key in attrs_a:
-            x, y = np.asarray(attrs_a[key]), np.asarray(attrs_b[key])
-            assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), (name, key)
 
 
 # --------------------------------------------------------------------------------------------

@@ -4,6 +4,18 @@ The kernel is ``jax.jit(jax.vmap(point))`` where ``point`` builds the rotor of o
 from the base parameters and the axis values, and runs the requested analyses on it. Only the
 spec's structure is static, so one compilation serves every chunk (the last one padded).
 
+On a host with several JAX devices (GPUs, or CPU devices made with
+``XLA_FLAGS=--xla_force_host_platform_device_count=N``) the chunks are dealt out to the devices:
+each device runs its own copy of the kernel on whole chunks (inputs placed there with
+``jax.device_put``), all devices at once (``ChunkKernel.dispatch`` returns before the chunk is
+done). Every chunk is computed by the same program on the same padded values as in a
+single-device run, so the file is the same to the last bit. (Splitting each chunk instead
+would change the batch width, and XLA's vectorised reductions then round a few results
+differently in the last bit. One SPMD program partitioned over the devices, ``jit`` with a
+``NamedSharding``, needs a collective in every iteration of the vmapped Newton loops; on the
+CPU runtime it deadlocked for harmonic-balance chunks of 256 points and more, and ``shard_map``
+is refused by lineax's solves.)
+
 Compilation is paid once: kernels are kept in this process, keyed on the model structure, the
 analyses with their settings and the axis names (the base parameters are an argument, so sweeps
 that differ only in parameter values share one), and XLA's executables are kept on disk by JAX's
@@ -17,7 +29,7 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Callable
+from typing import Callable, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -154,21 +166,52 @@ class _Compiled:
 
 
 class ChunkKernel:
-    """The compiled kernel of a sweep, bound to its base parameters.
+    """The compiled kernel of a sweep, bound to its base parameters and the devices it may use.
 
-    ``kernel(values)``: {axis name: (chunk,) values} -> {dataset path: (chunk, ...) array}.
+    ``kernel(values)``: {axis name: (chunk,) values} -> {dataset path: (chunk, ...) numpy array},
+    on the first device; ``kernel.dispatch(values, device)`` starts a chunk on ``device`` and
+    returns its (not yet computed) arrays at once.
     """
 
-    def __init__(self, compiled: _Compiled, base):
+    def __init__(self, compiled: _Compiled, base, devices: Sequence[jax.Device]):
         self.compiled = compiled
+        self.devices = tuple(devices)
         self.base = base
+        self._base_on = {d: jax.device_put(base, d) for d in self.devices} if len(self.devices) > 1 else {}
 
-    def __call__(self, values: dict[str, jax.Array]) -> dict[str, jax.Array]:
-        return self.compiled(self.base, values)
+    def dispatch(self, values: dict, device: jax.Device | None = None) -> dict[str, jax.Array]:
+        """Start the chunk ``values`` on ``device`` (default: the first); JAX computes it in the
+        background while the caller goes on."""
+        if device is None or not self._base_on:
+            return self.compiled(self.base, values)
+        return self.compiled(self._base_on[device], {name: jax.device_put(v, device) for name, v in values.items()})
+
+    def __call__(self, values: dict) -> dict[str, np.ndarray]:
+        return jax.device_get(self.dispatch(values))
 
     def _cache_size(self) -> int:
-        """Compiled variants of the kernel (one per chunk shape, as ``jax.jit`` counts them)."""
+        """Compiled variants of the kernel (one per chunk shape and device, as ``jax.jit`` counts them)."""
         return self.compiled.cache_size()
+
+
+def pad_points(values: np.ndarray, size: int) -> np.ndarray:
+    """Pad a batch of points to ``size`` by repeating its last point (results of the copies are dropped)."""
+    values = np.asarray(values)
+    if len(values) == size:
+        return values
+    return np.concatenate([values, np.repeat(values[-1:], size - len(values), axis=0)])
+
+
+def sweep_devices(count: int | None = None) -> tuple[jax.Device, ...]:
+    """The devices a sweep runs on: the first ``count`` local devices of JAX's default backend
+    (all of them by default). Raises ValueError for a count the host does not have."""
+    devices = jax.local_devices()
+    if count is None:
+        return tuple(devices)
+    if not 1 <= count <= len(devices):
+        raise ValueError(f"devices: this host has {len(devices)} {devices[0].platform} device(s), "
+                         f"cannot use {count}")
+    return tuple(devices[:count])
 
 
 #: Compiled kernels of this process, by ``kernel_key``.
@@ -180,17 +223,18 @@ def kernel_key(spec: SweepSpec) -> str:
     return json.dumps([spec.structure, spec.analyses, list(spec.axis_names)], sort_keys=True, default=str)
 
 
-def make_chunk_kernel(spec: SweepSpec) -> ChunkKernel:
+def make_chunk_kernel(spec: SweepSpec, devices: Sequence[jax.Device] | None = None) -> ChunkKernel:
     """The kernel of a sweep: {axis name: (chunk,) values} -> {dataset path: (chunk, ...) array}.
 
-    One compilation per kernel key and chunk shape in a process (and on disk across processes:
-    the persistent compilation cache); the spec's base parameters are bound as an argument.
+    One compilation per kernel key, chunk shape and device in a process (and on disk across
+    processes: the persistent compilation cache); the spec's base parameters are bound as an
+    argument. devices: where the chunks run (default: every local device, ``sweep_devices()``).
     """
     enable_compilation_cache()
     key = kernel_key(spec)
     if key not in _KERNELS:
         _KERNELS[key] = _Compiled(_point_function(spec))
-    return ChunkKernel(_KERNELS[key], spec.base_params)
+    return ChunkKernel(_KERNELS[key], spec.base_params, sweep_devices() if devices is None else devices)
 
 
 def _point_function(spec: SweepSpec) -> Callable:

@@ -4,6 +4,9 @@ Memory is bounded by the chunk size, not by the grid. Each finished chunk is wri
 in the file's completion mask, so a run that is killed resumes on the next ``run_sweep`` of the
 same config and recomputes only the unfinished chunks (the chunking is stored in the file, so a
 resumed run computes every chunk exactly as an uninterrupted run would).
+
+The chunks run here, dealt out to the local JAX devices (``kernel.ChunkKernel``), or as tasks on
+a Dask cluster (``scheduler=``, ``sweep.cluster``); either way this process alone writes the file.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from collections import deque
 from dataclasses import dataclass
 from typing import TextIO
 
@@ -23,7 +27,7 @@ from ..analyses.linear import unstable_bands
 from ..parameters import PARAMETER_NAMES, TANG_DOWELL_1986_ASSUMED
 from ..storage import ConfigMismatch, SweepFile
 from . import regimes
-from .kernel import history_times, make_chunk_kernel, result_fields
+from .kernel import history_times, make_chunk_kernel, pad_points, result_fields, sweep_devices
 from .spec import SweepSpec
 
 #: Most Omega bands kept per boundary curve.
@@ -112,50 +116,70 @@ def open_sweep_file(spec: SweepSpec, path: str, *, overwrite: bool, chunk_size: 
     return f, False
 
 
-def _pad(values: np.ndarray, size: int) -> np.ndarray:
-    """Pad a chunk to the compiled size by repeating its last point (dropped when written)."""
-    if len(values) == size:
-        return values
-    return np.concatenate([values, np.repeat(values[-1:], size - len(values), axis=0)])
-
-
 def run_sweep(spec: SweepSpec, *, output: str | None = None, overwrite: bool = False,
-              chunk_size: int | None = None, progress: TextIO | None = sys.stderr) -> RunReport:
+              chunk_size: int | None = None, progress: TextIO | None = sys.stderr,
+              devices: int | None = None, scheduler=None) -> RunReport:
     """Compute every unfinished chunk of the sweep and write it; then the stability boundaries.
 
     output: the HDF5 path (default: the spec's); overwrite: replace a file of another config;
     chunk_size: points per compiled call (default: the spec's run.chunk_size; a resumed file
-    keeps its own); progress: stream for the progress bar (None: silent).
+    keeps its own); progress: stream for the progress bar (None: silent); devices: how many
+    local JAX devices the chunks are dealt out to (default: all; not with a scheduler, where each
+    worker computes on its first device); scheduler: a Dask scheduler address, scheduler file or ``distributed.Client``: the chunks
+    run as tasks on that cluster (``sweep.cluster``). The scheduler is reached before the file is
+    touched (``SchedulerUnreachable``); chunks that fail there are left unwritten and raise
+    ``ChunksFailed`` once every other chunk is written.
     """
+    from . import cluster
+
+    if scheduler is not None and devices is not None:
+        raise ValueError("devices: not with a scheduler (each Dask worker computes on its first device; "
+                         "start one worker per device)")
+    device_list = sweep_devices(devices) if scheduler is None else None
+    client, owned = cluster.connect(scheduler) if scheduler is not None else (None, False)
+    try:
+        return _run(spec, output, overwrite, chunk_size, progress, device_list, client)
+    finally:
+        if owned:
+            client.close()
+
+
+def _run(spec, output, overwrite, chunk_size, progress, device_list, client) -> RunReport:
+    from .cluster import ChunksFailed, ClusterRun, describe_cluster
+
     path = output or spec.output
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
     size = min(int(chunk_size or spec.chunk_size), spec.n_points)
     sweep_file, resumed = open_sweep_file(spec, path, overwrite=overwrite, chunk_size=size)
+    failures: dict[int, str] = {}
     with sweep_file:
         size = sweep_file.chunk_size
         pending = sweep_file.pending_chunks()
         total_chunks = sweep_file.n_chunks
+        if client is not None:
+            where = f"on the Dask cluster at {describe_cluster(client)}"
+        else:
+            where = f"on {len(device_list)} {device_list[0].platform} devices" if len(device_list) > 1 else ""
         if progress is not None:
             state = f"resuming: {total_chunks - len(pending)} of {total_chunks} chunks already done" if resumed else \
                 f"{spec.n_points} points in {total_chunks} chunks of {size}"
-            progress.write(f"{path}: {state}\n")
-        kernel = make_chunk_kernel(spec)
-        bar = Progress(spec.n_points, sweep_file.points_done() if hasattr(sweep_file, "points_done") else
-                       (total_chunks - len(pending)) * size, progress)
-        compile_seconds = 0.0
+            progress.write(f"{path}: {state}{' ' + where if where else ''}\n")
+        bar = Progress(spec.n_points, sweep_file.points_done(), progress)
         t_start = time.perf_counter()
-        for count, index in enumerate(pending):
-            coords = sweep_file.chunk_coordinates(index)
-            n = len(next(iter(coords.values())))
-            batch = {name: jnp.asarray(_pad(np.asarray(v, dtype=float), size)) for name, v in coords.items()}
-            t0 = time.perf_counter()
-            results = jax.device_get(kernel(batch))
-            if count == 0:
-                compile_seconds = time.perf_counter() - t0
-            sweep_file.write_chunk(index, {k: np.asarray(v)[:n] for k, v in results.items()})
-            bar.update(n)
+        if client is not None:
+            remote = ClusterRun(client, spec.text)
+            chunks = remote.chunks({index: _chunk_values(sweep_file, index, size) for index in pending})
+        else:
+            chunks = LocalChunks(make_chunk_kernel(spec, device_list), sweep_file, pending, size)
+        for index, results in chunks:
+            sweep_file.write_chunk(index, results)
+            bar.update(sweep_file.chunk_bounds(index)[1] - sweep_file.chunk_bounds(index)[0])
         run_seconds = time.perf_counter() - t_start
+        if client is not None:
+            failures, compile_seconds = remote.failures, remote.first_result_seconds
+        else:
+            compile_seconds = chunks.first_seconds
         if sweep_file.is_complete:
             write_boundaries(spec, sweep_file)
             if "threshold" in spec.analyses:
@@ -168,8 +192,51 @@ def run_sweep(spec: SweepSpec, *, output: str | None = None, overwrite: bool = F
                 sweep_file.write_group("ode/history", {"t": history_times(spec)},
                                        dataset_attrs={"t": {"units": "s", "description": "times of the histories"}},
                                        dims={"t": ("time",)})
+    if failures:
+        raise ChunksFailed(path, failures)
     return RunReport(path=path, chunks_computed=len(pending), chunks_total=total_chunks, resumed=resumed,
                      compile_seconds=compile_seconds, run_seconds=run_seconds, points=spec.n_points)
+
+
+def _chunk_values(sweep_file: SweepFile, index: int, size: int) -> tuple[dict[str, np.ndarray], int]:
+    """The axis values of chunk ``index`` padded to the compiled size, and its number of points."""
+    coords = sweep_file.chunk_coordinates(index)
+    points = len(next(iter(coords.values())))
+    return {name: pad_points(np.asarray(v, dtype=float), size) for name, v in coords.items()}, points
+
+
+class LocalChunks:
+    """(index, results) of each pending chunk, computed here, in order. With several devices a
+    chunk is started on each (``ChunkKernel.dispatch``) and, as the oldest is read back, the next
+    one starts on the device it frees. ``first_seconds``: the first chunk's time (with its
+    compilation, or its load from the cache)."""
+
+    def __init__(self, kernel, sweep_file: SweepFile, pending: list[int], size: int):
+        self.kernel, self.sweep_file, self.pending, self.size = kernel, sweep_file, pending, size
+        self.first_seconds = 0.0
+
+    def __iter__(self):
+        todo = iter(self.pending)
+        running: deque = deque()
+        free = list(reversed(self.kernel.devices))
+        t0 = time.perf_counter()
+        while True:
+            while free:
+                index = next(todo, None)
+                if index is None:
+                    break
+                values, points = _chunk_values(self.sweep_file, index, self.size)
+                device = free.pop()
+                running.append((index, points, device, self.kernel.dispatch(
+                    {name: jnp.asarray(v) for name, v in values.items()}, device)))
+            if not running:
+                return
+            index, points, device, pending_results = running.popleft()
+            results = jax.device_get(pending_results)
+            if not self.first_seconds:
+                self.first_seconds = time.perf_counter() - t0
+            free.append(device)
+            yield index, {path: np.asarray(v)[:points] for path, v in results.items()}
 
 
 def boundary_curves(spec: SweepSpec) -> dict[str, np.ndarray] | None:

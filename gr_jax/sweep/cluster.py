@@ -1,0 +1,167 @@
+"""Sweeps on a Dask cluster: each chunk is a task, workers compute, this process writes the file.
+
+``run_sweep(spec, scheduler=ADDRESS)`` (``gr-jax run CONFIG --scheduler ADDRESS``) connects to a
+running Dask scheduler, submits every unfinished chunk of the sweep file as one task and writes
+each chunk's results as they arrive: the client is the only writer, the file has the layout of a
+local run, and a run that stops (the client killed, the cluster gone) resumes like a local one.
+
+A task carries the config text and the chunk's axis values, padded to the chunk size as a local
+run pads them; a worker parses the config once, compiles the kernel once per process (and keeps
+it on disk in the persistent compilation cache) and returns the chunk's results. Every point is
+therefore computed by the same compiled program as in a local run and the files are equal.
+
+Losing a worker is Dask's business: the scheduler runs the tasks of a worker that died on the
+others (each task at most ``distributed.scheduler.allowed-failures`` times, 3 by default, before it
+fails with ``KilledWorker``). A chunk is written once, when its first result reaches the client. A
+chunk whose task fails is left unwritten and the others go on; the run then ends with
+``ChunksFailed`` and a rerun computes only what is missing.
+
+Workers import gr_jax in a Dask worker process, where ``gr_jax`` sets ``EQX_ON_ERROR=nan`` as the
+``gr-jax`` command does (see ``gr_jax/__init__.py``): a point that fails is recorded by its status.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+import uuid
+from dataclasses import dataclass, field
+from typing import Iterator
+
+import numpy as np
+
+#: Seconds to wait for the scheduler before giving up.
+CONNECT_TIMEOUT = 10.0
+
+
+class SchedulerUnreachable(ConnectionError):
+    """The scheduler given to ``--scheduler`` could not be reached (nothing was started)."""
+
+
+class ChunksFailed(RuntimeError):
+    """Some chunks failed on the cluster; the others are written and a rerun resumes the rest."""
+
+    def __init__(self, path: str, failures: dict[int, str]):
+        self.path, self.failures = path, dict(failures)
+        first = min(self.failures)
+        super().__init__(f"{path}: {len(self.failures)} chunk(s) failed on the cluster and were not written "
+                         f"(chunk {first}: {self.failures[first]}); the file keeps every other chunk, "
+                         f"run again to compute the missing ones")
+
+
+def connect(scheduler):
+    """A ``distributed.Client`` for ``scheduler`` and whether this call opened it.
+
+    scheduler: an address (``tcp://host:8786``, ``host:8786``), the path of a scheduler file
+    (``dask scheduler --scheduler-file``), or a ``distributed.Client`` (used as it is).
+    Raises ``SchedulerUnreachable`` when no scheduler answers within ``CONNECT_TIMEOUT`` seconds.
+    """
+    from distributed import Client
+
+    if isinstance(scheduler, Client):
+        return scheduler, False
+    if not isinstance(scheduler, str) or not scheduler.strip():
+        raise SchedulerUnreachable(f"--scheduler: must be a scheduler address or scheduler file, got {scheduler!r}")
+    where = {"scheduler_file": scheduler} if os.path.isfile(scheduler) else {"address": scheduler.strip()}
+    try:
+        client = Client(**where, timeout=CONNECT_TIMEOUT, set_as_default=False)
+    except (OSError, TimeoutError, ValueError, TypeError) as err:
+        reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise SchedulerUnreachable(f"--scheduler {scheduler}: no Dask scheduler answered within "
+                                   f"{CONNECT_TIMEOUT:g} s ({reason})") from None
+    return client, True
+
+
+def describe_cluster(client) -> str:
+    """'tcp://...: 2 workers, 2 threads' (the cluster as the scheduler sees it now)."""
+    info = client.scheduler_info()
+    workers = info.get("workers", {})
+    threads = sum(int(w.get("nthreads", 0)) for w in workers.values())
+    return f"{info.get('address', client.scheduler.address)}: {len(workers)} worker(s), {threads} thread(s)"
+
+
+# --------------------------------------------------------------------------------------------
+# On the workers
+
+#: Sweep specs parsed on this worker, by config text.
+_SPECS: dict[str, object] = {}
+
+
+def compute_chunk(config_text: str, values: dict[str, np.ndarray], points: int) -> dict[str, np.ndarray]:
+    """Run on a worker: the results of one chunk (its first ``points`` points), computed on the
+    worker's first JAX device (start one worker per device: one thread each).
+
+    values: {axis name: (chunk size,) axis values}, padded as the local runner pads them.
+    """
+    from .kernel import make_chunk_kernel, sweep_devices
+    from .spec import parse_spec
+
+    spec = _SPECS.get(config_text)
+    if spec is None:
+        spec = _SPECS[config_text] = parse_spec(config_text, source="<sweep sent by the client>")
+    kernel = make_chunk_kernel(spec, sweep_devices(1))
+    results = kernel(values)
+    return {path: np.asarray(v)[:points] for path, v in results.items()}
+
+
+def worker_error_mode() -> str:
+    """Run on a worker: how equinox's runtime checks behave there once gr_jax is imported."""
+    import gr_jax  # noqa: F401  (sets EQX_ON_ERROR in a worker process)
+
+    return os.environ.get("EQX_ON_ERROR", "raise")
+
+
+# --------------------------------------------------------------------------------------------
+# On the client
+
+
+@dataclass
+class ClusterRun:
+    """The chunks of one sweep file submitted to a cluster, yielded as their results arrive."""
+
+    client: object
+    config_text: str
+    failures: dict[int, str] = field(default_factory=dict)
+    first_result_seconds: float = 0.0
+
+    def chunks(self, chunk_values: dict[int, tuple[dict[str, np.ndarray], int]]) -> Iterator[tuple[int, dict]]:
+        """Submit every chunk {index: (padded values, points)}; yield (index, results) as each
+        finishes, in the order they finish. Failed chunks are recorded in ``failures``."""
+        from distributed import as_completed
+
+        token = uuid.uuid4().hex[:8]
+        futures = {}
+        for index, (values, points) in chunk_values.items():
+            # The config (a few kB) travels with each task: no task depends on data that a lost
+            # worker could take with it.
+            future = self.client.submit(compute_chunk, self.config_text, values, points,
+                                        key=f"gr-jax-chunk-{index}-{token}", pure=False)
+            futures[future.key] = (index, future)
+        start = time.perf_counter()
+        try:
+            for future in as_completed([f for _, f in futures.values()], loop=self.client.loop):
+                index, _ = futures.pop(future.key)
+                if future.status == "finished":
+                    try:
+                        results = future.result()
+                    except Exception as err:  # lost between finishing and arriving
+                        self.failures[index] = _reason(err)
+                        continue
+                    if not self.first_result_seconds:
+                        self.first_result_seconds = time.perf_counter() - start
+                    yield index, results
+                else:
+                    self.failures[index] = _reason(future.exception()) if future.status == "error" else future.status
+                future.release()
+        finally:
+            if futures:
+                self.client.cancel([f for _, f in futures.values()])
+
+
+def _reason(err) -> str:
+    text = str(err).strip().splitlines()
+    return f"{type(err).__name__}: {text[0]}" if text else type(err).__name__
+
+
+__all__ = ["connect", "describe_cluster", "compute_chunk", "ClusterRun", "ChunksFailed", "SchedulerUnreachable",
+           "CONNECT_TIMEOUT"]

@@ -1,0 +1,34 @@
+"""Test helper: two sweep files hold the same datasets, bit for bit, with the same attributes."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+
+
+def datasets(path) -> dict[str, tuple[np.ndarray, dict]]:
+    """Every dataset of an HDF5 file: path -> (values, attributes but the dimension-scale links)."""
+    out = {}
+    with h5py.File(path, "r") as f:
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset):
+                out[name] = (obj[()], {k: obj.attrs[k] for k in obj.attrs if k not in ("DIMENSION_LIST", "REFERENCE_LIST")})
+        f.visititems(visit)
+    return out
+
+
+def assert_same_datasets(path_a, path_b) -> None:
+    """The files have the same datasets with equal values (NaN where NaN) and attributes."""
+    a, b = datasets(path_a), datasets(path_b)
+    assert sorted(a) == sorted(b)
+    for name in a:
+        (va, attrs_a), (vb, attrs_b) = a[name], b[name]
+        assert va.dtype == vb.dtype and va.shape == vb.shape, name
+        if va.dtype.kind == "f":
+            assert np.array_equal(va, vb, equal_nan=True), name
+        else:
+            assert np.array_equal(va, vb), name
+        assert attrs_a.keys() == attrs_b.keys(), name
+        for key in attrs_a:
+            x, y = np.asarray(attrs_a[key]), np.asarray(attrs_b[key])
+            assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), (name, key)
