@@ -1,4 +1,4 @@
-"""The performance harness of issue 6: the engine side by side with its baselines, in one run.
+"""The performance harness of issues 6 and 7: the engine side by side with its baselines, in one run.
 
     python benchmarks/harness.py                 # everything; writes benchmarks/RESULTS.md
     python benchmarks/harness.py --quick --repeats 2 --out /tmp/results.md   # small sizes, a smoke run
@@ -79,6 +79,8 @@ class Sizes:
         self.scipy_hb_points = 4 if quick else 20
         self.memory_hb = (10**3, 10**4) if quick else (10**4, 10**5)
         self.memory_ode = (2048, 8192) if quick else (10**4, 4 * 10**4)
+        self.scale_hb = (32, 32) if quick else (200, 200)   # HB grid of the scale-out section
+        self.scale_chunk = 64 if quick else 1000
 
     @property
     def t_end(self):
@@ -363,6 +365,41 @@ def section_processes(sizes, repeats, tmp, results):
                     "two": statistics.median(runs["two"]), "runs": runs}
 
 
+def section_scale_out(sizes, repeats, tmp, results):
+    """Issue 7: one HB sweep, in one process on 1 and on 2 CPU devices, and on a Dask
+    LocalCluster of 1 and of 2 worker processes (one thread each) with this process the client.
+    Warm runs: each configuration first runs the sweep once (compiling), then ``repeats`` times."""
+    from distributed import Client, LocalCluster
+
+    n_omega, n_sigma = sizes.scale_hb
+    n = n_omega * n_sigma
+    path = os.path.join(tmp, "scale.yaml")
+    text = hb_sweep_text(n_omega, n_sigma, os.path.join(tmp, "scale.h5"), chunk_size=sizes.scale_chunk)
+    with open(path, "w") as fh:
+        fh.write(text)
+    out = results.setdefault("scale_out", {})
+    out.update(points=n, chunk=sizes.scale_chunk, chunks=-(-n // sizes.scale_chunk))
+    # The local runs in fresh processes with EQX_ON_ERROR=nan, as `gr-jax run` and the Dask workers run.
+    env = {"GR_JAX_CACHE_DIR": os.path.join(tmp, "xla-cache"), "EQX_ON_ERROR": "nan"}
+    for devices in (1, 2):
+        say(f"(g) scale-out: one process, {devices} CPU device(s) ...")
+        flags = {"XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"} if devices > 1 else {}
+        probe = _probe(["sweep", path, "--repeats", str(repeats)], {**env, **flags})
+        assert probe["devices"] == devices, probe
+        warm = statistics.median(probe["warm_seconds"])
+        out[f"devices_{devices}"] = {"cold": probe["seconds"], "warm": warm, "runs": probe["warm_seconds"], "rate": n / warm}
+    spec = parse_spec(text)
+    for workers in (1, 2):
+        say(f"    Dask LocalCluster, {workers} worker process(es) ...")
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                          silence_logs=40, env=env) as cluster, Client(cluster) as client:
+            t0 = time.perf_counter()
+            run_sweep(spec, overwrite=True, progress=None, scheduler=client)
+            cold = time.perf_counter() - t0
+            warm, runs = median_time(lambda: run_sweep(spec, overwrite=True, progress=None, scheduler=client), repeats)
+        out[f"dask_{workers}"] = {"cold": cold, "warm": warm, "runs": runs, "rate": n / warm}
+
+
 # --------------------------------------------------------------------------------------------
 # Report
 
@@ -383,7 +420,8 @@ def machine() -> dict:
             "scipy": scipy.__version__, "numpy": np.__version__, "devices": [str(d) for d in jax.devices()]}
 
 
-SECTIONS = {"ode": section_ode, "scipy": section_scipy, "hb": section_hb, "hb_profile": section_hb_profile, "processes": section_processes}
+SECTIONS = {"ode": section_ode, "scipy": section_scipy, "hb": section_hb, "hb_profile": section_hb_profile,
+            "processes": section_processes, "scale_out": section_scale_out}
 
 
 def main(argv=None) -> int:

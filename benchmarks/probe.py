@@ -1,6 +1,7 @@
 """One measurement in a fresh process, printed as one JSON line (for ``harness.py``).
 
     python benchmarks/probe.py sweep CONFIG_YAML_FILE   # run_sweep: seconds, peak RSS
+    python benchmarks/probe.py sweep CONFIG_YAML_FILE --repeats 5   # then 5 more runs (compiled): their times
 
 Peak resident memory is VmHWM of ``/proc/self/status`` at the end (the process's high-water mark,
 JAX and XLA included).
@@ -39,6 +40,13 @@ def main(argv) -> int:
     report = run_sweep(spec, overwrite=True, progress=None)
     out = {"seconds": time.perf_counter() - t0, "compile_seconds": report.compile_seconds,
            "run_seconds": report.run_seconds, "points": report.points}
+    if rest[1:2] == ["--repeats"]:
+        warm = []
+        for _ in range(int(rest[2])):
+            t1 = time.perf_counter()
+            run_sweep(spec, overwrite=True, progress=None)
+            warm.append(time.perf_counter() - t1)
+        out["warm_seconds"] = warm
     import jax
 
     out.update(peak_mib=_peak_mib(), devices=len(jax.devices()))

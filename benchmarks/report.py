@@ -123,8 +123,34 @@ def render(r: dict) -> str:
         lines += ["## Cores", "",
                   f"ODE sweep of {c['trajectories']} trajectories x {c['steps']} steps: one core (taskset -c 0) "
                   f"{c['one']:.2f} s, both cores available {c['two']:.2f} s: **{c['one'] / c['two']:.2f}x**.", ""]
+    lines += scale_out(r)
     lines += targets(r)
     return "\n".join(lines) + "\n"
+
+
+def scale_out(r: dict) -> list[str]:
+    """Issue 7: throughput of one HB sweep on 1 and 2 CPU devices and 1 and 2 Dask workers."""
+    so = r.get("scale_out")
+    if not so:
+        return []
+    rows = (("devices_1", "one process, 1 CPU device (`gr-jax run`)"),
+            ("devices_2", "one process, 2 CPU devices (`XLA_FLAGS=--xla_force_host_platform_device_count=2`)"),
+            ("dask_1", "Dask LocalCluster, 1 worker process (`--scheduler`)"),
+            ("dask_2", "Dask LocalCluster, 2 worker processes (`--scheduler`)"))
+    base = so["devices_1"]["rate"]
+    lines = ["## Scale out (issue 7)", "",
+             f"Harmonic-balance sweep of {so['points']} points ({so['chunks']} chunks of {so['chunk']}), HDF5 writes "
+             "included; each configuration runs the sweep once (compiling) and then the timed runs. Workers have one "
+             "thread each; the client is the benchmark's process, on the same 2 cores.", "",
+             "| configuration | first run (compiling, or loading from the shared cache) | run (median) | points / s | / 1 device |", "|---|---|---|---|---|"]
+    for key, label in rows:
+        if key in so:
+            x = so[key]
+            lines.append(f"| {label} | {_s(x['cold'])} | {_s(x['warm'])} | {x['rate']:,.0f} | {x['rate'] / base:.2f} |")
+    if "dask_1" in so and "dask_2" in so:
+        lines += ["", f"2 workers against 1: **{so['dask_2']['rate'] / so['dask_1']['rate']:.2f}x**; "
+                  f"2 devices against 1: **{so['devices_2']['rate'] / base:.2f}x**.", ""]
+    return lines
 
 
 def targets(r: dict) -> list[str]:

@@ -30,6 +30,49 @@ def _computes_sweep_chunks() -> bool:
 if "equinox" not in _sys.modules and _computes_sweep_chunks():
     _os.environ.setdefault("EQX_ON_ERROR", "nan")
 
+
+def _cpu_devices_requested() -> int:
+    """CPU devices asked of XLA: XLA_FLAGS' --xla_force_host_platform_device_count, or JAX_NUM_CPU_DEVICES."""
+    import re
+
+    counts = re.findall(r"--xla_force_host_platform_device_count=(\d+)", _os.environ.get("XLA_FLAGS", ""))
+    try:
+        return max([int(c) for c in counts] + [int(_os.environ.get("JAX_NUM_CPU_DEVICES") or 0)])
+    except ValueError:
+        return 0
+
+
+def _cpu_pool_threads() -> int | None:
+    """Give XLA's CPU thread pool one thread per CPU device more than the cores; returns its size
+    (None: XLA's default, one per core, or a pool made before gr_jax was imported).
+
+    jaxlib's batched LAPACK kernels (eig, LU: the harmonic-balance seeds and Newton steps) cut a
+    large batch into pieces for that pool and wait for them while holding a pool thread. With one
+    program per CPU device running at once, every pool thread can be waiting like that with
+    nobody left to run the pieces: two CPU devices on 2 cores deadlocked. XLA reads the pool size
+    from ``NPROC`` when it creates the CPU client, so this must run before JAX's first computation.
+    """
+    if "jax" in _sys.modules:
+        try:
+            from jax._src import xla_bridge
+
+            if xla_bridge.backends_are_initialized():
+                return None
+        except (ImportError, AttributeError):
+            return None
+    devices = _cpu_devices_requested()
+    if devices > 1 and "NPROC" not in _os.environ:
+        cores = len(_os.sched_getaffinity(0)) if hasattr(_os, "sched_getaffinity") else (_os.cpu_count() or 1)
+        _os.environ["NPROC"] = str(cores + devices)
+    try:
+        return int(_os.environ["NPROC"]) if "NPROC" in _os.environ else None
+    except ValueError:
+        return None
+
+
+#: Threads of XLA's CPU pool when gr_jax knows them (``sweep.kernel.concurrent_chunks``).
+CPU_POOL_THREADS = _cpu_pool_threads()
+
 import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)

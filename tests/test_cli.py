@@ -48,11 +48,11 @@ def reuse_kernels():
     cache = {}
     original = runner.make_chunk_kernel
 
-    def cached(spec):
+    def cached(spec, devices=None):
         key = json.dumps([spec.structure, spec.preset, spec.overrides, spec.analyses, spec.axis_names],
                          sort_keys=True, default=str)
         if key not in cache:
-            cache[key] = original(spec)
+            cache[key] = original(spec, devices)
         return cache[key]
 
     with pytest.MonkeyPatch.context() as mp:

@@ -104,6 +104,33 @@ def test_two_cpu_devices_equal_one_device(local_run, tmp_path):
     assert_same_datasets(local_run["path"], out)
 
 
+#: Harmonic balance alone in 2 chunks of 256 points: the size at which one SPMD program
+#: partitioned over 2 CPU devices (jit with a NamedSharding) deadlocked; dispatching whole chunks
+#: to each device must not.
+HB_256 = {
+    "model": {"preset": "tang_dowell_1986", "blade_damper": "hydraulic", "params": {"m_hx": 0.5}},
+    "grid": {"Omega": {"start": 1.0, "stop": 2.8, "num": 64}, "sigma": {"start": 0.1, "stop": 2.0, "num": 8}},
+    "analyses": {"hb": {}},
+    "output": "hb256.h5",
+    "run": {"chunk_size": 256},
+}
+
+
+@pytest.mark.timeout(TIMEOUT)
+def test_two_cpu_devices_harmonic_balance_chunks_of_256(tmp_path):
+    config = tmp_path / "hb256.yaml"
+    config.write_text(yaml.safe_dump(HB_256, sort_keys=False))
+    reference = str(tmp_path / "one.h5")
+    runner.run_sweep(load_spec(str(config)), output=reference, progress=None)
+    out = str(tmp_path / "two.h5")
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    proc = subprocess.run([sys.executable, "-m", "gr_jax.cli", "run", str(config), "--out", out, "--no-plots"],
+                          capture_output=True, text=True, env=env, timeout=TIMEOUT)
+    assert proc.returncode == 0, proc.stderr
+    assert "512 points in 2 chunks of 256 on 2 cpu devices" in proc.stderr
+    assert_same_datasets(reference, out)
+
+
 def test_devices_beyond_the_host_exit_2_before_any_work(local_run, tmp_path, capsys):
     out = tmp_path / "none.h5"
     assert cli.main(["run", local_run["config"], "--out", str(out), "--devices", "3"]) == 2
@@ -268,7 +295,7 @@ def test_unreachable_scheduler_exits_2_before_any_file(local_run, tmp_path, monk
     address = f"tcp://127.0.0.1:{port}"
     assert cli.main(["run", local_run["config"], "--out", str(out), "--scheduler", address]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and f"--scheduler {address}: no Dask scheduler answered" in err
+    assert len(err.splitlines()) == 1 and f"--scheduler {address}: no Dask scheduler reached" in err
     assert not out.exists()
 
     assert cli.main(["run", local_run["config"], "--out", str(out), "--scheduler", address, "--devices", "1"]) == 2

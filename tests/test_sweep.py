@@ -69,10 +69,10 @@ def reuse_kernels():
     cache = {}
     original = runner.make_chunk_kernel
 
-    def cached(spec):
+    def cached(spec, devices=None):
         key = _kernel_key(spec)
         if key not in cache:
-            cache[key] = original(spec)
+            cache[key] = original(spec, devices)
         return cache[key]
 
     with pytest.MonkeyPatch.context() as mp:

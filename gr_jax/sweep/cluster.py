@@ -67,17 +67,15 @@ def connect(scheduler):
         client = Client(**where, timeout=CONNECT_TIMEOUT, set_as_default=False)
     except (OSError, TimeoutError, ValueError, TypeError) as err:
         reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise SchedulerUnreachable(f"--scheduler {scheduler}: no Dask scheduler answered within "
-                                   f"{CONNECT_TIMEOUT:g} s ({reason})") from None
+        raise SchedulerUnreachable(f"--scheduler {scheduler}: no Dask scheduler reached ({reason}; "
+                                   f"waited up to {CONNECT_TIMEOUT:g} s)") from None
     return client, True
 
 
 def describe_cluster(client) -> str:
-    """'tcp://...: 2 workers, 2 threads' (the cluster as the scheduler sees it now)."""
-    info = client.scheduler_info()
-    workers = info.get("workers", {})
-    threads = sum(int(w.get("nthreads", 0)) for w in workers.values())
-    return f"{info.get('address', client.scheduler.address)}: {len(workers)} worker(s), {threads} thread(s)"
+    """'tcp://...: 2 worker(s), 2 thread(s)' (the cluster as the scheduler sees it now)."""
+    threads = client.nthreads()
+    return f"{client.scheduler.address}: {len(threads)} worker(s), {sum(threads.values())} thread(s)"
 
 
 # --------------------------------------------------------------------------------------------

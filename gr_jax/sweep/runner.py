@@ -27,7 +27,7 @@ from ..analyses.linear import unstable_bands
 from ..parameters import PARAMETER_NAMES, TANG_DOWELL_1986_ASSUMED
 from ..storage import ConfigMismatch, SweepFile
 from . import regimes
-from .kernel import history_times, make_chunk_kernel, pad_points, result_fields, sweep_devices
+from .kernel import concurrent_chunks, history_times, make_chunk_kernel, pad_points, result_fields, sweep_devices
 from .spec import SweepSpec
 
 #: Most Omega bands kept per boundary curve.
@@ -125,10 +125,10 @@ def run_sweep(spec: SweepSpec, *, output: str | None = None, overwrite: bool = F
     chunk_size: points per compiled call (default: the spec's run.chunk_size; a resumed file
     keeps its own); progress: stream for the progress bar (None: silent); devices: how many
     local JAX devices the chunks are dealt out to (default: all; not with a scheduler, where each
-    worker computes on its first device); scheduler: a Dask scheduler address, scheduler file or ``distributed.Client``: the chunks
-    run as tasks on that cluster (``sweep.cluster``). The scheduler is reached before the file is
-    touched (``SchedulerUnreachable``); chunks that fail there are left unwritten and raise
-    ``ChunksFailed`` once every other chunk is written.
+    worker computes on its first device); scheduler: a Dask scheduler address, scheduler file or
+    ``distributed.Client``: the chunks run as tasks on that cluster (``sweep.cluster``). The
+    scheduler is reached before the file is touched (``SchedulerUnreachable``); chunks that fail
+    there are left unwritten and raise ``ChunksFailed`` once every other chunk is written.
     """
     from . import cluster
 
@@ -160,7 +160,10 @@ def _run(spec, output, overwrite, chunk_size, progress, device_list, client) -> 
         if client is not None:
             where = f"on the Dask cluster at {describe_cluster(client)}"
         else:
+            at_once = concurrent_chunks(device_list)
             where = f"on {len(device_list)} {device_list[0].platform} devices" if len(device_list) > 1 else ""
+            if at_once < len(device_list):
+                where += f", {at_once} chunk(s) at a time (the CPU thread pool; see sweep.kernel.concurrent_chunks)"
         if progress is not None:
             state = f"resuming: {total_chunks - len(pending)} of {total_chunks} chunks already done" if resumed else \
                 f"{spec.n_points} points in {total_chunks} chunks of {size}"
@@ -206,37 +209,35 @@ def _chunk_values(sweep_file: SweepFile, index: int, size: int) -> tuple[dict[st
 
 
 class LocalChunks:
-    """(index, results) of each pending chunk, computed here, in order. With several devices a
-    chunk is started on each (``ChunkKernel.dispatch``) and, as the oldest is read back, the next
-    one starts on the device it frees. ``first_seconds``: the first chunk's time (with its
-    compilation, or its load from the cache)."""
+    """(index, results) of each pending chunk, computed here, in order. The chunks are dealt out
+    to the kernel's devices in turn, up to ``concurrent_chunks`` of them running at once
+    (``ChunkKernel.dispatch`` returns before the chunk is done); as the oldest is read back the
+    next one starts. ``first_seconds``: the first chunk's time (with its compilation, or its load
+    from the cache)."""
 
     def __init__(self, kernel, sweep_file: SweepFile, pending: list[int], size: int):
         self.kernel, self.sweep_file, self.pending, self.size = kernel, sweep_file, pending, size
+        self.at_once = concurrent_chunks(kernel.devices)
         self.first_seconds = 0.0
 
     def __iter__(self):
-        todo = iter(self.pending)
+        devices = self.kernel.devices
         running: deque = deque()
-        free = list(reversed(self.kernel.devices))
         t0 = time.perf_counter()
-        while True:
-            while free:
-                index = next(todo, None)
-                if index is None:
-                    break
-                values, points = _chunk_values(self.sweep_file, index, self.size)
-                device = free.pop()
-                running.append((index, points, device, self.kernel.dispatch(
-                    {name: jnp.asarray(v) for name, v in values.items()}, device)))
-            if not running:
-                return
-            index, points, device, pending_results = running.popleft()
-            results = jax.device_get(pending_results)
-            if not self.first_seconds:
-                self.first_seconds = time.perf_counter() - t0
-            free.append(device)
-            yield index, {path: np.asarray(v)[:points] for path, v in results.items()}
+        for count, index in enumerate(self.pending):
+            values, points = _chunk_values(self.sweep_file, index, self.size)
+            running.append((index, points, self.kernel.dispatch(values, devices[count % len(devices)])))
+            if len(running) >= self.at_once:
+                yield self._finish(running.popleft(), t0)
+        while running:
+            yield self._finish(running.popleft(), t0)
+
+    def _finish(self, item, t0):
+        index, points, pending_results = item
+        results = jax.device_get(pending_results)
+        if not self.first_seconds:
+            self.first_seconds = time.perf_counter() - t0
+        return index, {path: np.asarray(v)[:points] for path, v in results.items()}
 
 
 def boundary_curves(spec: SweepSpec) -> dict[str, np.ndarray] | None:
