@@ -379,8 +379,9 @@ def section_scale_out(sizes, repeats, tmp, results):
         fh.write(text)
     out = results.setdefault("scale_out", {})
     out.update(points=n, chunk=sizes.scale_chunk, chunks=-(-n // sizes.scale_chunk))
-    # The local runs in fresh processes with EQX_ON_ERROR=nan, as `gr-jax run` and the Dask workers run.
-    env = {"GR_JAX_CACHE_DIR": os.path.join(tmp, "xla-cache"), "EQX_ON_ERROR": "nan"}
+    # The local runs in fresh processes with EQX_ON_ERROR=nan and XLA's CPU pool of one thread, as
+    # `gr-jax run` and the Dask workers run (gr_jax/__init__.py).
+    env = {"GR_JAX_CACHE_DIR": os.path.join(tmp, "xla-cache"), "EQX_ON_ERROR": "nan", "NPROC": "1"}
     for devices in (1, 2):
         say(f"(g) scale-out: one process, {devices} CPU device(s) ...")
         flags = {"XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"} if devices > 1 else {}

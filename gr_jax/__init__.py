@@ -42,36 +42,40 @@ def _cpu_devices_requested() -> int:
         return 0
 
 
-def _cpu_pool_threads() -> int | None:
-    """Give XLA's CPU thread pool one thread per CPU device more than the cores; returns its size
-    (None: XLA's default, one per core, or a pool made before gr_jax was imported).
+def _size_cpu_thread_pool() -> None:
+    """Size XLA's CPU thread pool before JAX makes its CPU client (it reads ``NPROC`` then), unless
+    ``NPROC`` is set: one thread in the processes that compute sweep chunks (the ``gr-jax``
+    command, Dask workers), cores + devices threads where several CPU devices are asked for.
 
-    jaxlib's batched LAPACK kernels (eig, LU: the harmonic-balance seeds and Newton steps) cut a
-    large batch into pieces for that pool and wait for them while holding a pool thread. With one
-    program per CPU device running at once, every pool thread can be waiting like that with
-    nobody left to run the pieces: two CPU devices on 2 cores deadlocked. XLA reads the pool size
-    from ``NPROC`` when it creates the CPU client, so this must run before JAX's first computation.
+    jaxlib's batched LAPACK kernels (eig; LU and triangular solves: the harmonic-balance seeds and
+    Newton steps) cut a large batch into pieces for that pool and wait for them while holding one
+    of its threads. When as many of them wait at once as the pool has threads, nobody is left to
+    run the pieces and the process hangs: two CPU devices on 2 cores did, with 1000-point
+    harmonic-balance chunks, and once two triangular solves of one chunk on one device did. With
+    one thread the kernels run their whole batch themselves (measured on 2 cores: the same speed
+    for a harmonic-balance sweep, the same results to the bit). XLA gives several CPU devices at
+    least one thread each, so there the pool gets a thread per core to spare, and the devices take
+    turns (``sweep.kernel.concurrent_chunks``).
     """
+    if "NPROC" in _os.environ:
+        return
     if "jax" in _sys.modules:
         try:
             from jax._src import xla_bridge
 
             if xla_bridge.backends_are_initialized():
-                return None
+                return
         except (ImportError, AttributeError):
-            return None
+            return
     devices = _cpu_devices_requested()
-    if devices > 1 and "NPROC" not in _os.environ:
+    if devices > 1:
         cores = len(_os.sched_getaffinity(0)) if hasattr(_os, "sched_getaffinity") else (_os.cpu_count() or 1)
         _os.environ["NPROC"] = str(cores + devices)
-    try:
-        return int(_os.environ["NPROC"]) if "NPROC" in _os.environ else None
-    except ValueError:
-        return None
+    elif _computes_sweep_chunks():
+        _os.environ["NPROC"] = "1"
 
 
-#: Threads of XLA's CPU pool when gr_jax knows them (``sweep.kernel.concurrent_chunks``).
-CPU_POOL_THREADS = _cpu_pool_threads()
+_size_cpu_thread_pool()
 
 import jax as _jax  # noqa: E402
 

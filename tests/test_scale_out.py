@@ -70,6 +70,13 @@ def _recording_writes(monkeypatch) -> list[int]:
 # --------------------------------------------------------------------------------------------
 # Several devices on one host (item 1)
 
+def _two_cpu_devices_env() -> dict[str, str]:
+    """A subprocess with 2 CPU devices, whose thread pool gr_jax sizes itself (no NPROC)."""
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    env.pop("NPROC", None)
+    return env
+
+
 TWO_DEVICES = textwrap.dedent("""
     import sys
     import jax
@@ -94,19 +101,19 @@ def test_two_cpu_devices_equal_one_device(local_run, tmp_path):
     script = tmp_path / "two_devices.py"
     script.write_text(TWO_DEVICES)
     out = str(tmp_path / "two.h5")
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    env = _two_cpu_devices_env()
     proc = subprocess.run([sys.executable, str(script), "run", local_run["config"], "--out", out, "--no-plots"],
                           capture_output=True, text=True, env=env, timeout=TIMEOUT)
     assert proc.returncode == 0, proc.stderr
-    assert "in 6 chunks of 2 on 2 cpu devices" in proc.stderr
+    assert "in 6 chunks of 2 on 2 cpu devices, one chunk at a time" in proc.stderr
     devices = [int(line.split()[1]) for line in proc.stdout.splitlines() if line.startswith("CHUNK-ON")]
     assert len(devices) == N_CHUNKS and set(devices) == {0, 1}
     assert_same_datasets(local_run["path"], out)
 
 
-#: Harmonic balance alone in 2 chunks of 256 points: the size at which one SPMD program
-#: partitioned over 2 CPU devices (jit with a NamedSharding) deadlocked; dispatching whole chunks
-#: to each device must not.
+#: Harmonic balance alone in 2 chunks of 256 points: large enough that jaxlib's LAPACK kernels
+#: split their batches over XLA's CPU thread pool (where 2 CPU devices running at once hung), and
+#: the size at which one SPMD program partitioned over 2 CPU devices (jit with a NamedSharding) hung.
 HB_256 = {
     "model": {"preset": "tang_dowell_1986", "blade_damper": "hydraulic", "params": {"m_hx": 0.5}},
     "grid": {"Omega": {"start": 1.0, "stop": 2.8, "num": 64}, "sigma": {"start": 0.1, "stop": 2.0, "num": 8}},
@@ -123,7 +130,7 @@ def test_two_cpu_devices_harmonic_balance_chunks_of_256(tmp_path):
     reference = str(tmp_path / "one.h5")
     runner.run_sweep(load_spec(str(config)), output=reference, progress=None)
     out = str(tmp_path / "two.h5")
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    env = _two_cpu_devices_env()
     proc = subprocess.run([sys.executable, "-m", "gr_jax.cli", "run", str(config), "--out", out, "--no-plots"],
                           capture_output=True, text=True, env=env, timeout=TIMEOUT)
     assert proc.returncode == 0, proc.stderr

@@ -9,12 +9,12 @@ On a host with several JAX devices (GPUs, or CPU devices made with
 each device runs its own copy of the kernel on whole chunks (inputs placed there with
 ``jax.device_put``), all devices at once (``ChunkKernel.dispatch`` returns before the chunk is
 done). Every chunk is computed by the same program on the same padded values as in a
-single-device run, so the file is the same to the last bit. CPU devices share one thread pool,
-which bounds how many of them may run at once (``concurrent_chunks``). (Splitting each chunk instead
+single-device run, so the file is the same to the last bit. CPU devices take turns
+(``concurrent_chunks``): on a CPU they exercise the multi-device path rather than speed it up. (Splitting each chunk instead
 would change the batch width, and XLA's vectorised reductions then round a few results
 differently in the last bit. One SPMD program partitioned over the devices, ``jit`` with a
-``NamedSharding``, needs a collective in every iteration of the vmapped Newton loops; on the
-CPU runtime it deadlocked for harmonic-balance chunks of 256 points and more, and ``shard_map``
+``NamedSharding``, hung on the CPU runtime for harmonic-balance chunks of 256 points and more
+(every thread idle; likely a collective in the vmapped Newton loops), and ``shard_map``
 is refused by lineax's solves.)
 
 Compilation is paid once: kernels are kept in this process, keyed on the model structure, the
@@ -204,19 +204,14 @@ def pad_points(values: np.ndarray, size: int) -> np.ndarray:
 
 
 def concurrent_chunks(devices: Sequence[jax.Device]) -> int:
-    """How many chunks may run at once on ``devices``: one per device, but CPU devices share
-    XLA's CPU thread pool, where jaxlib's batched LAPACK kernels hold a thread while they wait for
-    the pieces of their batch; with as many programs running as the pool has threads, nobody runs
-    the pieces. So at most (pool threads - 1) CPU programs run at once. gr_jax enlarges the pool
-    when several CPU devices are asked for (``gr_jax.CPU_POOL_THREADS``); otherwise it has one
-    thread per core."""
-    if len(devices) <= 1 or devices[0].platform != "cpu":
-        return max(len(devices), 1)
-    import gr_jax
-
-    pool = gr_jax.CPU_POOL_THREADS or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-                                       else os.cpu_count() or 1)
-    return max(1, min(len(devices), pool - 1))
+    """How many chunks run at once on ``devices``: one per device, except CPU devices, which
+    take turns. They share XLA's CPU thread pool, where jaxlib's batched LAPACK kernels wait for
+    pieces of their batch while holding a pool thread: two CPU devices running harmonic-balance
+    chunks at once hung (see ``gr_jax._size_cpu_thread_pool``), for a gain of 1.11x on 2 cores
+    when they did not (benchmarks/RESULTS.md)."""
+    if len(devices) > 1 and devices[0].platform == "cpu":
+        return 1
+    return max(len(devices), 1)
 
 
 def sweep_devices(count: int | None = None) -> tuple[jax.Device, ...]:

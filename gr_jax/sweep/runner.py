@@ -163,7 +163,7 @@ def _run(spec, output, overwrite, chunk_size, progress, device_list, client) -> 
             at_once = concurrent_chunks(device_list)
             where = f"on {len(device_list)} {device_list[0].platform} devices" if len(device_list) > 1 else ""
             if at_once < len(device_list):
-                where += f", {at_once} chunk(s) at a time (the CPU thread pool; see sweep.kernel.concurrent_chunks)"
+                where += ", one chunk at a time (see sweep.kernel.concurrent_chunks)"
         if progress is not None:
             state = f"resuming: {total_chunks - len(pending)} of {total_chunks} chunks already done" if resumed else \
                 f"{spec.n_points} points in {total_chunks} chunks of {size}"
