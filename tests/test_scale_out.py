@@ -33,7 +33,8 @@ CONFIG = {
     "title": "scale-out test sweep",
     "model": {"preset": "tang_dowell_1986", "blade_damper": "hydraulic", "params": {"m_hx": 0.5}},
     "grid": {"Omega": {"start": 1.0, "stop": 2.6, "num": 6}, "sigma": [0.2, 1.0]},
-    "analyses": {"linear": {}, "hb": {"max_branches": 3},
+    # max_branches 2: a kernel of its own (test_sweep counts the compilations of its kernel).
+    "analyses": {"linear": {}, "hb": {"max_branches": 2},
                  "ode": {"t_end": 30.0, "window": 10.0, "theta_x0": 0.1, "samples": 256}},
     "output": "scale.h5",
     "run": {"chunk_size": 2},
