@@ -8,10 +8,11 @@ The pipeline: ``parameters`` (one pytree of coefficients, the Tang & Dowell 1986
 Importing gr_jax turns on float64 in JAX (``jax_enable_x64``): the physics is float64 by default.
 
 In the ``gr-jax`` command and in Dask worker processes (only there), equinox's runtime checks
-inside diffrax, optimistix and lineax return NaN instead of raising (``EQX_ON_ERROR=nan``, unless set otherwise): a point that
-fails inside a sweep is then recorded by its status while the sweep goes on, and the compiled
-sweep kernel has no host callback, so JAX's persistent compilation cache can keep it
-(``sweep.kernel``). Library users keep equinox's default.
+inside diffrax, optimistix and lineax return NaN instead of raising (``EQX_ON_ERROR=nan``, unless
+set otherwise): a point that fails inside a sweep is then recorded by its status while the sweep
+goes on, and the compiled sweep kernel has no host callback, so JAX's persistent compilation
+cache can keep it (``sweep.kernel``). Library users keep equinox's default. There too, and where
+several CPU devices are asked for, gr_jax sizes XLA's CPU thread pool (``_size_cpu_thread_pool``).
 """
 
 import os as _os

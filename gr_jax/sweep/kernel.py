@@ -5,17 +5,17 @@ from the base parameters and the axis values, and runs the requested analyses on
 spec's structure is static, so one compilation serves every chunk (the last one padded).
 
 On a host with several JAX devices (GPUs, or CPU devices made with
-``XLA_FLAGS=--xla_force_host_platform_device_count=N``) the chunks are dealt out to the devices:
-each device runs its own copy of the kernel on whole chunks (inputs placed there with
-``jax.device_put``), all devices at once (``ChunkKernel.dispatch`` returns before the chunk is
-done). Every chunk is computed by the same program on the same padded values as in a
+``XLA_FLAGS=--xla_force_host_platform_device_count=N``) the chunks are dealt out to the devices
+in turn: each device runs its own copy of the kernel on whole chunks (inputs placed there with
+``jax.device_put``; ``ChunkKernel.dispatch`` returns before the chunk is done, so GPUs all work at
+once). Every chunk is computed by the same program on the same padded values as in a
 single-device run, so the file is the same to the last bit. CPU devices take turns
-(``concurrent_chunks``): on a CPU they exercise the multi-device path rather than speed it up. (Splitting each chunk instead
-would change the batch width, and XLA's vectorised reductions then round a few results
-differently in the last bit. One SPMD program partitioned over the devices, ``jit`` with a
-``NamedSharding``, hung on the CPU runtime for harmonic-balance chunks of 256 points and more
-(every thread idle; likely a collective in the vmapped Newton loops), and ``shard_map``
-is refused by lineax's solves.)
+(``concurrent_chunks``): on a CPU they exercise the multi-device path rather than speed it up.
+(Splitting each chunk instead would change the batch width, and XLA's vectorised reductions then
+round a few results differently in the last bit. One SPMD program partitioned over the devices,
+``jit`` with a ``NamedSharding``, hung on the CPU runtime for harmonic-balance chunks of 256
+points and more, every thread idle, likely a collective in the vmapped Newton loops; and
+``shard_map`` is refused by lineax's solves.)
 
 Compilation is paid once: kernels are kept in this process, keyed on the model structure, the
 analyses with their settings and the axis names (the base parameters are an argument, so sweeps
