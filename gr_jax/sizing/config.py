@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import yaml
 
 from ..analyses.thresholds import FRICTION_AT_REST
 from ..parameters import BLADE_COEFFICIENTS, RotorParams
@@ -315,15 +314,8 @@ def _physics_checks(base: RotorParams, design, objective: str, constraints: dict
 
 def parse_sizing(text: str, *, source: str = "<config>") -> SizingSpec:
     """Validate the YAML text of a sizing file; raise ``ConfigError`` naming the first bad path."""
-    try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ConfigError("", f"{source}: not valid YAML{where}: {getattr(err, 'problem', err)}") from None
-    if not isinstance(raw, dict):
-        raise ConfigError("", f"{source}: a sizing file is a mapping with model, design, speeds, objective and output; "
-                          f"got {_show(raw)}")
+    raw = sweep_spec.read_yaml_mapping(
+        text, source, "a sizing file is a mapping with model, design, speeds, objective and output")
     _check_keys(raw, _TOP_KEYS, "")
     for key in ("model", "design", "speeds", "objective", "output"):
         if key not in raw:

@@ -177,7 +177,8 @@ def _run(spec, output, overwrite, chunk_size, progress, device_list, client) -> 
             chunks = LocalChunks(make_chunk_kernel(spec, device_list), sweep_file, pending, size)
         for index, results in chunks:
             sweep_file.write_chunk(index, results)
-            bar.update(sweep_file.chunk_bounds(index)[1] - sweep_file.chunk_bounds(index)[0])
+            start, stop = sweep_file.chunk_bounds(index)
+            bar.update(stop - start)
         run_seconds = time.perf_counter() - t_start
         if client is not None:
             failures, compile_seconds = remote.failures, remote.first_result_seconds

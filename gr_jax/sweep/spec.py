@@ -481,8 +481,9 @@ def integration_options(ode: dict):
 # Entry points
 
 
-def parse_spec(text: str, *, source: str = "<config>") -> SweepSpec:
-    """Validate the YAML text of a sweep; raise ``ConfigError`` naming the first bad path."""
+def read_yaml_mapping(text: str, source: str, expected: str) -> dict:
+    """The YAML text as a mapping; ``ConfigError`` with the line and column of a syntax error, or
+    naming ``expected`` (what the file should be) when it is not a mapping."""
     try:
         raw = yaml.safe_load(text)
     except yaml.YAMLError as err:
@@ -490,7 +491,13 @@ def parse_spec(text: str, *, source: str = "<config>") -> SweepSpec:
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise ConfigError("", f"{source}: not valid YAML{where}: {getattr(err, 'problem', err)}") from None
     if not isinstance(raw, dict):
-        raise ConfigError("", f"{source}: a sweep file is a mapping with model, grid, analyses and output; got {_show(raw)}")
+        raise ConfigError("", f"{source}: {expected}; got {_show(raw)}")
+    return raw
+
+
+def parse_spec(text: str, *, source: str = "<config>") -> SweepSpec:
+    """Validate the YAML text of a sweep; raise ``ConfigError`` naming the first bad path."""
+    raw = read_yaml_mapping(text, source, "a sweep file is a mapping with model, grid, analyses and output")
     _check_keys(raw, _TOP_KEYS, "")
     for key in ("model", "analyses", "output"):
         if key not in raw:
