@@ -1,12 +1,12 @@
-"""The baselines the engine is measured against (issue 6), each computing what the engine computes.
+"""The baselines the engine is measured against (the performance targets), each computing what the engine computes.
 
 - ``plain_diffrax_sweep``: ``jax.jit(jax.vmap(diffrax.diffeqsolve))`` of the engine's equations
   (``rotating_frame_rhs``) written as a user would, Tsit5 with a constant step or a PID controller,
   saving the final window and taking max |theta_x| there.
 - ``scipy_trajectory``: ``scipy.integrate.solve_ivp`` of the roll model (N = 3, hydraulic blade
   and gear dampers) with a plain-Python right-hand side, one trajectory at a time.
-- ``numba_reference``: ``../shared/bench/numba_rk4_reference.py`` (fixed-step RK4, numba, parallel
-  over the cores), imported from the shared folder beside the checkout.
+- ``numba_reference``: ``benchmarks/numba_rk4_reference.py``, a hand-written compiled reference
+  (fixed-step RK4, numba, parallel over the cores).
 - ``ScipyHarmonicBalance``: ``scipy.optimize.root`` of the engine's normalised harmonic-balance
   residual (jitted, with its jitted Jacobian) from the engine's seeds, one seed at a time.
 
@@ -32,7 +32,7 @@ from gr_jax.models.equations_of_motion import initial_state, rotating_frame_rhs
 from gr_jax.parameters import in_seconds
 
 TWO_PI = 2.0 * math.pi
-REFERENCE = os.path.join(os.path.dirname(__file__), os.pardir, os.pardir, "shared", "bench", "numba_rk4_reference.py")
+REFERENCE = os.path.join(os.path.dirname(__file__), "numba_rk4_reference.py")
 
 
 # --------------------------------------------------------------------------------------------
@@ -103,10 +103,10 @@ def scipy_trajectory(params, omega_hz, t_end, window_times, *, method="DOP853", 
 
 
 def numba_reference():
-    """The shared reference module (``sweep(Om, th0, sig, mhx, dt, nsteps, window_steps)``)."""
+    """The compiled reference module (``sweep(Om, th0, sig, mhx, dt, nsteps, window_steps)``)."""
     path = os.path.abspath(REFERENCE)
     if not os.path.exists(path):
-        raise FileNotFoundError(f"{path}: the shared numba reference is not beside the checkout")
+        raise FileNotFoundError(f"{path}: the numba reference is missing")
     spec = importlib.util.spec_from_file_location("numba_rk4_reference", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

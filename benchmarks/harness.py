@@ -1,4 +1,4 @@
-"""The performance harness of issues 6 and 7: the engine side by side with its baselines, in one run.
+"""The performance harness: the engine side by side with its baselines, in one run.
 
     python benchmarks/harness.py                 # everything; writes benchmarks/RESULTS.md
     python benchmarks/harness.py --quick --repeats 2 --out /tmp/results.md   # small sizes, a smoke run
@@ -366,7 +366,7 @@ def section_processes(sizes, repeats, tmp, results):
 
 
 def section_scale_out(sizes, repeats, tmp, results):
-    """Issue 7: one HB sweep, in one process on 1 and on 2 CPU devices, and on a Dask
+    """Scale out: one HB sweep, in one process on 1 and on 2 CPU devices, and on a Dask
     LocalCluster of 1 and of 2 worker processes (one thread each) with this process the client.
     Warm runs: each configuration first runs the sweep once (compiling), then ``repeats`` times."""
     from distributed import Client, LocalCluster

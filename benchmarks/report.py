@@ -1,4 +1,4 @@
-"""RESULTS.md from the harness's figures: every comparison of issue 6 beside its target."""
+"""RESULTS.md from the harness's figures: every comparison beside its target."""
 
 from __future__ import annotations
 
@@ -129,7 +129,7 @@ def render(r: dict) -> str:
 
 
 def scale_out(r: dict) -> list[str]:
-    """Issue 7: throughput of one HB sweep on 1 and 2 CPU devices and 1 and 2 Dask workers."""
+    """Scale out: throughput of one HB sweep on 1 and 2 CPU devices and 1 and 2 Dask workers."""
     so = r.get("scale_out")
     if not so:
         return []
@@ -138,7 +138,7 @@ def scale_out(r: dict) -> list[str]:
             ("dask_1", "Dask LocalCluster, 1 worker process (`--scheduler`)"),
             ("dask_2", "Dask LocalCluster, 2 worker processes (`--scheduler`)"))
     base = so["devices_1"]["rate"]
-    lines = ["## Scale out (issue 7)", "",
+    lines = ["## Scale out", "",
              f"Harmonic-balance sweep of {so['points']} points ({so['chunks']} chunks of {so['chunk']}), HDF5 writes "
              "included; each configuration runs the sweep once (compiling) and then the timed runs. Workers have one "
              "thread each; the client is the benchmark's process, on the same 2 cores.", "",
@@ -154,7 +154,7 @@ def scale_out(r: dict) -> list[str]:
 
 
 def targets(r: dict) -> list[str]:
-    out = ["## Targets (issue 6)", "", "| target | measured | |", "|---|---|---|"]
+    out = ["## Targets", "", "| target | measured | |", "|---|---|---|"]
     ode, hb, p = r.get("ode"), r.get("hb"), r.get("processes")
     if ode:
         e = ode["engine"]
