@@ -1,4 +1,4 @@
-"""The fast constant-step RK4 of ``analyses.rk4`` (issue 6) against diffrax's RK4 of the same
+"""The fast constant-step RK4 of ``analyses.rk4`` against diffrax's RK4 of the same
 equations (``time_integration.RK4``, ``ConstantStepSize``): the same scheme on the same time grid
 with the same Hermite interpolation, so the samples agree to rounding; float32 against float64;
 the compiled sweep kernel split across devices against one device.

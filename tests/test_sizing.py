@@ -1,4 +1,4 @@
-"""Damper sizing (issue 5): objective gradients, the 1/sigma closed form, a brute-force scan.
+"""Damper sizing: objective gradients, the 1/sigma closed form, a brute-force scan.
 
 One rotor-speed grid of 8 points (1.8-2.5 Hz) and one problem structure (minimise sigma under a
 roll and a lag limit) serve every optimisation, so the optimiser kernels compile once.

@@ -1,4 +1,4 @@
-"""``gr-jax size`` end to end on a small problem (issue 5, items 1-4): the smallest sigma with the
+"""``gr-jax size`` end to end on a small problem: the smallest sigma with the
 peak roll limit cycle <= 1 rad over 15 speeds, with the time-integration check and a nested
 brute-force grid through the sweep engine; the HDF5 layout, the plots, the progress lines, and
 the refusals that protect files already written.
@@ -97,7 +97,7 @@ def test_optimum_holds_by_time_integration_and_beats_the_grid(sized):
     # stated gap tolerance 2e-3 at the last stage.
     assert 1.0 - 2.5e-3 <= exact <= 1.0
     # Time integration from the largest harmonic-balance cycle: harmonic balance keeps one
-    # harmonic, the settled amplitude is within the 5 % of issue 5 of it.
+    # harmonic, the settled amplitude is within TIME_INTEGRATION_TOLERANCE (5 %) of it.
     assert holds
     np.testing.assert_allclose(roll, hb_roll, rtol=checks.TIME_INTEGRATION_TOLERANCE)
     # The nested brute-force grid (sweep engine, exact maxima): its best feasible objective within

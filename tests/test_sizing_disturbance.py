@@ -1,4 +1,4 @@
-"""Differentiable roll-disturbance threshold (gr_jax.sizing.disturbance; issue 5).
+"""Differentiable roll-disturbance threshold (gr_jax.sizing.disturbance).
 
 The rotor: the preset with dry friction in the blades (sigma = 0, gear m_hx = 0.5), m_db = 0.025,
 at the paper's 1.78 Hz, with ``DISTURBANCE_OPTIONS`` (Tsit5, constant dt = 0.01 s, horizon

@@ -1,4 +1,4 @@
-"""Disturbance thresholds and basin maps (gr_jax.analyses.thresholds; issue 4, item 3).
+"""Disturbance thresholds and basin maps (gr_jax.analyses.thresholds).
 
 The rotor: the preset with dry friction in the blades (sigma = 0, gear m_hx = 0.5), m_db = 0.025,
 at the paper's 1.78 Hz. Harmonic balance gives a threshold cycle theta_x0 = 0.262 and a large one
@@ -147,7 +147,7 @@ def test_thresholds_against_harmonic_balance(hb_result, roll_threshold, cycle_th
     assert -0.25 < float(cycle_threshold.threshold) / hb_amp - 1 < -0.10
     # What harmonic balance predicts is the saddle cycle itself: both bisections end on
     # trajectories that shadow the same unstable cycle (edge tracking), of amplitude 0.244,
-    # 7 % below the HB cycle -- within the issue's 10 %.
+    # 7 % below the HB cycle -- within HB_AGREEMENT (10 %).
     for r in (roll_threshold, cycle_threshold):
         assert int(r.edge_blocks) >= 3
         assert abs(float(r.edge_amplitude) / hb_amp - 1) < th.HB_AGREEMENT

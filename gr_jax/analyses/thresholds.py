@@ -89,7 +89,8 @@ THRESHOLD_STATUS_NAMES = ("found", "always_decays", "always_grows", "no_cycle", 
 
 #: Harmonic balance "applies" in a column of a basin map when the time-domain unstable cycle
 #: (``DisturbanceThreshold.edge_amplitude``) is within this relative distance of the HB
-#: threshold cycle (the issue's 10 %).
+#: threshold cycle: 10 %, several times the 2-4 % by which one harmonic misses the stable
+#: cycle (README, measured agreement).
 HB_AGREEMENT = 0.10
 
 #: Integration options for threshold work. t_end 100 s: decay at ~0.2 /s leaves 1e-9 of the

@@ -1,4 +1,4 @@
-"""Damper sizing (issue 5): differentiable objectives over a rotor-speed grid (``objectives``) and
+"""Damper sizing: differentiable objectives over a rotor-speed grid (``objectives``) and
 at operating points by time integration (``disturbance``), an augmented-Lagrangian optimiser
 (``optimizer``), the sizing file (``config``), the proof of an optimum by time integration and a
 brute-force grid (``checks``), and the run that records it all (``driver``, ``gr-jax size``).

@@ -1,4 +1,4 @@
-"""Proof of a sizing optimum (issue 5, item 4): time integration and a brute-force grid.
+"""Proof of a sizing optimum: time integration and a brute-force grid.
 
 ``time_integration_check`` integrates the rotor at the optimal design in time (adaptive Tsit5,
 ``analyses.time_integration``): for the limit-cycle quantities it starts on the largest
@@ -33,7 +33,8 @@ from ..analyses import time_integration as ti
 from ..analyses.harmonic_balance import limit_cycles
 from .objectives import HB_QUANTITIES, apply_design, growth_rates
 
-#: Relative tolerance of the time-integration confirmation of a constraint (issue 5).
+#: Relative tolerance of the time-integration confirmation of a constraint: one harmonic
+#: against the full motion, the accuracy harmonic balance can promise (README, measured agreement).
 TIME_INTEGRATION_TOLERANCE = 0.05
 #: The nested brute-force grids stop refining when their relative step is below this.
 GRID_RESOLUTION = 0.005

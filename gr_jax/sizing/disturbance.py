@@ -1,4 +1,4 @@
-"""A differentiable roll-disturbance threshold from time integration (issue 5, damper sizing).
+"""A differentiable roll-disturbance threshold from time integration, for damper sizing.
 
 ``roll_disturbance_threshold(params, omega)`` is the smallest roll disturbance theta_x(0) = a
 [rad] (everything else at rest: ``analyses.thresholds.roll_state``, the paper's Figs. 11-13) that

@@ -1,4 +1,4 @@
-"""Differentiable sizing quantities over a rotor-speed grid (issue 5, item 2).
+"""Differentiable sizing quantities over a rotor-speed grid.
 
 Every function here is pure and differentiable in the design values: ``jax.grad`` goes through
 the harmonic-balance Newton solutions by the implicit function theorem (optimistix's

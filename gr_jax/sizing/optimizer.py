@@ -1,4 +1,4 @@
-"""Damper sizing by an augmented-Lagrangian method with an optax inner optimiser (issue 5).
+"""Damper sizing by an augmented-Lagrangian method with an optax inner optimiser.
 
 Problem, in scaled variables z (see ``SizingProblem``):
 
