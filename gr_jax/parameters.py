@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import equinox as eqx
 import jax
@@ -189,54 +189,99 @@ def _per_blade(name: str, value, N: int) -> jax.Array:
     return arr
 
 
+class Violation(NamedTuple):
+    """A validity condition that some values break (``first_violation``).
+
+    label: what the condition is about, a parameter name or a product such as ``eps1*eps2``.
+    names: the parameters the condition reads. reason: the rule, with ``{got}`` where the
+    offending values go. mask: True where the condition fails, shaped as the values it read
+    broadcast together.
+    """
+
+    label: str
+    names: tuple[str, ...]
+    reason: str
+    mask: np.ndarray
+
+
+def mass_matrix_limit(N: int) -> tuple[float, str]:
+    """The bound on eps1 eps2 (and eps1 eps3) below which the mass matrix is regular, and why
+    it is smaller for N < 3 (appended to the error message)."""
+    # The fuselage row's Schur complement is 1 - (2 eps1 eps2 / N) sum sin^2 psi_k: N/2 for
+    # N >= 3, but 2 sin^2 psi up to 2 for N = 2 (and sin^2 psi for N = 1) in the rotating frame.
+    if N >= 3:
+        return 1.0, ""
+    return 0.5, f" for N={N}, whose sum of sin^2 psi_k reaches 2 / N of its N >= 3 value"
+
+
+def first_violation(values, *, N: int, blade_damper: str, fuselage: str) -> Violation | None:
+    """The first validity condition that ``values`` break, or None when every value is valid.
+
+    values: parameter name -> numpy array (any subset of ``PARAMETER_NAMES``). The conditions
+    are elementwise, so the arrays may carry any leading shape -- one rotor, a batch, or a grid
+    whose axes broadcast against each other (only the arrays of one condition are broadcast
+    together). Checks, in this order: finite numbers, non-negative damping, positive frequencies
+    and kappa, a regular mass matrix (eps1 eps2 < 1, and eps1 eps3 < 1 with pitch; 0.5 for
+    N < 3), blade-damper coefficients that the damper law does not use left at zero, and sigma
+    > 0 for the combined damper.
+    """
+    values = {name: np.asarray(v) for name, v in values.items()}
+    for name, arr in values.items():
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            return Violation(name, (name,), "must be a finite number, got {got}", bad)
+    for name in NONNEGATIVE:
+        if name in values and (bad := values[name] < 0).any():
+            return Violation(name, (name,), "must be >= 0 (negative damping or coupling is not physical), got {got}", bad)
+    for name in POSITIVE:
+        if name in values and (bad := values[name] <= 0).any():
+            return Violation(name, (name,), "must be > 0, got {got}", bad)
+    limit, why = mass_matrix_limit(N)
+    products = [("eps1", "eps2")] + ([("eps1", "eps3")] if fuselage == "roll_pitch" else [])
+    for a, b in products:
+        if a in values and b in values and (bad := values[a] * values[b] >= limit).any():
+            return Violation(f"{a}*{b}", (a, b), f"must be < {limit:g} (the mass matrix is singular otherwise{why}), "
+                             "got {got}", bad)
+    for name in BLADE_COEFFICIENTS:
+        if name in values and name not in DAMPER_COEFFICIENTS[blade_damper] and (bad := values[name] != 0).any():
+            uses = ", ".join(DAMPER_COEFFICIENTS[blade_damper]) or "only n_b"
+            return Violation(name, (name,), f"blade_damper={blade_damper!r} does not use {name} (got {{got}}); "
+                             f"it uses {uses}", bad)
+    if blade_damper == "combined" and "sigma" in values and (bad := values["sigma"] <= 0).any():
+        return Violation("sigma", ("sigma",), "the combined damper needs sigma > 0 (its knee is at sqrt(m0/sigma)), "
+                         "got {got}", bad)
+    return None
+
+
+def offending_values(violation: Violation, values) -> tuple[tuple[int, ...], dict[str, float]]:
+    """The first index where ``violation`` fails (in its mask's shape) and the value of each
+    parameter it reads there."""
+    mask = violation.mask
+    index = np.unravel_index(int(np.argmax(mask)), mask.shape) if mask.ndim else ()
+    at = {name: float(np.broadcast_to(np.asarray(values[name]), mask.shape)[index]) for name in violation.names}
+    return tuple(int(i) for i in index), at
+
+
+def violation_message(violation: Violation, at: dict[str, float]) -> str:
+    """'label: reason' with the offending values: 'got 0.5' for one parameter, 'got eps1=0.9,
+    eps2=1.5' for a product."""
+    got = repr(at[violation.names[0]]) if len(at) == 1 else ", ".join(f"{n}={v!r}" for n, v in at.items())
+    return f"{violation.label}: {violation.reason.format(got=got)}"
+
+
 def validate(params: RotorParams) -> None:
     """Raise ``ValueError`` naming the parameter and value for any invalid concrete input.
 
-    Checks: finite numbers, non-negative damping, positive frequencies and kappa, a non-singular
-    mass matrix (eps1 eps2 < 1, and eps1 eps3 < 1 with pitch), and blade-damper coefficients that
-    the chosen damper law does not use left at zero. Traced values are skipped.
+    The conditions are those of ``first_violation``; traced values are skipped.
     """
     values = {}
     for name in PARAMETER_NAMES:
         leaf = getattr(params, name)
         if _is_concrete(leaf):
             values[name] = np.asarray(leaf)
-    for name, arr in values.items():
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name}: must be a finite number, got {_show(arr)}")
-    for name in NONNEGATIVE:
-        if name in values and np.any(values[name] < 0):
-            raise ValueError(f"{name}: must be >= 0 (negative damping or coupling is not physical), got {_show(values[name])}")
-    for name in POSITIVE:
-        if name in values and np.any(values[name] <= 0):
-            raise ValueError(f"{name}: must be > 0, got {_show(values[name])}")
-    # The fuselage row's Schur complement is 1 - (2 eps1 eps2 / N) sum sin^2 psi_k: N/2 for
-    # N >= 3, but 2 sin^2 psi up to 2 for N = 2 (and sin^2 psi for N = 1) in the rotating frame.
-    limit, why = (1.0, "") if params.N >= 3 else (0.5, f" for N={params.N}, whose sum of sin^2 psi_k reaches 2 / N of its N >= 3 value")
-    if "eps1" in values and "eps2" in values and np.any(values["eps1"] * values["eps2"] >= limit):
-        raise ValueError(
-            f"eps1*eps2: must be < {limit:g} (the mass matrix is singular otherwise{why}), got "
-            f"eps1={_show(values['eps1'])}, eps2={_show(values['eps2'])}")
-    if params.pitch and "eps1" in values and "eps3" in values and np.any(values["eps1"] * values["eps3"] >= limit):
-        raise ValueError(
-            f"eps1*eps3: must be < {limit:g} (the mass matrix is singular otherwise{why}), got "
-            f"eps1={_show(values['eps1'])}, eps3={_show(values['eps3'])}")
-    for name in BLADE_COEFFICIENTS:
-        if name in values and not params.uses(name) and np.any(values[name] != 0):
-            raise ValueError(
-                f"{name}: blade_damper={params.blade_damper!r} does not use {name} (got {_show(values[name])}); "
-                f"it uses {', '.join(DAMPER_COEFFICIENTS[params.blade_damper]) or 'only n_b'}")
-    if params.blade_damper == "combined" and "sigma" in values and np.any(values["sigma"] <= 0):
-        raise ValueError(f"sigma: the combined damper needs sigma > 0 (its knee is at sqrt(m0/sigma)), got {_show(values['sigma'])}")
-
-
-def _show(arr: np.ndarray) -> str:
-    arr = np.asarray(arr)
-    if arr.ndim == 0:
-        return repr(float(arr))
-    flat = arr.reshape(-1)
-    bad = [float(v) for v in flat if not np.isfinite(v) or v < 0] or [float(v) for v in flat]
-    return repr(bad[0]) if arr.size > 1 and len(set(flat.tolist())) > 1 else repr(float(flat[0]))
+    violation = first_violation(values, N=params.N, blade_damper=params.blade_damper, fuselage=params.fuselage)
+    if violation is not None:
+        raise ValueError(violation_message(violation, offending_values(violation, values)[1]))
 
 
 def require_cyclic_rotor(params: RotorParams, analysis: str) -> None:
