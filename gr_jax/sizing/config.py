@@ -312,10 +312,17 @@ def _physics_checks(base: RotorParams, design, objective: str, constraints: dict
 # Entry points
 
 
+SIZING_FILE = "a sizing file is a mapping with model, design, speeds, objective and output"
+
+
 def parse_sizing(text: str, *, source: str = "<config>") -> SizingSpec:
-    """Validate the YAML text of a sizing file; raise ``ConfigError`` naming the first bad path."""
-    raw = sweep_spec.read_yaml_mapping(
-        text, source, "a sizing file is a mapping with model, design, speeds, objective and output")
+    """Validate the YAML text of a sizing file; raise ``ConfigError`` naming the first bad path.
+    ``source`` says where the text came from; the messages leave it to the caller to name it."""
+    return sizing_from_mapping(sweep_spec.read_yaml_mapping(text, SIZING_FILE), text)
+
+
+def sizing_from_mapping(raw: dict, text: str) -> SizingSpec:
+    """Validate a sizing file read from YAML (``raw``; ``text`` its source, kept in the spec)."""
     _check_keys(raw, _TOP_KEYS, "")
     for key in ("model", "design", "speeds", "objective", "output"):
         if key not in raw:
@@ -359,10 +366,6 @@ def parse_sizing(text: str, *, source: str = "<config>") -> SizingSpec:
 
 
 def load_sizing(path: str) -> SizingSpec:
-    """Read and validate a sizing file."""
-    try:
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
-    except OSError as err:
-        raise ConfigError("", f"{path}: cannot read the sizing file ({err.strerror})") from None
-    return parse_sizing(text, source=path)
+    """Read and validate a sizing file (``ConfigError`` messages do not name ``path``)."""
+    text, raw = sweep_spec.read_yaml_file(path, SIZING_FILE, what="sizing file")
+    return sizing_from_mapping(raw, text)

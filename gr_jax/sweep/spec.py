@@ -11,6 +11,7 @@ import difflib
 import hashlib
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -25,6 +26,9 @@ from ..parameters import (
     GEOMETRIES,
     PARAMETER_NAMES,
     RotorParams,
+    first_violation,
+    offending_values,
+    require_equal_blades,
     tang_dowell_1986,
 )
 
@@ -56,8 +60,21 @@ _LYAPUNOV_KEYS = ("t_transient", "t_record", "dt", "renorm_interval", "n_blocks"
                   "sign_smoothing", "bound")
 _THRESHOLD_KEYS = ("shape", "lower", "upper", "n_bisect", "t_end", "sign_smoothing")
 _BRANCH_KEYS = ("parameter", "start_omega", "stop_omega", "start", "max_points")
-_RUN_KEYS = ("chunk_size",)
+_RUN_KEYS = ("chunk_size", "max_file_size")
 DEFAULT_CHUNK_SIZE = 256
+#: Largest HDF5 file [bytes] a run writes without ``--force`` unless run.max_file_size says otherwise.
+DEFAULT_MAX_FILE_SIZE = 20 * 10**9
+#: Most blades a model may have (the paper's rotors have 3 to 5; more is a typo, not a rotor).
+MAX_BLADES = 64
+#: Most values of one grid axis (room for a million-point axis; the total is bounded elsewhere).
+MAX_AXIS_VALUES = 10**8
+#: Most samples of one trajectory (analyses.ode.samples, analyses.ode.history): each is kept in
+#: memory for every point of a chunk.
+MAX_SAMPLES = 10**6
+#: Largest count any setting may hold: the solvers count in 32-bit integers.
+MAX_COUNT = 2**31 - 1
+#: Deepest nesting of YAML mappings and lists a config may have (a real one has 4 or 5 levels).
+MAX_NESTING = 64
 
 
 class ConfigError(ValueError):
@@ -93,6 +110,7 @@ class SweepSpec:
     output: str
     plots: tuple  # plot kinds, or (kind, {option: value}) pairs
     chunk_size: int
+    max_file_size: int = DEFAULT_MAX_FILE_SIZE  # bytes a run may write without --force (not hashed)
     text: str = ""
     title: str = ""
     base_params: RotorParams | None = field(default=None, compare=False, repr=False)
@@ -165,10 +183,18 @@ def _number(value, path: str, *, positive=False, nonnegative=False) -> float:
     return float(value)
 
 
-def _positive_int(value, path: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+def _positive_int(value, path: str, *, most: int = MAX_COUNT, what: str = "") -> int:
+    """A count >= 1 and <= ``most``. A whole number written as a float (``1e3``, ``64.0``) counts:
+    people write large counts that way. ``what`` names the unit in the message ('blades')."""
+    count = value
+    if isinstance(value, float) and math.isfinite(value) and value.is_integer():
+        count = int(value)
+    if isinstance(count, bool) or not isinstance(count, int) or count <= 0:
         raise ConfigError(path, f"must be a positive integer, got {_show(value)}")
-    return int(value)
+    if count > most:
+        unit = f" {what}" if what else ""
+        raise ConfigError(path, f"must be at most {most}{unit}, got {_show(value)}")
+    return count
 
 
 def _choice(value, choices, path: str) -> str:
@@ -208,7 +234,7 @@ def _model_section(raw, structure_out: dict) -> tuple[str, dict, RotorParams]:
     if "geometry" in model:
         structure["geometry"] = _choice(model["geometry"], GEOMETRIES, "model.geometry")
     if "N" in model:
-        structure["N"] = _positive_int(model["N"], "model.N")
+        structure["N"] = _positive_int(model["N"], "model.N", most=MAX_BLADES, what="blades")
     params_raw = _mapping(model.get("params"), "model.params")
     overrides = {}
     for name, value in params_raw.items():
@@ -243,6 +269,7 @@ def _axis(name: str, raw, path: str) -> Axis:
         if not raw:
             raise ConfigError(path, "the axis is empty: give at least one value")
         values = np.array([_number(v, f"{path}[{i}]") for i, v in enumerate(raw)], dtype=float)
+        _check_monotonic(values, path)
         return Axis(name, values, "list")
     if isinstance(raw, dict):
         _check_keys(raw, _AXIS_KEYS, path)
@@ -251,27 +278,52 @@ def _axis(name: str, raw, path: str) -> Axis:
                 raise ConfigError(f"{path}.{key}", "missing (a range needs start, stop and num)")
         start = _number(raw["start"], f"{path}.start")
         stop = _number(raw["stop"], f"{path}.stop")
-        num = _positive_int(raw["num"], f"{path}.num")
+        num = _positive_int(raw["num"], f"{path}.num", most=MAX_AXIS_VALUES, what="values per axis")
         spacing = _choice(raw.get("spacing", "linear"), ("linear", "log"), f"{path}.spacing")
         if spacing == "log":
             for key, v in (("start", start), ("stop", stop)):
                 if v <= 0:
                     raise ConfigError(f"{path}.{key}", f"a log-spaced axis needs values > 0, got {v!r}")
-            values = np.geomspace(start, stop, num)
-        else:
-            values = np.linspace(start, stop, num)
+        if num > 1 and start == stop:
+            raise ConfigError(path, f"start and stop are both {start!r}, so the {num} values are all equal: "
+                              "give a stop other than start, or num: 1 for a single value")
+        values = np.geomspace(start, stop, num) if spacing == "log" else np.linspace(start, stop, num)
+        _check_monotonic(values, path)
         return Axis(name, values, spacing)
     if _is_number(raw):
         return Axis(name, np.array([_number(raw, path)]), "list")
     raise ConfigError(path, f"must be a list of values or a mapping {{start, stop, num}}, got {_show(raw)}")
 
 
-def _value_path(path: str, raw, index: int) -> str:
-    """YAML path of value ``index`` of an axis: path[i] for a list, path.start / path.stop for a range."""
+def _check_monotonic(values: np.ndarray, path: str) -> None:
+    """An axis runs one way without repeats: plots, the boundary scan and the threshold columns
+    read neighbouring values as neighbouring points (decreasing axes are fine)."""
+    steps = np.diff(values)
+    if steps.size == 0:
+        return
+    if np.any(steps == 0):
+        i = int(np.flatnonzero(steps == 0)[0]) + 1
+        raise ConfigError(f"{path}[{i}]", f"{float(values[i])!r} repeats the value before it ({path}[{i - 1}]): "
+                          "remove the duplicate (an axis holds distinct values)")
+    direction = np.sign(steps[0])
+    if np.any(np.sign(steps) != direction):
+        i = int(np.flatnonzero(np.sign(steps) != direction)[0]) + 1
+        order = "increase" if direction > 0 else "decrease"
+        raise ConfigError(f"{path}[{i}]", f"{float(values[i])!r} after {float(values[i - 1])!r} breaks the order: the "
+                          f"values {order} until {path}[{i - 1}]; sort the axis (increasing or decreasing)")
+
+
+def _value_path(path: str, raw, index: int, num: int | None = None) -> str:
+    """YAML path of value ``index`` of an axis: path[i] for a list; for a range path.start,
+    path.stop, or path[i] for a value between them (``num``: the range's length)."""
     if isinstance(raw, list):
         return f"{path}[{index}]"
     if isinstance(raw, dict):
-        return f"{path}.start" if index == 0 else f"{path}.stop"
+        if index == 0:
+            return f"{path}.start"
+        if num is None or index == num - 1:
+            return f"{path}.stop"
+        return f"{path}[{index}]"
     return path
 
 
@@ -292,14 +344,51 @@ def _grid_section(raw, base: RotorParams) -> tuple[Axis, ...]:
             raise ConfigError(_value_path(path, value, i), f"rotor speeds must be > 0 Hz, got {float(axis.values[i])!r}")
         if name == "theta_z0" and not base.pitch:
             raise ConfigError(path, "fuselage 'roll' has no pitch disturbance (it needs fuselage: roll_pitch)")
-        if name in PARAMETER_NAMES:
-            for i in (int(np.argmin(axis.values)), int(np.argmax(axis.values))):
-                try:
-                    base.replace(**{name: float(axis.values[i])})
-                except ValueError as err:
-                    raise ConfigError(_value_path(path, value, i), str(err).partition(": ")[2] or str(err)) from None
         axes.append(axis)
+    _check_grid_points(base, tuple(axes), grid)
     return tuple(axes)
+
+
+def _check_grid_points(base: RotorParams, axes: tuple[Axis, ...], grid: dict) -> None:
+    """Every grid point is a valid rotor: the conditions of ``parameters.first_violation`` over
+    every combination of the parameter axes with model.params (not only each axis's ends: eps1
+    and eps2 are each fine at their largest values, their product may not be).
+
+    The axes are laid along their own dimensions and broadcast, so a condition costs as many
+    operations as the combinations of the axes it reads (one million for a 1000 x 1000 grid).
+    """
+    n = len(axes)
+    param_axes = {k: a for k, a in enumerate(axes) if a.name in PARAMETER_NAMES}
+    if not param_axes:
+        return
+    # Shape (axis 0, ..., axis n-1, blade): scalars and axes have one blade column, which stands
+    # for every blade (an axis sets all blades alike); per-blade model.params keep N columns.
+    values = {name: np.asarray(getattr(base, name), dtype=float).reshape((1,) * n + (-1,)) for name in PARAMETER_NAMES}
+    for k, axis in param_axes.items():
+        shape = [1] * (n + 1)
+        shape[k] = axis.values.size
+        values[axis.name] = axis.values.reshape(shape)
+    violation = first_violation(values, N=base.N, blade_damper=base.blade_damper, fuselage=base.fuselage)
+    if violation is None:
+        return
+    index, at = offending_values(violation, values)
+    involved = [k for k, a in param_axes.items() if a.name in violation.names]
+
+    def where(k: int) -> str:
+        return _value_path(f"grid.{axes[k].name}", grid[axes[k].name], index[k], axes[k].values.size)
+
+    def shown(name: str) -> str:
+        k = next((k for k in involved if axes[k].name == name), None)
+        return f"{name}={at[name]!r} ({where(k) if k is not None else 'model'})"
+
+    label = "" if violation.names == (violation.label,) else f"{violation.label} "
+    if len(involved) == 1:
+        got = repr(at[violation.names[0]]) if len(violation.names) == 1 else ", ".join(map(shown, violation.names))
+        raise ConfigError(where(involved[0]), label + violation.reason.format(got=got))
+    got = ", ".join(map(shown, violation.names))
+    names = " and ".join(f"grid.{axes[k].name}" for k in involved)
+    raise ConfigError("grid", f"{label}{violation.reason.format(got=got)}: every combination of {names} must be a valid "
+                      "rotor; narrow the axes")
 
 
 def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[str, dict]:
@@ -312,6 +401,8 @@ def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[st
     for name, settings in analyses.items():
         path = f"analyses.{name}"
         settings = _mapping(settings, path)
+        if name in IDENTICAL_BLADE_ANALYSES:
+            _require_identical_blades(base, path)
         if name in ("linear", "hb") and base.N < 3:
             raise ConfigError("model.N", f"analyses.{name} needs N >= 3 blades (multiblade coordinates), got {base.N}")
         if name == "linear":
@@ -340,21 +431,164 @@ def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[st
             for key in ("t_end", "window", "dt", "rtol", "atol", "sign_smoothing", "bound"):
                 if key in settings:
                     ode[key] = _number(settings[key], f"{path}.{key}", positive=True)
-            for key in ("max_steps", "samples"):
-                if key in settings:
-                    ode[key] = _positive_int(settings[key], f"{path}.{key}")
+            if "max_steps" in settings:
+                ode["max_steps"] = _positive_int(settings["max_steps"], f"{path}.max_steps")
+            if "samples" in settings:
+                ode["samples"] = _positive_int(settings["samples"], f"{path}.samples", most=MAX_SAMPLES,
+                                               what="samples of the final window")
             if "history" in settings:
-                ode["history"] = _positive_int(settings["history"], f"{path}.history")
+                ode["history"] = _positive_int(settings["history"], f"{path}.history", most=MAX_SAMPLES,
+                                               what="samples of a history")
+                if ode["history"] < 2:
+                    # The history is sampled uniformly from t = 0 to t_end, both ends included.
+                    raise ConfigError(f"{path}.history", f"a history needs at least 2 samples (t = 0 and t_end), "
+                                      f"got {ode['history']}")
                 n_points = int(np.prod([len(a.values) for a in axes]))
                 if n_points > MAX_HISTORY_POINTS:
                     raise ConfigError(f"{path}.history", f"time histories are kept for at most {MAX_HISTORY_POINTS} "
                                       f"grid points, the grid has {n_points}")
             try:
-                integration_options(ode)
+                options = integration_options(ode)
             except ValueError as err:
                 raise _option_error(err, path) from None
+            if options.dt is not None:
+                _check_constant_step(options, base, axes, path)
             out[name] = ode
     return out
+
+
+#: Fraction of a scheme's stability bound that a constant step may use: the fastest mode is an
+#: estimate (a bound for the blades' rotating-frame frequencies, from the linear system only).
+STEP_MARGIN = 0.9
+#: Numerical growth per radian of a mode's phase that a scheme may add on the imaginary axis
+#: (0.1 %: ten times below the damping ratio of a lightly damped lag mode, about 1 %).
+STEP_GROWTH_PER_RADIAN = 1e-3
+#: Parameters that enter the linearised equations (``parameters.linearized``): the only ones
+#: that move the frequencies, so the only axes the step check runs over.
+LINEAR_NAMES = ("nu0", "eps1", "eps2", "eps3", "P_x", "P_z", "n_b", "n_x", "n_z")
+#: Most parameter combinations the step check evaluates (one eigenvalue problem each) before it
+#: takes only the ends of each axis.
+_STEP_CHECK_COMBINATIONS = 4096
+
+
+def _check_constant_step(options, base: RotorParams, axes: tuple[Axis, ...], path: str) -> None:
+    """A constant step dt that the scheme integrates stably at every grid point.
+
+    Beyond its stability bound an explicit Runge-Kutta scheme amplifies a mode by more than
+    its physics every step: linearly stable rotors come out 'growing' or 'unbounded'. The step
+    must keep dt |lambda| within ``STEP_MARGIN`` of the bound (``stability_bound``) for the
+    fastest linear mode of the grid (``fastest_linear_mode``).
+    """
+    dt, method = options.dt, options.method
+    if dt > options.t_end:
+        raise ConfigError(f"{path}.dt", f"a constant step longer than t_end ({options.t_end!r} s) never "
+                          f"reaches it, got {dt!r}")
+    if dt > options.window:
+        raise ConfigError(f"{path}.dt", f"a constant step longer than the final window ({options.window!r} s) "
+                          f"cannot sample it, got {dt!r}")
+    rate, point = fastest_linear_mode(base, axes)
+    bound = stability_bound(method)
+    limit = STEP_MARGIN * bound / rate
+    if dt > limit:
+        where = ", ".join(f"{name}={value:.6g}" for name, value in point.items())
+        raise ConfigError(f"{path}.dt", f"{method} with a constant step of {dt!r} s is unstable for the fastest "
+                          f"linear mode, |lambda| = {rate:.4g} rad/s at {where}: dt |lambda| = {dt * rate:.3g} "
+                          f"exceeds {STEP_MARGIN:g} x {bound:.3g} ({method}'s stability bound on the imaginary axis); "
+                          f"use dt <= {_round_down(limit)} s")
+
+
+def _round_down(x: float) -> float:
+    """x rounded down to 2 significant digits (a step that stays below the limit)."""
+    scale = 10.0 ** (math.floor(math.log10(x)) - 1)
+    return math.floor(x / scale) * scale if x > 0 else x
+
+
+def fastest_linear_mode(base: RotorParams, axes: tuple[Axis, ...]) -> tuple[float, dict[str, float]]:
+    """The largest |eigenvalue| [rad/s] of the linearised rotating-frame equations over the grid,
+    and the grid point (Omega [Hz] and the parameter axes that enter) where it lies.
+
+    The multiblade eigenvalues s [Hz] (``models.multiblade``) are those of the non-rotating
+    frame; in the rotating frame the blade coordinates carry them shifted by +/- Omega, so
+    |s| + Omega bounds the blades' frequencies (the reactionless modes are rotating already).
+    For N = 2 the mass coupling of the rotating frame reaches twice its multiblade value (see
+    ``parameters.mass_matrix_limit``): eps1 is doubled, a bound on the frozen-azimuth system.
+
+    Cost: the frequencies grow with Omega (|s| + Omega, and the lag frequencies are multiples
+    of Omega), so only the smallest and largest Omega are taken (the smallest too, since the
+    fuselage mode near a veering with the lag mode need not grow); the parameter axes are taken
+    in every combination when there are at most 4096, else each at its two ends.
+    """
+    import jax
+    from types import SimpleNamespace
+
+    from ..models.multiblade import coupled_state_matrix, reactionless_eigenvalues
+
+    omega_axis = next(a for a in axes if a.name == "Omega").values
+    lin_axes = [a for a in axes if a.name in LINEAR_NAMES and base.uses(a.name)]
+    columns = [np.unique([omega_axis.min(), omega_axis.max()])] + [a.values for a in lin_axes]
+    if math.prod(c.size for c in columns) > _STEP_CHECK_COMBINATIONS:
+        columns = [np.unique([c.min(), c.max()]) for c in columns]
+    mesh = [m.reshape(-1) for m in np.meshgrid(*columns, indexing="ij")]
+    omega = mesh[0]
+    values = {name: np.full(omega.shape, float(getattr(base, name))) for name in LINEAR_NAMES}
+    for axis, column in zip(lin_axes, mesh[1:]):
+        values[axis.name] = column
+    coupling = 2.0 if base.N == 2 else 1.0
+
+    def moduli(v, w):
+        p = SimpleNamespace(**{**v, "eps1": coupling * v["eps1"]}, pitch=base.pitch)
+        return coupled_state_matrix(p, w), reactionless_eigenvalues(p, w)
+
+    matrices, reactionless = jax.vmap(moduli)(values, omega)
+    coupled = np.abs(np.linalg.eigvals(np.asarray(matrices))).max(axis=-1)
+    fastest = np.maximum(coupled + omega, np.abs(np.asarray(reactionless)).max(axis=-1))
+    i = int(np.argmax(fastest))
+    point = {"Omega": float(omega[i]), **{a.name: float(values[a.name][i]) for a in lin_axes}}
+    return 2.0 * math.pi * float(fastest[i]), point
+
+
+_STABILITY_BOUNDS: dict[str, float] = {}
+
+
+def stability_bound(method: str) -> float:
+    """The largest dt |lambda| on the imaginary axis that a constant-step scheme integrates
+    without growing: up to there the scheme's stability function R keeps ln|R(i y)| / y below
+    ``STEP_GROWTH_PER_RADIAN`` (2 sqrt(2) = 2.83 for rk4, where |R| <= 1 exactly; about 1.34
+    for tsit5, 1.38 for dopri5, 3.92 for dopri8, which grow slightly from smaller y on)."""
+    if method not in _STABILITY_BOUNDS:
+        import diffrax
+
+        from ..analyses.time_integration import _rk4_tableau
+
+        tableau = {"rk4": _rk4_tableau, "tsit5": diffrax.Tsit5.tableau, "dopri5": diffrax.Dopri5.tableau,
+                   "dopri8": diffrax.Dopri8.tableau}[method]
+        y = np.arange(1, 10001) * 1e-3
+        growth = np.log(np.abs(_stability_function(tableau, 1j * y))) / y
+        _STABILITY_BOUNDS[method] = float(y[np.argmax(growth > STEP_GROWTH_PER_RADIAN)] - 1e-3)
+    return _STABILITY_BOUNDS[method]
+
+
+def _stability_function(tableau, z: np.ndarray) -> np.ndarray:
+    """R(z) = 1 + z b^T (I - z A)^-1 1 of an explicit Runge-Kutta tableau (A strictly lower)."""
+    stages = [np.ones_like(z)]
+    for row in tableau.a_lower:
+        stages.append(1.0 + z * sum(a * k for a, k in zip(np.asarray(row, dtype=float), stages)))
+    return 1.0 + z * sum(b * k for b, k in zip(np.asarray(tableau.b_sol, dtype=float), stages))
+
+
+#: Analyses that treat the blades as identical: harmonic balance solves for one lag amplitude of
+#: all blades, the threshold and the branches are harmonic-balance solutions. (The linear
+#: analysis is not among them: its linearisation drops every per-blade coefficient.)
+IDENTICAL_BLADE_ANALYSES = ("hb", "threshold", "branches")
+
+
+def _require_identical_blades(base: RotorParams, path: str) -> None:
+    try:
+        require_equal_blades(base, path)
+    except ValueError as err:
+        name, _, message = str(err).partition(": ")
+        raise ConfigError(f"model.params.{name}", f"{message}; give one value for all blades, or drop {path} "
+                          "(analyses ode and lyapunov take per-blade values)") from None
 
 
 def _disturbances(settings: dict, path: str, base: RotorParams, grid_names: set) -> dict:
@@ -481,23 +715,126 @@ def integration_options(ode: dict):
 # Entry points
 
 
-def read_yaml_mapping(text: str, source: str, expected: str) -> dict:
-    """The YAML text as a mapping; ``ConfigError`` with the line and column of a syntax error, or
-    naming ``expected`` (what the file should be) when it is not a mapping."""
+class ConfigLoader(yaml.SafeLoader):
+    """PyYAML's SafeLoader with numbers as people write them and a refusal of what would go wrong
+    quietly or loudly later.
+
+    Floats resolve as in YAML 1.2: ``1e-8``, ``1E+3``, ``5e2``, ``-2.5e-3``, ``.5``, ``1.`` and
+    ``+1.5`` are numbers (YAML 1.1, PyYAML's default, reads ``1e-8`` as a string), and ``.inf``,
+    ``.nan`` stay floats for ``_number`` to refuse. Integers resolve as before. Nesting deeper
+    than ``MAX_NESTING`` is refused while composing (PyYAML's composer recurses per level and
+    would overflow the stack); duplicated keys are refused by ``read_yaml_mapping``.
+    """
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent, index):
+        self._depth += 1
+        try:
+            if self._depth > MAX_NESTING:
+                mark = self.peek_event().start_mark
+                raise ConfigError("", f"nested more than {MAX_NESTING} levels deep at line {mark.line + 1}, "
+                                  f"column {mark.column + 1}: a config is a few levels of mappings and lists")
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+ConfigLoader.yaml_implicit_resolvers = {
+    first: [(tag, regexp) for tag, regexp in resolvers if tag != "tag:yaml.org,2002:float"]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+ConfigLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)?\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
+                |[-+]?\.(?:inf|Inf|INF)
+                |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
+
+
+def _duplicate_keys(node) -> None:
+    """Refuse a key given twice in one mapping, at any depth (YAML would keep the last one)."""
+    stack = [(node, "")]
+    while stack:
+        node, path = stack.pop()
+        if isinstance(node, yaml.MappingNode):
+            seen: dict = {}
+            for key, value in node.value:
+                if key.tag == "tag:yaml.org,2002:merge":
+                    continue
+                name = key.value if isinstance(key, yaml.ScalarNode) else str(key.value)
+                where = f"{path}.{name}" if path else str(name)
+                if (key.tag, name) in seen:
+                    first = seen[(key.tag, name)]
+                    raise ConfigError(where, f"duplicate key at line {key.start_mark.line + 1} (first at line "
+                                      f"{first.line + 1}); YAML would keep only the last: give each key once")
+                seen[(key.tag, name)] = key.start_mark
+                stack.append((value, where))
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend((item, f"{path}[{i}]") for i, item in enumerate(node.value))
+
+
+def read_yaml_mapping(text: str, expected: str) -> dict:
+    """The YAML text as a mapping (``ConfigLoader``); ``ConfigError`` with the line and column of
+    a syntax error, naming a duplicated key, or naming ``expected`` (what the file should be)
+    when it is empty or not a mapping. The messages do not name the file: the caller does."""
+    loader = ConfigLoader(text)
     try:
-        raw = yaml.safe_load(text)
+        node = loader.get_single_node()
+        if node is not None:
+            _duplicate_keys(node)
+        raw = loader.construct_document(node) if node is not None else None
+    except ConfigError:
+        raise
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ConfigError("", f"{source}: not valid YAML{where}: {getattr(err, 'problem', err)}") from None
+        raise ConfigError("", f"not valid YAML{where}: {getattr(err, 'problem', None) or err}") from None
+    except RecursionError:
+        raise ConfigError("", "nested too deeply to read") from None
+    except (ValueError, OverflowError) as err:  # a scalar YAML resolved but cannot build (a date 2024-13-01)
+        raise ConfigError("", f"not valid YAML: {err}") from None
+    finally:
+        loader.dispose()
+    if raw is None:
+        raise ConfigError("", f"the file is empty; {expected}")
     if not isinstance(raw, dict):
-        raise ConfigError("", f"{source}: {expected}; got {_show(raw)}")
+        raise ConfigError("", f"{expected}; got {_show(raw)}")
     return raw
 
 
+def read_yaml_file(path: str, expected: str, *, what: str = "sweep file") -> tuple[str, dict]:
+    """The text of a config file and its mapping (``read_yaml_mapping``). A file that cannot be
+    read, or is not UTF-8, is a ``ConfigError`` as well; ``what`` names the file in messages
+    ('sweep file', 'sizing file'). The messages do not name the path: the caller does."""
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except OSError as err:
+        raise ConfigError("", f"cannot read the {what} ({err.strerror or err})") from None
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        line = data[:err.start].count(b"\n") + 1
+        raise ConfigError("", f"the {what} is not UTF-8 text: byte 0x{data[err.start]:02x} at line {line} "
+                          "(save it as UTF-8)") from None
+    return text, read_yaml_mapping(text, expected)
+
+
+SWEEP_FILE = "a sweep file is a mapping with model, grid, analyses and output"
+
+
 def parse_spec(text: str, *, source: str = "<config>") -> SweepSpec:
-    """Validate the YAML text of a sweep; raise ``ConfigError`` naming the first bad path."""
-    raw = read_yaml_mapping(text, source, "a sweep file is a mapping with model, grid, analyses and output")
+    """Validate the YAML text of a sweep; raise ``ConfigError`` naming the first bad path.
+    ``source`` says where the text came from; the messages leave it to the caller to name it."""
+    return spec_from_mapping(read_yaml_mapping(text, SWEEP_FILE), text)
+
+
+def spec_from_mapping(raw: dict, text: str) -> SweepSpec:
+    """Validate a sweep read from YAML (``raw``; ``text`` its source, kept in the spec)."""
     _check_keys(raw, _TOP_KEYS, "")
     for key in ("model", "analyses", "output"):
         if key not in raw:
@@ -516,25 +853,71 @@ def parse_spec(text: str, *, source: str = "<config>") -> SweepSpec:
     plots_raw = raw.get("plots", [])
     if not isinstance(plots_raw, list):
         raise ConfigError("plots", f"must be a list of plot kinds, got {_show(plots_raw)}")
-    plots = tuple(_plot_entry(k, f"plots[{i}]", axes) for i, k in enumerate(plots_raw))
+    plots = tuple(_plot_entry(k, f"plots[{i}]", axes, analyses) for i, k in enumerate(plots_raw))
     run = _mapping(raw.get("run"), "run")
     _check_keys(run, _RUN_KEYS, "run")
     chunk_size = _positive_int(run["chunk_size"], "run.chunk_size") if "chunk_size" in run else DEFAULT_CHUNK_SIZE
+    max_file_size = (parse_file_size(run["max_file_size"], "run.max_file_size") if "max_file_size" in run
+                     else DEFAULT_MAX_FILE_SIZE)
     title = raw.get("title", "")
     if not isinstance(title, str):
         raise ConfigError("title", f"must be a string, got {_show(title)}")
     return SweepSpec(structure=structure, preset=preset, overrides=overrides, axes=axes, analyses=analyses,
-                     output=output, plots=plots, chunk_size=chunk_size, text=text, title=title, base_params=base)
+                     output=output, plots=plots, chunk_size=chunk_size, max_file_size=max_file_size, text=text,
+                     title=title, base_params=base)
+
+
+#: Units of a file size: decimal (kB = 1000 B) and binary (KiB = 1024 B) prefixes.
+FILE_SIZE_UNITS = {"b": 1, "kb": 10**3, "mb": 10**6, "gb": 10**9, "tb": 10**12, "pb": 10**15,
+                   "kib": 2**10, "mib": 2**20, "gib": 2**30, "tib": 2**40, "pib": 2**50}
+_FILE_SIZE = re.compile(r"^\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?|[0-9]+\.)\s*([A-Za-z]*)\s*$")
+
+
+def parse_file_size(value, path: str) -> int:
+    """A file size in bytes: a number of bytes, or a string with a unit ('500 MB', '20GB',
+    '2 GiB'; kB, MB, GB, TB, PB are powers of 1000, KiB, MiB, GiB, TiB, PiB of 1024)."""
+    if _is_number(value):
+        size = _number(value, path, positive=True)
+    elif isinstance(value, str) and (match := _FILE_SIZE.match(value)):
+        unit = match.group(2).lower() or "b"
+        if unit not in FILE_SIZE_UNITS:
+            raise ConfigError(path, f"unknown unit {match.group(2)!r}{_suggest(match.group(2), ('B', 'kB', 'MB', 'GB', 'TB', 'KiB', 'MiB', 'GiB', 'TiB'))}; "
+                              "give bytes, or a number with B, kB, MB, GB, TB (x 1000) or KiB, MiB, GiB, TiB (x 1024)")
+        size = float(match.group(1)) * FILE_SIZE_UNITS[unit]
+    else:
+        raise ConfigError(path, f"must be a size in bytes, or a string such as '500 MB' or '2 GiB', got {_show(value)}")
+    if not math.isfinite(size) or size < 1:
+        raise ConfigError(path, f"must be at least 1 byte, got {_show(value)}")
+    return int(size)
 
 
 _PLOT_OPTION_KEYS = ("kind", "x", "y", "curves", "panels", "select")
 
 
-def _plot_entry(entry, path: str, axes: tuple[Axis, ...]):
+#: What each plot kind draws from: the analyses whose datasets it reads (any one of a tuple of
+#: alternatives; ode.history: analyses.ode with a history). ``map`` reads map/regime, which every
+#: sweep writes, but it needs a 2-D grid.
+PLOT_NEEDS: dict[str, tuple[tuple[str, ...], ...]] = {
+    "amplitude": (("hb", "ode"),),
+    "growth_rate": (("linear",),),
+    "map": (),
+    "hb_vs_ode": (("hb",), ("ode",)),
+    "time_history": (("ode.history",),),
+    "phase_plane": (("ode.history",),),
+    "spectrum": (("ode.history",),),
+    "lyapunov": (("lyapunov",),),
+    "bifurcation": (("branches",),),
+}
+assert tuple(PLOT_NEEDS) == PLOT_KINDS
+
+
+def _plot_entry(entry, path: str, axes: tuple[Axis, ...], analyses: dict):
     """A plot kind, or a mapping {kind, x, y, curves, panels, select} choosing how the grid is drawn
     (``y`` for maps; ``curves`` and ``panels`` for line plots; ``select`` fixes axes at a value)."""
     if isinstance(entry, str):
-        return _choice(entry, PLOT_KINDS, path)
+        kind = _choice(entry, PLOT_KINDS, path)
+        _check_plot_needs(kind, {}, path, axes, analyses)
+        return kind
     if not isinstance(entry, dict):
         raise ConfigError(path, f"must be a plot kind or a mapping with 'kind', got {_show(entry)}")
     _check_keys(entry, _PLOT_OPTION_KEYS, path)
@@ -551,14 +934,29 @@ def _plot_entry(entry, path: str, axes: tuple[Axis, ...]):
         for name, value in select.items():
             _choice(name, tuple(names), f"{path}.select")
             options.setdefault("select", {})[name] = _number(value, f"{path}.select.{name}")
+        if len(select) == len(names):
+            raise ConfigError(f"{path}.select", "fixes every grid axis; keep at least one to draw along")
+    _check_plot_needs(kind, options, path, axes, analyses)
     return (kind, options)
 
 
+def _check_plot_needs(kind: str, options: dict, path: str, axes: tuple[Axis, ...], analyses: dict) -> None:
+    """Refuse a plot the sweep cannot draw (it would fail after the run, its results written)."""
+    have = set(analyses) | ({"ode.history"} if "history" in analyses.get("ode", {}) else set())
+    for alternatives in PLOT_NEEDS[kind]:
+        if not have & set(alternatives):
+            wanted = " or ".join(f"analyses.{a}" for a in alternatives)
+            if alternatives == ("ode.history",):
+                wanted = "analyses.ode.history (time histories kept at the grid points)"
+            raise ConfigError(path, f"a {kind} plot needs {wanted}, which this sweep does not run")
+    if kind == "map":
+        drawn = [a.name for a in axes if a.name not in options.get("select", {})]
+        if len(drawn) != 2:
+            raise ConfigError(path, f"a map plot needs a 2-D grid, this one draws {len(drawn)} axes ({', '.join(drawn)})"
+                              + ("; fix the others with select" if len(drawn) > 2 else ""))
+
+
 def load_spec(path: str) -> SweepSpec:
-    """Read and validate a sweep file."""
-    try:
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
-    except OSError as err:
-        raise ConfigError("", f"{path}: cannot read the sweep file ({err.strerror})") from None
-    return parse_spec(text, source=path)
+    """Read and validate a sweep file (``ConfigError`` messages do not name ``path``)."""
+    text, raw = read_yaml_file(path, SWEEP_FILE, what="sweep file")
+    return spec_from_mapping(raw, text)
