@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from ..analyses.thresholds import FRICTION_AT_REST
-from ..parameters import BLADE_COEFFICIENTS, RotorParams
+from ..parameters import BLADE_COEFFICIENTS, RotorParams, require_equal_blades
 from ..sweep import spec as sweep_spec
 from ..sweep.spec import ConfigError, _check_keys, _choice, _mapping, _number, _positive_int, _show, _suggest
 from .objectives import HB_QUANTITIES, LAG_STOP_DEG, QUANTITIES
@@ -288,6 +288,13 @@ def _physics_checks(base: RotorParams, design, objective: str, constraints: dict
         raise ConfigError("model.N", f"the peak quantities need N >= 3 blades (multiblade coordinates), got {base.N}")
     if hb_used and base.geometry != "linear":
         raise ConfigError("model.geometry", f"harmonic balance is derived for geometry 'linear', got {base.geometry!r}")
+    if hb_used:
+        try:
+            require_equal_blades(base, "harmonic balance")
+        except ValueError as err:
+            name, _, message = str(err).partition(": ")
+            raise ConfigError(f"model.params.{name}", f"{message} (the peak roll and lag amplitudes are its "
+                              "limit cycles); give one value for all blades") from None
     names = [v.name for v in design]
     if objective == "peak_growth_rate" and not set(names) & set(VISCOUS):
         raise ConfigError("objective.minimize", "peak_growth_rate moves only with viscous coefficients "
