@@ -130,3 +130,24 @@ def test_linearized_removes_every_nonlinear_damper():
     for name in ("sigma", "m_db", "m0", "d", "m_hx", "m_dx", "m_hz", "m_dz"):
         np.testing.assert_array_equal(getattr(lin, name), 0.0)
     assert float(lin.n_b) == float(params.n_b)
+
+
+def test_first_violation_is_vectorised_over_broadcast_grids():
+    from gr_jax.parameters import first_violation, offending_values, violation_message
+
+    eps1 = np.array([0.5, 0.9]).reshape(2, 1)
+    eps2 = np.array([1.0, 1.5]).reshape(1, 2)
+    values = {"eps1": eps1, "eps2": eps2, "P_x": np.array(1.03)}
+    structure = dict(N=3, blade_damper="hydraulic", fuselage="roll")
+    violation = first_violation(values, **structure)
+    assert violation.label == "eps1*eps2" and violation.names == ("eps1", "eps2")
+    np.testing.assert_array_equal(violation.mask, [[False, False], [False, True]])
+    index, at = offending_values(violation, values)
+    assert index == (1, 1) and at == {"eps1": 0.9, "eps2": 1.5}
+    # The same condition and message as one rotor's validation.
+    with pytest.raises(ValueError) as info:
+        tang_dowell_1986(eps1=0.9, eps2=1.5)
+    assert str(info.value) == violation_message(violation, at)
+    assert first_violation({"eps1": eps1, "eps2": np.array([[1.0, 1.1]])}, **structure) is None
+    negative = first_violation({"sigma": np.array([[0.4, 0.4, -0.1]]), "n_b": np.zeros((3, 1))}, **structure)
+    assert negative.label == "sigma" and offending_values(negative, {"sigma": np.array([[0.4, 0.4, -0.1]])})[0] == (0, 2)

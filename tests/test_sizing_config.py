@@ -1,5 +1,5 @@
 """Sizing files (gr_jax.sizing.config): the examples in sweeps/ are valid, and every kind of bad
-input is refused before any work with an error that names the offending key (issue 5, item 1)."""
+input is refused before any work with an error that names the offending key."""
 
 from __future__ import annotations
 
@@ -47,7 +47,7 @@ def _with(path: str, value):
 DELETE = object()
 
 
-def test_issue_example_parses():
+def test_documented_example_parses():
     spec = _parse(GOOD)
     assert spec.names == ("sigma",)
     assert spec.objective == "size"
@@ -140,3 +140,51 @@ def test_not_yaml_and_not_a_mapping():
         parse_sizing("design: [1, 2", source="test.yaml")
     with pytest.raises(ConfigError, match="a sizing file is a mapping"):
         parse_sizing("- 1\n- 2\n", source="test.yaml")
+
+
+SIZING_TEXT = """\
+model: {preset: tang_dowell_1986, blade_damper: hydraulic, params: {m_hx: 5e-1}}
+design: {sigma: {init: .5, lower: 1e-2, upper: 5E+0}}
+speeds: {start: 1.2, stop: 2.6, num: 1.41e2}
+objective: {minimize: size}
+constraints: {peak_roll_amplitude: {max: 1.}, peak_lag_deg: {max: 2e1}}
+optimizer: {tol: 1e-6, max_iter: 2e2}
+output: size.h5
+"""
+
+
+def test_numbers_as_people_write_them():
+    spec = parse_sizing(SIZING_TEXT)
+    assert spec.design[0] == type(spec.design[0])("sigma", 0.5, 0.01, 5.0)
+    assert spec.speeds.size == 141 and float(spec.base_params.m_hx) == 0.5
+    assert spec.constraints == {"peak_roll_amplitude": ("max", 1.0), "peak_lag_deg": ("max", 20.0)}
+    assert spec.optimizer["tol"] == 1e-6 and spec.optimizer["max_iter"] == 200
+
+
+def test_duplicate_keys_and_messages_without_the_file_name(tmp_path):
+    with pytest.raises(ConfigError) as err:
+        parse_sizing(SIZING_TEXT.replace("{minimize: size}", "{minimize: size, minimize: peak_lag_deg}"),
+                     source="test.yaml")
+    assert err.value.path == "objective.minimize" and "duplicate key at line 4 (first at line 4)" in str(err.value)
+    for text in ("design: [1, 2", "- 1\n"):
+        with pytest.raises(ConfigError) as err:
+            parse_sizing(text, source="test.yaml")
+        assert "test.yaml" not in str(err.value)
+    path = tmp_path / "latin.yaml"
+    path.write_bytes(SIZING_TEXT.encode() + b"title: \"\xe9\"\n")
+    with pytest.raises(ConfigError) as err:
+        load_sizing(str(path))
+    assert str(err.value) == "the sizing file is not UTF-8 text: byte 0xe9 at line 8 (save it as UTF-8)"
+    assert str(path) not in str(err.value)
+
+
+@pytest.mark.parametrize("path,value,where,word", [
+    ("speeds", [1.2, 1.8, 1.5], "speeds[2]", "sort"),
+    ("speeds", {"start": 1.2, "stop": 2.6, "num": 1e12}, "speeds.num", "at most"),
+    ("optimizer.max_iter", 2.5, "optimizer.max_iter", "positive integer"),
+    ("model.N", 1e20, "model.N", "at most 64 blades"),
+])
+def test_axes_and_counts(path, value, where, word):
+    with pytest.raises(ConfigError) as err:
+        _parse(_with(path, value))
+    assert err.value.path == where and word in str(err.value), str(err.value)

@@ -1,6 +1,6 @@
 """The sizing file: YAML in, a validated ``SizingSpec`` out, before any work is done.
 
-A sizing file (keys of issue 5; ``gr-jax size CONFIG`` runs it)::
+A sizing file (``gr-jax size CONFIG`` runs it)::
 
     title: "Smallest lag damper for a 1 rad roll limit"
     model: {preset: tang_dowell_1986, blade_damper: hydraulic, params: {m_hx: 0.5}}
