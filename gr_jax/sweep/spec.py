@@ -13,11 +13,13 @@ import json
 import math
 import re
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 import yaml
 
+from ..models.multiblade import coupled_matrices, reactionless_eigenvalues
 from ..parameters import (
     BLADE_COEFFICIENTS,
     BLADE_DAMPERS,
@@ -498,9 +500,9 @@ def _check_constant_step(options, base: RotorParams, axes: tuple[Axis, ...], pat
 
 
 def _round_down(x: float) -> float:
-    """x rounded down to 2 significant digits (a step that stays below the limit)."""
+    """x > 0 rounded down to 2 significant digits (a step that stays below the limit)."""
     scale = 10.0 ** (math.floor(math.log10(x)) - 1)
-    return math.floor(x / scale) * scale if x > 0 else x
+    return round(math.floor(x / scale) * scale, 12)
 
 
 def fastest_linear_mode(base: RotorParams, axes: tuple[Axis, ...]) -> tuple[float, dict[str, float]]:
@@ -513,16 +515,16 @@ def fastest_linear_mode(base: RotorParams, axes: tuple[Axis, ...]) -> tuple[floa
     For N = 2 the mass coupling of the rotating frame reaches twice its multiblade value (see
     ``parameters.mass_matrix_limit``): eps1 is doubled, a bound on the frozen-azimuth system.
 
-    Cost: the frequencies grow with Omega (|s| + Omega, and the lag frequencies are multiples
-    of Omega), so only the smallest and largest Omega are taken (the smallest too, since the
-    fuselage mode near a veering with the lag mode need not grow); the parameter axes are taken
-    in every combination when there are at most 4096, else each at its two ends.
+    The shift makes this a bound, not the exact rate: the preset with sigma = 1 at Omega = 1 Hz
+    first blows up with rk4 between dt = 0.30 and 0.33 s, where dt 2 pi max |s| = 2.83 without
+    the shift (the bound refuses dt > 0.138 s); but between the two the amplitudes already
+    differ several-fold from a fine step's.
+
+    Cost: |s| + Omega grows with Omega (the lag frequencies are multiples of Omega), so only
+    the smallest and largest Omega are taken (the smallest too: a fuselage mode that veers away
+    from a lag mode need not grow); the parameter axes that enter are taken in every
+    combination when there are at most 4096, else each at its two ends.
     """
-    import jax
-    from types import SimpleNamespace
-
-    from ..models.multiblade import coupled_state_matrix, reactionless_eigenvalues
-
     omega_axis = next(a for a in axes if a.name == "Omega").values
     lin_axes = [a for a in axes if a.name in LINEAR_NAMES and base.uses(a.name)]
     columns = [np.unique([omega_axis.min(), omega_axis.max()])] + [a.values for a in lin_axes]
@@ -534,14 +536,18 @@ def fastest_linear_mode(base: RotorParams, axes: tuple[Axis, ...]) -> tuple[floa
     for axis, column in zip(lin_axes, mesh[1:]):
         values[axis.name] = column
     coupling = 2.0 if base.N == 2 else 1.0
-
-    def moduli(v, w):
-        p = SimpleNamespace(**{**v, "eps1": coupling * v["eps1"]}, pitch=base.pitch)
-        return coupled_state_matrix(p, w), reactionless_eigenvalues(p, w)
-
-    matrices, reactionless = jax.vmap(moduli)(values, omega)
-    coupled = np.abs(np.linalg.eigvals(np.asarray(matrices))).max(axis=-1)
-    fastest = np.maximum(coupled + omega, np.abs(np.asarray(reactionless)).max(axis=-1))
+    rotor = SimpleNamespace(**{**values, "eps1": coupling * values["eps1"]}, pitch=base.pitch)
+    # (n, n, points) from the model's matrices, evaluated on numpy arrays; the first-order form
+    # x' = A x, x = (q, q'), assembled here in numpy (batched over the points, no compilation).
+    M, C, K = (np.moveaxis(np.asarray(m, dtype=float), -1, 0) for m in coupled_matrices(rotor, omega))
+    n = M.shape[-1]
+    A = np.zeros((omega.size, 2 * n, 2 * n))
+    A[:, :n, n:] = np.eye(n)
+    A[:, n:, :n] = -np.linalg.solve(M, K)
+    A[:, n:, n:] = -np.linalg.solve(M, C)
+    coupled = np.abs(np.linalg.eigvals(A)).max(axis=-1)
+    reactionless = np.abs(np.asarray(reactionless_eigenvalues(rotor, omega))).max(axis=0)
+    fastest = np.maximum(coupled + omega, reactionless)
     i = int(np.argmax(fastest))
     point = {"Omega": float(omega[i]), **{a.name: float(values[a.name][i]) for a in lin_axes}}
     return 2.0 * math.pi * float(fastest[i]), point
