@@ -887,8 +887,9 @@ def parse_file_size(value, path: str) -> int:
     elif isinstance(value, str) and (match := _FILE_SIZE.match(value)):
         unit = match.group(2).lower() or "b"
         if unit not in FILE_SIZE_UNITS:
-            raise ConfigError(path, f"unknown unit {match.group(2)!r}{_suggest(match.group(2), ('B', 'kB', 'MB', 'GB', 'TB', 'KiB', 'MiB', 'GiB', 'TiB'))}; "
-                              "give bytes, or a number with B, kB, MB, GB, TB (x 1000) or KiB, MiB, GiB, TiB (x 1024)")
+            hint = _suggest(match.group(2), ("B", "kB", "MB", "GB", "TB", "PB", "KiB", "MiB", "GiB", "TiB", "PiB"))
+            raise ConfigError(path, f"unknown unit {match.group(2)!r}{hint}; give bytes, or a number with B, kB, MB, "
+                              "GB, TB, PB (x 1000) or KiB, MiB, GiB, TiB, PiB (x 1024)")
         size = float(match.group(1)) * FILE_SIZE_UNITS[unit]
     else:
         raise ConfigError(path, f"must be a size in bytes, or a string such as '500 MB' or '2 GiB', got {_show(value)}")
