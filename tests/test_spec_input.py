@@ -195,8 +195,14 @@ def test_duplicated_key_in_a_sizing_file():
 def test_yaml_merge_keys_are_not_duplicates():
     text = SWEEP.replace("analyses:\n  linear: {}\n",
                          "defaults: &ode {t_end: 20.0, window: 5.0}\nanalyses:\n  ode: {<<: *ode, window: 4.0}\n")
-    # 'defaults' is not a sweep key: the merge itself passed the duplicate check.
+    # The duplicate check runs on reading, before the keys are checked: 'window' merged from the
+    # anchor and given again passed it, and 'defaults' (a place for the anchor) is then refused.
     assert _error(text).path == "defaults"
+
+
+def test_an_alias_nested_in_itself_is_read_once():
+    err = _error(SWEEP + "plots: &loop [*loop]\n")
+    assert err.path == "plots[0]" and "must be a plot kind" in str(err)
 
 
 # --------------------------------------------------------------------------------------------
@@ -556,3 +562,4 @@ def test_max_file_size_default_and_not_in_the_hash():
 def test_bad_max_file_size(written, message):
     err = _error(_sweep(run=f"{{max_file_size: {written}}}"))
     assert err.path == "run.max_file_size" and message in str(err), str(err)
+

@@ -764,8 +764,12 @@ ConfigLoader.add_implicit_resolver(
 def _duplicate_keys(node) -> None:
     """Refuse a key given twice in one mapping, at any depth (YAML would keep the last one)."""
     stack = [(node, "")]
+    seen_nodes: set[int] = set()  # an alias repeats a node (or nests it in itself): visit it once
     while stack:
         node, path = stack.pop()
+        if id(node) in seen_nodes:
+            continue
+        seen_nodes.add(id(node))
         if isinstance(node, yaml.MappingNode):
             seen: dict = {}
             for key, value in node.value:
