@@ -169,6 +169,16 @@ def test_sizing_counts_are_bounded():
     assert str(err) == "check.speeds: must be a positive integer, got 2.5"
 
 
+@pytest.mark.parametrize("hb, path, message", [
+    ("{n_modes: 7}", "analyses.hb.n_modes", "must be at most 6 (the coupled system has 6 eigenvalues"),
+    ("{max_branches: 1e9}", "analyses.hb.max_branches", "must be at most 64 branches"),
+])
+def test_harmonic_balance_counts_are_bounded(hb, path, message):
+    err = _error(_sweep(analyses=f"{{hb: {hb}}}"))
+    assert err.path == path and message in str(err), str(err)
+    assert parse_spec(_sweep(analyses="{hb: {n_modes: 6, max_branches: 64}}")).analyses["hb"]["n_modes"] == 6
+
+
 # --------------------------------------------------------------------------------------------
 # Duplicated keys
 
@@ -562,4 +572,5 @@ def test_max_file_size_default_and_not_in_the_hash():
 def test_bad_max_file_size(written, message):
     err = _error(_sweep(run=f"{{max_file_size: {written}}}"))
     assert err.path == "run.max_file_size" and message in str(err), str(err)
+
 

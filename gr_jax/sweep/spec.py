@@ -75,6 +75,8 @@ MAX_AXIS_VALUES = 10**8
 MAX_SAMPLES = 10**6
 #: Largest count any setting may hold: the solvers count in 32-bit integers.
 MAX_COUNT = 2**31 - 1
+#: Most limit cycles harmonic balance keeps per grid point (it finds a few; each is a column).
+MAX_BRANCHES = 64
 #: Deepest nesting of YAML mappings and lists a config may have (a real one has 4 or 5 levels).
 MAX_NESTING = 64
 
@@ -679,9 +681,14 @@ def hb_options(settings: dict, path: str) -> dict[str, Any]:
     n_modes, max_steps, rtol, atol, seed_amplitudes (a list). Shared by sweep and sizing files."""
     _check_keys(settings, _HB_KEYS, path)
     hb: dict[str, Any] = {}
-    for key in ("max_branches", "n_modes", "max_steps"):
+    # n_modes seeds from the eigenvalues of the coupled multiblade system: 6 with the roll
+    # fuselage (8 with pitch); more no longer fit the seed array. max_branches is a trailing
+    # dimension of every harmonic-balance dataset.
+    limits = {"max_branches": (MAX_BRANCHES, "branches"),
+              "n_modes": (6, "(the coupled system has 6 eigenvalues with the roll fuselage)"), "max_steps": (MAX_COUNT, "")}
+    for key, (most, what) in limits.items():
         if key in settings:
-            hb[key] = _positive_int(settings[key], f"{path}.{key}")
+            hb[key] = _positive_int(settings[key], f"{path}.{key}", most=most, what=what)
     for key in ("rtol", "atol"):
         if key in settings:
             hb[key] = _number(settings[key], f"{path}.{key}", positive=True)
