@@ -1,6 +1,6 @@
 """The sizing file: YAML in, a validated ``SizingSpec`` out, before any work is done.
 
-A sizing file (keys of issue 5; ``gr-jax size CONFIG`` runs it)::
+A sizing file (``gr-jax size CONFIG`` runs it)::
 
     title: "Smallest lag damper for a 1 rad roll limit"
     model: {preset: tang_dowell_1986, blade_damper: hydraulic, params: {m_hx: 0.5}}
@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from ..analyses.thresholds import FRICTION_AT_REST
-from ..parameters import BLADE_COEFFICIENTS, RotorParams
+from ..parameters import BLADE_COEFFICIENTS, RotorParams, require_equal_blades
 from ..sweep import spec as sweep_spec
 from ..sweep.spec import ConfigError, _check_keys, _choice, _mapping, _number, _positive_int, _show, _suggest
 from .objectives import HB_QUANTITIES, LAG_STOP_DEG, QUANTITIES
@@ -288,6 +288,13 @@ def _physics_checks(base: RotorParams, design, objective: str, constraints: dict
         raise ConfigError("model.N", f"the peak quantities need N >= 3 blades (multiblade coordinates), got {base.N}")
     if hb_used and base.geometry != "linear":
         raise ConfigError("model.geometry", f"harmonic balance is derived for geometry 'linear', got {base.geometry!r}")
+    if hb_used:
+        try:
+            require_equal_blades(base, "harmonic balance")
+        except ValueError as err:
+            name, _, message = str(err).partition(": ")
+            raise ConfigError(f"model.params.{name}", f"{message} (the peak roll and lag amplitudes are its "
+                              "limit cycles); give one value for all blades") from None
     names = [v.name for v in design]
     if objective == "peak_growth_rate" and not set(names) & set(VISCOUS):
         raise ConfigError("objective.minimize", "peak_growth_rate moves only with viscous coefficients "
@@ -312,10 +319,17 @@ def _physics_checks(base: RotorParams, design, objective: str, constraints: dict
 # Entry points
 
 
+SIZING_FILE = "a sizing file is a mapping with model, design, speeds, objective and output"
+
+
 def parse_sizing(text: str, *, source: str = "<config>") -> SizingSpec:
-    """Validate the YAML text of a sizing file; raise ``ConfigError`` naming the first bad path."""
-    raw = sweep_spec.read_yaml_mapping(
-        text, source, "a sizing file is a mapping with model, design, speeds, objective and output")
+    """Validate the YAML text of a sizing file; raise ``ConfigError`` naming the first bad path.
+    ``source`` says where the text came from; the messages leave it to the caller to name it."""
+    return sizing_from_mapping(sweep_spec.read_yaml_mapping(text, SIZING_FILE), text)
+
+
+def sizing_from_mapping(raw: dict, text: str) -> SizingSpec:
+    """Validate a sizing file read from YAML (``raw``; ``text`` its source, kept in the spec)."""
     _check_keys(raw, _TOP_KEYS, "")
     for key in ("model", "design", "speeds", "objective", "output"):
         if key not in raw:
@@ -359,10 +373,6 @@ def parse_sizing(text: str, *, source: str = "<config>") -> SizingSpec:
 
 
 def load_sizing(path: str) -> SizingSpec:
-    """Read and validate a sizing file."""
-    try:
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
-    except OSError as err:
-        raise ConfigError("", f"{path}: cannot read the sizing file ({err.strerror})") from None
-    return parse_sizing(text, source=path)
+    """Read and validate a sizing file (``ConfigError`` messages do not name ``path``)."""
+    text, raw = sweep_spec.read_yaml_file(path, SIZING_FILE, what="sizing file")
+    return sizing_from_mapping(raw, text)
