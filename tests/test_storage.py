@@ -129,7 +129,10 @@ def test_round_trip_with_extra_dims_and_ragged_last_chunk(tmp_path):
         padded = _values(20, 24)
         sf.write_chunk(5, padded)
         _finish(sf)
-        assert sf.is_complete and sf.pending_chunks() == []
+        assert sf.chunks_complete and sf.pending_chunks() == []
+        assert not sf.is_complete  # until the post-processing is recorded
+        sf.mark_post_processed()
+        assert sf.is_complete
 
     data = read_sweep(path)
     expected = _expected_full(axes)
@@ -421,9 +424,11 @@ def test_sigkill_during_large_writes(tmp_path):
             os.close(fd)
             if len(cpus) >= 2:
                 os.sched_setaffinity(0, cpus)
-        data = read_sweep(path)
-        written = ~np.isnan(data["ode/xi_amp"].reshape(-1, 3)[chunk_size : 2 * chunk_size])
-        partial += bool(not data.chunk_done[1] and not written.all())
+        with h5py.File(path, "r") as f:  # the raw bytes: read_sweep blanks unfinished chunks
+            raw = f["ode/xi_amp"][()].reshape(-1, 3)[chunk_size : 2 * chunk_size]
+            chunk_1_done = bool(f["progress/chunk_done"][1])
+        written = raw == _values(chunk_size, 2 * chunk_size)["ode/xi_amp"]
+        partial += bool(not chunk_1_done and not written.all())
         pending = _check_killed_file(path, reference, axes)
         assert 0 not in pending and pending[-1] == 3
     # Every try above resumed to the reference whatever the kill caught. Whether a kill lands

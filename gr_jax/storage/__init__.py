@@ -1,15 +1,22 @@
-"""Storage: HDF5 sweep files (preallocated N-D results over the grid, a chunk completion mask,
-dimension scales for xarray). See `gr_jax.storage.hdf5` for the layout and crash-safety design."""
+"""Storage: HDF5 sweep files (results allocated over the grid, a chunk completion mask, dimension
+scales for xarray, an output lock for the run writing them). See `gr_jax.storage.hdf5` for the
+layout and crash-safety design."""
 
 from .hdf5 import (
     ConfigMismatch as ConfigMismatch,
     NotASweepFile as NotASweepFile,
+    OutputBusy as OutputBusy,
+    OutputLock as OutputLock,
     ResultField as ResultField,
     StorageError as StorageError,
     StoredSweep as StoredSweep,
     SweepFile as SweepFile,
     SweepFileExists as SweepFileExists,
+    completion_warning as completion_warning,
     describe as describe,
     flag_attrs as flag_attrs,
+    plural as plural,
     read_sweep as read_sweep,
+    warn_if_incomplete as warn_if_incomplete,
+    writer_pid as writer_pid,
 )

@@ -14,26 +14,47 @@ Layout (the names are a contract with users):
     ``/axes/<dim>`` = 0..size-1 too; the attribute ``extra_dims`` lists them.
 ``/<analysis>/<name>`` (or deeper: ``/ode/history/theta_x``)
     Result datasets such as ``/linear/growth_rate`` of shape ``grid_shape + extra dims``, with
-    attributes ``units``, ``description``, ``long_name`` and ``fill_value``. Points not computed
-    yet hold the fill value (NaN for floats). Booleans are stored as ``uint8``. Each result group
-    also holds soft links ``/<analysis>/<axis> -> /axes/<axis>`` (see ``_link_scales`` for why).
-    Integer codes carry CF ``flag_values`` and ``flag_meanings`` (see ``flag_attrs``).
+    attributes ``units``, ``description``, ``long_name`` and ``fill_value``. Booleans are stored
+    as ``uint8``. Each result group also holds soft links ``/<analysis>/<axis> -> /axes/<axis>``
+    (see ``_link_scales`` for why). Integer codes carry CF ``flag_values`` and ``flag_meanings``
+    (see ``flag_attrs``).
 ``/map/boundary``, ``/ode/history/t``, ...
     Free-form datasets written after the sweep by ``SweepFile.write_group`` (with ``units``).
 ``/progress/chunk_done``
     Completion mask, one ``uint8`` per chunk (1 = written); attributes ``chunk_size``,
     ``n_points``, ``n_chunks``. Chunk ``i`` covers the flat (C-order) grid indices
     ``[i * chunk_size, min((i + 1) * chunk_size, n_points))``.
+``/progress/post_done``
+    One ``uint8`` (shape (1,)): 1 once every post-processing step after the chunks (``/map/boundary``,
+    ``/threshold``, ``/branches``, ``/ode/history/t``, ...) is written, set last
+    (``SweepFile.mark_post_processed``). A file is complete when every chunk is done and this is
+    1. (Format version 1 files have no such dataset; their chunks' completion stands for both.)
+
+Which points hold results: only the completion mask says. Result datasets are allocated at
+creation but nothing is written into them then (fill time "never"), so creating a file of any
+size takes a fraction of a second and, on file systems with sparse files (Linux: ext4, xfs,
+tmpfs, ...), no disk space until the chunks are written. Points of unfinished chunks therefore
+hold whatever the file has there: zero bytes in a new file (a partly written chunk may hold some
+of its values). ``read_sweep`` (and so ``SweepData``, the plots and ``gr-jax info``) replaces the
+points of unfinished chunks by each field's fill value (NaN for floats, -1 for signed integers,
+255 for unsigned integers and bools; the ``fill_value`` attribute), so they read as before.
+Users of h5py, h5netcdf or xarray who read a file that is not complete see those raw bytes
+(0.0, 0) at the unfinished points (xarray's masking of ``_FillValue`` does not catch them): mask
+with ``/progress/chunk_done``, or read with ``read_sweep``. A complete file holds results at
+every point.
 
 Crash safety (a run killed with SIGKILL at any moment leaves a file that opens and resumes):
 
 * The file is built under a temporary name and renamed into place only when complete, so the
-  target path holds either the old file, or nothing, or a complete new layout.
-* Every dataset is contiguous and allocated with its fill value written at creation
-  (``ALLOC_TIME_EARLY`` + fill time ``alloc``), so writing results afterwards changes raw data
-  bytes only and never HDF5 metadata: a write cut short cannot corrupt the structure of the file.
+  target path holds either the old file, or nothing, or a complete new layout. (A temporary
+  "<path>.creating" left by a killed creation is removed by the next run on the path.)
+* Every dataset is contiguous and allocated at creation (``ALLOC_TIME_EARLY``): its storage has
+  its place in the file from the start, so writing results afterwards changes raw data bytes
+  only and never HDF5 metadata, and a write cut short cannot corrupt the structure of the file.
   (The test suite checks that writing a chunk leaves every byte outside the datasets' storage
-  unchanged.)
+  unchanged.) The small datasets (axes, mask, ``post_done``) have their values written at
+  creation; the result datasets do not (see above): allocation without a fill write is what
+  makes creation cheap, and it changes nothing of the metadata argument.
 * ``write_chunk`` writes a chunk's data, flushes, then sets its mask entry and flushes again.
   A kill leaves at worst a chunk whose data is partly written and whose mask is unset; it is
   recomputed on resume. Resuming changes no metadata either (the hash is checked read-only).
@@ -43,18 +64,32 @@ Crash safety (a run killed with SIGKILL at any moment leaves a file that opens a
 
 Free-form writes (``write_group``, ``set_attrs``), for instance ``/map/boundary`` after a sweep,
 create HDF5 objects and so change metadata; they are meant for after the chunks are complete, and
-writing them again replaces the previous version, so a post-processing step cut short can rerun.
+writing them again replaces the previous version, so a post-processing step cut short can rerun
+(``/progress/post_done`` is still 0 then, written only after them, as raw data).
 Flushing hands the data to the operating system, which survives the death of the process (not a
 power cut: no fsync).
+
+One writer at a time: a run holds an exclusive advisory lock (``OutputLock``: ``flock`` on the
+sidecar file "<path>.lock", which holds the writer's pid) from before it writes anything until
+it is done; the operating system releases it when the process dies, so a killed run never blocks
+the next one. Readers open the file read-only without HDF5's own file lock (``locking=False``),
+so ``gr-jax info`` can watch a file while a run writes it (``writer_pid`` says whether one does):
+during the chunks the metadata does not change, so what it reads is consistent. The writer opens
+it without HDF5's lock too (HDF5 refuses two opens of a file in one process with different
+locking settings); the ``OutputLock`` is what keeps a second gr_jax run out.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import datetime
+import errno
+import fcntl
 import json
 import math
 import os
+import sys
+import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -63,19 +98,27 @@ import numpy as np
 
 __all__ = [
     "ConfigMismatch",
-        "NotASweepFile",
+    "NotASweepFile",
+    "OutputBusy",
+    "OutputLock",
     "ResultField",
     "StorageError",
     "StoredSweep",
     "SweepFile",
     "SweepFileExists",
+    "completion_warning",
     "describe",
     "flag_attrs",
+    "plural",
     "read_sweep",
+    "warn_if_incomplete",
+    "writer_pid",
 ]
 
 FORMAT_NAME = "gr_jax.sweep"
-FORMAT_VERSION = 1
+#: 2: result datasets are not filled at creation (the mask says which points hold results) and
+#: /progress/post_done records the post-processing.
+FORMAT_VERSION = 2
 _RESERVED_ROOT_ATTRS = (
     "gr_jax_version",
     "config",
@@ -103,6 +146,18 @@ class ConfigMismatch(StorageError):
 
 class SweepFileExists(StorageError, FileExistsError):
     """``SweepFile.create`` found a file at the path and ``overwrite`` was not given."""
+
+
+class OutputBusy(StorageError):
+    """Another run holds the output's lock (``OutputLock``): it is writing that file now."""
+
+
+def plural(n: int, noun: str) -> str:
+    """'1 point', '2 points', '0 points' (and 'chunk', 'branch' -> 'branches')."""
+    n = int(n)
+    if n == 1:
+        return f"1 {noun}"
+    return f"{n} {noun}{'es' if noun.endswith(('s', 'sh', 'ch', 'x')) else 's'}"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -200,13 +255,17 @@ def _attr_str(value) -> str:
     return value.decode() if isinstance(value, bytes) else str(value)
 
 
-def _new_dataset(group: h5py.Group, name: str, shape, dtype, fill) -> h5py.Dataset:
-    """A contiguous dataset allocated at creation with `fill` written into it, so later writes
-    touch raw data only."""
+def _new_dataset(group: h5py.Group, name: str, shape, dtype, fill, *, write_fill: bool = True) -> h5py.Dataset:
+    """A contiguous dataset allocated at creation, so later writes touch raw data only.
+
+    write_fill: write `fill` into the storage now (fill time "alloc"); False leaves the storage
+    unwritten (fill time "never": no bytes written, a sparse region of the file), for the result
+    datasets, whose unfinished points the completion mask identifies. `fill` is recorded as the
+    dataset's HDF5 fill value either way."""
     dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
     dcpl.set_alloc_time(h5py.h5d.ALLOC_TIME_EARLY)
     return group.create_dataset(
-        name, shape=shape, dtype=dtype, fillvalue=fill, fill_time="alloc", dcpl=dcpl
+        name, shape=shape, dtype=dtype, fillvalue=fill, fill_time="alloc" if write_fill else "never", dcpl=dcpl
     )
 
 
@@ -272,6 +331,9 @@ class SweepFile:
         self.field_paths: tuple[str, ...] = tuple(json.loads(_attr_str(progress.attrs["fields"])))
         self._dsets = {p: h5file[p] for p in self.field_paths}
         self._mask = self._mask_dset[()].astype(bool)
+        # Format version 1 has no post_done: completion of its chunks stands for the whole file.
+        self._post_dset = progress.get("post_done")
+        self._post_done = bool(self._post_dset[0]) if self._post_dset is not None else True
         self.config_hash = _attr_str(root["config_hash"])
 
     # ---------------------------------------------------------------- creation and opening
@@ -289,7 +351,8 @@ class SweepFile:
         attrs: Mapping[str, Any] | None = None,
         overwrite: bool = False,
     ) -> SweepFile:
-        """Write a new sweep file with every result preallocated at its fill, and open it.
+        """Write a new sweep file with every result allocated (not written: see the module
+        docstring) and open it.
 
         Args:
             path: the HDF5 file. Built as "<path>.creating" and renamed into place when complete.
@@ -391,7 +454,7 @@ class SweepFile:
                     del group[name]  # an axis link of an earlier field: the result takes the name
                     if name not in f:
                         f[name] = h5py.SoftLink(scales[name].name)
-                dset = _new_dataset(group, name, shape, field.storage_dtype, field.fill_value)
+                dset = _new_dataset(group, name, shape, field.storage_dtype, field.fill_value, write_fill=False)
                 dims = list(axes) + [d for d, _ in field.extra_dims]
                 for i, dim in enumerate(dims):
                     dset.dims[i].attach_scale(scales[dim])
@@ -416,6 +479,11 @@ class SweepFile:
             progress.attrs["n_points"] = int(n_points)
             progress.attrs["n_chunks"] = int(n_chunks)
             progress.attrs["fields"] = json.dumps([field.path for field in fields])
+            # Shape (1,), not a scalar: HDF5 stores a scalar in its object header (metadata).
+            post = _new_dataset(progress, "post_done", (1,), np.uint8, 0)
+            post.attrs["units"] = "1"
+            post.attrs["description"] = "1 once every post-processing group after the chunks is written"
+            post.attrs["long_name"] = "post-processing done"
             f.flush()
         os.replace(tmp, path)
         return cls(path, _open_for_writing(path))
@@ -448,8 +516,30 @@ class SweepFile:
         return [int(i) for i in np.flatnonzero(~self._mask)]
 
     @property
-    def is_complete(self) -> bool:
+    def chunks_complete(self) -> bool:
+        """Every chunk is written (the post-processing may still be pending)."""
         return bool(self._mask.all())
+
+    @property
+    def post_processed(self) -> bool:
+        """The post-processing after the chunks is recorded as done (``mark_post_processed``)."""
+        return self._post_done
+
+    @property
+    def is_complete(self) -> bool:
+        """Every chunk and the post-processing are done."""
+        return self.chunks_complete and self._post_done
+
+    def mark_post_processed(self) -> None:
+        """Record that every post-processing group is written: the last write of a run. A raw
+        data write like a mask entry (no metadata changes)."""
+        if not self.chunks_complete:
+            raise ValueError(f"{self.path}: {self.n_chunks - int(self._mask.sum())} chunks are not written yet")
+        if self._post_dset is not None:
+            self._file.flush()  # the groups reach the OS before the marker says they are there
+            self._post_dset[0] = 1
+            self._file.flush()
+        self._post_done = True
 
     def chunk_bounds(self, index: int) -> tuple[int, int]:
         """Flat grid indices [start, stop) of chunk `index`."""
@@ -612,16 +702,110 @@ class SweepFile:
         return f"SweepFile({self.path!r}, grid={dict(zip(self.grid_axes, self.grid_shape))}, chunks {done}/{self.n_chunks})"
 
 
-def _open_for_writing(path: str) -> h5py.File:
+class OutputLock:
+    """An exclusive advisory lock on the output `path` for as long as a run writes it.
+
+    ``flock`` on the sidecar file "<path>.lock", which holds the holder's pid. The operating
+    system releases the lock when the process dies (a killed run leaves at most a stale, unlocked
+    lock file, which the next run takes over). A context manager; ``acquire`` raises
+    ``OutputBusy`` at once when another run holds it. The lock file is removed on release.
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = os.fspath(path)
+        self.lock_path = self.path + ".lock"
+        self._fd: int | None = None
+
+    def acquire(self) -> OutputLock:
+        # A reader's ``writer_pid`` holds a shared lock for a moment: a few quick retries keep it
+        # from being taken for a writer. Each try opens the file afresh because a releasing
+        # holder unlinks it: locking an unlinked file would lock nothing others can see.
+        deadline = time.monotonic() + 0.2
+        while True:
+            fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as err:
+                pid = _lock_holder(fd)
+                os.close(fd)
+                if err.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                    raise StorageError(f"{self.lock_path}: cannot lock ({err.strerror})") from None
+                if time.monotonic() < deadline:
+                    time.sleep(0.02)
+                    continue
+                who = f"pid {pid}" if pid else "pid unknown"
+                raise OutputBusy(f"{self.path} is being written by another run ({who})") from None
+            try:
+                same = os.path.samestat(os.fstat(fd), os.stat(self.lock_path))
+            except FileNotFoundError:
+                same = False
+            if not same:
+                os.close(fd)
+                continue
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
+            self._fd = fd
+            return self
+
+    def release(self) -> None:
+        if self._fd is None:
+            return
+        try:
+            os.unlink(self.lock_path)  # while still holding it: see acquire
+        except FileNotFoundError:
+            pass
+        os.close(self._fd)
+        self._fd = None
+
+    def __enter__(self) -> OutputLock:
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def _lock_holder(fd: int) -> int | None:
     try:
-        return h5py.File(path, "r+")
+        text = os.pread(fd, 32, 0).decode(errors="replace").strip()
+    except OSError:
+        return None
+    return int(text) if text.isdigit() else None
+
+
+def writer_pid(path: str | os.PathLike) -> int | None:
+    """The pid of the run writing `path` now (0 if it holds the lock but its pid is not readable
+    yet), or None when no run holds its ``OutputLock``."""
+    lock_path = os.fspath(path) + ".lock"
+    try:
+        fd = os.open(lock_path, os.O_RDONLY)
+    except OSError:
+        return None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError:
+            return _lock_holder(fd) or 0
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return None
+    finally:
+        os.close(fd)
+
+
+def _open_for_writing(path: str) -> h5py.File:
+    # Without HDF5's file lock, like the readers (below): HDF5 refuses to open a file twice in a
+    # process with different locking settings, and one writer at a time is ensured by the run's
+    # OutputLock instead.
+    try:
+        return h5py.File(path, "r+", locking=False)
     except OSError as e:
         raise StorageError(f"{path}: cannot open for writing; is another run writing it? ({e})") from None
 
 
 def _open_readonly(path: str) -> h5py.File:
+    # Without HDF5's file lock: a running sweep holds it on its file, and readers (gr-jax info,
+    # plots) may watch the file while the chunks are written (no metadata changes then).
     try:
-        return h5py.File(path, "r")
+        return h5py.File(path, "r", locking=False)
     except FileNotFoundError:
         raise NotASweepFile(f"{path}: no such file") from None
     except OSError as e:
@@ -653,6 +837,7 @@ class StoredSweep:
         chunk_done: completion mask, one bool per chunk.
         chunk_size, n_points: as in /progress.
         attrs: root attributes (config, config_hash, created, gr_jax_version, preset values).
+        post_processed: /progress/post_done (True for format version 1 files).
     """
 
     path: str
@@ -667,6 +852,7 @@ class StoredSweep:
     chunk_size: int
     n_points: int
     attrs: dict[str, Any]
+    post_processed: bool = True
 
     def __getitem__(self, path: str) -> np.ndarray:
         """Values of a dataset, e.g. data["linear/growth_rate"]."""
@@ -690,8 +876,14 @@ class StoredSweep:
         return _points_done(self.chunk_done, self.chunk_size, self.n_points)
 
     @property
-    def is_complete(self) -> bool:
+    def chunks_complete(self) -> bool:
+        """Every chunk is written (the post-processing may still be pending)."""
         return bool(self.chunk_done.all())
+
+    @property
+    def is_complete(self) -> bool:
+        """Every chunk and the post-processing are done."""
+        return self.chunks_complete and self.post_processed
 
     @property
     def config_text(self) -> str:
@@ -715,10 +907,17 @@ def _dim_names(dset: h5py.Dataset) -> tuple[str, ...]:
     return tuple(dim[-1].name.rsplit("/", 1)[-1] if len(dim) else f"dim_{i}" for i, dim in enumerate(dset.dims))
 
 
+def _blank_unfinished(values: np.ndarray, fill, done_points: np.ndarray) -> None:
+    """Set the points of unfinished chunks to `fill` in place; `done_points` is one bool per
+    flat grid point, the leading dims of `values` are the grid."""
+    flat = values.reshape(done_points.size, -1)
+    flat[~done_points] = fill
+
+
 def read_sweep(path: str | os.PathLike) -> StoredSweep:
     """Read a sweep file: axes (in grid order), result fields and free-form datasets with their
     attributes and dimension names, the completion mask and the root attributes. Points of
-    unfinished chunks hold their fields' fill values."""
+    unfinished chunks hold their fields' fill values (whatever the file's bytes there)."""
     path = os.fspath(path)
     with _open_readonly(path) as f:
         if _attr_str(f.attrs.get("gr_jax_format", "")) != FORMAT_NAME:
@@ -739,19 +938,29 @@ def read_sweep(path: str | os.PathLike) -> StoredSweep:
                 paths.append(name)
 
         f.visititems(visit)  # visits hard links only: the soft links to /axes are skipped
+        chunk_done = progress["chunk_done"][()].astype(bool)
+        chunk_size, n_points = int(progress.attrs["chunk_size"]), int(progress.attrs["n_points"])
+        fields = {p: f[p][()] for p in paths}
+        field_attrs = {p: _decode_attrs(f[p].attrs) for p in paths}
+        if not chunk_done.all():
+            done_points = np.repeat(chunk_done, chunk_size)[:n_points]
+            for p in grid_fields:
+                _blank_unfinished(fields[p], f[p].fillvalue, done_points)
+        post = progress.get("post_done")
         return StoredSweep(
             path=path,
             axes={name: axes_group[name][()] for name in grid_axes},
             axis_units={name: _attr_str(axes_group[name].attrs.get("units", "")) for name in grid_axes},
             extra_dims=json.loads(_attr_str(axes_group.attrs["extra_dims"])),
-            fields={p: f[p][()] for p in paths},
-            field_attrs={p: _decode_attrs(f[p].attrs) for p in paths},
+            fields=fields,
+            field_attrs=field_attrs,
             field_dims={p: _dim_names(f[p]) for p in paths},
             grid_fields=grid_fields,
-            chunk_done=progress["chunk_done"][()].astype(bool),
-            chunk_size=int(progress.attrs["chunk_size"]),
-            n_points=int(progress.attrs["n_points"]),
+            chunk_done=chunk_done,
+            chunk_size=chunk_size,
+            n_points=n_points,
             attrs=_decode_attrs(f.attrs),
+            post_processed=bool(post[0]) if post is not None else True,
         )
 
 
@@ -759,16 +968,38 @@ def _fmt(x) -> str:
     return f"{x:.6g}" if isinstance(x, (float, np.floating)) else str(x)
 
 
+def _completion_state(data: StoredSweep) -> str:
+    if data.is_complete:
+        return "complete"
+    if data.chunks_complete:
+        return "chunks complete, post-processing pending (finish it with gr-jax run on the same config)"
+    return "incomplete (resume with gr-jax run on the same config)"
+
+
 def describe(path: str | os.PathLike) -> str:
     """A text summary for ``gr-jax info FILE``: grid axes (size, range, units), the analyses and
-    their datasets, completion (chunks and points), config hash and creation time."""
-    data = read_sweep(path)
+    their datasets, completion (chunks and points, post-processing), config hash, creation time,
+    and whether a run is writing the file now."""
+    path = os.fspath(path)
+    pid = writer_pid(path)
+    try:
+        data = read_sweep(path)
+    except (OSError, KeyError, ValueError) as err:
+        if pid is None:
+            raise
+        # A run rewriting the file's metadata (its post-processing) at the moment of reading.
+        raise StorageError(f"{path}: being written by a run (pid {pid}) and not readable at this moment "
+                           f"({err}); try again") from None
     a = data.attrs
     lines = [
         f"{data.path}: gr_jax sweep (gr_jax {a.get('gr_jax_version', '?')})",
+    ]
+    if pid is not None:
+        lines.append(f"  being written by a run (pid {pid or '?'}): the completion below is a snapshot")
+    lines += [
         f"  created      {a.get('created', '?')}",
         f"  config_hash  {a.get('config_hash', '?')}",
-        f"grid: {' x '.join(map(str, data.grid_shape))} = {data.n_points} points "
+        f"grid: {' x '.join(map(str, data.grid_shape))} = {plural(data.n_points, 'point')} "
         f"({' x '.join(data.axes)})",
     ]
     lines.append("axes:")
@@ -797,9 +1028,37 @@ def describe(path: str | os.PathLike) -> str:
         lines.append(f"  {group}:")
         lines.extend(f"    {d}" for d in descs)
     pct = 100.0 * data.points_done / data.n_points
-    state = "complete" if data.is_complete else "incomplete (resume with gr-jax run on the same config)"
     lines.append(
-        f"completion: {data.chunks_done}/{data.n_chunks} chunks of {data.chunk_size} points, "
-        f"{data.points_done}/{data.n_points} points ({pct:.1f}%), {state}"
+        f"completion: {data.chunks_done}/{plural(data.n_chunks, 'chunk')} of {plural(data.chunk_size, 'point')}, "
+        f"{data.points_done}/{plural(data.n_points, 'point')} ({pct:.1f}%), {_completion_state(data)}"
     )
     return "\n".join(lines)
+
+
+def completion_warning(path: str | os.PathLike) -> str | None:
+    """One line saying what a plot of the sweep file at `path` lacks, or None when the file is
+    complete (or is not a readable sweep file: the caller reports that)."""
+    path = os.fspath(path)
+    try:
+        with _open_readonly(path) as f:
+            progress = f["progress"]
+            done = progress["chunk_done"][()].astype(bool)
+            post = progress.get("post_done")
+            post_done = bool(post[0]) if post is not None else True
+    except (StorageError, OSError, KeyError, ValueError):
+        return None
+    writing = " (a run is writing it now)" if writer_pid(path) is not None else ""
+    if not done.all():
+        return (f"{path} is incomplete: {int(done.sum())} of {plural(done.size, 'chunk')}; "
+                f"unfinished points are blank{writing}")
+    if not post_done:
+        return (f"{path}: chunks complete, post-processing pending (boundaries and other curves "
+                f"computed after the chunks may be missing; finish with gr-jax run){writing}")
+    return None
+
+
+def warn_if_incomplete(path: str | os.PathLike, stream=None) -> None:
+    """Write ``completion_warning(path)`` to `stream` (default: stderr) if there is one."""
+    message = completion_warning(path)
+    if message is not None:
+        print(f"gr-jax: warning: {message}", file=stream or sys.stderr)
