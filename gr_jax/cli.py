@@ -25,6 +25,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("config", metavar="CONFIG", help="sweep file (YAML)")
     run.add_argument("--out", metavar="PATH", help="HDF5 output path (default: the config's output)")
     run.add_argument("--overwrite", action="store_true", help="replace an existing file written by another config")
+    run.add_argument("--force", action="store_true",
+                     help="create a file larger than the config's max_file_size (never one the disk cannot hold)")
     run.add_argument("--chunk-size", type=int, metavar="N", help="grid points per compiled call (default: run.chunk_size or 256)")
     run.add_argument("--plots", metavar="DIR", help="folder for the plots (default: beside the HDF5 file)")
     run.add_argument("--no-plots", action="store_true", help="write the HDF5 file only")
@@ -36,7 +38,8 @@ def _parser() -> argparse.ArgumentParser:
                           "scheduler file); this process writes the file")
 
     validate = sub.add_parser("validate", help="check a sweep file without running it",
-                              description="Validate CONFIG: exit 0 if it is runnable, 2 with one line naming the bad key otherwise.")
+                              description="Validate CONFIG: exit 0 if it is runnable (with the size of its file and an "
+                                          "estimate of its run time), 2 with one line naming the bad key otherwise.")
     validate.add_argument("config", metavar="CONFIG")
 
     info = sub.add_parser("info", help="describe a sweep file: axes, analyses, completion",
@@ -104,8 +107,9 @@ def _draw(h5_path: str, kinds, out_dir: str) -> list[str]:
 
 
 def cmd_run(args) -> int:
-    from .storage import ConfigMismatch, StorageError
+    from .storage import ConfigMismatch, OutputBusy, StorageError, plural
     from .sweep.cluster import ChunksFailed, SchedulerUnreachable
+    from .sweep.estimate import OutputTooLarge, plan_run
     from .sweep.kernel import sweep_devices
     from .sweep.runner import run_sweep
     from .sweep.spec import ConfigError, load_spec
@@ -128,19 +132,38 @@ def cmd_run(args) -> int:
         spec = load_spec(args.config)
     except ConfigError as err:
         return _fail(f"{args.config}: {err}", EXIT_BAD_INPUT)
+    # The plan (size, disk, time; what a resumed file keeps) is printed and checked before
+    # anything is written; run_sweep checks it again under the output's lock.
+    try:
+        plan = plan_run(spec, args.out, overwrite=args.overwrite, chunk_size=args.chunk_size)
+    except ConfigMismatch as err:
+        return _fail(str(err), EXIT_BAD_INPUT)
+    except StorageError as err:
+        return _fail(str(err), EXIT_FAILURE)
+    for line in plan.lines():
+        print(line, flush=True)
+    try:
+        plan.check(args.force)
+    except OutputTooLarge as err:
+        return _fail(str(err), EXIT_BAD_INPUT)
     try:
         report = run_sweep(spec, output=args.out, overwrite=args.overwrite, chunk_size=args.chunk_size,
                            progress=None if args.quiet else sys.stderr, devices=args.devices,
-                           scheduler=args.scheduler)
-    except (ConfigMismatch, SchedulerUnreachable) as err:
+                           scheduler=args.scheduler, force=args.force)
+    except (ConfigMismatch, SchedulerUnreachable, OutputBusy, OutputTooLarge) as err:
         return _fail(str(err), EXIT_BAD_INPUT)
     except ChunksFailed as err:
         return _fail(str(err), EXIT_FAILURE)
     except StorageError as err:
         return _fail(str(err), EXIT_FAILURE)
-    print(f"wrote {report.path}: {report.points} points, {report.chunks_computed} of {report.chunks_total} chunks "
-          f"computed now{' (resumed)' if report.resumed else ''}; first chunk {report.compile_seconds:.1f} s "
-          f"(with compilation, or its load from the cache), all {report.run_seconds:.1f} s")
+    if report.already_complete:
+        print(f"{report.path}: already complete; 0 of {report.chunks_total} chunks computed now (resumed), "
+              "nothing written")
+    else:
+        print(f"wrote {report.path}: {plural(report.points, 'point')}, {report.chunks_computed} of "
+              f"{plural(report.chunks_total, 'chunk')} computed now{' (resumed)' if report.resumed else ''}; "
+              f"first chunk {report.compile_seconds:.1f} s (with compilation, or its load from the cache), "
+              f"all {report.run_seconds:.1f} s")
     if spec.n_points <= TABLE_POINTS:
         print(summary_table(report.path))
     if not args.no_plots:
@@ -291,9 +314,21 @@ def cmd_validate(args) -> int:
         spec = load_spec(args.config)
     except ConfigError as err:
         return _fail(f"{args.config}: {err}", EXIT_BAD_INPUT)
+    from .storage import plural
+    from .sweep.estimate import OutputTooLarge, plan_run
+
+    # The size and time of a fresh run (overwrite=True: an existing output is not read), and the
+    # refusal a run would give.
+    plan = plan_run(spec, spec.output, overwrite=True)
+    try:
+        plan.check()
+    except OutputTooLarge as err:
+        return _fail(f"{args.config}: {err}", EXIT_BAD_INPUT)
     axes = ", ".join(f"{a.name}[{len(a.values)}]" for a in spec.axes)
-    print(f"{args.config}: valid; {spec.n_points} points ({axes}); analyses {', '.join(spec.analyses)}; "
-          f"output {spec.output}")
+    # One line (scripts read it): the estimates go at its end.
+    print(f"{args.config}: valid; {plural(spec.n_points, 'point')} ({axes}); analyses {', '.join(spec.analyses)}; "
+          f"output {spec.output}; {plural(plan.n_chunks, 'chunk')} of {plural(plan.chunk_size, 'point')}, "
+          f"{plan.size_line()}; time {plan.time_text()}")
     return EXIT_OK
 
 
@@ -316,6 +351,8 @@ def cmd_info(args) -> int:
 
 
 def cmd_plot(args) -> int:
+    from .storage import warn_if_incomplete
+    warn_if_incomplete(args.file)  # a partial sweep file: blank points, missing curves
     from .plots import PLOT_KINDS
     from .storage import StorageError
 

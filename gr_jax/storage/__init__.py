@@ -16,6 +16,7 @@ from .hdf5 import (
     describe as describe,
     flag_attrs as flag_attrs,
     plural as plural,
+    read_progress as read_progress,
     read_sweep as read_sweep,
     warn_if_incomplete as warn_if_incomplete,
     writer_pid as writer_pid,

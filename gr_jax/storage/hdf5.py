@@ -110,6 +110,7 @@ __all__ = [
     "describe",
     "flag_attrs",
     "plural",
+    "read_progress",
     "read_sweep",
     "warn_if_incomplete",
     "writer_pid",
@@ -812,6 +813,45 @@ def _open_readonly(path: str) -> h5py.File:
         raise NotASweepFile(f"{path}: not a readable HDF5 file ({e})") from None
 
 
+@dataclasses.dataclass(frozen=True)
+class StoredProgress:
+    """The identity and completion of a sweep file, without its data (see `read_progress`)."""
+
+    config_hash: str
+    config_text: str
+    chunk_size: int
+    n_points: int
+    chunk_done: np.ndarray
+    post_processed: bool
+
+    @property
+    def chunks_complete(self) -> bool:
+        return bool(self.chunk_done.all())
+
+    @property
+    def is_complete(self) -> bool:
+        return self.chunks_complete and self.post_processed
+
+
+def read_progress(path: str | os.PathLike) -> StoredProgress:
+    """The config hash and text, chunking and completion of the sweep file at `path`, read-only
+    (no result is read). Raises NotASweepFile for anything else."""
+    path = os.fspath(path)
+    with _open_readonly(path) as f:
+        if _attr_str(f.attrs.get("gr_jax_format", "")) != FORMAT_NAME or "progress" not in f:
+            raise NotASweepFile(f"{path}: not a gr_jax sweep file (no gr_jax_format attribute)")
+        progress = f["progress"]
+        post = progress.get("post_done")
+        return StoredProgress(
+            config_hash=_attr_str(f.attrs["config_hash"]),
+            config_text=_attr_str(f.attrs.get("config", "")),
+            chunk_size=int(progress.attrs["chunk_size"]),
+            n_points=int(progress.attrs["n_points"]),
+            chunk_done=progress["chunk_done"][()].astype(bool),
+            post_processed=bool(post[0]) if post is not None else True,
+        )
+
+
 def _read_config_hash(path: str) -> str:
     with _open_readonly(path) as f:
         if _attr_str(f.attrs.get("gr_jax_format", "")) != FORMAT_NAME or "config_hash" not in f.attrs:
@@ -1040,13 +1080,10 @@ def completion_warning(path: str | os.PathLike) -> str | None:
     complete (or is not a readable sweep file: the caller reports that)."""
     path = os.fspath(path)
     try:
-        with _open_readonly(path) as f:
-            progress = f["progress"]
-            done = progress["chunk_done"][()].astype(bool)
-            post = progress.get("post_done")
-            post_done = bool(post[0]) if post is not None else True
+        stored = read_progress(path)
     except (StorageError, OSError, KeyError, ValueError):
         return None
+    done, post_done = stored.chunk_done, stored.post_processed
     writing = " (a run is writing it now)" if writer_pid(path) is not None else ""
     if not done.all():
         return (f"{path} is incomplete: {int(done.sum())} of {plural(done.size, 'chunk')}; "

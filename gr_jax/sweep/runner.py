@@ -7,6 +7,14 @@ resumed run computes every chunk exactly as an uninterrupted run would).
 
 The chunks run here, dealt out to the local JAX devices (``kernel.ChunkKernel``), or as tasks on
 a Dask cluster (``scheduler=``, ``sweep.cluster``); either way this process alone writes the file.
+
+Before anything is written the run is planned (``estimate.plan_run``: the file's size, the disk
+space, the time) and refused when the file would not fit (``OutputTooLarge``). Then the run holds
+the output's lock (``storage.OutputLock``) until it is done, so a second run on the same file
+stops at once (``OutputBusy``) instead of replacing or interleaving with it. After the last chunk
+the post-processing groups are written and then recorded (``/progress/post_done``); a rerun of a
+file whose post-processing was cut short does only that, and a rerun of a complete file writes
+nothing at all.
 """
 
 from __future__ import annotations
@@ -25,8 +33,9 @@ import numpy as np
 from .. import __version__
 from ..analyses.linear import unstable_bands
 from ..parameters import PARAMETER_NAMES, TANG_DOWELL_1986_ASSUMED
-from ..storage import ConfigMismatch, SweepFile
+from ..storage import ConfigMismatch, OutputLock, SweepFile, plural
 from . import regimes
+from .estimate import OutputTooLarge, RunPlan, plan_run
 from .kernel import concurrent_chunks, history_times, make_chunk_kernel, pad_points, result_fields, sweep_devices
 from .spec import SweepSpec
 
@@ -36,7 +45,8 @@ MAX_BANDS = 4
 
 @dataclass(frozen=True)
 class RunReport:
-    """What a run did: the file, how many chunks it computed now, and how long it took [s]."""
+    """What a run did: the file, how many chunks it computed now, and how long it took [s].
+    already_complete: the file was complete before the run, which wrote nothing."""
 
     path: str
     chunks_computed: int
@@ -45,6 +55,7 @@ class RunReport:
     compile_seconds: float
     run_seconds: float
     points: int
+    already_complete: bool = False
 
 
 class Progress:
@@ -70,7 +81,7 @@ class Progress:
         left = (self.total - self.done) / rate if rate > 0 else float("inf")
         width = 30
         filled = int(width * self.done / max(self.total, 1))
-        line = (f"[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} points  "
+        line = (f"[{'#' * filled}{'.' * (width - filled)}] {self.done}/{plural(self.total, 'point')}  "
                 f"{rate:,.1f} points/s  {_duration(left)} left")
         self.stream.write(("\r" + line) if self.tty else (line + "\n"))
         if self.tty and self.done >= self.total:
@@ -118,7 +129,7 @@ def open_sweep_file(spec: SweepSpec, path: str, *, overwrite: bool, chunk_size: 
 
 def run_sweep(spec: SweepSpec, *, output: str | None = None, overwrite: bool = False,
               chunk_size: int | None = None, progress: TextIO | None = sys.stderr,
-              devices: int | None = None, scheduler=None) -> RunReport:
+              devices: int | None = None, scheduler=None, force: bool = False) -> RunReport:
     """Compute every unfinished chunk of the sweep and write it; then the stability boundaries.
 
     output: the HDF5 path (default: the spec's); overwrite: replace a file of another config;
@@ -129,30 +140,49 @@ def run_sweep(spec: SweepSpec, *, output: str | None = None, overwrite: bool = F
     ``distributed.Client``: the chunks run as tasks on that cluster (``sweep.cluster``). The
     scheduler is reached before the file is touched (``SchedulerUnreachable``); chunks that fail
     there are left unwritten and raise ``ChunksFailed`` once every other chunk is written.
+    force: create a file above the spec's max_file_size.
+
+    Raises, before anything is written: ``OutputTooLarge`` (the file would not fit on the disk,
+    or is above max_file_size without force), ``ConfigMismatch``, ``NotASweepFile``, and
+    ``OutputBusy`` (another run holds the output's lock).
     """
     from . import cluster
 
     if scheduler is not None and devices is not None:
         raise ValueError("devices: not with a scheduler (each Dask worker computes on its first device; "
                          "start one worker per device)")
+    plan_run(spec, output, overwrite=overwrite, chunk_size=chunk_size).check(force)
     device_list = sweep_devices(devices) if scheduler is None else None
     client, owned = cluster.connect(scheduler) if scheduler is not None else (None, False)
     try:
-        return _run(spec, output, overwrite, chunk_size, progress, device_list, client)
+        return _run(spec, output, overwrite, chunk_size, progress, device_list, client, force)
     finally:
         if owned:
             client.close()
 
 
-def _run(spec, output, overwrite, chunk_size, progress, device_list, client) -> RunReport:
+def _run(spec, output, overwrite, chunk_size, progress, device_list, client, force) -> RunReport:
+    path = output or spec.output
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with OutputLock(path):
+        # Planned again under the lock: what another run did before it released the file counts.
+        plan = plan_run(spec, output, overwrite=overwrite, chunk_size=chunk_size)
+        plan.check(force)
+        leftover = path + ".creating"
+        if os.path.exists(leftover):  # a killed creation's; no other run can be making it now
+            os.remove(leftover)
+        if plan.state == "complete":
+            return RunReport(path=path, chunks_computed=0, chunks_total=plan.n_chunks, resumed=True,
+                             compile_seconds=0.0, run_seconds=0.0, points=plan.n_points, already_complete=True)
+        return _run_locked(spec, path, plan, progress, device_list, client)
+
+
+def _run_locked(spec, path, plan: RunPlan, progress, device_list, client) -> RunReport:
     from .cluster import ChunksFailed, ClusterRun, describe_cluster
 
-    path = output or spec.output
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    size = min(int(chunk_size or spec.chunk_size), spec.n_points)
-    sweep_file, resumed = open_sweep_file(spec, path, overwrite=overwrite, chunk_size=size)
+    sweep_file, resumed = open_sweep_file(spec, path, overwrite=plan.creates, chunk_size=plan.chunk_size)
     failures: dict[int, str] = {}
+    compile_seconds = 0.0
     with sweep_file:
         size = sweep_file.chunk_size
         pending = sweep_file.pending_chunks()
@@ -164,42 +194,51 @@ def _run(spec, output, overwrite, chunk_size, progress, device_list, client) -> 
             where = f"on {len(device_list)} {device_list[0].platform} devices" if len(device_list) > 1 else ""
             if at_once < len(device_list):
                 where += ", one chunk at a time (see sweep.kernel.concurrent_chunks)"
-        if progress is not None:
-            state = f"resuming: {total_chunks - len(pending)} of {total_chunks} chunks already done" if resumed else \
-                f"{spec.n_points} points in {total_chunks} chunks of {size}"
+        if progress is not None and pending:
+            state = f"resuming: {total_chunks - len(pending)} of {plural(total_chunks, 'chunk')} already done" \
+                if resumed else f"{plural(spec.n_points, 'point')} in {plural(total_chunks, 'chunk')} of {size}"
             progress.write(f"{path}: {state}{' ' + where if where else ''}\n")
-        bar = Progress(spec.n_points, sweep_file.points_done(), progress)
         t_start = time.perf_counter()
-        if client is not None:
-            remote = ClusterRun(client, spec.text)
-            chunks = remote.chunks({index: _chunk_values(sweep_file, index, size) for index in pending})
-        else:
-            chunks = LocalChunks(make_chunk_kernel(spec, device_list), sweep_file, pending, size)
-        for index, results in chunks:
-            sweep_file.write_chunk(index, results)
-            start, stop = sweep_file.chunk_bounds(index)
-            bar.update(stop - start)
+        if pending:
+            bar = Progress(spec.n_points, sweep_file.points_done(), progress)
+            if client is not None:
+                remote = ClusterRun(client, spec.text)
+                chunks = remote.chunks({index: _chunk_values(sweep_file, index, size) for index in pending})
+            else:
+                chunks = LocalChunks(make_chunk_kernel(spec, device_list), sweep_file, pending, size)
+            for index, results in chunks:
+                sweep_file.write_chunk(index, results)
+                start, stop = sweep_file.chunk_bounds(index)
+                bar.update(stop - start)
+            if client is not None:
+                failures, compile_seconds = remote.failures, remote.first_result_seconds
+            else:
+                compile_seconds = chunks.first_seconds
         run_seconds = time.perf_counter() - t_start
-        if client is not None:
-            failures, compile_seconds = remote.failures, remote.first_result_seconds
-        else:
-            compile_seconds = chunks.first_seconds
-        if sweep_file.is_complete:
-            write_boundaries(spec, sweep_file)
-            if "threshold" in spec.analyses:
-                write_thresholds(spec, sweep_file)
-            if "branches" in spec.analyses:
-                from .branches import write_branches
-
-                write_branches(spec, sweep_file)
-            if "ode" in spec.analyses and "history" in spec.analyses["ode"]:
-                sweep_file.write_group("ode/history", {"t": history_times(spec)},
-                                       dataset_attrs={"t": {"units": "s", "description": "times of the histories"}},
-                                       dims={"t": ("time",)})
+        if sweep_file.chunks_complete and not sweep_file.post_processed:
+            post_process(spec, sweep_file)
     if failures:
         raise ChunksFailed(path, failures)
     return RunReport(path=path, chunks_computed=len(pending), chunks_total=total_chunks, resumed=resumed,
                      compile_seconds=compile_seconds, run_seconds=run_seconds, points=spec.n_points)
+
+
+def post_process(spec: SweepSpec, sweep_file: SweepFile) -> None:
+    """Write every group computed after the chunks (boundaries, thresholds, branches, history
+    times), then record that they are all there (``SweepFile.mark_post_processed``): a run killed
+    before that leaves a file that says "post-processing pending", finished by the next run."""
+    write_boundaries(spec, sweep_file)
+    if "threshold" in spec.analyses:
+        write_thresholds(spec, sweep_file)
+    if "branches" in spec.analyses:
+        from .branches import write_branches
+
+        write_branches(spec, sweep_file)
+    if "ode" in spec.analyses and "history" in spec.analyses["ode"]:
+        sweep_file.write_group("ode/history", {"t": history_times(spec)},
+                               dataset_attrs={"t": {"units": "s", "description": "times of the histories"}},
+                               dims={"t": ("time",)})
+    sweep_file.mark_post_processed()
 
 
 def _chunk_values(sweep_file: SweepFile, index: int, size: int) -> tuple[dict[str, np.ndarray], int]:
@@ -374,4 +413,5 @@ def write_thresholds(spec: SweepSpec, sweep_file: SweepFile) -> None:
                            attrs={"shape": shape_name})
 
 
-__all__ = ["run_sweep", "RunReport", "ConfigMismatch", "boundary_curves", "threshold_columns"]
+__all__ = ["run_sweep", "RunReport", "ConfigMismatch", "OutputTooLarge", "boundary_curves", "post_process",
+           "threshold_columns"]
