@@ -159,6 +159,9 @@ def cmd_run(args) -> int:
     if report.already_complete:
         print(f"{report.path}: already complete; 0 of {report.chunks_total} chunks computed now (resumed), "
               "nothing written")
+    elif report.chunks_computed == 0:
+        print(f"wrote {report.path}: the post-processing only; 0 of {plural(report.chunks_total, 'chunk')} "
+              f"computed now (resumed)")
     else:
         print(f"wrote {report.path}: {plural(report.points, 'point')}, {report.chunks_computed} of "
               f"{plural(report.chunks_total, 'chunk')} computed now{' (resumed)' if report.resumed else ''}; "

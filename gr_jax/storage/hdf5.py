@@ -723,7 +723,10 @@ class OutputLock:
         # holder unlinks it: locking an unlinked file would lock nothing others can see.
         deadline = time.monotonic() + 0.2
         while True:
-            fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as err:
+                raise StorageError(f"{self.lock_path}: cannot create the lock file ({err.strerror})") from None
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError as err:
@@ -954,10 +957,13 @@ def _blank_unfinished(values: np.ndarray, fill, done_points: np.ndarray) -> None
     flat[~done_points] = fill
 
 
-def read_sweep(path: str | os.PathLike) -> StoredSweep:
+def read_sweep(path: str | os.PathLike, *, values: bool = True) -> StoredSweep:
     """Read a sweep file: axes (in grid order), result fields and free-form datasets with their
     attributes and dimension names, the completion mask and the root attributes. Points of
-    unfinished chunks hold their fields' fill values (whatever the file's bytes there)."""
+    unfinished chunks hold their fields' fill values (whatever the file's bytes there).
+
+    values: False reads no dataset's values: `fields` then hold empty arrays of each dataset's
+    dtype (enough to describe a file of any size, or one a run is writing)."""
     path = os.fspath(path)
     with _open_readonly(path) as f:
         if _attr_str(f.attrs.get("gr_jax_format", "")) != FORMAT_NAME:
@@ -980,9 +986,9 @@ def read_sweep(path: str | os.PathLike) -> StoredSweep:
         f.visititems(visit)  # visits hard links only: the soft links to /axes are skipped
         chunk_done = progress["chunk_done"][()].astype(bool)
         chunk_size, n_points = int(progress.attrs["chunk_size"]), int(progress.attrs["n_points"])
-        fields = {p: f[p][()] for p in paths}
+        fields = {p: f[p][()] if values else np.empty((0,), f[p].dtype) for p in paths}
         field_attrs = {p: _decode_attrs(f[p].attrs) for p in paths}
-        if not chunk_done.all():
+        if values and not chunk_done.all():
             done_points = np.repeat(chunk_done, chunk_size)[:n_points]
             for p in grid_fields:
                 _blank_unfinished(fields[p], f[p].fillvalue, done_points)
@@ -1023,7 +1029,7 @@ def describe(path: str | os.PathLike) -> str:
     path = os.fspath(path)
     pid = writer_pid(path)
     try:
-        data = read_sweep(path)
+        data = read_sweep(path, values=False)
     except (OSError, KeyError, ValueError) as err:
         if pid is None:
             raise

@@ -43,16 +43,23 @@ METADATA_PER_DATASET_BYTES = 6 * 2**10
 #: hb: 546 us per point (benchmarks/RESULTS.md, "Harmonic-balance grid": 10 seed amplitudes of
 #: each of the 2 least-stable modes, up to 4 branches).
 #: ode, rk4: 81 ns per constant step of one trajectory (RESULTS.md, "ODE sweep": 60000 steps in
-#: 4.84 ms); adaptive (tsit5, dopri5, dopri8): 24 us per simulated second at rtol 1e-7 (RESULTS.md:
-#: diffrax Tsit5 + PID, 4096 trajectories of 95.5 s in 9.4 s).
+#: 4.84 ms); adaptive (tsit5, dopri5, dopri8): 0.33 ms per simulated second at the default
+#: tolerances (rtol 1e-8), measured on quickstart's ODE settings (hydraulic dampers, t_end 130 s,
+#: 512 points): 41 ms per point in chunks of 64, 47 ms in chunks of 256, 96 ms in chunks of 8 (a
+#: vmapped adaptive solve steps at the pace of its slowest trajectory, and a small chunk pays its
+#: fixed costs over few points: ADAPTIVE_SMALL_CHUNK). The plain diffrax figure of RESULTS.md
+#: (24 us per simulated second, smooth viscous-like dynamics at rtol 1e-7) is 14x too optimistic
+#: for the engine's sweeps.
 LINEAR_SECONDS = 33e-6
 HB_SECONDS = 546e-6
 HB_SOLVES = 20
 RK4_STEP_SECONDS = 81e-9
-ADAPTIVE_SECONDS_PER_SIMULATED_SECOND = 24e-6
-ADAPTIVE_RTOL = 1e-7
+ADAPTIVE_SECONDS_PER_SIMULATED_SECOND = 0.33e-3
+ADAPTIVE_RTOL = 1e-8
+#: An adaptive ODE chunk of n points costs about (1 + ADAPTIVE_SMALL_CHUNK / n) times n points.
+ADAPTIVE_SMALL_CHUNK = 8
 #: Where the table comes from, for the messages.
-COST_SOURCE = "from per-point costs measured on a 2-core Xeon CPU, benchmarks/RESULTS.md"
+COST_SOURCE = "from per-point costs measured on a 2-core Xeon CPU (gr_jax.sweep.estimate)"
 
 
 class OutputTooLarge(ValueError):
@@ -64,8 +71,9 @@ def max_file_size(spec: SweepSpec) -> int:
     return int(getattr(spec, "max_file_size", FALLBACK_MAX_FILE_SIZE))
 
 
-def _ode_seconds(ode: dict) -> float:
-    """Seconds of one trajectory of ``analyses.ode`` (settings as validated by the spec)."""
+def _ode_seconds(ode: dict, chunk_size: int) -> float:
+    """Seconds of one trajectory of ``analyses.ode`` (settings as validated by the spec) in
+    chunks of `chunk_size` points."""
     t_end = float(ode.get("t_end", 130.0))
     if ode.get("method", "tsit5") == "rk4" or ode.get("dt") is not None:
         dt = float(ode.get("dt") or 0.01)
@@ -75,11 +83,13 @@ def _ode_seconds(ode: dict) -> float:
         return seconds
     # An adaptive step's count grows like rtol^(-1/5) for a fifth-order pair.
     rtol = float(ode.get("rtol") or 1e-8)
-    return ADAPTIVE_SECONDS_PER_SIMULATED_SECOND * t_end * (ADAPTIVE_RTOL / rtol) ** 0.2
+    small_chunk = 1 + ADAPTIVE_SMALL_CHUNK / max(int(chunk_size), 1)
+    return ADAPTIVE_SECONDS_PER_SIMULATED_SECOND * t_end * (ADAPTIVE_RTOL / rtol) ** 0.2 * small_chunk
 
 
-def seconds_per_point(spec: SweepSpec) -> dict[str, float]:
-    """Estimated seconds per grid point of each analysis of the spec computed in the chunks.
+def seconds_per_point(spec: SweepSpec, chunk_size: int | None = None) -> dict[str, float]:
+    """Estimated seconds per grid point of each analysis of the spec computed in the chunks
+    (of `chunk_size` points; default the spec's run.chunk_size).
 
     hb scales with its Newton solves per point (seed amplitudes x modes, 20 at the defaults);
     ode with its simulated time (and step for rk4, tolerance for adaptive methods), twice with
@@ -97,7 +107,7 @@ def seconds_per_point(spec: SweepSpec) -> dict[str, float]:
         costs["hb"] = HB_SECONDS * solves / HB_SOLVES
     if "ode" in analyses:
         ode = analyses["ode"]
-        costs["ode"] = _ode_seconds(ode) * (2 if "history" in ode else 1)
+        costs["ode"] = _ode_seconds(ode, chunk_size or spec.chunk_size) * (2 if "history" in ode else 1)
     if "lyapunov" in analyses:
         settings = {**LYAPUNOV_DEFAULTS, **analyses["lyapunov"]}
         steps = (settings["t_transient"] + settings["t_record"]) / settings["dt"]
@@ -291,12 +301,12 @@ def plan_run(spec: SweepSpec, output: str | None = None, *, overwrite: bool = Fa
     path = output or spec.output
     n_points = spec.n_points
     asked = int(chunk_size or spec.chunk_size)
-    costs = seconds_per_point(spec)
-    per_point = sum(costs.values())
     free, folder = free_space(path)
-    common = dict(path=path, disk_free=free, folder=folder, costs=costs, max_file_size=max_file_size(spec))
+    common = dict(path=path, disk_free=free, folder=folder, max_file_size=max_file_size(spec))
     if os.path.exists(path) and not overwrite:
         stored = read_progress(path)
+        costs = seconds_per_point(spec, stored.chunk_size)
+        per_point = sum(costs.values())
         if stored.config_hash != spec.content_hash():
             raise ConfigMismatch(
                 f"{path} was written by a different config (config_hash {stored.config_hash}, "
@@ -323,13 +333,15 @@ def plan_run(spec: SweepSpec, output: str | None = None, *, overwrite: bool = Fa
         return RunPlan(state=state, n_points=stored.n_points, n_chunks=done.size, chunk_size=stored.chunk_size,
                        points_left=points_left, chunks_left=int((~done).sum()), file_bytes=st.st_size,
                        result_bytes=0, disk_needed=max(0, st.st_size - allocated) if points_left else 0,
-                       seconds=points_left * per_point, notes=tuple(notes), **common)
+                       seconds=points_left * per_point, costs=costs, notes=tuple(notes), **common)
     size = min(asked, n_points)
+    costs = seconds_per_point(spec, size)
     n_chunks = -(-n_points // size)
     total, results = file_size(spec, size)
     return RunPlan(state="overwrite" if os.path.exists(path) else "create", n_points=n_points, n_chunks=n_chunks,
                    chunk_size=size, points_left=n_points, chunks_left=n_chunks, file_bytes=total,
-                   result_bytes=results, disk_needed=total, seconds=n_points * per_point, **common)
+                   result_bytes=results, disk_needed=total, seconds=n_points * sum(costs.values()), costs=costs,
+                   **common)
 
 
 def _non_result_differences(stored_text: str, text: str) -> str | None:
