@@ -170,6 +170,23 @@ def test_a_file_the_disk_cannot_hold_is_refused_even_with_force(in_tmp, monkeypa
     assert os.listdir(in_tmp) == ["small.yaml"]
 
 
+def test_a_resume_needs_room_for_the_unwritten_part_of_its_file(tmp_path, monkeypatch):
+    if not _sparse_files_supported(tmp_path):
+        pytest.skip("this file system has no sparse files: a created file holds all its space")
+    config = copy.deepcopy(SMALL)
+    config["grid"] = {"Omega": {"start": 0.8, "stop": 3.0, "num": 1000}, "n_b": {"start": 0.02, "stop": 0.08, "num": 1000}}
+    spec = parse_spec(yaml.safe_dump(config))
+    path = str(tmp_path / "big.h5")
+    runner.open_sweep_file(spec, path, overwrite=False, chunk_size=1000)[0].close()
+    plan = estimate.plan_run(spec, path)
+    assert plan.state == "resume" and plan.points_left == 10**6
+    assert 0.9 * plan.file_bytes < plan.disk_needed <= plan.file_bytes  # nothing written yet
+    usage = estimate.shutil.disk_usage(tmp_path)
+    monkeypatch.setattr(estimate.shutil, "disk_usage", lambda folder: usage._replace(free=30_000_000))
+    with pytest.raises(estimate.OutputTooLarge, match="still to be written.*has 30 MB free"):
+        estimate.plan_run(spec, path).check(force=True)
+
+
 def test_validate_prints_the_estimates(tmp_path, capsys):
     config = _write(tmp_path / "small.yaml", SMALL)
     assert cli.main(["validate", config]) == 0

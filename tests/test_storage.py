@@ -14,12 +14,16 @@ import pytest
 from gr_jax.storage import (
     ConfigMismatch,
     NotASweepFile,
+    OutputBusy,
+    OutputLock,
     ResultField,
     SweepFile,
     SweepFileExists,
     describe,
     flag_attrs,
+    read_progress,
     read_sweep,
+    writer_pid,
 )
 from gr_jax.storage import hdf5 as storage_hdf5
 from gr_jax.storage.hdf5 import _flat_range_blocks
@@ -588,3 +592,56 @@ def test_nested_result_groups_and_coordinate_variables(tmp_path):
         np.testing.assert_array_equal(ds["Omega"].values, axes["Omega"])
     with xr.open_dataset(path, engine="h5netcdf", group="map/boundary") as ds:
         assert ds["lower"].dims == ("sigma_values",) and "sigma_values" in ds.coords
+
+
+def test_output_lock_is_exclusive_released_and_taken_over_when_stale(tmp_path):
+    path = str(tmp_path / "s.h5")
+    assert writer_pid(path) is None
+    with OutputLock(path) as lock:
+        assert writer_pid(path) == os.getpid()
+        with open(lock.lock_path) as fh:
+            assert fh.read().strip() == str(os.getpid())
+        with pytest.raises(OutputBusy, match=rf"s\.h5 is being written by another run \(pid {os.getpid()}\)"):
+            OutputLock(path).acquire()  # another open file description: flock conflicts in-process too
+    assert not os.path.exists(path + ".lock") and writer_pid(path) is None
+    # A killed holder leaves its lock file, unlocked: the next run takes it over.
+    with open(path + ".lock", "w") as fh:
+        fh.write("999999\n")
+    assert writer_pid(path) is None
+    with OutputLock(path):
+        assert writer_pid(path) == os.getpid()
+    assert not os.path.exists(path + ".lock")
+
+
+def test_read_progress_and_post_processing_marker(tmp_path):
+    path = tmp_path / "s.h5"
+    with _create(path) as sf:
+        _finish(sf)
+        assert sf.chunks_complete and not sf.post_processed
+    stored = read_progress(path)
+    assert stored.config_hash == "hash-A" and stored.chunk_size == 4 and stored.n_points == 21
+    assert stored.chunks_complete and not stored.is_complete
+    assert "chunks complete, post-processing pending" in describe(path)
+    with SweepFile.open_for_resume(path, "hash-A") as sf:
+        sf.mark_post_processed()
+    assert read_progress(path).is_complete and read_sweep(path).is_complete
+    assert describe(path).endswith("(100.0%), complete")
+    with _create(tmp_path / "partial.h5") as sf:
+        sf.write_chunk(0, _values(0, 4))
+        with pytest.raises(ValueError, match="5 chunks are not written yet"):
+            sf.mark_post_processed()
+
+
+def test_format_1_files_without_post_done_count_their_chunks(tmp_path):
+    """Files written before /progress/post_done: complete when every chunk is."""
+    path = tmp_path / "old.h5"
+    with _create(path) as sf:
+        _finish(sf)
+    with h5py.File(path, "r+") as f:
+        del f["progress/post_done"]
+        f.attrs["gr_jax_format_version"] = 1
+    assert read_sweep(path).is_complete and read_progress(path).is_complete
+    with SweepFile.open_for_resume(path, "hash-A") as sf:
+        assert sf.is_complete
+        sf.mark_post_processed()  # nothing to record
+    assert describe(path).endswith("(100.0%), complete")
