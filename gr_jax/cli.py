@@ -157,7 +157,7 @@ def cmd_run(args) -> int:
     except StorageError as err:
         return _fail(str(err), EXIT_FAILURE)
     if report.already_complete:
-        print(f"{report.path}: already complete; 0 of {report.chunks_total} chunks computed now (resumed), "
+        print(f"{report.path}: already complete; 0 of {plural(report.chunks_total, 'chunk')} computed now (resumed), "
               "nothing written")
     elif report.chunks_computed == 0:
         print(f"wrote {report.path}: the post-processing only; 0 of {plural(report.chunks_total, 'chunk')} "

@@ -96,11 +96,12 @@ def _run(*args) -> int:
 # Size before writing
 
 
-def test_huge_grid_prints_the_estimate_and_is_refused_with_nothing_written(in_tmp, capsys):
+def test_huge_grid_prints_the_estimate_and_is_refused_with_nothing_written(in_tmp, monkeypatch, capsys):
     config = _write(in_tmp / "huge.yaml", HUGE)
-    t0 = time.perf_counter()
+    calls = []
+    monkeypatch.setattr(SweepFile, "create", lambda *a, **k: calls.append("create"))
+    monkeypatch.setattr(runner, "make_chunk_kernel", lambda *a, **k: calls.append("kernel"))
     assert _run(config) == 2
-    seconds = time.perf_counter() - t0
     out, err = capsys.readouterr()
     n_points = 10**11
     file_bytes = estimate.plan_run(parse_spec(open(config).read()), "huge.h5").file_bytes
@@ -110,9 +111,7 @@ def test_huge_grid_prints_the_estimate_and_is_refused_with_nothing_written(in_tm
     line = _one_line(err)
     assert f"would take 12 TB ({file_bytes:,} bytes)" in line and "free" in line and "nothing written" in line
     assert os.listdir(in_tmp) == ["huge.yaml"]
-    # Not a timing assertion on the machine: a guard against filling GBs before refusing, which
-    # takes minutes (the plan itself is arithmetic on the fields' shapes).
-    assert seconds < 60
+    assert calls == []  # refused before any file or kernel is made
 
 
 def test_file_size_counts_every_trailing_dimension():

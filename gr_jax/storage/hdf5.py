@@ -535,7 +535,8 @@ class SweepFile:
         """Record that every post-processing group is written: the last write of a run. A raw
         data write like a mask entry (no metadata changes)."""
         if not self.chunks_complete:
-            raise ValueError(f"{self.path}: {self.n_chunks - int(self._mask.sum())} chunks are not written yet")
+            left = self.n_chunks - int(self._mask.sum())
+            raise ValueError(f"{self.path}: {plural(left, 'chunk')} {'is' if left == 1 else 'are'} not written yet")
         if self._post_dset is not None:
             self._file.flush()  # the groups reach the OS before the marker says they are there
             self._post_dset[0] = 1

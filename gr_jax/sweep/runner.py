@@ -196,7 +196,7 @@ def _run_locked(spec, path, plan: RunPlan, progress, device_list, client) -> Run
                 where += ", one chunk at a time (see sweep.kernel.concurrent_chunks)"
         if progress is not None and pending:
             state = f"resuming: {total_chunks - len(pending)} of {plural(total_chunks, 'chunk')} already done" \
-                if resumed else f"{plural(spec.n_points, 'point')} in {plural(total_chunks, 'chunk')} of {plural(size, 'point')}"
+                if resumed else f"{plural(spec.n_points, 'point')} in {plural(total_chunks, 'chunk')} of {size}"
             progress.write(f"{path}: {state}{' ' + where if where else ''}\n")
         t_start = time.perf_counter()
         if pending:
