@@ -467,7 +467,8 @@ def test_a_resume_says_what_it_keeps_from_the_file(in_tmp, capsys):
     assert ("small.h5: the file's chunking is kept (2 points per chunk), not --chunk-size 3; "
             "--overwrite starts afresh with 3 points per chunk") in out
     note = next(line for line in out if "config text stored in the file differs" in line)
-    assert "(title, plots)" in note and "plots follow this config" in note
+    assert "differs from this config in title, plots, none of which changes results" in note
+    assert "plots follow this config" in note
     assert any(line.startswith("wrote small.h5: 6 points, 2 of 3 chunks computed now (resumed)") for line in out)
     data = read_sweep("small.h5")
     assert data.is_complete and data.chunk_size == 2
@@ -491,3 +492,11 @@ def test_plot_of_a_partial_file_warns(in_tmp, capsys):
     out, err = capsys.readouterr()
     assert _one_line(err) == "gr-jax: warning: small.h5 is incomplete: 1 of 3 chunks; unfinished points are blank"
     assert out.count("wrote ") == 2
+
+
+def test_config_text_differences_are_named():
+    differences = estimate._non_result_differences
+    assert differences("title: a\nrun: {chunk_size: 4}\n", "title: a\nrun: {chunk_size: 4}\n") is None
+    assert differences("title: a\n", "title: a   # a comment\n") == "in comments or layout only"
+    assert differences("title: a\nplots: [map]\nrun: {chunk_size: 4}\n",
+                       "title: b\nplots: [map]\nrun: {chunk_size: 8}\n") == "in title, run"

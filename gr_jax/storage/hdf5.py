@@ -84,7 +84,6 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import errno
-import fcntl
 import json
 import math
 import os
@@ -95,6 +94,11 @@ from typing import Any
 
 import h5py
 import numpy as np
+
+try:
+    import fcntl
+except ImportError:  # not POSIX (Windows): OutputLock then locks nothing
+    fcntl = None
 
 __all__ = [
     "ConfigMismatch",
@@ -711,6 +715,7 @@ class OutputLock:
     system releases the lock when the process dies (a killed run leaves at most a stale, unlocked
     lock file, which the next run takes over). A context manager; ``acquire`` raises
     ``OutputBusy`` at once when another run holds it. The lock file is removed on release.
+    Without ``fcntl`` (not a POSIX system) the lock file is written but nothing is locked.
     """
 
     def __init__(self, path: str | os.PathLike):
@@ -729,7 +734,8 @@ class OutputLock:
             except OSError as err:
                 raise StorageError(f"{self.lock_path}: cannot create the lock file ({err.strerror})") from None
             try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                if fcntl is not None:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError as err:
                 pid = _lock_holder(fd)
                 os.close(fd)
@@ -781,6 +787,8 @@ def writer_pid(path: str | os.PathLike) -> int | None:
     """The pid of the run writing `path` now (0 if it holds the lock but its pid is not readable
     yet), or None when no run holds its ``OutputLock``."""
     lock_path = os.fspath(path) + ".lock"
+    if fcntl is None:
+        return None
     try:
         fd = os.open(lock_path, os.O_RDONLY)
     except OSError:

@@ -325,9 +325,9 @@ def plan_run(spec: SweepSpec, output: str | None = None, *, overwrite: bool = Fa
                          f"not {source}; --overwrite starts afresh with {plural(min(asked, n_points), 'point')} per chunk")
         differing = _non_result_differences(stored.config_text, spec.text)
         if differing is not None:
-            notes.append(f"{path}: the config text stored in the file differs from this config in keys that do "
-                         f"not change results ({differing}); the file keeps its own text, this run's plots "
-                         "follow this config")
+            notes.append(f"{path}: the config text stored in the file differs from this config {differing}, "
+                         "none of which changes results; the file keeps its own text, this run's plots follow "
+                         "this config")
         st = os.stat(path)
         allocated = getattr(st, "st_blocks", 0) * 512 or st.st_size
         return RunPlan(state=state, n_points=stored.n_points, n_chunks=done.size, chunk_size=stored.chunk_size,
@@ -345,9 +345,9 @@ def plan_run(spec: SweepSpec, output: str | None = None, *, overwrite: bool = Fa
 
 
 def _non_result_differences(stored_text: str, text: str) -> str | None:
-    """None when the two config texts are the same; else the top-level keys whose values differ
-    (the same hash guarantees those are outside the results: title, plots, output, run), or
-    'comments or layout only'."""
+    """None when the two config texts are the same; else where they differ: 'in title, plots'
+    (the top-level keys whose values differ; the same hash guarantees those are outside the
+    results: title, plots, output, run), or 'in comments or layout only'."""
     if stored_text == text:
         return None
     import yaml
@@ -355,8 +355,8 @@ def _non_result_differences(stored_text: str, text: str) -> str | None:
     try:
         old, new = yaml.safe_load(stored_text) or {}, yaml.safe_load(text) or {}
     except yaml.YAMLError:
-        return "text"
+        return "in its text"
     if not isinstance(old, dict) or not isinstance(new, dict):
-        return "text"
+        return "in its text"
     keys = [k for k in dict.fromkeys([*old, *new]) if old.get(k) != new.get(k)]
-    return ", ".join(map(str, keys)) if keys else "comments or layout only"
+    return f"in {', '.join(map(str, keys))}" if keys else "in comments or layout only"
