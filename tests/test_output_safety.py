@@ -120,11 +120,12 @@ def test_file_size_counts_every_trailing_dimension():
     assert plan.result_bytes == 10**11 * LINEAR_HB_BYTES_PER_POINT
     assert plan.n_chunks == 10**11 // 256 and plan.state == "create"
     history = copy.deepcopy(SMALL)
-    history["analyses"] = {"ode": {"t_end": 30.0, "window": 10.0, "history": 100_000_000}}
+    history["analyses"] = {"ode": {"t_end": 30.0, "window": 10.0, "history": 1_000_000}}
+    history["plots"] = []
     spec = parse_spec(yaml.safe_dump(history))
     n_blades = spec.structure["N"]
     # theta_x and xi (per blade) histories of 8-byte samples at each of the 6 points dominate
-    samples = 6 * 100_000_000 * 8 * (1 + n_blades)
+    samples = 6 * 1_000_000 * 8 * (1 + n_blades)
     plan = estimate.plan_run(spec, "h.h5")
     assert samples < plan.result_bytes < samples + 6 * 1000
 
@@ -147,8 +148,7 @@ def test_estimated_size_matches_a_created_file(tmp_path):
 
 
 def test_max_file_size_needs_force(in_tmp, monkeypatch, capsys):
-    config = _write(in_tmp / "small.yaml", SMALL)
-    monkeypatch.setattr(estimate, "max_file_size", lambda spec: 1000)
+    config = _write(in_tmp / "small.yaml", {**SMALL, "run": {"chunk_size": 2, "max_file_size": "1 kB"}})
     assert _run(config, "--no-plots", "--quiet") == 2
     line = _one_line(capsys.readouterr().err)
     assert "above max_file_size 1 kB" in line and "--force" in line and "nothing written" in line

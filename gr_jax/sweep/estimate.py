@@ -25,8 +25,6 @@ from ..storage import plural
 from ..storage.hdf5 import ConfigMismatch, read_progress
 from .spec import LYAPUNOV_DEFAULTS, SweepSpec
 
-#: Default limit of a sweep file's size [bytes] when the spec gives none (``max_file_size``).
-FALLBACK_MAX_FILE_SIZE = 20 * 10**9
 #: Free space kept on the disk beyond the file [bytes]: this, or DISK_MARGIN_FRACTION of the
 #: file, whichever is larger.
 DISK_MARGIN_BYTES = 64 * 2**20
@@ -64,11 +62,6 @@ COST_SOURCE = "from per-point costs measured on a 2-core Xeon CPU (gr_jax.sweep.
 
 class OutputTooLarge(ValueError):
     """The sweep's file would not fit on the disk, or is above ``max_file_size`` (not forced)."""
-
-
-def max_file_size(spec: SweepSpec) -> int:
-    """The spec's ``max_file_size`` [bytes] (FALLBACK_MAX_FILE_SIZE where the spec has none)."""
-    return int(getattr(spec, "max_file_size", FALLBACK_MAX_FILE_SIZE))
 
 
 def _ode_seconds(ode: dict, chunk_size: int) -> float:
@@ -302,7 +295,7 @@ def plan_run(spec: SweepSpec, output: str | None = None, *, overwrite: bool = Fa
     n_points = spec.n_points
     asked = int(chunk_size or spec.chunk_size)
     free, folder = free_space(path)
-    common = dict(path=path, disk_free=free, folder=folder, max_file_size=max_file_size(spec))
+    common = dict(path=path, disk_free=free, folder=folder, max_file_size=int(spec.max_file_size))
     if os.path.exists(path) and not overwrite:
         stored = read_progress(path)
         costs = seconds_per_point(spec, stored.chunk_size)
