@@ -72,7 +72,8 @@ def _recording_writes(monkeypatch) -> list[int]:
 # Several devices on one host (item 1)
 
 def _two_cpu_devices_env() -> dict[str, str]:
-    """A subprocess with 2 CPU devices, whose thread pool gr_jax sizes itself (no NPROC)."""
+    """A subprocess with 2 CPU devices, whose thread pool gr_jax sizes itself (no NPROC:
+    ``gr_jax.runtime.configure_for_sweeps``, which the ``gr-jax`` program calls first)."""
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     env.pop("NPROC", None)
     return env
@@ -80,6 +81,10 @@ def _two_cpu_devices_env() -> dict[str, str]:
 
 TWO_DEVICES = textwrap.dedent("""
     import sys
+    from gr_jax.runtime import configure_for_sweeps
+
+    # As the gr-jax program does first: this script makes JAX's devices before calling main.
+    configure_for_sweeps(on_late="raise")
     import jax
     from gr_jax.sweep import kernel
 
@@ -200,7 +205,21 @@ def killing_task(target, marker: str, log: str):
 
 @pytest.mark.timeout(TIMEOUT)
 def test_workers_record_failing_points_instead_of_raising(client):
+    # connect sets the workers up (its worker plugin), as every run on a cluster goes through it
+    assert cluster.connect(client) == (client, False)
     assert set(client.run(cluster.worker_error_mode).values()) == {"nan"}
+
+
+@pytest.mark.timeout(TIMEOUT)
+def test_preload_sets_up_a_worker_without_any_client_plugin():
+    """``dask worker --preload gr_jax.runtime``: the worker is set up before any task."""
+    assert "EQX_ON_ERROR" not in os.environ  # the worker process inherits this environment
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  silence_logs=40, preload=["gr_jax.runtime"]) as local, \
+            distributed.Client(local, set_as_default=False) as plain:
+        assert list(plain.run(cluster.worker_error_mode).values()) == ["nan"]
+        plugins = plain.run_on_scheduler(lambda dask_scheduler: list(dask_scheduler.worker_plugins))
+        assert cluster.SweepWorkerSetup.name not in plugins
 
 
 @pytest.mark.timeout(TIMEOUT)

@@ -16,19 +16,24 @@ fails with ``KilledWorker``). A chunk is written once, when its first result rea
 chunk whose task fails is left unwritten and the others go on; the run then ends with
 ``ChunksFailed`` and a rerun computes only what is missing.
 
-Workers import gr_jax in a Dask worker process, where ``gr_jax`` sets ``EQX_ON_ERROR=nan`` as the
-``gr-jax`` command does (see ``gr_jax/__init__.py``): a point that fails is recorded by its status.
+The workers are set up as the ``gr-jax`` command sets itself up (``gr_jax.runtime``:
+``EQX_ON_ERROR=nan``, so a point that fails is recorded by its status; XLA's CPU pool of one
+thread): ``connect`` registers the worker plugin ``SweepWorkerSetup`` with the scheduler, which
+runs it on every worker, now and as they join; ``dask worker --preload gr_jax.runtime`` does the
+same from the worker's side, for workers started before any client connects.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import time
 import uuid
 from dataclasses import dataclass, field
 from typing import Iterator
 
 import numpy as np
+from distributed import WorkerPlugin
 
 #: Seconds to wait for the scheduler before giving up.
 CONNECT_TIMEOUT = 10.0
@@ -36,6 +41,10 @@ CONNECT_TIMEOUT = 10.0
 
 class SchedulerUnreachable(ConnectionError):
     """The scheduler given to ``--scheduler`` could not be reached (nothing was started)."""
+
+
+class SchedulerFileMissing(SchedulerUnreachable):
+    """``--scheduler`` names a scheduler file that does not exist (or is not a file)."""
 
 
 class ChunksFailed(RuntimeError):
@@ -49,27 +58,76 @@ class ChunksFailed(RuntimeError):
                          f"run again to compute the missing ones")
 
 
+#: An address rather than a file: ``scheme://...`` or ``host:port`` (``[v6 address]:port`` too).
+_ADDRESS = re.compile(r"^([a-z][a-z0-9+.-]*://.*|\[[0-9a-fA-F:.]+\]:\d+|[A-Za-z0-9_.-]+:\d+)$")
+
+
+def is_address(scheduler: str) -> bool:
+    """Whether ``--scheduler`` names an address (else the path of a scheduler file)."""
+    return bool(_ADDRESS.match(scheduler.strip())) and not os.path.isfile(scheduler)
+
+
 def connect(scheduler):
-    """A ``distributed.Client`` for ``scheduler`` and whether this call opened it.
+    """A ``distributed.Client`` for ``scheduler`` and whether this call opened it; the workers
+    of its cluster are set up for sweeps (``SweepWorkerSetup``).
 
     scheduler: an address (``tcp://host:8786``, ``host:8786``), the path of a scheduler file
     (``dask scheduler --scheduler-file``), or a ``distributed.Client`` (used as it is).
-    Raises ``SchedulerUnreachable`` when no scheduler answers within ``CONNECT_TIMEOUT`` seconds.
+    Raises ``SchedulerFileMissing`` at once for a scheduler file that does not exist, and
+    ``SchedulerUnreachable`` when no scheduler answers within ``CONNECT_TIMEOUT`` seconds.
     """
     from distributed import Client
 
     if isinstance(scheduler, Client):
+        set_up_workers(scheduler)
         return scheduler, False
     if not isinstance(scheduler, str) or not scheduler.strip():
         raise SchedulerUnreachable(f"--scheduler: must be a scheduler address or scheduler file, got {scheduler!r}")
-    where = {"scheduler_file": scheduler} if os.path.isfile(scheduler) else {"address": scheduler.strip()}
+    if is_address(scheduler):
+        where = {"address": scheduler.strip()}
+    elif os.path.isfile(scheduler):
+        where = {"scheduler_file": scheduler}
+    else:
+        # Dask would wait for the file to appear until the timeout: a file that is not there
+        # now is a typo far more often than a scheduler still starting.
+        what = "is a folder, not a scheduler file" if os.path.isdir(scheduler) else \
+            "no such scheduler file (dask scheduler --scheduler-file PATH writes it)"
+        raise SchedulerFileMissing(f"--scheduler {scheduler}: {what}")
     try:
         client = Client(**where, timeout=CONNECT_TIMEOUT, set_as_default=False)
     except (OSError, TimeoutError, ValueError, TypeError) as err:
         reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise SchedulerUnreachable(f"--scheduler {scheduler}: no Dask scheduler reached ({reason}; "
                                    f"waited up to {CONNECT_TIMEOUT:g} s)") from None
+    try:
+        set_up_workers(client)
+    except BaseException:
+        client.close()
+        raise
     return client, True
+
+
+class SweepWorkerSetup(WorkerPlugin):
+    """A Dask worker plugin: ``gr_jax.runtime.configure_for_sweeps()`` in each worker process."""
+
+    name = "gr-jax-sweep-setup"
+    idempotent = True
+
+    def setup(self, worker) -> None:
+        from gr_jax.runtime import configure_for_sweeps
+
+        configure_for_sweeps()
+
+
+def set_up_workers(client) -> None:
+    """Register ``SweepWorkerSetup`` with the client's scheduler: it runs on every worker now and
+    on each worker that joins later, before the worker runs a task of this sweep."""
+    # A worker plugin registered by a client is kept by the scheduler and set up on the workers
+    # present and on every worker that connects afterwards (distributed's "Worker Lifecycle
+    # Plugins", https://docs.dask.org/en/stable/customize-initialization.html, and
+    # https://distributed.dask.org/en/stable/plugins.html). ``idempotent``: a second sweep on
+    # the same cluster does not set them up again.
+    client.register_plugin(SweepWorkerSetup(), name=SweepWorkerSetup.name)
 
 
 def describe_cluster(client) -> str:
@@ -103,9 +161,7 @@ def compute_chunk(config_text: str, values: dict[str, np.ndarray], points: int) 
 
 
 def worker_error_mode() -> str:
-    """Run on a worker: how equinox's runtime checks behave there once gr_jax is imported."""
-    import gr_jax  # noqa: F401  (sets EQX_ON_ERROR in a worker process)
-
+    """Run on a worker: how equinox's runtime checks behave there (``EQX_ON_ERROR``)."""
     return os.environ.get("EQX_ON_ERROR", "raise")
 
 
@@ -161,5 +217,5 @@ def _reason(err) -> str:
     return f"{type(err).__name__}: {text[0]}" if text else type(err).__name__
 
 
-__all__ = ["connect", "describe_cluster", "compute_chunk", "ClusterRun", "ChunksFailed", "SchedulerUnreachable",
-           "CONNECT_TIMEOUT"]
+__all__ = ["connect", "set_up_workers", "describe_cluster", "compute_chunk", "ClusterRun", "ChunksFailed",
+           "SchedulerUnreachable", "SchedulerFileMissing", "SweepWorkerSetup", "CONNECT_TIMEOUT"]
