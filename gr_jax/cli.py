@@ -1,17 +1,30 @@
 """The ``gr-jax`` command: run, validate, inspect and plot sweeps; size dampers; regenerate the
-paper's figures.
+paper's figures; copy out the example sweep files that come with the package.
 
-Exit codes: 0 success, 1 failure, 2 bad input (a config error, or a file of another config).
+Exit codes: 0 success, 1 failure, 2 bad input (a config error, a file of another config, an
+output path that cannot be written), 130 interrupted (Ctrl-C). Every error ends as one line
+``gr-jax: ...`` on stderr; ``GR_JAX_DEBUG=1`` shows the traceback of an unexpected one.
 """
 
 from __future__ import annotations
 
 import argparse
-import glob
 import os
 import sys
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
+#: The exit status of a command stopped by Ctrl-C (128 + SIGINT, as shells report it).
+EXIT_INTERRUPTED = 130
+#: Set to 1 to let an unexpected error end with its traceback instead of one line.
+DEBUG_VARIABLE = "GR_JAX_DEBUG"
+
+
+class BadInput(Exception):
+    """A bad argument found before any work: one line, exit 2."""
+
+
+class CommandFailed(Exception):
+    """A command that cannot finish (what is written stays written): one line, exit 1."""
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -63,11 +76,19 @@ def _parser() -> argparse.ArgumentParser:
     size.add_argument("--no-plots", action="store_true", help="write the HDF5 file only")
     size.add_argument("--quiet", action="store_true", help="no progress lines")
 
-    figures = sub.add_parser("figures", help="regenerate the paper's figures from sweeps/",
-                             description="Run every paper-figure sweep (sweeps/fig*.yaml) and draw its plots into DIR.")
+    figures = sub.add_parser("figures", help="regenerate the paper's figures from the example sweeps",
+                             description="Run every paper-figure sweep (fig*.yaml of the example sweeps that come with "
+                                         "gr_jax, or of --sweeps DIR) and draw its plots into DIR.")
     figures.add_argument("--out", metavar="DIR", required=True, help="output folder for the HDF5 files and figures")
-    figures.add_argument("--sweeps", metavar="DIR", default="sweeps", help="folder of the sweep files (default: sweeps)")
+    figures.add_argument("--sweeps", metavar="DIR",
+                         help="folder of the sweep files (default: the example sweeps of the package, see gr-jax examples)")
     figures.add_argument("--only", action="append", metavar="NAME", help="run only this figure sweep (file stem; repeatable)")
+
+    examples = sub.add_parser("examples", help="list the example sweep files that come with gr_jax, or copy them out",
+                              description="List the example sweep and sizing files installed with gr_jax; with --copy "
+                                          "DIR, copy them into DIR (an existing file is left alone unless --overwrite).")
+    examples.add_argument("--copy", metavar="DIR", help="copy every example file into DIR (made if missing)")
+    examples.add_argument("--overwrite", action="store_true", help="with --copy: replace files of the same name")
     return parser
 
 
@@ -90,6 +111,7 @@ def _plots_dir(h5_path: str, explicit: str | None) -> str:
 
 
 def _draw(h5_path: str, kinds, out_dir: str) -> list[str]:
+    """Draw the plots of ``h5_path`` into ``out_dir``; ``CommandFailed`` where they cannot be written."""
     from .plots import default_kinds, render
     from .plots.from_file import load_sweep_data
 
@@ -100,10 +122,80 @@ def _draw(h5_path: str, kinds, out_dir: str) -> list[str]:
         chosen.append(kind)
         options[kind] = opts
     stem = os.path.splitext(os.path.basename(h5_path))[0]
-    return [str(p) for p in render(data, chosen, out_dir, stem=stem, options=options)]
+    try:
+        return [str(p) for p in render(data, chosen, out_dir, stem=stem, options=options)]
+    except OSError as err:
+        raise CommandFailed(f"{out_dir}: cannot write the plots ({_os_reason(err)}); {h5_path} is written: "
+                            f"gr-jax plot {h5_path} --out DIR draws them elsewhere") from None
+
+
+def _os_reason(err: OSError) -> str:
+    return err.strerror or str(err) or type(err).__name__
+
+
+def _nearest_existing(path: str) -> str:
+    """``path`` itself or its nearest ancestor that exists."""
+    path = os.path.abspath(path)
+    while not os.path.lexists(path):
+        parent = os.path.dirname(path)
+        if parent == path:
+            break
+        path = parent
+    return path
+
+
+def _folder_problem(folder: str, *, probe: bool) -> str | None:
+    """Why ``folder`` cannot be (made and) written, or None. ``probe``: check writing by creating
+    (and removing) an empty file in it, or in the nearest ancestor that exists."""
+    import tempfile
+
+    existing = _nearest_existing(folder)
+    if not os.path.isdir(existing):
+        return f"{existing} is a file, not a folder" if existing == os.path.abspath(folder) else \
+            f"cannot make folder {folder}: {existing} is a file, not a folder"
+    if not probe:
+        return None
+    if not os.access(existing, os.W_OK | os.X_OK):
+        return f"cannot write in {existing} (permission denied)"
+    # os.access answers yes to root on a read-only file system or in /proc: a real file is the
+    # only sure test. Its name cannot be one of gr_jax's, and it is gone before any work starts.
+    try:
+        fd, probe_path = tempfile.mkstemp(prefix=".gr-jax-probe-", dir=existing)
+    except OSError as err:
+        return f"cannot write in {existing} ({_os_reason(err)})"
+    os.close(fd)
+    os.remove(probe_path)
+    return None
+
+
+def _check_output_paths(args) -> None:
+    """Refuse, before any work, an output path of ``gr-jax run`` that cannot be written: ``--out``
+    (or the config's output) naming a folder or in a folder that cannot be written, ``--plots``
+    naming a file. Raises ``BadInput``; a config that cannot be read is left to ``cmd_run``."""
+    out = args.out
+    if out is None:
+        from .sweep.spec import ConfigError, load_spec
+
+        try:
+            out = load_spec(args.config).output
+        except (ConfigError, OSError):
+            return
+        option = f"{args.config}: output"
+    else:
+        option = "--out"
+    if os.path.isdir(out):
+        raise BadInput(f"{option}: {out} is a folder, not a file (name the HDF5 file, e.g. {os.path.join(out, 'sweep.h5')})")
+    problem = _folder_problem(os.path.dirname(os.path.abspath(out)), probe=True)
+    if problem:
+        raise BadInput(f"{option} {out}: {problem}")
+    if args.plots is not None and not args.no_plots:
+        problem = _folder_problem(args.plots, probe=False)
+        if problem:
+            raise BadInput(f"--plots: {problem}")
 
 
 def cmd_run(args) -> int:
+    _check_output_paths(args)
     from .storage import ConfigMismatch, StorageError
     from .sweep.cluster import ChunksFailed, SchedulerUnreachable
     from .sweep.kernel import sweep_devices
@@ -321,6 +413,8 @@ def cmd_plot(args) -> int:
 
     if not os.path.exists(args.file):
         return _fail(f"{args.file}: no such file", EXIT_BAD_INPUT)
+    if args.out is not None and (problem := _folder_problem(args.out, probe=False)):
+        return _fail(f"--out: {problem}", EXIT_BAD_INPUT)
     from .storage.sizing_file import is_sizing_file, read_sizing_file
 
     if is_sizing_file(args.file):
@@ -348,15 +442,104 @@ def cmd_plot(args) -> int:
     return EXIT_OK
 
 
+#: The package that holds the example sweep files: pyproject.toml maps it to the top-level
+#: ``sweeps/`` folder of the source tree.
+EXAMPLES_PACKAGE = "gr_jax.examples"
+
+
+def example_files() -> dict[str, str]:
+    """The example sweep and sizing files that come with gr_jax: {file name: path}, sorted."""
+    import pathlib
+    from importlib import resources
+
+    try:
+        root = resources.files(EXAMPLES_PACKAGE)
+        entries = list(root.iterdir())
+    except (ModuleNotFoundError, FileNotFoundError, NotADirectoryError):
+        # gr_jax imported from a source tree that is not installed (PYTHONPATH): the folder that
+        # pyproject.toml packages.
+        folder = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "sweeps")
+        entries = [pathlib.Path(folder, n) for n in os.listdir(folder)] if os.path.isdir(folder) else []
+    files = {}
+    for entry in entries:
+        if entry.name.endswith(".yaml") and entry.is_file():
+            files[entry.name] = os.fspath(entry)
+    return dict(sorted(files.items()))
+
+
+def _example_title(path: str) -> str:
+    import yaml
+
+    try:
+        with open(path, encoding="utf-8") as fh:
+            raw = yaml.safe_load(fh)
+    except (OSError, yaml.YAMLError):
+        return ""
+    if not isinstance(raw, dict):
+        return ""
+    title = raw.get("title") or ""
+    kind = "sizing" if "design" in raw and "grid" not in raw else "sweep"
+    return f"{kind}: {title}" if title else kind
+
+
+def cmd_examples(args) -> int:
+    import shutil
+
+    files = example_files()
+    if not files:
+        return _fail(f"no example files found (package {EXAMPLES_PACKAGE}); reinstall gr_jax", EXIT_FAILURE)
+    if args.copy is None:
+        if args.overwrite:
+            return _fail("--overwrite: only with --copy DIR", EXIT_BAD_INPUT)
+        width = max(len(name) for name in files)
+        for name, path in files.items():
+            print(f"{name:<{width}}  {_example_title(path)}")
+        print(f"({len(files)} files in {os.path.dirname(next(iter(files.values())))}; "
+              f"gr-jax examples --copy DIR copies them out, then: gr-jax run DIR/quickstart.yaml)")
+        return EXIT_OK
+    problem = _folder_problem(args.copy, probe=False)
+    if problem:
+        return _fail(f"--copy: {problem}", EXIT_BAD_INPUT)
+    targets = {name: os.path.join(args.copy, name) for name in files}
+    existing = [path for path in targets.values() if os.path.lexists(path)]
+    if existing and not args.overwrite:
+        more = f" and {len(existing) - 1} more" if len(existing) > 1 else ""
+        return _fail(f"--copy: {existing[0]}{more} exist(s); nothing copied (--overwrite replaces them)", EXIT_BAD_INPUT)
+    if any(os.path.isdir(path) for path in existing):
+        folder = next(path for path in existing if os.path.isdir(path))
+        return _fail(f"--copy: {folder} is a folder; nothing copied", EXIT_BAD_INPUT)
+    try:
+        os.makedirs(args.copy, exist_ok=True)
+        for name, source in files.items():
+            shutil.copyfile(source, targets[name])
+    except OSError as err:
+        return _fail(f"--copy: cannot copy into {args.copy} ({_os_reason(err)})", EXIT_FAILURE)
+    for target in targets.values():
+        print(f"wrote {target}")
+    return EXIT_OK
+
+
 def cmd_figures(args) -> int:
     from .sweep.runner import run_sweep
     from .sweep.spec import ConfigError, load_spec
 
-    files = sorted(glob.glob(os.path.join(args.sweeps, "fig*.yaml")))
+    if args.sweeps is None:
+        where = f"the example sweeps of gr_jax ({EXAMPLES_PACKAGE})"
+        candidates = example_files()
+    elif os.path.isdir(args.sweeps):
+        where = args.sweeps
+        candidates = {name: os.path.join(args.sweeps, name) for name in sorted(os.listdir(args.sweeps))}
+    else:
+        return _fail(f"--sweeps: {args.sweeps} is not a folder", EXIT_BAD_INPUT)
+    files = [path for name, path in candidates.items()
+             if name.startswith("fig") and name.endswith(".yaml") and os.path.isfile(path)]
     if args.only:
         files = [f for f in files if os.path.splitext(os.path.basename(f))[0] in args.only]
     if not files:
-        return _fail(f"{args.sweeps}: no figure sweeps (fig*.yaml) found; give --sweeps DIR", EXIT_BAD_INPUT)
+        return _fail(f"{where}: no figure sweeps (fig*.yaml) found; give --sweeps DIR", EXIT_BAD_INPUT)
+    problem = _folder_problem(args.out, probe=True)
+    if problem:
+        return _fail(f"--out: {problem}", EXIT_BAD_INPUT)
     specs = []
     for path in files:
         try:
@@ -375,16 +558,102 @@ def cmd_figures(args) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"run": cmd_run, "size": cmd_size, "validate": cmd_validate, "info": cmd_info, "plot": cmd_plot, "figures": cmd_figures}
+COMMANDS = {"run": cmd_run, "size": cmd_size, "validate": cmd_validate, "info": cmd_info, "plot": cmd_plot,
+            "figures": cmd_figures, "examples": cmd_examples}
+#: Commands that write a file chunk by chunk and resume where an interrupted run stopped.
+RESUMABLE = ("run", "figures")
+
+
+class _PipeSafeStdout:
+    """sys.stdout that stops writing, without raising, once its reader has gone (``| head``).
+
+    The command goes on (the plots are still drawn); what it would have printed is dropped. As
+    https://docs.python.org/3/library/signal.html#note-on-sigpipe recommends, standard output is
+    then pointed at os.devnull, so that Python's own flush at exit raises nothing either, and
+    SIGPIPE keeps Python's disposition (ignored: a closed pipe is an error, not a kill).
+    """
+
+    def __init__(self, stream):
+        self._stream = stream
+        self.closed_by_reader = False
+
+    def write(self, text: str) -> int:
+        if self.closed_by_reader:
+            return len(text)
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._reader_gone()
+            return len(text)
+
+    def flush(self) -> None:
+        if self.closed_by_reader:
+            return
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._reader_gone()
+
+    def _reader_gone(self) -> None:
+        self.closed_by_reader = True
+        try:
+            fileno = self._stream.fileno()
+        except (AttributeError, OSError, ValueError):
+            return
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, fileno)
+        os.close(devnull)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
 
 
 def main(argv=None) -> int:
+    """Run the ``gr-jax`` command line ``argv`` (default: ``sys.argv[1:]``); return its exit code.
+
+    With ``argv`` None this process is the ``gr-jax`` program (the console script, ``python -m
+    gr_jax.cli``) and is set up for sweeps first (``gr_jax.runtime.configure_for_sweeps``:
+    equinox's NaN mode, XLA's CPU thread pool), before equinox or JAX's backends start. A call
+    with a list (from Python, tests) leaves the process's environment as it is.
+    """
+    if argv is None:
+        from .runtime import configure_for_sweeps
+
+        configure_for_sweeps()
     parser = _parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return EXIT_BAD_INPUT
-    return COMMANDS[args.command](args)
+    stdout = sys.stdout
+    safe = sys.stdout = _PipeSafeStdout(stdout)
+    try:
+        return COMMANDS[args.command](args)
+    except BadInput as err:
+        return _fail(str(err), EXIT_BAD_INPUT)
+    except CommandFailed as err:
+        return _fail(str(err), EXIT_FAILURE)
+    except KeyboardInterrupt:
+        again = "; rerun the same command to resume" if args.command in RESUMABLE else ""
+        if getattr(sys.stderr, "isatty", lambda: False)():
+            sys.stderr.write("\n")  # after a progress bar that ends in "\r"
+        return _fail(f"interrupted{again}", EXIT_INTERRUPTED)
+    except Exception as err:
+        if os.environ.get(DEBUG_VARIABLE, "") not in ("", "0"):
+            raise
+        text = str(err).strip().splitlines()
+        reason = f"{type(err).__name__}: {text[0]}" if text else type(err).__name__
+        return _fail(f"{args.command}: unexpected error: {reason} (please report this; {DEBUG_VARIABLE}=1 shows "
+                     f"the traceback)", EXIT_FAILURE)
+    finally:
+        sys.stdout = stdout
+        if safe.closed_by_reader is False:
+            try:
+                stdout.flush()
+            except BrokenPipeError:
+                safe._reader_gone()
+            except (OSError, ValueError):
+                pass
 
 
 if __name__ == "__main__":
