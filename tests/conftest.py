@@ -1,6 +1,7 @@
 """Test configuration: float64 and loud broadcasting, as the physics requires; XLA's CPU thread
-pool of one thread, as in the ``gr-jax`` command (``gr_jax._size_cpu_thread_pool``: jaxlib's
-batched LAPACK kernels can hang each other on a larger pool)."""
+pool of one thread, as in the ``gr-jax`` command (``gr_jax.runtime.configure_for_sweeps``:
+jaxlib's batched LAPACK kernels can hang each other on a larger pool). Equinox keeps its default
+error mode here: the tests call ``gr_jax.cli.main`` with a list, which sets nothing up."""
 
 import os
 
