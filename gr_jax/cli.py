@@ -170,8 +170,8 @@ def _folder_problem(folder: str, *, probe: bool) -> str | None:
 
 def _check_output_paths(args) -> None:
     """Refuse, before any work, an output path of ``gr-jax run`` that cannot be written: ``--out``
-    (or the config's output) naming a folder or in a folder that cannot be written, ``--plots``
-    naming a file. Raises ``BadInput``; a config that cannot be read is left to ``cmd_run``."""
+    (or the config's output) naming a folder or in a folder that cannot be written, the plots
+    folder naming a file. Raises ``BadInput``; a config that cannot be read is left to ``cmd_run``."""
     out = args.out
     if out is None:
         from .sweep.spec import ConfigError, load_spec
@@ -183,15 +183,20 @@ def _check_output_paths(args) -> None:
         option = f"{args.config}: output"
     else:
         option = "--out"
+    _check_paths(out, option, None if args.no_plots else _plots_dir(out, args.plots), args.plots is not None)
+
+
+def _check_paths(out: str, option: str, plots: str | None, plots_given: bool) -> None:
+    """``BadInput`` unless the HDF5 file ``out`` can be written and the folder ``plots`` made."""
     if os.path.isdir(out):
         raise BadInput(f"{option}: {out} is a folder, not a file (name the HDF5 file, e.g. {os.path.join(out, 'sweep.h5')})")
     problem = _folder_problem(os.path.dirname(os.path.abspath(out)), probe=True)
     if problem:
         raise BadInput(f"{option} {out}: {problem}")
-    if args.plots is not None and not args.no_plots:
-        problem = _folder_problem(args.plots, probe=False)
+    if plots is not None:
+        problem = _folder_problem(plots, probe=False)
         if problem:
-            raise BadInput(f"--plots: {problem}")
+            raise BadInput(f"--plots: {problem}" if plots_given else f"plots folder: {problem} (give --plots DIR)")
 
 
 def cmd_run(args) -> int:
@@ -320,6 +325,8 @@ def cmd_size(args) -> int:
             return _fail(f"--check-grid: needs 0 or >= 3 points per design variable, got {args.check_grid}", EXIT_BAD_INPUT)
         spec = dataclasses.replace(spec, check={**spec.check, "grid": int(args.check_grid)})
     path = args.out or spec.output
+    _check_paths(path, "--out" if args.out else f"{args.config}: output",
+                 None if args.no_plots or not spec.plots else _plots_dir(path, args.plots), args.plots is not None)
     try:
         check_output(path, args.overwrite)
     except SizingFileExists as err:
@@ -564,8 +571,8 @@ COMMANDS = {"run": cmd_run, "size": cmd_size, "validate": cmd_validate, "info": 
 RESUMABLE = ("run", "figures")
 
 
-class _PipeSafeStdout:
-    """sys.stdout that stops writing, without raising, once its reader has gone (``| head``).
+class _PipeSafeStream:
+    """sys.stdout (or stderr) that stops writing, without raising, once its reader has gone (``| head``).
 
     The command goes on (the plots are still drawn); what it would have printed is dropped. As
     https://docs.python.org/3/library/signal.html#note-on-sigpipe recommends, standard output is
@@ -625,8 +632,10 @@ def main(argv=None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_BAD_INPUT
-    stdout = sys.stdout
-    safe = sys.stdout = _PipeSafeStdout(stdout)
+    stdout, stderr = sys.stdout, sys.stderr
+    safe = sys.stdout = _PipeSafeStream(stdout)
+    # The progress bar goes to stderr: `gr-jax run ... 2>&1 | head` closes it as well.
+    sys.stderr = _PipeSafeStream(stderr)
     try:
         return COMMANDS[args.command](args)
     except BadInput as err:
@@ -646,7 +655,7 @@ def main(argv=None) -> int:
         return _fail(f"{args.command}: unexpected error: {reason} (please report this; {DEBUG_VARIABLE}=1 shows "
                      f"the traceback)", EXIT_FAILURE)
     finally:
-        sys.stdout = stdout
+        sys.stdout, sys.stderr = stdout, stderr
         if safe.closed_by_reader is False:
             try:
                 stdout.flush()

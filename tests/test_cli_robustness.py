@@ -135,6 +135,24 @@ def test_plots_naming_a_file_exits_2_before_any_work(tiny, tmp_path, capsys):
     assert sorted(os.listdir(tmp_path)) == ["afile", "tiny.yaml"]
 
 
+def test_default_plots_folder_taken_by_a_file_exits_2_before_any_work(tiny, tmp_path, capsys):
+    (tmp_path / "tiny_plots").write_text("keep me")
+    assert cli.main(["run", tiny, "--quiet"]) == 2
+    assert _one_line(capsys.readouterr().err) == \
+        f"gr-jax: plots folder: {tmp_path / 'tiny_plots'} is a file, not a folder (give --plots DIR)"
+    assert sorted(os.listdir(tmp_path)) == ["tiny.yaml", "tiny_plots"]
+    assert cli.main(["run", tiny, "--quiet", "--no-plots"]) == 0  # no plots, no folder needed
+
+
+def test_size_out_naming_a_folder_exits_2_before_any_work(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "d.h5").mkdir()
+    sizing = cli.example_files()["size_sigma_roll_limit.yaml"]
+    assert cli.main(["size", sizing, "--out", "d.h5", "--quiet"]) == 2
+    assert _one_line(capsys.readouterr().err).startswith("gr-jax: --out: d.h5 is a folder, not a file")
+    assert sorted(os.listdir(tmp_path)) == ["d.h5"] and os.listdir(tmp_path / "d.h5") == []
+
+
 def test_plot_out_naming_a_file_exits_2(tiny_h5, tmp_path, capsys):
     target = tmp_path / "afile"
     target.write_text("keep me")
@@ -229,17 +247,21 @@ def _read_stderr(proc, lines: list[str]) -> threading.Thread:
 
 
 @pytest.mark.timeout(TIMEOUT)
-def test_stdout_closed_early_still_draws_the_plots(tmp_path):
+@pytest.mark.parametrize("merged", [False, True], ids=["stdout", "stdout-and-stderr"])
+def test_output_closed_early_still_draws_the_plots(tmp_path, merged):
+    """``gr-jax run CONFIG | head -1`` (and ``2>&1 | head -1``, where the progress bar goes too)."""
     config = _write(tmp_path / "tiny.yaml", TINY)
-    proc = subprocess.Popen(_gr_jax("run", config, "--quiet"), cwd=tmp_path, env=_env(PYTHONUNBUFFERED="1"),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    args = ("run", config) if merged else ("run", config, "--quiet")
+    proc = subprocess.Popen(_gr_jax(*args), cwd=tmp_path, env=_env(PYTHONUNBUFFERED="1"), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT if merged else subprocess.PIPE, text=True)
     err: list[str] = []
-    reader = _read_stderr(proc, err)
+    reader = None if merged else _read_stderr(proc, err)
     first = proc.stdout.readline()
-    proc.stdout.close()  # `| head -1`: the reader goes away; the table and the plot lines follow
+    proc.stdout.close()  # the reader goes away; the progress, the table and the plot lines follow
     assert proc.wait(timeout=TIMEOUT) == 0, "".join(err)
-    reader.join(timeout=10)
-    assert first.startswith("wrote tiny.h5: 4 points")
+    if reader is not None:
+        reader.join(timeout=10)
+    assert first.startswith("tiny.h5: 4 points in 1 chunks of 4" if merged else "wrote tiny.h5: 4 points")
     assert "".join(err) == ""  # no BrokenPipeError, no traceback
     plots = tmp_path / "tiny_plots"
     assert sorted(os.listdir(plots)) == ["tiny_growth_rate.pdf", "tiny_growth_rate.png"]
