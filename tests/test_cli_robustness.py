@@ -308,6 +308,26 @@ def test_missing_scheduler_file_exits_2_at_once(tiny, tmp_path, capsys):
     assert sorted(os.listdir(tmp_path)) == ["tiny.yaml"]
 
 
+@pytest.mark.parametrize("name, is_file", [
+    ("tcp://10.0.0.1:8786", False), ("node1.cluster.org:8786", False), ("[::1]:8786", False),
+    ("node1.cluster.org", False),  # an address without a port: Dask's business, as before
+    ("sched.json", True), ("shared/sched", True), ("a_folder", True),
+])
+def test_scheduler_names_a_file_or_an_address(tmp_path, monkeypatch, name, is_file):
+    from gr_jax.sweep import cluster
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a_folder").mkdir()
+    assert cluster.is_scheduler_file(name) is is_file
+
+
+def test_scheduler_naming_a_folder_exits_2(tiny, tmp_path, capsys):
+    (tmp_path / "shared").mkdir()
+    assert cli.main(["run", tiny, "--scheduler", "shared", "--quiet"]) == 2
+    assert _one_line(capsys.readouterr().err) == "gr-jax: --scheduler shared: is a folder, not a scheduler file"
+    assert sorted(os.listdir(tmp_path)) == ["shared", "tiny.yaml"]
+
+
 def test_unexpected_error_is_one_line_exit_1_and_debug_shows_it(tiny, tmp_path, monkeypatch, capsys):
     def broken(*args, **kwargs):
         raise ZeroDivisionError("something nobody foresaw\nsecond line")

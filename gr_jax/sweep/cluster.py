@@ -58,13 +58,20 @@ class ChunksFailed(RuntimeError):
                          f"run again to compute the missing ones")
 
 
-#: An address rather than a file: ``scheme://...`` or ``host:port`` (``[v6 address]:port`` too).
+#: An address: ``scheme://...`` or ``host:port`` (``[v6 address]:port`` too).
 _ADDRESS = re.compile(r"^([a-z][a-z0-9+.-]*://.*|\[[0-9a-fA-F:.]+\]:\d+|[A-Za-z0-9_.-]+:\d+)$")
 
 
-def is_address(scheduler: str) -> bool:
-    """Whether ``--scheduler`` names an address (else the path of a scheduler file)."""
-    return bool(_ADDRESS.match(scheduler.strip())) and not os.path.isfile(scheduler)
+def is_scheduler_file(scheduler: str) -> bool:
+    """Whether ``--scheduler`` names a scheduler file rather than an address: a file that exists,
+    or a name that is no address and looks like a path (a folder in it, or ``.json``: what
+    ``dask scheduler --scheduler-file`` writes)."""
+    if os.path.isfile(scheduler):
+        return True
+    name = scheduler.strip()
+    if _ADDRESS.match(name):
+        return False
+    return os.sep in name or (os.altsep or os.sep) in name or name.lower().endswith(".json") or os.path.isdir(name)
 
 
 def connect(scheduler):
@@ -83,7 +90,7 @@ def connect(scheduler):
         return scheduler, False
     if not isinstance(scheduler, str) or not scheduler.strip():
         raise SchedulerUnreachable(f"--scheduler: must be a scheduler address or scheduler file, got {scheduler!r}")
-    if is_address(scheduler):
+    if not is_scheduler_file(scheduler):
         where = {"address": scheduler.strip()}
     elif os.path.isfile(scheduler):
         where = {"scheduler_file": scheduler}
