@@ -38,6 +38,7 @@ import re
 import sys
 import warnings
 
+
 class ConfiguredTooLate(RuntimeWarning):
     """``configure_for_sweeps`` ran after equinox was imported or after JAX made its CPU client:
     the setting it made does not apply to this process."""

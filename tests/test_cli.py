@@ -242,7 +242,7 @@ def test_plot_kind_without_data_exits_2(tiny_run, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["run", "--help"], ["validate", "--help"], ["info", "--help"],
-                                  ["plot", "--help"], ["figures", "--help"]])
+                                  ["plot", "--help"], ["figures", "--help"], ["examples", "--help"]])
 def test_help_exits_0(argv, capsys):
     with pytest.raises(SystemExit) as info:
         cli.main(argv)

@@ -526,8 +526,16 @@ print(json.dumps({"package": gr_jax.__file__, "names": names, "codes": codes, "c
 @pytest.mark.timeout(TIMEOUT)
 def test_an_installed_wheel_carries_the_examples(tmp_path):
     """The wheel ``pip install .`` installs, unpacked where nothing else of gr_jax is."""
+    import shutil
+
+    # Built from a copy of what the build reads, so that the build folders stay out of the checkout.
+    source = tmp_path / "source"
+    shutil.copytree(os.path.join(ROOT, "gr_jax"), source / "gr_jax", ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(SWEEPS, source / "sweeps")
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(os.path.join(ROOT, name), source / name)
     wheels = tmp_path / "wheels"
-    build = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), ROOT],
+    build = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(source)],
                            capture_output=True, text=True, timeout=TIMEOUT)
     if build.returncode != 0:
         pytest.skip(f"pip cannot build a wheel here: {build.stderr.strip().splitlines()[-1:]}")
