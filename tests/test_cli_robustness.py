@@ -215,6 +215,19 @@ def test_out_in_a_read_only_folder_exits_2(tiny, tmp_path, capsys):
         locked.chmod(0o755)
 
 
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a chmod 555 folder")
+def test_read_only_plots_folder_keeps_the_file_and_exits_1(tiny, tmp_path, capsys):
+    locked = tmp_path / "plots"
+    locked.mkdir()
+    locked.chmod(0o555)
+    try:
+        assert cli.main(["run", tiny, "--plots", "plots", "--quiet"]) == 1
+        assert "plots: cannot write the plots (Permission denied)" in _one_line(capsys.readouterr().err)
+        assert os.listdir(locked) == [] and (tmp_path / "tiny.h5").exists()
+    finally:
+        locked.chmod(0o755)
+
+
 def test_out_where_no_file_can_be_made_exits_2(tiny, capsys):
     # /proc refuses new files even to root, for whom os.access says yes
     assert cli.main(["run", tiny, "--out", "/proc/gr-jax-test.h5", "--quiet"]) == 2
