@@ -463,8 +463,9 @@ def example_files() -> dict[str, str]:
         root = resources.files(EXAMPLES_PACKAGE)
         entries = list(root.iterdir())
     except (ModuleNotFoundError, FileNotFoundError, NotADirectoryError):
-        # gr_jax imported from a source tree that is not installed (PYTHONPATH): the folder that
-        # pyproject.toml packages.
+        # gr_jax imported from a source tree (PYTHONPATH), or installed with pip install -e,
+        # whose import hook does not find a folder-less subpackage of a regular package: the
+        # folder that pyproject.toml packages, beside the gr_jax folder.
         folder = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "sweeps")
         entries = [pathlib.Path(folder, n) for n in os.listdir(folder)] if os.path.isdir(folder) else []
     files = {}
