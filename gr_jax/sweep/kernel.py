@@ -207,7 +207,7 @@ def concurrent_chunks(devices: Sequence[jax.Device]) -> int:
     """How many chunks run at once on ``devices``: one per device, except CPU devices, which
     take turns. They share XLA's CPU thread pool, where jaxlib's batched LAPACK kernels wait for
     pieces of their batch while holding a pool thread: two CPU devices running harmonic-balance
-    chunks at once hung (see ``gr_jax._size_cpu_thread_pool``), for a gain of 1.11x on 2 cores
+    chunks at once hung (see ``gr_jax.runtime.configure_for_sweeps``), for a gain of 1.11x on 2 cores
     when they did not (benchmarks/RESULTS.md)."""
     if len(devices) > 1 and devices[0].platform == "cpu":
         return 1
