@@ -274,7 +274,8 @@ def test_output_closed_early_still_draws_the_plots(tmp_path, merged):
     assert proc.wait(timeout=TIMEOUT) == 0, "".join(err)
     if reader is not None:
         reader.join(timeout=10)
-    assert first.startswith("tiny.h5: 4 points in 1 chunks of 4" if merged else "wrote tiny.h5: 4 points")
+    # The run's first line is its plan (size, disk, time), printed before anything is written.
+    assert first.startswith("tiny.h5: new file, 4 points in 1 chunk of 4 points")
     assert "".join(err) == ""  # no BrokenPipeError, no traceback
     plots = tmp_path / "tiny_plots"
     assert sorted(os.listdir(plots)) == ["tiny_growth_rate.pdf", "tiny_growth_rate.png"]

@@ -405,8 +405,8 @@ def test_a_run_cut_short_before_its_post_processing_is_finished_by_the_next(in_t
 
     with monkeypatch.context() as mp:
         mp.setattr(runner, "write_boundaries", killed)
-        with pytest.raises(KeyboardInterrupt):
-            _run(config, "--no-plots", "--quiet")
+        assert _run(config, "--no-plots", "--quiet") == 130  # the CLI's exit code for an interruption
+    assert "interrupted" in capsys.readouterr().err
     data = read_sweep("small.h5")
     assert data.chunks_complete and not data.is_complete
     assert "map/boundary/lower" not in data.fields
