@@ -1,10 +1,10 @@
 """Model parameters: one immutable pytree for every coefficient of the ground-resonance model.
 
-Units follow the paper (MODEL.md section 1): every rate -- rotor speed Omega, fuselage
+Units follow the paper (docs/model.md section 1): every rate -- rotor speed Omega, fuselage
 frequencies P_x and P_z, viscous coefficients n_b, n_x, n_z and the slope d of the combined
 damper -- is in Hz. The harmonic-balance and multiblade equations are homogeneous in that unit;
 time integration converts once to seconds (``in_seconds``). The blade-damper coefficients are the
-paper's scaled ("tilde") values: sigma = sigma~, m_db = m_db~, m0 = m0~ (MODEL.md section 1).
+paper's scaled ("tilde") values: sigma = sigma~, m_db = m_db~, m0 = m0~ (docs/model.md section 1).
 
 Structure (number of blades, damper law, geometry, fuselage model) is static: changing it
 recompiles. Every physical number is a dynamic float64 leaf: changing it never recompiles.
@@ -55,15 +55,15 @@ def _as_float(x: Any) -> jax.Array:
 
 
 class RotorParams(eqx.Module):
-    """Every coefficient of the model (MODEL.md), as one immutable pytree.
+    """Every coefficient of the model (docs/model.md), as one immutable pytree.
 
     Attributes (rates in Hz, see the module docstring):
         N: number of blades (static).
         blade_damper: ``viscous | hydraulic | dry_friction | combined | hydraulic_dry`` (static).
-        geometry: ``linear | quadratic | exact`` blade-lag geometry (static; MODEL.md section 3).
+        geometry: ``linear | quadratic | exact`` blade-lag geometry (static; docs/model.md section 3).
         fuselage: ``roll`` (1-DOF) or ``roll_pitch`` (2-DOF) (static).
         nu0: lag frequency ratio (rotating lag frequency / Omega).
-        eps1, eps2, eps3: inertia coupling parameters (MODEL.md section 1).
+        eps1, eps2, eps3: inertia coupling parameters (docs/model.md section 1).
         P_x, P_z: fuselage roll and pitch natural frequencies [Hz].
         n_b, n_x, n_z: viscous damping coefficients of blade, roll, pitch [Hz].
         sigma, m_db, m0, d: blade-damper coefficients, shape (N,): hydraulic [1/rad],
@@ -368,7 +368,7 @@ TWO_PI = 2.0 * math.pi
 
 
 def in_seconds(params: RotorParams) -> RotorParams:
-    """Coefficients for time in seconds (MODEL.md section 1).
+    """Coefficients for time in seconds (docs/model.md section 1).
 
     Rates (P_x, P_z, n_b, n_x, n_z, d) x 2 pi; dry-friction coefficients and m0 (angular
     accelerations) x (2 pi)^2; hydraulic coefficients (sigma, m_hx, m_hz, per rad) unchanged.

@@ -7,7 +7,7 @@ rounding (~1e-14 in the residual). So a closed form evaluated at the points hold
 rounding times the conditioning (asserted 1e-8, as in test_harmonic_balance). Folds come from
 Newton on the Moore-Spence system, so they too are exact to rounding, not to the step size
 (asserted 1e-6 against closed forms, measured ~1e-15). Time integration of the full equations
-is compared with what harmonic balance can promise there: within 5 % (MODEL.md section 5 quotes
+is compared with what harmonic balance can promise there: within 5 % (docs/model.md section 5 quotes
 2-4 % between the two on the large branch).
 """
 
@@ -297,7 +297,7 @@ def test_continuation_in_sigma(preset):
 
 
 def test_hydraulic_only_scaling_in_sigma_is_exact():
-    # m_hx = 0, hydraulic blades: theta_x0 is exactly proportional to 1 / sigma (MODEL.md 5).
+    # m_hx = 0, hydraulic blades: theta_x0 is exactly proportional to 1 / sigma (docs/model.md 5).
     # Amplitudes are ~100 rad here, so the step limit is raised to match the scale of z.
     params = tang_dowell_1986(m_hx=0.0)
     lc = hb.solve_limit_cycle(params, 1.78)

@@ -2,7 +2,7 @@
 
 Harmonic balance keeps one harmonic and only the regressing lag whirl; time integration keeps
 everything; the multiblade analysis is exact for the linear system. Their differences are the
-approximation's, and the tolerances below are sized by it (MODEL.md sections 5-6).
+approximation's, and the tolerances below are sized by it (docs/model.md sections 5-6).
 """
 
 import jax
@@ -38,7 +38,7 @@ def test_harmonic_balance_against_time_integration(preset):
     theta_ode = np.asarray(ode.theta_x_amplitude)
     lam_ode = np.asarray(ode.lam)
 
-    # One harmonic misses the higher harmonics of the hydraulic damper moment, which MODEL.md
+    # One harmonic misses the higher harmonics of the hydraulic damper moment, which docs/model.md
     # measured at 2-4 % in amplitude and 0.3 % in frequency: 6 % and 2 % leave room for that and
     # no more (a missing factor 1/2 or a wrong damping term moves them by tens of percent).
     np.testing.assert_allclose(theta_ode, theta_hb, rtol=0.06)
@@ -54,14 +54,14 @@ def test_harmonic_balance_onset_against_multiblade_boundary(preset):
     bands = unstable_bands(preset, 0.8, 3.2, xtol=1e-9)
     assert int(bands.count) == 1
     lower, upper = (float(x) for x in np.asarray(bands.edges[0]))
-    # The preset's linear band (MODEL.md section 7).
+    # The preset's linear band (docs/model.md section 7).
     assert lower == pytest.approx(1.11, abs=0.01) and upper == pytest.approx(2.63, abs=0.01)
 
     onset = hb_onset(preset)
     speeds = np.asarray(onset.omega)[np.asarray(onset.converged)]
     assert speeds.size == 2
     # Harmonic balance keeps only the regressing whirl, so its onset is about 1 % off the exact
-    # boundary (MODEL.md section 6); 2 % is that error with a margin, far below the band width.
+    # boundary (docs/model.md section 6); 2 % is that error with a margin, far below the band width.
     assert speeds[0] == pytest.approx(lower, rel=0.02)
     assert speeds[1] == pytest.approx(upper, rel=0.02)
     # And it is an onset: a limit-cycle branch shrinks to zero amplitude there. At the lower edge

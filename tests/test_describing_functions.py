@@ -1,4 +1,4 @@
-"""Describing functions (MODEL.md section 4) against quadrature of the first harmonic.
+"""Describing functions (docs/model.md section 4) against quadrature of the first harmonic.
 
 N(V) = (1/pi) int_0^{2 pi} M(V cos a) cos a da, for each damper law M of ``models.dampers``
 (the time-domain laws themselves, so the two forms are checked against each other).

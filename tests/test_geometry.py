@@ -1,4 +1,4 @@
-"""Geometric nonlinearity (MODEL.md section 3): linear, quadratic and exact lag geometry.
+"""Geometric nonlinearity (docs/model.md section 3): linear, quadratic and exact lag geometry.
 
 The right-hand sides are checked directly as Taylor expansions of each other; the time
 integrations check that the geometries agree when the physical lag xi~/kappa is small and part

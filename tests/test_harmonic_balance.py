@@ -1,10 +1,10 @@
-"""Harmonic balance (MODEL.md section 5): residual equations, Newton solver, branches, onset.
+"""Harmonic balance (docs/model.md section 5): residual equations, Newton solver, branches, onset.
 
 Tolerances follow from the method. Newton is run to atol = rtol = 1e-10 on the normalised
 unknowns (O(1) numbers); it stops after a step smaller than that, and quadratic convergence makes
 the returned root accurate to rounding (~1e-14). Comparisons between two computations of the
 same root therefore use 1e-8 (rounding times the conditioning of the 4 x 4 / 6 x 6 Jacobian,
-with margin); comparisons against numbers quoted in MODEL.md use the digits it gives.
+with margin); comparisons against numbers quoted in docs/model.md use the digits it gives.
 """
 
 import math
@@ -76,7 +76,7 @@ def test_linear_seed_mapping_matches_hb_onset(preset):
     # The mapping from the eigenvector (u = Re q_xi_s, w = -Im q_xi_s, lam = Im s) is checked
     # against the harmonic-balance onset, an independent solve of the a -> 0 equations: at the
     # onset speed the multiblade mode and the HB whirl are the same motion up to the progressing
-    # whirl that HB leaves out (MODEL.md section 6). Measured: lam within 1 %, (u, w) within 5 %
+    # whirl that HB leaves out (docs/model.md section 6). Measured: lam within 1 %, (u, w) within 5 %
     # of |(u, w)|. A sign error in w or u would make the difference >= 25 %; asserted 10 % / 2 %.
     onset = hb.hb_onset(preset)
     for k in range(2):
@@ -93,7 +93,7 @@ def test_linear_seed_mapping_matches_hb_onset(preset):
 
 
 def test_checked_value_from_model_md(preset_result):
-    # MODEL.md section 5: sigma = 0.4, m_hx = 0.5, Omega = 1.78 Hz -> theta_x0 ~ 1.336,
+    # docs/model.md section 5: sigma = 0.4, m_hx = 0.5, Omega = 1.78 Hz -> theta_x0 ~ 1.336,
     # xi0 ~ 0.839, lam ~ 1.030 Hz; asserted to the digits given (half a unit in the last one).
     # Also to 1e-8 against the value this solver gives (regression: theta_x0 = 1.3354687964578).
     r = preset_result
@@ -122,7 +122,7 @@ def test_residual_at_solution_is_below_tolerance(preset, preset_result):
 
 def test_hydraulic_amplitude_is_exactly_proportional_to_one_over_sigma():
     # m_hx = 0 and a purely hydraulic blade damper: scaling every amplitude by c and sigma by
-    # 1/c leaves the equations unchanged (MODEL.md section 5), so sigma * theta_x0 is constant
+    # 1/c leaves the equations unchanged (docs/model.md section 5), so sigma * theta_x0 is constant
     # and lam does not change. 1e-8: two independent Newton solves, each accurate to rounding.
     sigmas = np.array([0.4, 0.8, 1.0])
     params = tang_dowell_1986(m_hx=0.0)
@@ -133,7 +133,7 @@ def test_hydraulic_amplitude_is_exactly_proportional_to_one_over_sigma():
     np.testing.assert_allclose(scaled, scaled[0], rtol=1e-8)
     np.testing.assert_allclose(np.asarray(r.xi0[:, 0]) * sigmas, float(r.xi0[0, 0]) * sigmas[0], rtol=1e-8)
     np.testing.assert_allclose(np.asarray(r.lam[:, 0]), float(r.lam[0, 0]), rtol=1e-8)
-    assert scaled[0] > 4.0  # very large at the paper's sigma = 1 (MODEL.md section 8, Fig. 3)
+    assert scaled[0] > 4.0  # very large at the paper's sigma = 1 (docs/model.md section 8, Fig. 3)
 
 
 def test_roll_pitch_with_eps3_zero_reduces_to_roll(preset, preset_result):
@@ -254,7 +254,7 @@ def test_gradient_of_amplitude_wrt_sigma_matches_finite_differences(preset):
     grad = float(jax.grad(amplitude)(jnp.float64(sigma)))
     fd = (float(amplitude(sigma + h)) - float(amplitude(sigma - h))) / (2 * h)
     assert grad == pytest.approx(fd, rel=1e-5)
-    assert grad < 0  # more blade damping, smaller limit cycle (MODEL.md section 8, Fig. 2)
+    assert grad < 0  # more blade damping, smaller limit cycle (docs/model.md section 8, Fig. 2)
 
     # Exact check: with m_hx = 0, theta_x0 = c / sigma, so d theta_x0 / d sigma = -theta_x0 / sigma.
     homogeneous = preset.replace(m_hx=0.0)
@@ -281,7 +281,7 @@ def test_hb_onset_is_close_to_the_multiblade_boundary(preset):
     assert int(onset.n_onsets) == 2
     low, high = (float(w) for w in onset.omega[:2])
     edge_low, edge_high = multiblade_band(preset)
-    # MODEL.md section 6: about 1 % off the exact boundary, because HB keeps only the regressing
+    # docs/model.md section 6: about 1 % off the exact boundary, because HB keeps only the regressing
     # whirl. Measured -0.85 % and -1.14 % at the preset; asserted within 2 %.
     assert abs(low / edge_low - 1) < 0.02
     assert abs(high / edge_high - 1) < 0.02

@@ -84,7 +84,7 @@ def test_preset_unstable_band():
     assert bands.edges.shape == (4, 2) and np.all(np.isnan(bands.edges[1:]))
     lower, upper = (float(e) for e in bands.edges[0])
     assert not bands.open_lower[0] and not bands.open_upper[0]
-    # MODEL.md section 7: "the linear unstable band is then about 1.11-2.63 Hz".
+    # docs/model.md section 7: "the linear unstable band is then about 1.11-2.63 Hz".
     assert lower == pytest.approx(1.11, abs=0.01) and upper == pytest.approx(2.63, abs=0.01)
     assert lower < COLEMAN_SPEED < upper
     assert np.all(bands.edge_error[0] <= 0.5e-6)

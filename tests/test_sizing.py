@@ -91,7 +91,7 @@ def test_no_limit_cycle_gives_zero_amplitude_and_finite_gradient():
 
 
 def test_closed_form_sigma_with_homogeneous_model():
-    # m_hx = 0, hydraulic blade damper: amplitudes are exactly c(omega) / sigma (MODEL.md s. 5),
+    # m_hx = 0, hydraulic blade damper: amplitudes are exactly c(omega) / sigma (docs/model.md s. 5),
     # and the p-norm is homogeneous, so peak(sigma) = sigma0 peak(sigma0) / sigma exactly.
     params = tang_dowell_1986(m_hx=0.0)
     sigma0, roll_max = 0.5, 50.0  # rad (the homogeneous model's amplitudes are large)

@@ -127,7 +127,7 @@ def test_trivial_state_growth_rate_vanishes_at_the_hb_onset_and_tracks_the_multi
     # Near and inside the band, in the frame of the multiblade critical frequency, the slow-flow
     # growth rate approximates the multiblade growth rate. Differences measured: 1.7e-3 Hz at
     # 1.10 Hz, 2.2e-3 at 1.12, 9e-3 at 1.5, 2.7e-3 at 1.78, -1.3e-2 at 2.55, -4.8e-3 at 2.62:
-    # the advancing whirl that harmonic balance drops (the ~1 % onset shift of MODEL.md 6)
+    # the advancing whirl that harmonic balance drops (the ~1 % onset shift of docs/model.md 6)
     # plus the O(mu^2) of the first-order expansion. Bound 0.02 Hz, i.e. ~10 % of the peak rate.
     for omega in (1.10, 1.12, 1.5, 1.78, 2.2, 2.55, 2.62):
         ls = linear_stability(params, omega)
@@ -169,7 +169,7 @@ def test_trivial_eigenvalue_is_first_order_root_of_the_regressing_whirl_model():
 
 
 def test_dry_friction_small_cycle_unstable_large_stable():
-    # MODEL.md section 5: with dry friction in the blades the small cycle is the unstable
+    # docs/model.md section 5: with dry friction in the blades the small cycle is the unstable
     # threshold and the large one stable.
     params = tang_dowell_1986(blade_damper="dry_friction", m_db=0.03)
     r = hb.limit_cycles(params, OMEGA)

@@ -24,7 +24,7 @@ from gr_jax.parameters import tang_dowell_1986
 
 OMEGA = 1.78
 M_DB = 0.025
-HB_THRESHOLD = 0.262  # harmonic balance, MODEL.md section 5 at this rotor
+HB_THRESHOLD = 0.262  # harmonic balance, docs/model.md section 5 at this rotor
 OPTIONS = th.THRESHOLD_OPTIONS
 
 

@@ -1,4 +1,4 @@
-"""Time integration (gr_jax.analyses.time_integration) against the physics of MODEL.md.
+"""Time integration (gr_jax.analyses.time_integration) against the physics of docs/model.md.
 
 Compilations are the cost here (about 5-8 s each on a 2-core CPU, a run is 0.1-0.3 s), so the
 tests share a few configurations: the preset (hydraulic, roll, linear geometry, default options)
@@ -20,7 +20,7 @@ from gr_jax.models import multiblade
 from gr_jax.parameters import TANG_DOWELL_1986_OMEGA, linearized, tang_dowell_1986
 
 OMEGA = TANG_DOWELL_1986_OMEGA  # 1.78 Hz
-HB_THETA_X0 = 1.336  # harmonic balance at the preset, MODEL.md section 5
+HB_THETA_X0 = 1.336  # harmonic balance at the preset, docs/model.md section 5
 HB_LAM = 1.030
 
 
@@ -100,7 +100,7 @@ def test_window_estimators_on_synthetic_signals():
 
 
 # --------------------------------------------------------------------------------------------
-# The preset's limit cycle (MODEL.md section 5; the paper's Fig. 5)
+# The preset's limit cycle (docs/model.md section 5; the paper's Fig. 5)
 
 
 def test_preset_settles_to_a_regressing_whirl(preset, preset_result):
@@ -109,11 +109,11 @@ def test_preset_settles_to_a_regressing_whirl(preset, preset_result):
     lag = np.asarray(r.lag_amplitude)
     assert (lag.max() - lag.min()) / lag.mean() < 0.02
     np.testing.assert_allclose(np.asarray(r.inter_blade_phase), 2 * np.pi / 3, atol=0.05)
-    # MODEL.md: time integration settles about 2.4 % above harmonic balance's 1.336 (1.368); the
+    # docs/model.md: time integration settles about 2.4 % above harmonic balance's 1.336 (1.368); the
     # 0.5 % band is the spread between these two published figures' rounding, well above the
     # integration error (rtol 1e-8) and the parabolic peak refinement (~1e-5).
     assert abs(float(r.theta_x_amplitude) / (1.024 * HB_THETA_X0) - 1) < 5e-3
-    # lambda within 0.5 % of harmonic balance (MODEL.md: they differ by ~0.3 %).
+    # lambda within 0.5 % of harmonic balance (docs/model.md: they differ by ~0.3 %).
     assert abs(float(r.lam) / HB_LAM - 1) < 5e-3
     # The lag mode in the rotating frame runs at Omega - lambda (FFT error ~1e-4 Hz each).
     assert abs(float(r.blade_frequency) - (OMEGA - float(r.lam))) < 2e-3
@@ -124,7 +124,7 @@ def test_preset_settles_to_a_regressing_whirl(preset, preset_result):
 
 
 def test_per_blade_dampers(preset, preset_result):
-    # A weaker damper on blade 2 breaks the symmetry: that blade lags more (MODEL.md section 2).
+    # A weaker damper on blade 2 breaks the symmetry: that blade lags more (docs/model.md section 2).
     weak = ti.simulate(preset.replace(sigma=[0.4, 0.4, 0.1]), OMEGA, 0.1)
     lag = np.asarray(weak.lag_amplitude)
     assert int(weak.status) == ti.STATUS_SETTLED
@@ -176,7 +176,7 @@ def test_bad_elements_do_not_spoil_a_batch(preset):
 
 
 # --------------------------------------------------------------------------------------------
-# Linear rotor: time integration against the multiblade eigenvalues (MODEL.md section 6)
+# Linear rotor: time integration against the multiblade eigenvalues (docs/model.md section 6)
 
 
 def _least_stable_mode(params, omega_hz):
@@ -282,7 +282,7 @@ def test_too_few_steps_is_a_solver_failure():
 
 
 # --------------------------------------------------------------------------------------------
-# Sign smoothing (MODEL.md section 2, sign(0))
+# Sign smoothing (docs/model.md section 2, sign(0))
 
 
 def test_sign_smoothing_converges():

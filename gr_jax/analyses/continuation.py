@@ -25,7 +25,7 @@ parameter batches. Failure is data (``end_reason``, ``converged``), never an exc
 
 Harmonic balance (``limit_cycle_branch``): the unknowns are v = (u, w[, z_c, z_s], theta_x0, lam)
 with xi~c = theta_x0 u, xi~s = theta_x0 w, theta_zc = theta_x0 z_c, theta_zs = theta_x0 z_s and
-the residual is MODEL.md's Eq. 7 divided by theta_x0 (``models.slow_flow.residual`` with
+the residual is Eq. 7 (docs/model.md section 5) divided by theta_x0 (``models.slow_flow.residual`` with
 ``scale = theta_x0``). Unlike ``models.harmonic_balance.normalized_residual`` (log theta_x0) it is
 smooth through theta_x0 = 0 for laws with a zero slope at rest, so a branch crosses the onset
 transversally: started at theta_x0 = 0 it leaves the onset at a finite step, and it ends on the
@@ -376,7 +376,7 @@ class LimitCycleBranch(eqx.Module):
         parameter: value of the continuation parameter.
         omega: rotor speed [Hz] (= parameter for an Omega continuation).
         theta_x0 [rad], xi0 (scaled lag), phi0 [rad], lam [Hz], theta_z0 [rad] (0 for roll),
-        xi_c, xi_s, theta_zc, theta_zs: the HB solution (MODEL.md section 5).
+        xi_c, xi_s, theta_zc, theta_zs: the HB solution (docs/model.md section 5).
         stable: slow-flow stable (every eigenvalue left after removing the phase one has Re < 0);
             False at an onset point (theta_x0 = 0), where the branch meets the trivial solution
             and one eigenvalue is zero.

@@ -1,4 +1,4 @@
-"""Harmonic-balance limit cycles and onset (MODEL.md section 5), solved by Newton's method.
+"""Harmonic-balance limit cycles and onset (docs/model.md section 5), solved by Newton's method.
 
 Three entry points, all pure, jit-compiled once per structure (number of blades, damper law,
 fuselage model, static option sizes) and batched over parameter grids:
@@ -11,14 +11,14 @@ fuselage model, static option sizes) and batched over parameter grids:
 - ``hb_onset(params)``: the rotor speeds where the harmonic-balance amplitude goes to zero.
 
 Every rate is in Hz (the equations are homogeneous in the unit). Amplitudes are the scaled lag
-xi~ (MODEL.md section 1) and radians for the fuselage.
+xi~ (docs/model.md section 1) and radians for the fuselage.
 
 Method. Newton (``optimistix.Newton``, Jacobian by autodiff) on the amplitude-normalised unknowns
 y = (u, w, [z_c, z_s,] log theta_x0, lam) of ``models.harmonic_balance.normalized_residual``: the
 equations divided by theta_x0, so the trivial solution is not a root. Seeds come from the
 multiblade eigenvectors (``models.multiblade.coupled_state_matrix``) of the least-stable coupled
 modes with 0 < Im s < Omega, at several log-spaced amplitudes. A root is reported only when Newton
-converged, it is finite, 0 < lam < Omega (the regressing lag whirl; MODEL.md section 4), theta_x0 > 0
+converged, it is finite, 0 < lam < Omega (the regressing lag whirl; docs/model.md section 4), theta_x0 > 0
 (by construction) and the residual max-norm is below ``atol``. Roots found from several seeds are
 merged when log theta_x0 and lam / Omega agree within ``DEDUP_TOL``.
 
@@ -49,7 +49,7 @@ from ..parameters import (
     require_linear_geometry,
 )
 
-#: Default seed amplitudes theta_x0 [rad] (log-spaced, MODEL.md's 1e-3..30).
+#: Default seed amplitudes theta_x0 [rad] (log-spaced over 1e-3..30, docs/model.md section 5).
 DEFAULT_SEED_AMPLITUDES = tuple(float(a) for a in np.geomspace(1e-3, 30.0, 10))
 #: Default onset seeds, as multiples of the Coleman critical speed P_x / (1 - nu0).
 DEFAULT_ONSET_SEED_RATIOS = tuple(float(r) for r in np.geomspace(0.4, 2.5, 12))
@@ -376,7 +376,7 @@ def limit_cycles(
     Returns:
         ``LimitCycles``: fields ``batch + (max_branches,)``, ascending theta_x0, NaN-padded; with
         dry friction in the blades the smaller of two roots is typically the unstable threshold
-        cycle, the larger the stable one (MODEL.md section 5). Stability is not computed here.
+        cycle, the larger the stable one (docs/model.md section 5). Stability is not computed here.
     """
     _check(params)
     if max_branches < 1 or n_modes < 1 or max_steps < 1:
@@ -487,7 +487,7 @@ def hb_onset(
     ``seed_ratios`` x the Coleman critical speed P_x / (1 - nu0) (with the multiblade eigenvector
     there). For a hydraulic damper these are the ends of the branch of limit cycles; they differ
     slightly from the exact multiblade stability boundary because harmonic balance keeps only the
-    regressing whirl (MODEL.md section 6). Dry friction has no small-amplitude limit and is left
+    regressing whirl (docs/model.md section 6). Dry friction has no small-amplitude limit and is left
     out (see ``onset_residual``).
 
     Returns ``HBOnset`` with fields ``batch + (max_onsets,)``, ascending omega, NaN-padded.

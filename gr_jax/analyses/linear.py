@@ -1,4 +1,4 @@
-"""Linear stability of the trivial solution: multiblade (Coleman) eigenvalues (MODEL.md section 6).
+"""Linear stability of the trivial solution: multiblade (Coleman) eigenvalues (docs/model.md section 6).
 
 The linear system is ``parameters.linearized(params)``: only the viscous coefficients n_b, n_x,
 n_z and the inertia couplings enter (hydraulic laws have zero slope at rest; dry friction has no
@@ -92,7 +92,7 @@ def critical_mode(params: RotorParams, omega) -> tuple[jax.Array, jax.Array]:
     (``models.multiblade.coupled_dofs``), scaled so that the theta_x entry is exactly 1 + 0j.
 
     Meaning of the shape: with s = g + i lam, the motion is q(tau) = Re(q_hat exp(s tau)),
-    tau = 2 pi t. So theta_x = cos(lam tau) and, in the harmonic-balance ansatz of MODEL.md
+    tau = 2 pi t. So theta_x = cos(lam tau) and, in the harmonic-balance ansatz of docs/model.md
     section 5 (theta_x0 = 1), xi~c = Re(q_hat[0]), xi~s = -Im(q_hat[0]) for the regressing
     whirl, which has q_hat[1] ~ 1j * q_hat[0]; theta_zc = Re(q_hat[3]), theta_zs = -Im(q_hat[3]).
     A mode with (almost) no roll content, e.g. a pure pitch mode of an anisotropic fuselage,

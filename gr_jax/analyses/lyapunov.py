@@ -219,7 +219,7 @@ def largest_lyapunov(params: RotorParams, omega_hz, theta_x0, theta_z0=0.0, *, t
                      t_record: float = 200.0, dt: float = 0.005, renorm_interval: float = 0.05,
                      xi0=None, y0=None, v0=None, n_blocks: int = 10, sign_smoothing: float | None = None,
                      save_samples: bool = False, bound: float = 100.0) -> LyapunovResult:
-    """Largest Lyapunov exponent [1/s] of the rotating-frame equations (MODEL.md sections 2-3).
+    """Largest Lyapunov exponent [1/s] of the rotating-frame equations (docs/model.md sections 2-3).
 
     Args:
         params: the rotor (rates in Hz; converted to seconds here); any geometry and damper.

@@ -1,7 +1,7 @@
 """Disturbance thresholds and basin maps of a rotor with friction in the blade dampers.
 
 With dry friction (m2) or the combined damper (m3) in the blades the rest state is locally
-stable, and harmonic balance (MODEL.md section 5) typically finds two limit cycles at one rotor
+stable, and harmonic balance (docs/model.md section 5) typically finds two limit cycles at one rotor
 speed: a small unstable one -- the size of disturbance the rotor must receive to leave rest --
 and a large stable one that it then grows to. This module measures that threshold by time
 integration and compares it with harmonic balance.

@@ -1,4 +1,4 @@
-"""Time integration of the rotating-frame equations (MODEL.md sections 2-3) with diffrax.
+"""Time integration of the rotating-frame equations (docs/model.md sections 2-3) with diffrax.
 
 ``simulate`` integrates one trajectory from a roll (and pitch) disturbance and returns a summary
 of its final window -- steady-state amplitudes, the dominant fuselage frequency lambda, the

@@ -1,4 +1,4 @@
-"""Damper laws in the time domain and their describing functions (MODEL.md sections 2 and 4).
+"""Damper laws in the time domain and their describing functions (docs/model.md sections 2 and 4).
 
 Time-domain laws take a velocity v and return the damping moment (odd in v). Describing
 functions take the amplitude V of v = V cos(a) and return the first-harmonic amplitude N(V) of
@@ -63,7 +63,7 @@ def combined_describing_function(V, sigma, m0, d):
 
     For V <= v* it is the hydraulic (8/3pi) sigma V^2; beyond, with theta0 = asin(v*/V),
     (2/pi) {sigma V^2 [4/3 - 3/2 cos theta0 + 1/6 cos 3theta0] + 2 m0 cos theta0
-            + (d/2) [pi - 2 theta0 - sin 2theta0] V}   (MODEL.md section 4).
+            + (d/2) [pi - 2 theta0 - sin 2theta0] V}   (docs/model.md section 4).
     """
     knee = combined_knee(sigma, m0)
     beyond = V > knee

@@ -1,6 +1,6 @@
 """Rotating-frame equations of motion: N blades lagging on a rolling (and pitching) fuselage.
 
-MODEL.md sections 2-3, in the scaled lag angle xi~ = kappa xi. State vector, for N blades:
+docs/model.md sections 2-3, in the scaled lag angle xi~ = kappa xi. State vector, for N blades:
 
     y = [xi~_0 .. xi~_{N-1}, theta_x, (theta_z), xi~'_0 .. xi~'_{N-1}, theta_x', (theta_z')]
 
@@ -11,7 +11,7 @@ where (R_k, Q_k) are sin/cos of the blade's lag-displaced azimuth in the chosen 
 
 - linear:    R = sin psi, Q = cos psi, Bx = -Omega^2 sin psi xi~ + 2 Omega cos psi xi~'  (Eqs. 1-3)
 - quadratic: R = sin psi + cos psi xi~/kappa, Q = cos psi - sin psi xi~/kappa, and the second-order
-             terms of A4 (MODEL.md section 3) in Bx
+             terms of A4 (docs/model.md section 3) in Bx
 - exact:     R = sin(psi + xi), Q = cos(psi + xi), Bx = kappa (Omega + xi')^2 cos(psi + xi)   (A1-A2)
 
 (physical xi = xi~/kappa). The pitch rows of quadratic and exact geometry are the same

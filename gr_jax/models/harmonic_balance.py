@@ -1,4 +1,4 @@
-"""Harmonic-balance equations of the regressing lag whirl (MODEL.md section 5, the paper's Eq. 7).
+"""Harmonic-balance equations of the regressing lag whirl (docs/model.md section 5, the paper's Eq. 7).
 
 Ansatz (N >= 3 identical blades, linear geometry, every rate in Hz):
 
@@ -7,7 +7,7 @@ Ansatz (N >= 3 identical blades, linear geometry, every rate in Hz):
     theta_z = theta_zc cos(lam t) + theta_zs sin(lam t)          (roll_pitch only)
 
 With P = Omega - lam, K = nu0^2 Omega^2 - P^2, D = 2 n_b P + N_b(xi~0 P) / xi~0 and
-C_z = 2 n_z lam + N_gz(theta_z0 lam) / theta_z0 (N_b, N_g: describing functions, MODEL.md
+C_z = 2 n_z lam + N_gz(theta_z0 lam) / theta_z0 (N_b, N_g: describing functions, docs/model.md
 section 4), balancing the first harmonics gives
 
     K xi~c - D xi~s + (1/2) eps1 lam^2 (theta_x0 + theta_zs) = 0
@@ -17,7 +17,7 @@ section 4), balancing the first harmonics gives
     (P_z^2 - lam^2) theta_zc + C_z theta_zs - eps3 lam^2 xi~s = 0   (roll_pitch only)
     (P_z^2 - lam^2) theta_zs - C_z theta_zc + eps3 lam^2 xi~c = 0   (roll_pitch only)
 
-(re-derived here from MODEL.md section 2: the regressing component of the hub excitation is
+(re-derived here from docs/model.md section 2: the regressing component of the hub excitation is
 (1/2) lam^2 theta_x0 sin((Omega - lam) t + 2 pi k/N), and the blade sums give the fuselage forcing
 -eps2 lam^2 xi~0 cos(lam t - phi0)). The damper terms use the signed forms, V = xi~0 |P| and
 sign(P) N_b(V) / xi~0, which equal the ones above for 0 < lam < Omega (the only physical range,
@@ -142,7 +142,7 @@ def _balance(params: RotorParams, omega, xi_c, xi_s, theta_x0, theta_zc, theta_z
 
 
 def residual(params: RotorParams, omega, x):
-    """The harmonic-balance residual in the physical unknowns (MODEL.md section 5).
+    """The harmonic-balance residual in the physical unknowns (docs/model.md section 5).
 
     params: one (unbatched) ``RotorParams``; omega: rotor speed [Hz];
     x: ``(xi_c, xi_s, theta_x0, lam)`` (roll) or ``(xi_c, xi_s, theta_x0, theta_zc, theta_zs, lam)``

@@ -1,4 +1,4 @@
-"""Multiblade (Coleman) form of the linear equations (MODEL.md section 6).
+"""Multiblade (Coleman) form of the linear equations (docs/model.md section 6).
 
 For N >= 3 identical blades, xi~_k = xi_0 + xi_c cos psi_k + xi_s sin psi_k (+ reactionless modes)
 turns the linear rotating-frame equations into constant coefficients. The cyclic pair (xi_s,

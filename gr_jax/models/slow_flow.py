@@ -1,4 +1,4 @@
-"""Slow flow of the regressing lag whirl: averaged amplitude-and-phase equations (MODEL.md 2, 4, 5).
+"""Slow flow of the regressing lag whirl: averaged amplitude-and-phase equations (docs/model.md 2, 4, 5).
 
 The harmonic-balance equations (``models.harmonic_balance``) are the fixed points of this flow;
 its linearisation there says whether a limit cycle is stable.
@@ -16,7 +16,7 @@ blades, linear geometry, psi_k = Omega t + 2 pi k / N, P = Omega - lam.
        theta_z = Re(Z(t) e^{i lam t}),   Z = theta_zc - i theta_zs          (roll_pitch)
        xi~_k   = Re(-i S*(t) e^{i (P t + 2 pi k / N)}),  S = xi~c - i xi~s
 
-   For constant amplitudes with X real this is the HB ansatz of MODEL.md section 5
+   For constant amplitudes with X real this is the HB ansatz of docs/model.md section 5
    (xi~_k = xi~0 sin(P t + 2 pi k/N + phi0), theta_x = theta_x0 cos lam t), and the cyclic
    multiblade lag coordinates are xi_s(t) = Re(S e^{i lam t}), xi_c(t) = Re(i S e^{i lam t}):
    the regressing whirl only (xi_s - i xi_c = S e^{i lam t} carries no negative frequency).
@@ -25,7 +25,7 @@ blades, linear geometry, psi_k = Omega t + 2 pi k / N, P = Omega - lam.
    L(d/dt)(A e^{i w t}) = e^{i w t} L(i w + d/dt) A ~ e^{i w t} [L(i w) A + L'(i w) A'],
    dropping A'' and higher (for x'' this is (-w^2 A + 2 i w A'); the viscous term adds 2 n A').
    A nonlinear damper f(v) acts on v = Re(V e^{i w t}) with the complex velocity amplitude
-   V = i w A + A'; its first harmonic is (N(|V|) / |V|) V (N: the describing function, MODEL.md
+   V = i w A + A'; its first harmonic is (N(|V|) / |V|) V (N: the describing function, docs/model.md
    section 4), kept to first order in A' like the linear terms. (Dropping A' there would be the
    same order of approximation away from bifurcations, but it breaks the frame invariance
    below: the slow flow would then not have its zero eigenvalue exactly at the HB folds.)
@@ -87,7 +87,7 @@ at the HB onset (``analyses.harmonic_balance.hb_onset``) it has a zero eigenvalu
 it its growth rate approaches the multiblade growth rate of the regressing mode, not exactly:
 the slow flow is the first-order expansion about i lam of the regressing-whirl-only linear model
 (error O(mu^2)), and that model omits the advancing whirl that the multiblade equations keep
-(the ~1 % onset shift of MODEL.md section 6), a difference of order 1e-3 Hz in growth rate at
+(the ~1 % onset shift of docs/model.md section 6), a difference of order 1e-3 Hz in growth rate at
 the preset.
 """
 

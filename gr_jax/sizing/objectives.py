@@ -12,7 +12,7 @@ equal on every blade. Rotor speeds ``omega`` are a 1-D grid in Hz.
 Smooth maxima over the speed grid (n points):
 
 - amplitudes (>= 0) use the p-norm ``smooth_max_pnorm(a, p) = (sum a_i^p)^(1/p)``. It is
-  positively homogeneous of degree 1 (so the 1/sigma law of MODEL.md section 5 carries over to
+  positively homogeneous of degree 1 (so the 1/sigma law of docs/model.md section 5 carries over to
   it exactly) and brackets the true maximum: ``max a <= smooth <= n^(1/p) max a``, a relative gap
   of at most ``n^(1/p) - 1 ~ ln(n) / p``. In practice only the points near the peak count: with
   m points within a fraction d of the peak the gap is about ``ln(m) / p``. It tightens as 1/p.
@@ -43,7 +43,7 @@ from .disturbance import roll_disturbance_threshold
 DEFAULT_P = 64.0
 #: Default sharpness of the log-sum-exp smooth maximum of growth rates [1/Hz].
 DEFAULT_BETA = 2000.0
-#: The model's lag stop [deg] (MODEL.md section 1).
+#: The model's lag stop [deg] (docs/model.md section 1).
 LAG_STOP_DEG = 20.0
 
 #: The quantities ``sizing_quantities`` returns, with their units.

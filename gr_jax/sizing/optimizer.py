@@ -6,7 +6,7 @@ Problem, in scaled variables z (see ``SizingProblem``):
 
 Scaling (for conditioning): a design variable whose lower bound is > 0 is optimised in log-space,
 z = log(value) (the damper laws make amplitudes scale like powers of the coefficients, e.g. the
-1/sigma law of MODEL.md section 5, which is linear in log sigma); others as they are. The objective
+1/sigma law of docs/model.md section 5, which is linear in log sigma); others as they are. The objective
 is divided by |f| at the initial design, and a constraint ``q <= q_max`` becomes
 g = (q - q_max) / |q_max| (/ 1 when q_max = 0), so multipliers and the tolerance are O(1).
 

@@ -18,7 +18,7 @@ Rules, first match wins:
    unbounded (linearly unstable and no limit cycle: nothing bounds the growth).
 
 Harmonic balance keeps only the regressing whirl, so its onset lies about 1 % off the exact
-multiblade boundary (MODEL.md section 6; at the preset below both edges of the band, so outside
+multiblade boundary (docs/model.md section 6; at the preset below both edges of the band, so outside
 it at the lower edge): in a map without time integration, a thin strip where the rest state is
 stable shows as disturbance_dependent (a tiny harmonic-balance cycle beside a stable
 rest state). Time integration, where it runs, decides such points.

@@ -39,7 +39,7 @@ PRESETS = {"tang_dowell_1986": tang_dowell_1986}
 INITIAL_CONDITIONS = ("theta_x0", "theta_z0")
 #: Every name a grid axis may take: the rotor speed, the model parameters, the disturbances.
 GRID_NAMES = ("Omega",) + PARAMETER_NAMES + INITIAL_CONDITIONS
-#: Units of each grid name (rates in Hz as in MODEL.md).
+#: Units of each grid name (rates in Hz as in docs/model.md).
 UNITS = {
     "Omega": "Hz", "nu0": "1", "eps1": "1", "eps2": "1", "eps3": "1", "P_x": "Hz", "P_z": "Hz",
     "n_b": "Hz", "n_x": "Hz", "n_z": "Hz", "m_hx": "1/rad", "m_dx": "Hz^2", "m_hz": "1/rad",
