@@ -137,6 +137,16 @@ def _lines_with_data(ax):
             and np.isfinite(np.asarray(ln.get_ydata(), float)).any() and ln.get_linestyle() != "None"]
 
 
+def _legends(fig):
+    """Every legend of a figure: the figure's own and those of its axes."""
+    return list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+
+
+def _plain(text: str) -> str:
+    """A title as one line of ordinary spaces (no line breaks, no no-break spaces)."""
+    return " ".join(text.replace("\u00a0", " ").split())
+
+
 def test_plot_kinds_are_the_contract():
     assert PLOT_KINDS == ("amplitude", "growth_rate", "map", "hb_vs_ode", "time_history",
                           "phase_plane", "spectrum", "lyapunov", "bifurcation")
@@ -169,7 +179,7 @@ def test_amplitude_one_line_per_sigma_and_branch(sweep_2d):
     assert len(_lines_with_data(ax)) == 3 * 2
     markers = [ln for ln in ax.get_lines() if ln.get_linestyle() == "None" and ln.get_marker() == "o"]
     assert len(markers) >= 3
-    legend_titles = [leg.get_title().get_text() for leg in fig.legends]
+    legend_titles = [leg.get_title().get_text() for leg in _legends(fig)]
     assert any("1/rad" in t for t in legend_titles)
     assert fig.get_suptitle().startswith("synthetic sweep")
 
@@ -209,7 +219,7 @@ def test_many_curve_values_are_subsampled_and_said():
     data = _sweep({"Omega": OMEGA, "sigma": np.linspace(0, 1, 30)}, ode=False)
     fig = amplitude(data)
     assert len(_lines_with_data(fig.axes[0])) <= 12 * 2
-    titles = [leg.get_title().get_text() for leg in fig.legends]
+    titles = [leg.get_title().get_text() for leg in _legends(fig)]
     assert any("of 30 values" in t for t in titles)
 
 
@@ -237,9 +247,10 @@ def test_map_panels_boundary_and_regime_legend(sweep_2d):
     # lower and upper band edge on each panel
     for ax in main:
         assert len([ln for ln in ax.get_lines() if ln.get_linestyle() == "--"]) == 2
-    regime_legend = main[1].get_legend()
-    labels = [t.get_text() for t in regime_legend.get_texts()]
-    assert labels == ["stable", "limit cycle", "disturbance dependent"]
+    (legend,) = _legends(fig)                               # one, below the panels
+    labels = [t.get_text() for t in legend.get_texts()]
+    assert [lbl for lbl in labels if lbl.startswith("regime: ")] == [
+        "regime: stable", "regime: limit cycle", "regime: disturbance dependent"]
     colorbars = [ax for ax in fig.axes if ax.get_label() == "<colorbar>"]
     assert len(colorbars) == 1 and "[rad]" in colorbars[0].get_ylabel()
 
@@ -257,7 +268,7 @@ def test_hb_vs_ode_has_amplitude_and_lambda(sweep_1d):
     amp_ax, lam_ax = fig.axes[:2]
     assert "[rad]" in amp_ax.get_ylabel() and "[Hz]" in lam_ax.get_ylabel()
     assert lam_ax.get_xlabel() == r"rotor speed $\Omega$ [Hz]"
-    assert "2.3 %" in fig.get_suptitle()       # 0.024 / 1.024
+    assert "2.3 %" in _plain(fig.get_suptitle())       # 0.024 / 1.024
     # the unbounded run at the top speed is a triangle, not a circle
     assert any(ln.get_marker() == "^" for ln in amp_ax.get_lines())
 
@@ -282,7 +293,7 @@ def test_time_history_caps_points_and_says_so():
     data = _histories(sigmas=tuple(np.linspace(0.1, 1.0, 9)))
     fig = time_history(data, max_points=4)
     assert len(fig.axes) == 4 * 2
-    assert "showing 4 of 9" in fig.get_suptitle()
+    assert "showing 4 of 9" in _plain(fig.get_suptitle())
     fig = time_history(data, points=[{"sigma": 0.5}])
     assert len(fig.axes) == 2
 
@@ -354,3 +365,294 @@ def test_render_defaults_write_both_formats(sweep_2d, tmp_path):
     assert len(paths) == 2 * len(default_kinds(sweep_2d))
     assert {p.suffix for p in paths} == {".png", ".pdf"}
     assert all(p.exists() and p.stat().st_size > 5_000 for p in paths)
+
+
+# One title per figure, legends inside, log axes where the data span decades -------------------
+#
+# Every plot kind, on synthetic sweeps: the title is the sweep's title followed by what the plot
+# shows (said once, wrapped at word boundaries to the figure's width), the axis scales follow
+# the data (log beyond two decades of finite positive values, linear otherwise and wherever a
+# quantity changes sign), and each legend lies inside the figure (inside its axes, or below the
+# axes without leaving part of the figure empty).
+
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
+
+from gr_jax.plots import bifurcation, lyapunov  # noqa: E402
+from gr_jax.plots import sizing as sizing_plots  # noqa: E402
+from gr_jax.plots._common import data_span, title_width  # noqa: E402
+
+
+def _decades(data: SweepData, decades: float = 4.5) -> SweepData:
+    """The same sweep with every roll amplitude multiplied by 10**(decades * (Omega - 1.1) / 1.5):
+    over the unstable band 1.11-2.63 Hz the amplitudes then span about ``decades`` decades."""
+    dims = list(data.dims)
+    omega = np.meshgrid(*data.axes.values(), indexing="ij")[dims.index("Omega")]
+    factor = 10.0 ** (decades * (omega - 1.1) / 1.5)
+    fields = dict(data.fields)
+    fields["hb/theta_x0"] = data.fields["hb/theta_x0"] * factor[..., None]
+    if "ode/theta_x_amp" in fields:
+        fields["ode/theta_x_amp"] = np.where(data.fields["ode/theta_x_amp"] > 1e-3,
+                                             data.fields["ode/theta_x_amp"] * factor, 1e-6)
+    return SweepData(data.axes, data.axis_units, fields, data.field_attrs, data.boundary, data.attrs)
+
+
+def _lyapunov_sweep(title="Lyapunov exponents of a synthetic rotor"):
+    kappa = np.array([0.1, 0.15, 0.2, 0.3, 0.5, 1.0, 3.0])
+    sigma = np.array([0.0, 0.4])
+    k = kappa[:, None] * np.ones((1, sigma.size))
+    exponent = 0.3 * np.exp(-k / 0.05) - 0.002 + 0.001 * np.sin(7 * k)     # positive, then ~0 and < 0
+    return SweepData({"kappa": kappa, "sigma": sigma}, {"kappa": "1", "sigma": "1/rad"},
+                     {"lyapunov/exponent": exponent, "lyapunov/stderr": np.full(k.shape, 0.004)},
+                     {"lyapunov/exponent": {"units": "1/s"}}, attrs={"title": title})
+
+
+def _bifurcation_sweep(title="Bifurcation diagram: synthetic hydraulic blade dampers (m_hx = 0.5)",
+                       decades: float = 0.0):
+    """Continued branches over Omega for two sigma values: a stable arc that folds at the top
+    speed and returns as an unstable cycle, and time integration at the grid speeds."""
+    sigma = np.array([0.2, 0.4])
+    s = np.linspace(0.0, 1.0, 80)
+    param = np.empty((2, 1, s.size))
+    amp = np.empty_like(param)
+    for c, sg in enumerate(sigma):
+        fold = 2.6 + 0.4 * (0.4 - sg)
+        up = s < 0.8
+        param[c, 0] = np.where(up, 1.1 + (fold - 1.1) * s / 0.8, fold - (fold - 2.6) * (s - 0.8) / 0.2)
+        amp[c, 0] = np.where(up, 1.2 / (0.5 + sg) * np.sin(np.pi * 0.9 * s / 0.8) + 0.3 * s,
+                             0.3 * (1.0 - s) / 0.2 + 0.05)
+    amp *= 10.0 ** (decades * (param - 1.1) / 1.5)
+    stable = np.broadcast_to(s < 0.8, param.shape).copy()
+    omega = np.linspace(1.0, 3.2, 23)
+    ode = np.interp(omega, param[0, 0, :64], amp[0, 0, :64], left=0.0, right=0.0)
+    ode = np.stack([ode, 0.8 * ode], axis=-1)                       # (Omega, sigma)
+    branches = {"axis": "sigma", "values": sigma, "parameter": param, "theta_x0": amp,
+                "lam": np.full(param.shape, 1.1), "stable": stable,
+                "fold_parameter": param[:, :, 63:64], "fold_theta_x0": amp[:, :, 63:64],
+                "n_points": np.full((2, 1), s.size)}
+    return SweepData({"Omega": omega, "sigma": sigma}, {"Omega": "Hz", "sigma": "1/rad"},
+                     {"ode/theta_x_amp": ode, "ode/status": np.zeros(ode.shape, np.int8)},
+                     {"ode/status": STATUS_ATTRS}, attrs={"title": title, "branches": branches})
+
+
+def _sizing_record(decades: float = 0.0, title="Smallest lag damper sigma for a peak roll limit cycle <= 1 rad"):
+    """A sizing file's dict as read_sizing_file returns it: one design variable, a roll limit."""
+    omega = np.linspace(1.2, 2.6, 141)
+    shape = np.clip(1.0 - ((omega - 1.62) / 1.0) ** 2, 0.0, None)
+    growth = 10.0 ** (decades * (omega - 1.2) / 1.4)
+    curve = lambda scale: {"theta_x0": (scale * np.sqrt(shape) * growth)[:, None],   # noqa: E731
+                           "lag_deg": (15.0 * scale * np.sqrt(shape) * growth)[:, None],
+                           "growth_rate": 0.15 * shape - 0.01}
+    n = 40
+    it = np.arange(n)
+    return {"@attrs": {"title": title},
+            "sizing": {
+                "@attrs": {"design_variables": ["sigma"], "objective": "size",
+                           "constraints": {"peak_roll_amplitude": ["max", 1.0]}, "tol": 1e-6,
+                           "converged": True, "iterations": n},
+                "initial": {"sigma": 0.5}, "optimum": {"sigma": 1.066},
+                "curves": {"Omega": omega, "initial": curve(1.27), "optimum": curve(1.0)},
+                "check": {"time_integration": {"Omega": omega[::20], "roll_amplitude": (np.sqrt(shape) * growth)[::20] * 1.01,
+                                               "lag_deg": (15 * np.sqrt(shape) * growth)[::20] * 1.01}},
+                "history": {"iteration": it, "objective": 1.0 + 1.1 * (1 - np.exp(-it / 8.0)),
+                            "constraints": (0.27 * np.exp(-it / 5.0) - 1e-4)[:, None],
+                            "residual": 10.0 ** (-7.5 * it / (n - 1)), "stage": (it >= 25).astype(int),
+                            "p": np.where(it >= 25, 256.0, 64.0), "multiplier_update": it % 10 == 9,
+                            "sigma": 0.5 + 0.566 * (1 - np.exp(-it / 8.0))},
+            }}
+
+
+def _check_title(fig, expected: str):
+    """The figure's one title says ``expected``, wrapped at word boundaries to the figure's width."""
+    text = fig.get_suptitle()
+    lines = text.split("\n")
+    assert _plain(text) == expected                   # nothing else, no word cut or glued
+    width = title_width(fig)
+    assert all(len(line) <= width for line in lines), (lines, width)
+    for line in lines:                                # no line starts or ends inside "x = v"
+        assert not line.rstrip().endswith(("=", "(")) and not line.lstrip().startswith(("=", ")"))
+    # The figure says what it is once: the description is not repeated in the title, and no
+    # axes title repeats the figure's title.
+    words = _plain(expected).lower().split()
+    for i in range(len(words) - 2):
+        phrase = " ".join(words[i:i + 3])
+        if not any(ch.isdigit() for ch in phrase) and len(phrase) > 12:
+            assert _plain(text).lower().count(phrase) == 1, phrase
+    for ax in fig.axes:
+        for loc in ("left", "center", "right"):
+            assert _plain(ax.get_title(loc=loc)).lower() not in _plain(text).lower() or not ax.get_title(loc=loc)
+
+
+def _check_layout(fig):
+    """The title and every legend lie inside the figure; a legend of an axes lies inside its axes;
+    the axes fill most of the figure's width (no half-empty figure beside a legend)."""
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    box = fig.bbox
+    tol = 2.0
+
+    def inside(b, outer):
+        return (b.x0 >= outer.x0 - tol and b.y0 >= outer.y0 - tol and b.x1 <= outer.x1 + tol
+                and b.y1 <= outer.y1 + tol)
+
+    assert inside(fig._suptitle.get_window_extent(renderer), box)
+    legends = _legends(fig)
+    for leg in legends:
+        assert inside(leg.get_window_extent(renderer), box)
+    for ax in fig.axes:
+        if ax.get_legend() is not None:
+            assert inside(ax.get_legend().get_window_extent(renderer), ax.bbox)
+    visible = [ax for ax in fig.axes if ax.get_visible()]
+    x0 = min(ax.get_tightbbox(renderer).x0 for ax in visible)
+    x1 = max(ax.get_tightbbox(renderer).x1 for ax in visible)
+    assert (x1 - x0) / box.width > 0.85, (x1 - x0) / box.width
+    return legends
+
+
+def _scales(ax):
+    return ax.get_xscale(), ax.get_yscale()
+
+
+T = "synthetic sweep"
+AMPLITUDE = f"{T} Limit-cycle roll amplitude"
+
+
+def test_data_span_is_largest_over_10th_percentile():
+    # One value near a Hopf onset does not make a branch "span decades"; a 1/sigma law does, and
+    # so do a few spectral lines above a floor.
+    onset = np.r_[1e-3, np.linspace(0.5, 1.5, 30)]
+    assert data_span(onset) < 10
+    assert data_span(np.logspace(0, 4, 50)) > 1000
+    assert data_span(np.r_[np.full(95, 1e-7), [0.8, 0.1, 0.02]]) > 1e6
+    assert data_span(np.array([np.nan, -1.0, 0.0, 2.0])) == 1.0
+
+
+@pytest.mark.parametrize("decades,scale", [(0.0, "linear"), (4.5, "log")])
+def test_amplitude_title_scale_legend(decades, scale):
+    data = _decades(_sweep({"Omega": OMEGA, "sigma": SIGMA}), decades)
+    fig = amplitude(data)
+    _check_title(fig, AMPLITUDE)
+    ax = fig.axes[0]
+    assert _scales(ax) == ("linear", scale)
+    drawn = np.concatenate([np.asarray(ln.get_ydata(), float) for ln in _lines_with_data(ax)])
+    assert (data_span(drawn) > 100) == (scale == "log")
+    (legend,) = _check_layout(fig)
+    assert legend.axes is ax                          # a handful of entries: inside the axes
+    if scale == "log":                                # runs at rest: triangles at the bottom
+        assert any(ln.get_marker() == "v" for ln in ax.get_lines())
+
+
+def test_amplitude_with_many_curves_has_one_compact_legend_below():
+    data = _sweep({"Omega": OMEGA, "sigma": np.linspace(0, 1, 30)}, ode=False)
+    fig = amplitude(data)
+    (legend,) = _check_layout(fig)
+    assert legend in fig.legends and legend._ncols >= 3
+
+
+@pytest.mark.parametrize("decades", [0.0, 4.0])
+def test_growth_rate_title_and_linear_scale_through_zero(decades):
+    data = _sweep({"Omega": OMEGA, "sigma": SIGMA})
+    fields = dict(data.fields)
+    # Sign-changing growth rates stay linear, however many decades their magnitude spans.
+    fields["linear/growth_rate"] = data.fields["linear/growth_rate"] * 10.0 ** (decades * (data.fields["linear/growth_rate"] > 0))
+    fig = growth_rate(SweepData(data.axes, data.axis_units, fields, data.field_attrs, attrs=data.attrs))
+    _check_title(fig, f"{T} Linear stability: largest real part of the multiblade eigenvalues")
+    assert _scales(fig.axes[0]) == ("linear", "linear")
+    _check_layout(fig)
+
+
+@pytest.mark.parametrize("decades,scale", [(0.0, "linear"), (4.5, "log")])
+def test_map_title_colour_scale_and_legend_below(decades, scale):
+    data = _decades(_with_boundary(_sweep({"Omega": OMEGA, "sigma": SIGMA})), decades)
+    fig = stability_map(data)
+    _check_title(fig, f"{T} Stability map")
+    main = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
+    assert all(_scales(ax) == ("linear", "linear") for ax in main)
+    (bar,) = [ax for ax in fig.axes if ax.get_label() == "<colorbar>"]
+    assert bar.get_yscale() == scale and "[rad]" in bar.get_ylabel()
+    (legend,) = _check_layout(fig)
+    assert legend in fig.legends                      # the maps fill their axes: below them
+
+
+@pytest.mark.parametrize("decades,scale", [(0.0, "linear"), (4.5, "log")])
+def test_hb_vs_ode_title_scales_legend(decades, scale):
+    fig = hb_vs_ode(_decades(_sweep({"Omega": OMEGA}, n_branch=1), decades))
+    text = _plain(fig.get_suptitle())
+    assert text.startswith(f"{T} Harmonic balance vs time integration; time integration differs")
+    _check_title(fig, text)
+    amp_ax, lam_ax = fig.axes[:2]
+    assert _scales(amp_ax) == ("linear", scale) and _scales(lam_ax) == ("linear", "linear")
+    (legend,) = _check_layout(fig)
+    assert legend.axes is amp_ax
+
+
+def test_history_kinds_titles_scales_legends(sweep_hist):
+    fig = time_history(sweep_hist)
+    _check_title(fig, "histories Time histories")
+    assert all(_scales(ax) == ("linear", "linear") for ax in fig.axes)
+    (legend,) = _check_layout(fig)                     # blades and stop, once, below the columns
+    assert [t.get_text() for t in legend.get_texts()][:1] == [
+        r"$\pm$20 deg lag stop (physical lag $\tilde\xi_k/\kappa$, $\kappa$ = 3)"]
+    fig = phase_plane(sweep_hist)
+    _check_title(fig, "histories Roll phase plane over the last quarter of the record")
+    assert all(_scales(ax) == ("linear", "linear") for ax in fig.axes)
+    _check_layout(fig)
+    fig = spectrum(sweep_hist)
+    _check_title(fig, "histories Roll spectrum (Hann taper) over the last half of the record")
+    assert all(_scales(ax) == ("linear", "log") for ax in fig.axes)
+    _check_layout(fig)
+
+
+def test_lyapunov_title_scales_legend():
+    fig = lyapunov(_lyapunov_sweep())
+    _check_title(fig, "Lyapunov exponents of a synthetic rotor Chaos indicator: largest Lyapunov "
+                      "exponent (tangent equations)")
+    assert _scales(fig.axes[0]) == ("linear", "linear")          # exponents change sign
+    (legend,) = _check_layout(fig)
+    assert legend.axes is fig.axes[0]
+
+
+@pytest.mark.parametrize("decades,scale", [(0.0, "linear"), (4.0, "log")])
+def test_bifurcation_says_bifurcation_diagram_once(decades, scale):
+    fig = bifurcation(_bifurcation_sweep(decades=decades))
+    _check_title(fig, "Bifurcation diagram: synthetic hydraulic blade dampers (m_hx = 0.5) "
+                      "Harmonic-balance branches by pseudo-arclength continuation")
+    assert _plain(fig.get_suptitle()).lower().count("bifurcation diagram") == 1
+    assert _scales(fig.axes[0]) == ("linear", scale)
+    (legend,) = _check_layout(fig)
+    assert legend.axes is fig.axes[0]
+    # Without the phrase in the sweep's title the figure says what it is.
+    fig = bifurcation(_bifurcation_sweep(title="Hydraulic blade dampers"))
+    _check_title(fig, "Hydraulic blade dampers Bifurcation diagram: harmonic-balance branches by "
+                      "pseudo-arclength continuation")
+
+
+def test_long_titles_wrap_at_word_boundaries():
+    long = ("Basin map: rotor speed x roll disturbance, dry-friction blade dampers (m_db = 0.025), "
+            "with a title long enough to need three lines at this width")
+    data = _sweep({"Omega": OMEGA, "sigma": SIGMA}, title=long)
+    fig = amplitude(data, select={"sigma": 0.4})
+    _check_title(fig, long + r" Limit-cycle roll amplitude ($\tilde\sigma$ = 0.4 1/rad)")
+    lines = fig.get_suptitle().split("\n")
+    assert len(lines) >= 3
+    assert any("(m_db\u00a0=\u00a00.025)" in line for line in lines)    # the phrase kept whole
+    _check_layout(fig)
+
+
+@pytest.mark.parametrize("decades,scale", [(0.0, "linear"), (4.0, "log")])
+def test_sizing_plots_titles_scales_legends(decades, scale):
+    record = _sizing_record(decades)
+    title = record["@attrs"]["title"]
+    fig = sizing_plots.amplitude(record)
+    _check_title(fig, f"{title} Limit cycles before and after sizing")
+    roll, lag = fig.axes
+    assert _scales(roll) == ("linear", scale) and _scales(lag) == ("linear", scale)
+    legends = _check_layout(fig)
+    assert all(leg.axes in (roll, lag) for leg in legends)
+    fig = sizing_plots.convergence(record)
+    _check_title(fig, f"{title} Optimiser convergence (converged, 40 iterations)")
+    objective, constraint, residual, design = fig.axes
+    assert objective.get_yscale() == "linear" and design.get_yscale() == "linear"
+    assert constraint.get_yscale() == "symlog"          # crosses zero and closes on it over decades
+    assert residual.get_yscale() == "log"               # 7.5 decades
+    _check_layout(fig)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import textwrap
 
 from dataclasses import dataclass
@@ -218,19 +219,135 @@ def ode_status_masks(data: SweepData):
     return settled, growing
 
 
-def set_title(fig, data: SweepData, what: str, note: str | None = None):
-    """Figure title: the sweep's title when it has one, then what the figure shows."""
-    # The sweep's title on its own line, then what the figure shows: long titles otherwise run
-    # off the figure or under a legend placed outside the axes.
-    lines = [data.title] if data.title else []
+#: Characters per inch of a title line at the suptitle's size (medium, 10 pt): DejaVu Sans
+#: averages about 14 characters an inch of running text there, so 12.5 leave a margin.
+TITLE_CHARS_PER_INCH = 12.5
+#: A no-break space: binds the words of a phrase ("m_hx = 0.5", "1.78 Hz", "Fig. 2") together.
+NBSP = "\u00a0"
+#: Units that stay on the line of the number before them.
+_UNITS = r"(?:Hz|rad|deg|s|1/rad|1/s|Hz\^2|%)"
+#: Parenthesised groups up to this many characters are not broken across lines.
+_SHORT_GROUP = 32
+
+
+def title_width(fig) -> int:
+    """Characters a title line may hold across the whole width of ``fig``."""
+    return max(30, int(fig.get_figwidth() * TITLE_CHARS_PER_INCH))
+
+
+def _bind_phrases(text: str) -> str:
+    """No-break spaces inside the phrases a line must not split (outside $...$ math only)."""
+    parts = text.split("$")
+    for k in range(0, len(parts), 2):          # the even parts are outside math
+        t = parts[k]
+        t = re.sub(r" ?(<=|>=|=|<|>) ?", lambda m: m.group(0).replace(" ", NBSP), t)
+        t = re.sub(rf"(\d) (?={_UNITS}(?![\w/]))", rf"\1{NBSP}", t)
+        t = re.sub(r"\b(Figs?\.) ", rf"\1{NBSP}", t)
+        parts[k] = t
+    text = "$".join(parts)
+    # Short groups in parentheses stay whole, wherever their math is.
+    return re.sub(r"\([^()]{1,%d}\)" % _SHORT_GROUP, lambda m: m.group(0).replace(" ", NBSP), text)
+
+
+def wrap_title(text: str, width: int) -> str:
+    """``text`` wrapped at word boundaries to ``width`` characters a line, never inside a word or
+    one of the phrases :func:`_bind_phrases` binds (a phrase longer than a line keeps its line)."""
+    return textwrap.fill(_bind_phrases(text), width, break_long_words=False, break_on_hyphens=False)
+
+
+def _drop_repeated_head(title: str | None, what: str) -> str:
+    """'bifurcation diagram: branches' under a title that already says 'Bifurcation diagram'
+    becomes 'branches': the figure says what it is once."""
+    head, sep, rest = what.partition(": ")
+    if sep and title and head.lower() in title.lower():
+        return rest
+    return what
+
+
+def figure_title(fig, title: str | None, what: str, note: str | None = None) -> str:
+    """The one title of a figure, as a left-aligned suptitle: the sweep's ``title`` (when there is
+    one), then what the figure shows, then an optional ``note``, as one text wrapped at word
+    boundaries to the figure's width. Returns the text set (no-break spaces included)."""
+    what = _drop_repeated_head(title, what)
     subject = what[:1].upper() + what[1:]
+    if note:
+        subject += "; " + note
+    width = title_width(fig)
+    lines = ([wrap_title(title, width)] if title else []) + [wrap_title(subject, width)]
+    text = "\n".join(lines)
+    fig.suptitle(text, fontsize="medium", x=0.01, ha="left")
+    return text
+
+
+def set_title(fig, data: SweepData, what: str, note: str | None = None) -> str:
+    """Figure title: the sweep's title when it has one, then what the figure shows (with the
+    values of axes fixed by ``select``)."""
     fixed = [value_text(data, n, v) for n, v in data.attrs.get("selected", {}).items()]
     if fixed:
-        subject += " (" + ", ".join(fixed) + ")"
-    lines.append(subject)
-    if note:
-        lines.append(note)
-    # Left-aligned and wrapped to ~60 % of the width, clear of a legend outside the top right.
-    width = max(40, int(fig.get_figwidth() * 6.5))
-    text = "\n".join(textwrap.fill(line, width) for line in lines)
-    fig.suptitle(text, fontsize="medium", x=0.01, ha="left")
+        what += " (" + ", ".join(fixed) + ")"
+    return figure_title(fig, data.title, what, note)
+
+
+#: A positive quantity whose largest value exceeds its 10th percentile (:func:`data_span`) by
+#: more than this ratio is drawn on a log axis.
+LOG_SPAN = 100.0
+
+
+def data_span(*arrays) -> float:
+    """Ratio of the largest to the 10th percentile of the finite positive values of ``arrays``
+    (1.0 with fewer than two). The 10th percentile, not the smallest value: a limit-cycle branch
+    born at a Hopf onset reaches zero amplitude continuously, so its smallest grid value only
+    says how close a grid point fell to the onset; the largest value stays, so a few lines above
+    a floor (a spectrum) count in full."""
+    vals = np.concatenate([np.asarray(a, float).ravel() for a in arrays if a is not None] or [np.zeros(0)])
+    vals = vals[np.isfinite(vals) & (vals > 0)]
+    if vals.size < 2:
+        return 1.0
+    lo = np.percentile(vals, 10.0)
+    return float(vals.max() / lo) if lo > 0 else float("inf")
+
+
+def choose_scale(*arrays) -> str:
+    """"log" for a positive quantity spanning more than two decades (:func:`data_span`), else
+    "linear"; a quantity that changes sign (growth rates, angles, exponents) stays linear, so its
+    zero crossing reads as it is."""
+    vals = np.concatenate([np.asarray(a, float).ravel() for a in arrays if a is not None] or [np.zeros(0)])
+    vals = vals[np.isfinite(vals)]
+    if vals.size == 0 or np.any(vals < 0):
+        return "linear"
+    return "log" if data_span(vals) > LOG_SPAN else "linear"
+
+
+def scale_axis(ax, which: str, *arrays, bottom_zero: bool = False, headroom: float = 1.0) -> str:
+    """Set the ``which`` ("x" or "y") scale of ``ax`` from its data by :func:`choose_scale`, and
+    the limits that go with it: on a log axis from half the smallest positive value drawn (never
+    below 1e-6 of the largest) to ``headroom`` times the largest; on a linear axis from zero when
+    ``bottom_zero`` (an amplitude), with the same headroom. Returns the scale."""
+    scale = choose_scale(*arrays)
+    vals = np.concatenate([np.asarray(a, float).ravel() for a in arrays if a is not None] or [np.zeros(0)])
+    vals = vals[np.isfinite(vals)]
+    setter = ax.set_yscale if which == "y" else ax.set_xscale
+    lim = ax.set_ylim if which == "y" else ax.set_xlim
+    setter(scale)
+    if scale == "log":
+        pos = vals[vals > 0]
+        top = float(pos.max())
+        lim(max(0.5 * float(pos.min()), 1e-6 * top), top * (1.5 if headroom > 1 else 1.15))
+    elif bottom_zero:
+        top = float(vals.max()) if vals.size else 0.0
+        lim(0.0, headroom * top if top > 0 else 1.0)
+    return scale
+
+
+#: At most this many legend entries go inside the axes; more make one legend below them.
+MAX_INSIDE_ENTRIES = 9
+
+
+def place_legend(fig, ax, handles, labels, *, title: str | None = None, loc: str = "best"):
+    """One legend: inside ``ax`` (``loc``, "best" by default) when it has at most
+    MAX_INSIDE_ENTRIES entries, else below the axes of the figure in several columns."""
+    kw = dict(fontsize="small", title_fontsize="small", title=title)
+    if len(handles) <= MAX_INSIDE_ENTRIES:
+        return ax.legend(handles, labels, loc=loc, framealpha=0.9, **kw)
+    ncols = min(6, -(-len(handles) // 3))
+    return fig.legend(handles, labels, loc="outside lower center", ncols=ncols, **kw)

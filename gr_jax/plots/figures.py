@@ -5,15 +5,16 @@ from __future__ import annotations
 
 import numpy as np
 from matplotlib import colormaps, patheffects
-from matplotlib.colors import BoundaryNorm, ListedColormap
+from matplotlib.colors import BoundaryNorm, ListedColormap, LogNorm
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.transforms import blended_transform_factory
 
 from ._common import (
-    Layout, axis_label, curve_colors, field_units, gappy_line, hb_branches, line_layout,
-    ode_status_masks, panel_figure, set_title, symbol, value_text,
+    Layout, axis_label, choose_scale, curve_colors, field_units, gappy_line, hb_branches,
+    line_layout, ode_status_masks, panel_figure, place_legend, scale_axis, set_title, symbol,
+    value_text,
 )
 from .data import SweepData
 
@@ -40,24 +41,28 @@ def _prepare(data: SweepData, select):
     return data.sel(**select) if select else data
 
 
-def _curve_legend(fig, data: SweepData, layout: Layout, colors, loc="outside right upper", extra_note=""):
-    """Legend of the curve colours (beside the axes), titled with the curve axis and its unit."""
+def _curve_entries(data: SweepData, layout: Layout, colors):
+    """(handles, labels, legend title) of the curve colours, titled with the curve axis and its unit."""
     if layout.curves is None:
-        return None
+        return [], [], None
     values = data.axes[layout.curves]
     handles = [Line2D([], [], color=c, lw=2) for c in colors]
     labels = [f"{values[i]:.4g}" for i in layout.curve_index]
     title = axis_label(data, layout.curves)
     if layout.curve_index.size < values.size:
         title += f"\n({layout.curve_index.size} of {values.size} values)"
-    title += extra_note
-    return fig.legend(handles, labels, title=title, loc=loc, fontsize="small", title_fontsize="small")
+    return handles, labels, title
 
 
-def _method_legend(fig, entries, loc="outside right lower"):
-    handles = [h for h, _ in entries]
-    labels = [lbl for _, lbl in entries]
-    return fig.legend(handles, labels, loc=loc, fontsize="small")
+def _legend(fig, ax, data: SweepData, layout: Layout, colors, entries, loc="best"):
+    """One legend for the figure: the curve colours (titled with the curve axis), then the
+    method or style ``entries`` [(handle, label)]; inside ``ax`` when it fits (place_legend)."""
+    handles, labels, title = _curve_entries(data, layout, colors)
+    handles += [h for h, _ in entries]
+    labels += [lbl for _, lbl in entries]
+    if not handles:
+        return None
+    return place_legend(fig, ax, handles, labels, title=title, loc=loc)
 
 
 def _panel_title(ax, data: SweepData, layout: Layout, p: int):
@@ -65,34 +70,57 @@ def _panel_title(ax, data: SweepData, layout: Layout, p: int):
         ax.set_title(value_text(data, layout.panels, data.axes[layout.panels][p]), fontsize="medium")
 
 
-def _ode_points(ax, x, y, settled, growing, color, label_growing: bool):
-    """Time-integration amplitudes as markers; growing or unbounded runs as triangles at the top."""
+#: A time-integration amplitude [rad] above which a settled run is on a limit cycle, not at rest.
+LIMIT_CYCLE_AMPLITUDE = 1e-2
+
+
+def _on_cycle(amp, settled):
+    """Settled time-integration amplitudes of runs on a limit cycle (NaN elsewhere): the values
+    that decide an amplitude axis's scale (a run at rest has no cycle to measure)."""
+    amp = np.asarray(amp, float)
+    return np.where(settled & (amp > LIMIT_CYCLE_AMPLITUDE), amp, np.nan)
+
+
+def _ode_points(ax, x, y, settled, growing, color, log: bool):
+    """Time-integration amplitudes as markers; growing or unbounded runs as triangles at the top;
+    on a log axis, settled runs below it (at rest) as triangles pointing down at the bottom."""
     y = np.asarray(y, float)
     ok = settled & np.isfinite(y)
+    trans = blended_transform_factory(ax.transData, ax.transAxes)
+    if log:
+        rest = ok & (y < ax.get_ylim()[0])
+        ok &= ~rest
+        if rest.any():
+            ax.plot(x[rest], np.full(rest.sum(), 0.02), ls="none", marker="v", ms=5, mfc="none",
+                    color=color, transform=trans, clip_on=False)
     ax.plot(x[ok], y[ok], ls="none", marker="o", ms=4.5, mfc="none", mew=1.2, color=color)
     if growing.any():
-        trans = blended_transform_factory(ax.transData, ax.transAxes)
         ax.plot(x[growing], np.full(growing.sum(), 0.98), ls="none", marker="^", ms=5, color=color,
                 transform=trans, clip_on=False)
 
 
-def _amplitude_axes(ax, data, layout, p, colors, hb_amp, ode_amp, settled, growing):
+def _amplitude_axes(ax, data, layout, p, colors, hb_amp, ode_amp, settled, growing) -> str:
+    """Draw one panel of amplitudes; the y scale from the harmonic-balance branches and the runs
+    on a limit cycle (log beyond two decades), with headroom for the growing-run triangles."""
     x = data.axes[layout.x]
+    cycles = [hb_amp[p] if hb_amp is not None else None,
+              _on_cycle(ode_amp[p], settled[p]) if ode_amp is not None else None]
+    if all(c is None or not np.isfinite(c).any() for c in cycles) and ode_amp is not None:
+        cycles = [ode_amp[p]]
+    yscale = scale_axis(ax, "y", *cycles, bottom_zero=True, headroom=1.12)
     for color, c in zip(colors, layout.curve_index):
         if hb_amp is not None:
             for b in range(hb_amp.shape[-1]):
                 gappy_line(ax, x, hb_amp[p, c, :, b], color=color, lw=1.6)
         if ode_amp is not None:
-            _ode_points(ax, x, ode_amp[p, c], settled[p, c], growing[p, c], color, False)
+            _ode_points(ax, x, ode_amp[p, c], settled[p, c], growing[p, c], color, yscale == "log")
     ax.set_xlabel(axis_label(data, layout.x))
-    # Headroom above the largest amplitude for the growing-run triangles at the top edge.
-    finite = [a[p][np.isfinite(a[p])] for a in (hb_amp, ode_amp) if a is not None]
-    top = max((float(f.max()) for f in finite if f.size), default=0.0)
-    ax.set_ylim(0.0, 1.12 * top if top > 0 else 1.0)
-    ax.grid(alpha=0.3)
+    scale_axis(ax, "x", x)
+    ax.grid(alpha=0.3, which="major")
+    return yscale
 
 
-def _method_entries(hb: bool, ode: bool, growing: bool):
+def _method_entries(hb: bool, ode: bool, growing: bool, rest: bool = False):
     entries = []
     if hb:
         entries.append((Line2D([], [], color="0.3", lw=1.6), "harmonic balance (every branch)"))
@@ -102,6 +130,9 @@ def _method_entries(hb: bool, ode: bool, growing: bool):
     if ode and growing:
         entries.append((Line2D([], [], color="0.3", ls="none", marker="^"),
                         "time integration: growing / unbounded"))
+    if ode and rest:
+        entries.append((Line2D([], [], color="0.3", ls="none", marker="v", mfc="none"),
+                        "time integration: at rest (below the axis)"))
     return entries
 
 
@@ -133,12 +164,14 @@ def amplitude(data: SweepData, *, x: str | None = None, curves: str | None = Non
     colors = curve_colors(layout.curve_index.size)
     fig, panels_ax = panel_figure(layout.panel_index.size)
     unit = field_units(data, "hb/theta_x0" if has_hb else "ode/theta_x_amp", "rad")
+    rest = False
     for p, (ax,) in enumerate(panels_ax):
-        _amplitude_axes(ax, data, layout, p, colors, hb_amp, ode_amp, settled, growing)
+        scale = _amplitude_axes(ax, data, layout, p, colors, hb_amp, ode_amp, settled, growing)
+        rest |= scale == "log" and any(ln.get_marker() == "v" for ln in ax.get_lines())
         ax.set_ylabel(f"{ROLL_AMPLITUDE if has_hb else ROLL_AMPLITUDE_ODE} [{unit}]")
         _panel_title(ax, data, layout, p)
-    _curve_legend(fig, data, layout, colors)
-    _method_legend(fig, _method_entries(has_hb, has_ode, bool(growing.any())))
+    _legend(fig, panels_ax[0][0], data, layout, colors,
+            _method_entries(has_hb, has_ode, bool(growing.any()), rest))
     set_title(fig, data, "limit-cycle roll amplitude")
     return fig
 
@@ -198,22 +231,21 @@ def growth_rate(data: SweepData, *, x: str | None = None, curves: str | None = N
                 ax.axvspan(lo, hi, color="C3" if len(curve_index) == 1 else color, alpha=0.12, lw=0)
         ax.set_xlabel(axis_label(data, layout.x))
         ax.set_ylabel(f"linear growth rate [{unit}]")
+        scale_axis(ax, "x", xv)
+        scale_axis(ax, "y", g[p, curve_index])
         ax.grid(alpha=0.3)
         _panel_title(ax, data, layout, p)
     ax0 = panels_ax[0][0]
+    band = (Patch(color="C3" if len(curve_index) == 1 else "0.5", alpha=0.2), "linearly unstable")
     if all_same:
         values = data.axes[layout.curves]
-        ax0.legend([Line2D([], [], color="k", lw=1.6), Patch(color="C3", alpha=0.2)],
-                   [f"every {symbol(layout.curves)} ({values.size} values: no linear effect)",
-                    "linearly unstable"], loc="upper right", fontsize="small")
+        ax0.legend([Line2D([], [], color="k", lw=1.6), band[0]],
+                   [f"every {symbol(layout.curves)} ({values.size} values: no linear effect)", band[1]],
+                   loc="best", fontsize="small")
     else:
-        _curve_legend(fig, data, Layout(layout.x, layout.curves, layout.panels, curve_index,
-                                        layout.panel_index), colors,
-                      extra_note="\nshaded: linearly unstable" if layout.curves else "")
-        if layout.curves is None:
-            ax0.legend([Patch(color="C3", alpha=0.2)], ["linearly unstable"], loc="upper right",
-                       fontsize="small")
-    set_title(fig, data, "linear stability (multiblade eigenvalues)")
+        _legend(fig, ax0, data, Layout(layout.x, layout.curves, layout.panels, curve_index,
+                                       layout.panel_index), colors, [band])
+    set_title(fig, data, "linear stability: largest real part of the multiblade eigenvalues")
     return fig
 
 
@@ -273,17 +305,29 @@ def _overlay_boundary(ax, data: SweepData, x: str, y: str) -> bool:
     return True
 
 
+#: Markers on a threshold curve at most (every k-th column beyond): a fine map keeps a line.
+MAX_CURVE_MARKERS = 25
+
+_HB_THRESHOLD_STYLE = dict(color="w", lw=1.4, ls="--",
+                           path_effects=[patheffects.withStroke(linewidth=2.8, foreground="k")])
+
+
 def _overlay_threshold(ax, data: SweepData, x: str, y: str) -> bool:
     """Disturbance thresholds over a (column axis, theta_x0) map: time integration and HB."""
     t = data.attrs.get("threshold")
     if not t or y != "theta_x0" or t.get("axis") != x:
         return False
     values = np.asarray(t["values"], float)
-    ax.plot(values, np.asarray(t["threshold"], float), color="k", lw=1.6, marker="s", ms=3.5)
+    every = max(1, -(-values.size // MAX_CURVE_MARKERS))
+    ax.plot(values, np.asarray(t["threshold"], float), color="k", lw=1.6, marker="s", ms=3.5,
+            markevery=every)
     hb = np.asarray(t["hb_threshold"], float)
     applies = np.asarray(t["hb_applies"], bool)
-    ax.plot(values, hb, color="w", lw=1.4, ls="--")
-    ax.plot(values[applies], hb[applies], ls="none", marker="o", ms=4, mfc="w", mec="k")
+    ax.plot(values, hb, **_HB_THRESHOLD_STYLE)
+    marks = np.zeros(values.size, bool)
+    marks[::every] = True
+    marks &= applies
+    ax.plot(values[marks], hb[marks], ls="none", marker="o", ms=4, mfc="w", mec="k")
     return True
 
 
@@ -316,6 +360,9 @@ def stability_map(data: SweepData, *, x: str | None = None, y: str | None = None
         return a if transpose else a.T
 
     amp, amp_label = _map_amplitude(data, amplitude_source)
+    # The colour scale from the limit cycles: runs at rest (time integration) have none.
+    amp_scale = None if amp is None else (
+        np.where(amp > LIMIT_CYCLE_AMPLITUDE, amp, np.nan) if "time integration" in amp_label else amp)
     has_regime = data.has("map/regime")
     panels = []
     if amp is not None:
@@ -333,12 +380,18 @@ def stability_map(data: SweepData, *, x: str | None = None, y: str | None = None
     fig = Figure(figsize=(5.6 * len(panels) + 1.0, 4.6), layout="constrained")
     axs = fig.subplots(1, len(panels), squeeze=False, sharey=True)[0]
     drew_boundary = False
+    regime_entries = None
     for ax, panel in zip(axs, panels):
         if panel == "amplitude":
             cmap = colormaps["viridis"].with_extremes(bad="0.82")
+            norm = None
+            if choose_scale(amp_scale) == "log":
+                pos = amp_scale[np.isfinite(amp_scale) & (amp_scale > 0)]
+                norm = LogNorm(vmin=max(float(pos.min()), 1e-4 * float(pos.max())), vmax=float(pos.max()))
+                cmap = cmap.with_extremes(under=cmap(0.0), bad="0.82")
             mesh = ax.pcolormesh(xe, ye, grid(np.ma.masked_invalid(amp)), cmap=cmap, shading="flat",
-                                 vmin=0.0, **_MESH)
-            fig.colorbar(mesh, ax=ax, label=amp_label)
+                                 norm=norm, **({} if norm else {"vmin": 0.0}), **_MESH)
+            fig.colorbar(mesh, ax=ax, label=amp_label, extend="min" if norm else "neither")
             ax.set_title("roll amplitude", fontsize="medium")
         elif panel == "growth":
             g = np.asarray(data.fields["linear/growth_rate"], float)
@@ -348,7 +401,7 @@ def stability_map(data: SweepData, *, x: str | None = None, y: str | None = None
             fig.colorbar(mesh, ax=ax, label=f"linear growth rate [{field_units(data, 'linear/growth_rate', 'Hz')}]")
             ax.set_title("linear growth rate", fontsize="medium")
         else:
-            _regime_panel(fig, ax, data, xe, ye, grid)
+            regime_entries = _regime_panel(fig, ax, data, xe, ye, grid)
         if _overlay_boundary(ax, data, x, y):
             drew_boundary = True
         drew_threshold = _overlay_threshold(ax, data, x, y)
@@ -365,12 +418,17 @@ def stability_map(data: SweepData, *, x: str | None = None, y: str | None = None
         handles.append(Line2D([], [], **_BOUNDARY_STYLE))
         labels.append(r"linear stability boundary ($\Omega$ band edges)")
     if drew_threshold:
-        handles += [Line2D([], [], color="k", lw=1.6, marker="s", ms=3.5), Line2D([], [], color="0.5", lw=1.4, ls="--"),
+        handles += [Line2D([], [], color="k", lw=1.6, marker="s", ms=3.5), Line2D([], [], **_HB_THRESHOLD_STYLE),
                     Line2D([], [], ls="none", marker="o", ms=4, mfc="w", mec="k")]
         labels += ["disturbance threshold (time integration, bisection)", "harmonic-balance threshold cycle",
                    "HB cycle within 10 % of the time-domain one"]
+    if regime_entries:
+        handles += regime_entries[0]
+        labels += regime_entries[1]
     if handles:
-        axs[0].legend(handles, labels, loc="lower left", fontsize="small", framealpha=0.85)
+        # One legend below the panels: the maps fill their axes, there is no room inside.
+        fig.legend(handles, labels, loc="outside lower center", fontsize="small",
+                   ncols=len(handles) if len(handles) <= 5 else -(-len(handles) // 2))
     set_title(fig, data, "stability map")
     return fig
 
@@ -390,14 +448,9 @@ def _regime_panel(fig, ax, data: SweepData, xe, ye, grid):
     ax.pcolormesh(xe, ye, grid(pos), cmap=cmap, norm=norm, shading="flat", **_MESH)
     present = [c for c in codes if np.any(regime == c)]
     handles = [Patch(facecolor=colors[codes.index(c)], edgecolor="0.5") for c in present]
-    labels = [meanings[c].replace("_", " ") for c in present]
-    ax.legend(handles, labels, title="regime", loc="upper left", bbox_to_anchor=(1.01, 1.0),
-              fontsize="small", title_fontsize="small", borderaxespad=0.0)
+    labels = ["regime: " + meanings[c].replace("_", " ") for c in present]
     ax.set_title("regime", fontsize="medium")
-
-
-#: A time-integration amplitude [rad] above which a settled run is on a limit cycle, not at rest.
-LIMIT_CYCLE_AMPLITUDE = 1e-2
+    return handles, labels
 
 
 def hb_vs_ode(data: SweepData, *, x: str | None = None, curves: str | None = None,
@@ -425,7 +478,8 @@ def hb_vs_ode(data: SweepData, *, x: str | None = None, curves: str | None = Non
     fig = Figure(figsize=(6.8, 6.6 if has_lam else 4.4), layout="constrained")
     axs = fig.subplots(2 if has_lam else 1, 1, squeeze=False, sharex=True)[:, 0]
     ax = axs[0]
-    _amplitude_axes(ax, data, layout, 0, colors, hb_amp, ode_amp, settled, growing)
+    scale = _amplitude_axes(ax, data, layout, 0, colors, hb_amp, ode_amp, settled, growing)
+    rest = scale == "log" and any(ln.get_marker() == "v" for ln in ax.get_lines())
     ax.set_ylabel(f"{ROLL_AMPLITUDE} [{field_units(data, 'hb/theta_x0', 'rad')}]")
     if has_lam:
         ax.set_xlabel("")
@@ -443,9 +497,10 @@ def hb_vs_ode(data: SweepData, *, x: str | None = None, curves: str | None = Non
                          mew=1.2, color=color)
         lax.set_xlabel(axis_label(data, layout.x))
         lax.set_ylabel(f"{LAMBDA} [{field_units(data, 'hb/lam', 'Hz')}]")
+        lam_drawn = [np.asarray(ln.get_ydata(), float) for ln in lax.get_lines()]
+        scale_axis(lax, "y", *lam_drawn)
         lax.grid(alpha=0.3)
-    _curve_legend(fig, data, layout, colors)
-    _method_legend(fig, _method_entries(True, True, bool(growing.any())))
+    _legend(fig, ax, data, layout, colors, _method_entries(True, True, bool(growing.any()), rest))
     # Relative difference: each run that settled on a limit cycle (not one still decaying towards
     # rest, whose amplitude at t_end only says how slowly it decays) against the nearest
     # harmonic-balance branch.
@@ -459,7 +514,8 @@ def hb_vs_ode(data: SweepData, *, x: str | None = None, curves: str | None = Non
     note = None
     if ok.any():
         rel = np.max(diff[ok] / ode_amp[0][ok])
-        note = f"largest |HB - time integration| / time integration: {100 * rel:.1f} % ({ok.sum()} points)"
+        note = (f"time integration differs from the nearest branch by at most {100 * rel:.1f} % "
+                f"({ok.sum()} points on a limit cycle)")
     set_title(fig, data, "harmonic balance vs time integration", note)
     return fig
 
@@ -497,14 +553,15 @@ def lyapunov(data: SweepData, *, x: str | None = None, curves: str | None = None
             ax.plot(xv[~chaotic], e[~chaotic], ls="none", marker="o", ms=5, mfc="none", mew=1.1, color=color)
         ax.set_xlabel(axis_label(data, layout.x))
         ax.set_ylabel(f"largest Lyapunov exponent [{unit}]")
+        scale_axis(ax, "x", xv)
+        scale_axis(ax, "y", exponent[p, layout.curve_index])
         ax.grid(alpha=0.3)
         _panel_title(ax, data, layout, p)
-    _curve_legend(fig, data, layout, colors)
-    fig.legend([Line2D([], [], ls="none", marker="o", ms=5, color="k"),
-                Line2D([], [], ls="none", marker="o", ms=5, mfc="none", color="k"),
-                Patch(color="k", alpha=0.15)],
-               [f"chaotic (> {CHAOS_SIGMAS:g} standard errors above 0)", "torus (0) or locked (< 0)",
-                "2 standard errors"], loc="outside right lower", fontsize="small")
+    _legend(fig, panels_ax[0][0], data, layout, colors, [
+        (Line2D([], [], ls="none", marker="o", ms=5, color="k"),
+         f"chaotic (> {CHAOS_SIGMAS:g} standard errors above 0)"),
+        (Line2D([], [], ls="none", marker="o", ms=5, mfc="none", color="k"), "torus (0) or locked (< 0)"),
+        (Patch(color="k", alpha=0.15), "2 standard errors")])
     set_title(fig, data, "chaos indicator: largest Lyapunov exponent (tangent equations)")
     return fig
 
@@ -529,6 +586,10 @@ def bifurcation(data: SweepData, *, select: dict[str, float] | None = None) -> F
     colors = curve_colors(values.size)
     fig = Figure(figsize=(7.6, 4.8), layout="constrained")
     ax = fig.subplots()
+    ode_cycles = None
+    if data.has("ode/theta_x_amp"):
+        settled, _ = ode_status_masks(data)
+        ode_cycles = _on_cycle(data.fields["ode/theta_x_amp"], settled)
     for c, color in enumerate(colors):
         for b in range(p.shape[1]):
             ok = np.isfinite(p[c, b]) & np.isfinite(a[c, b])
@@ -544,8 +605,14 @@ def bifurcation(data: SweepData, *, select: dict[str, float] | None = None) -> F
         fp = np.asarray(branches["fold_parameter"], float)[c].reshape(-1)
         fa = np.asarray(branches["fold_theta_x0"], float)[c].reshape(-1)
         ax.plot(fp, fa, ls="none", marker="x", ms=7, mew=1.6, color=color)
+    yscale = scale_axis(ax, "y", a, ode_cycles, bottom_zero=True, headroom=1.05)
+    scale_axis(ax, "x", p)
+    ode_drawn = False
     if data.has("ode/theta_x_amp") and "Omega" in data.axes:
+        ode_drawn = True
         amp = np.asarray(data.fields["ode/theta_x_amp"], float)
+        if yscale == "log":        # runs at rest sit below a log axis
+            amp = np.where(amp > LIMIT_CYCLE_AMPLITUDE, amp, np.nan)
         dims = list(data.dims)
         if axis and axis in dims:
             amp = np.moveaxis(amp, [dims.index(axis), dims.index("Omega")], [0, 1])
@@ -555,17 +622,16 @@ def bifurcation(data: SweepData, *, select: dict[str, float] | None = None) -> F
             ax.plot(data.axes["Omega"], amp[c], ls="none", marker="o", ms=4.5, mfc="none", mew=1.1, color=color)
     ax.set_xlabel(axis_label(data, "Omega"))
     ax.set_ylabel(f"{ROLL_AMPLITUDE} [rad]")
-    ax.set_ylim(bottom=0.0)
     ax.grid(alpha=0.3)
     handles = [Line2D([], [], color="k", lw=1.6), Line2D([], [], color="k", lw=1.6, ls="--"),
                Line2D([], [], ls="none", marker="x", ms=7, mew=1.6, color="k")]
     labels = ["stable limit cycle (slow flow)", "unstable limit cycle", "fold"]
-    if data.has("ode/theta_x_amp"):
+    if ode_drawn:
         handles.append(Line2D([], [], ls="none", marker="o", ms=4.5, mfc="none", color="k"))
         labels.append("time integration")
-    fig.legend(handles, labels, loc="outside right lower", fontsize="small")
     if axis:
-        fig.legend([Line2D([], [], color=col, lw=1.6) for col in colors],
-                   [value_text(data, axis, v) for v in values], loc="outside right upper", fontsize="small")
-    set_title(fig, data, "bifurcation diagram: harmonic-balance branches by continuation")
+        handles = [Line2D([], [], color=col, lw=1.6) for col in colors] + handles
+        labels = [value_text(data, axis, v) for v in values] + labels
+    place_legend(fig, ax, handles, labels)
+    set_title(fig, data, "bifurcation diagram: harmonic-balance branches by pseudo-arclength continuation")
     return fig

@@ -7,11 +7,15 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.transforms import blended_transform_factory
 
-from ._common import MAX_HISTORY_POINTS, evenly_spaced, panel_figure, point_text, set_title
+from ._common import (
+    MAX_HISTORY_POINTS, evenly_spaced, panel_figure, point_text, scale_axis, set_title,
+)
 from .data import SweepData
 
 #: The model's lag stop [deg] (MODEL.md section 1), drawn on physical lag angles.
 LAG_STOP_DEG = 20.0
+#: Scaled lag [rad] below which the blades are at rest over the lag window (no phase to quote).
+LAG_AT_REST = 1e-4
 
 
 def _history_points(data: SweepData, kind: str, points, max_points: int):
@@ -100,14 +104,16 @@ def time_history(data: SweepData, *, points=None, kappa: float | None = None,
     lag_part = _final_part(t, lag_window, 0.1)
     phase = (np.asarray(data.fields["ode/inter_blade_phase"], float)
              if data.has("ode/inter_blade_phase") else None)
+    entries = {}
     for row, idx in enumerate(indices):
         ax = axs[row, 0]
-        ax.plot(t, theta[idx], color="k", lw=0.8, label=r"roll $\theta_x$")
+        line = ax.plot(t, theta[idx], color="k", lw=0.8)[0]
         if theta_z is not None:
-            ax.plot(t, theta_z[idx], color="C1", lw=0.8, label=r"pitch $\theta_z$")
-            ax.legend(loc="upper right", fontsize="small")
+            entries[r"roll $\theta_x$"] = line
+            entries[r"pitch $\theta_z$"] = ax.plot(t, theta_z[idx], color="C1", lw=0.8)[0]
         ax.set_ylabel(r"roll $\theta_x$ [rad]" if theta_z is None else "fuselage angle [rad]")
         ax.set_title(point_text(data, idx), fontsize="small", loc="left")
+        scale_axis(ax, "y", theta[idx], None if theta_z is None else theta_z[idx])
         ax.grid(alpha=0.3)
         if xi is None:
             continue
@@ -116,26 +122,33 @@ def time_history(data: SweepData, *, points=None, kappa: float | None = None,
         lag = xi[idx]
         if lag.ndim == 1:
             lag = lag[:, None]
+        moving = bool(np.nanmax(np.abs(lag[lag_part]), initial=0.0) > LAG_AT_REST)
         if k is not None:
             lag = np.degrees(lag / k)
-            for s in (-1, 1):
-                lax.axhline(s * LAG_STOP_DEG, color="C3", ls=":", lw=0.9)
+            for sgn in (-1, 1):
+                stop = lax.axhline(sgn * LAG_STOP_DEG, color="C3", ls=":", lw=0.9)
+            entries[fr"$\pm${LAG_STOP_DEG:g} deg lag stop (physical lag $\tilde\xi_k/\kappa$, $\kappa$ = {k:.3g})"] = stop
             lax.set_ylabel(r"blade lag $\xi_k$ [deg]")
         else:
             lax.set_ylabel(r"scaled blade lag $\tilde\xi_k$ [rad]")
         for b in range(lag.shape[-1]):
-            lax.plot(t[lag_part], lag[lag_part, b], lw=1.0, color=f"C{b % 10}", label=fr"$\xi_{{{b + 1}}}$")
+            entries[fr"blade {b + 1}, $\xi_{{{b + 1}}}$"] = lax.plot(
+                t[lag_part], lag[lag_part, b], lw=1.0, color=f"C{b % 10}", label=fr"$\xi_{{{b + 1}}}$")[0]
+        scale_axis(lax, "y", lag[lag_part])
         lax.grid(alpha=0.3)
-        if phase is not None and np.isfinite(phase[idx]).any():
+        if phase is not None and np.isfinite(phase[idx]).any() and moving:
             steps = ", ".join(f"{v:.0f}" for v in np.degrees(np.atleast_1d(phase[idx])))
             lax.set_title(f"phase steps between blades: {steps} deg", fontsize="small", loc="left")
-        if row == 0:
-            lax.legend(loc="upper right", fontsize="small", ncols=min(lag.shape[-1], 4))
-            if k is not None:
-                lax.set_title(fr"physical lag ($\kappa$ = {k:.3g}); dotted: $\pm${LAG_STOP_DEG:g} deg stop",
-                              fontsize="small", loc="right")
+        elif not moving:
+            lax.set_title("blades at rest", fontsize="small", loc="left")
     for ax in axs[-1]:
         ax.set_xlabel("time $t$ [s]")
+    for ax in axs.ravel():
+        scale_axis(ax, "x", ax.get_lines()[0].get_xdata() if ax.get_lines() else None)
+    if entries:
+        # One legend for every row, below the columns: the lag curves fill their axes.
+        fig.legend(list(entries.values()), list(entries), loc="outside lower center",
+                   ncols=len(entries), fontsize="small")
     set_title(fig, data, "time histories", note)
     return fig
 
@@ -174,6 +187,8 @@ def phase_plane(data: SweepData, *, window: float | None = None, points=None,
             continue
         rate = np.gradient(th, ts, edge_order=2)
         ax.plot(th, rate, color="k", lw=0.6)
+        scale_axis(ax, "x", th)
+        scale_axis(ax, "y", rate)
         ax.axhline(0.0, color="0.6", lw=0.6)
         ax.axvline(0.0, color="0.6", lw=0.6)
     span = "the last quarter of the record" if window is None else f"the last {window:g} s"
@@ -221,7 +236,7 @@ def spectrum(data: SweepData, *, window: float | None = None, points=None,
     for ax, idx in zip(axs, indices):
         ax.set_title(point_text(data, idx), fontsize="small", loc="left")
         ax.set_ylabel(r"$|\theta_x|$ amplitude [rad]")
-        ax.grid(alpha=0.3, which="both")
+        ax.grid(alpha=0.3)
         ts, th = _roll_segment(data, t, idx, window, 0.5)
         if ts is None:
             ax.text(0.5, 0.5, "too few samples in the window", transform=ax.transAxes, ha="center")
@@ -229,8 +244,11 @@ def spectrum(data: SweepData, *, window: float | None = None, points=None,
         f, amp = _amplitude_spectrum(ts, th)
         peak = float(np.max(amp[1:])) if amp.size > 1 else 0.0
         floor = peak * 1e-7 if peak > 0 else 1e-12
-        ax.semilogy(f[1:], np.maximum(amp[1:], floor), color="k", lw=0.8)
-        ax.set_ylim(floor, peak * 3 if peak > 0 else 1.0)
+        shown = np.maximum(amp[1:], floor)
+        ax.plot(f[1:], shown, color="k", lw=0.8)
+        scale_axis(ax, "x", f[1:])
+        if scale_axis(ax, "y", shown) == "log":
+            ax.set_ylim(floor, peak * 3 if peak > 0 else 1.0)
         lam = float(lam_field[idx]) if lam_field is not None else np.nan
         lam_from = "ode/lam"
         if not np.isfinite(lam) and amp.size > 1:
@@ -252,7 +270,7 @@ def spectrum(data: SweepData, *, window: float | None = None, points=None,
             ax.text(0.99, 0.03, r"$\lambda$ from the spectral peak", transform=ax.transAxes,
                     ha="right", fontsize="x-small", color="0.3")
         f_nyquist = min(f_nyquist, f[-1])
-    if np.isfinite(f_nyquist):
+    if np.isfinite(f_nyquist) and axs[-1].get_xscale() == "linear":
         axs[-1].set_xlim(0.0, min(f_lines * 1.2, f_nyquist) if f_lines > 0 else f_nyquist)
     axs[-1].set_xlabel("frequency [Hz]")
     span = "the last half of the record" if window is None else f"the last {window:g} s"

@@ -7,14 +7,14 @@ Both read the nested dict of ``storage.sizing_file.read_sizing_file`` and return
 
 from __future__ import annotations
 
-import textwrap
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 
-from ._common import SYMBOLS
+from ._common import SYMBOLS, figure_title, scale_axis
 from .render import save_figures
 
 SIZING_KINDS = ("amplitude", "convergence")
@@ -43,11 +43,9 @@ def _attrs_units(group, name) -> str:
     return UNITS.get(name, "1")
 
 
-def _title(fig: Figure, record, what: str) -> None:
-    title = record["@attrs"].get("title", "")
-    lines = ([title] if title else []) + [what]
-    width = max(40, int(fig.get_figwidth() * 12))  # characters per line at 10 pt
-    fig.suptitle("\n".join(textwrap.fill(line, width) for line in lines), fontsize="medium", x=0.01, ha="left")
+def _title(fig: Figure, record, what: str) -> str:
+    title = str(record["@attrs"].get("title", "")) or None
+    return figure_title(fig, title, what)
 
 
 def _branches(ax, omega, amp, **style):
@@ -99,6 +97,8 @@ def amplitude(record) -> Figure:
                 ax.axhline(limit, color="k", lw=1.0, ls=":", label=f"limit ({sense} {limit:g})")
             ax.set_ylabel(_LABELS[quantity].replace("peak ", "limit-cycle "))
             ax.set_xlabel(r"rotor speed $\Omega$ [Hz]")
+            drawn = [np.asarray(ln.get_ydata(), float) for ln in ax.get_lines()]
+            scale_axis(ax, "y", *drawn, bottom_zero=True, headroom=1.08)
         elif panel == "growth":
             ax.plot(omega, curves["initial"]["growth_rate"], **initial)
             ax.plot(omega, curves["optimum"]["growth_rate"], **optimum)
@@ -107,6 +107,7 @@ def amplitude(record) -> Figure:
                 ax.axhline(constraints["peak_growth_rate"][1], color="k", lw=1.0, ls=":", label="limit")
             ax.set_ylabel("growth rate of rest [Hz]")
             ax.set_xlabel(r"rotor speed $\Omega$ [Hz]")
+            scale_axis(ax, "y", curves["initial"]["growth_rate"], curves["optimum"]["growth_rate"])
         else:
             points = np.asarray(s["operating_points"], float)
             sense, limit = constraints["disturbance_threshold"]
@@ -120,14 +121,15 @@ def amplitude(record) -> Figure:
                     label="initial")
             ax.axhline(limit, color="k", lw=1.0, ls=":", label=f"required ({sense} {limit:g} rad)")
             ax.set_ylabel(_LABELS["disturbance_threshold"])
+            scale_axis(ax, "y", *[np.asarray(ln.get_ydata(), float) for ln in ax.get_lines()])
             ax.set_xlabel(r"operating point $\Omega$ [Hz]")
             ax.set_xlim(points.min() - 0.2, points.max() + 0.2)
+        scale_axis(ax, "x", *[np.asarray(ln.get_xdata(), float) for ln in ax.get_lines()])
         ax.grid(alpha=0.3)
-    axs[0].legend(fontsize="small", loc="best")
-    for ax in axs[1:]:
+    for ax in axs:
         if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize="small", loc="best")
-    _title(fig, record, "Before and after sizing")
+            ax.legend(fontsize="small", loc="best", framealpha=0.9)
+    _title(fig, record, "limit cycles before and after sizing")
     return fig
 
 
@@ -142,21 +144,29 @@ def convergence(record) -> Figure:
     fig = Figure(figsize=(6.4, 8.0), layout="constrained")
     axs = fig.subplots(4, 1, sharex=True)
     axs[0].plot(it, h["objective"], color="C0")
-    axs[0].set_ylabel("objective / initial")
+    axs[0].set_ylabel("objective / initial [-]")
+    scale_axis(axs[0], "y", h["objective"])
     if "constraints" in h:
         g = np.asarray(h["constraints"], float)
         worst = g.max(axis=1)
         axs[1].plot(it, worst, color="C1")
         axs[1].axhline(0.0, color="k", lw=0.8, ls=":")
+        # The worst constraint crosses zero (violated > 0, met < 0) and closes on it over
+        # decades: symmetric log, linear within 1e-6 of zero, shows both the sign and the approach.
         axs[1].set_yscale("symlog", linthresh=1e-6)
-    axs[1].set_ylabel("worst scaled\nconstraint g")
-    axs[2].semilogy(it, np.maximum(np.asarray(h["residual"], float), 1e-16), color="C2")
+    axs[1].set_ylabel("worst scaled\nconstraint g [-]")
+    residual = np.maximum(np.asarray(h["residual"], float), 1e-16)
+    axs[2].plot(it, residual, color="C2")
+    scale_axis(axs[2], "y", residual, float(attrs["tol"]))
     axs[2].axhline(float(attrs["tol"]), color="k", lw=0.8, ls=":", label=f"tolerance {float(attrs['tol']):g}")
-    axs[2].set_ylabel("first-order\nresidual")
+    axs[2].set_ylabel("first-order\nresidual [-]")
     axs[2].legend(fontsize="small")
     for j, n in enumerate(names):
-        axs[3].plot(it, h[n], color=f"C{j}", label=SYMBOLS.get(n, n))
-    axs[3].set_ylabel("design")
+        units = _attrs_units(None, n)
+        axs[3].plot(it, h[n], color=f"C{j}",
+                    label=SYMBOLS.get(n, n) + (f" [{units}]" if units and units != "1" else ""))
+    axs[3].set_ylabel("design variables")
+    scale_axis(axs[3], "y", *[h[n] for n in names])
     axs[3].legend(fontsize="small")
     axs[3].set_xlabel("iteration")
     stage = np.asarray(h["stage"])
@@ -174,9 +184,11 @@ def convergence(record) -> Figure:
     for ax in axs:
         ax.grid(alpha=0.3)
     status = "converged" if attrs.get("converged") else "not converged"
-    _title(fig, record, f"Convergence ({status}, {int(attrs['iterations'])} iterations; grey lines: multiplier updates)")
+    _title(fig, record, f"optimiser convergence ({status}, {int(attrs['iterations'])} iterations)")
     handles = [Line2D([], [], color="0.6", lw=0.5, label="multiplier update")]
-    axs[1].legend(handles=handles, fontsize="small")
+    if np.any(np.unique(stage) % 2 == 1):
+        handles.append(Patch(color="0.93", label="alternate sharpness stages"))
+    axs[1].legend(handles=handles, fontsize="small", loc="best")
     return fig
 
 
