@@ -379,7 +379,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 
 from gr_jax.plots import bifurcation, lyapunov  # noqa: E402
 from gr_jax.plots import sizing as sizing_plots  # noqa: E402
-from gr_jax.plots._common import data_span, title_width  # noqa: E402
+from gr_jax.plots._common import _points_under, data_span, title_width  # noqa: E402
 
 
 def _decades(data: SweepData, decades: float = 4.5) -> SweepData:
@@ -483,8 +483,9 @@ def _check_title(fig, expected: str):
 
 
 def _check_layout(fig):
-    """The title and every legend lie inside the figure; a legend of an axes lies inside its axes;
-    the axes fill most of the figure's width (no half-empty figure beside a legend)."""
+    """The title and every legend lie inside the figure; a legend of an axes lies inside its axes
+    and covers none of its data points, a legend of the figure lies below every axes; the axes
+    fill most of the figure's width (no half-empty figure beside a legend)."""
     canvas = FigureCanvasAgg(fig)
     canvas.draw()
     renderer = canvas.get_renderer()
@@ -502,6 +503,10 @@ def _check_layout(fig):
     for ax in fig.axes:
         if ax.get_legend() is not None:
             assert inside(ax.get_legend().get_window_extent(renderer), ax.bbox)
+            assert _points_under(ax.get_legend(), ax) == 0
+    for leg in fig.legends:
+        top = leg.get_window_extent(renderer).y1
+        assert all(top <= ax.get_tightbbox(renderer).y0 + tol for ax in fig.axes if ax.get_visible())
     visible = [ax for ax in fig.axes if ax.get_visible()]
     x0 = min(ax.get_tightbbox(renderer).x0 for ax in visible)
     x1 = max(ax.get_tightbbox(renderer).x1 for ax in visible)
@@ -536,8 +541,7 @@ def test_amplitude_title_scale_legend(decades, scale):
     assert _scales(ax) == ("linear", scale)
     drawn = np.concatenate([np.asarray(ln.get_ydata(), float) for ln in _lines_with_data(ax)])
     assert (data_span(drawn) > 100) == (scale == "log")
-    (legend,) = _check_layout(fig)
-    assert legend.axes is ax                          # a handful of entries: inside the axes
+    assert len(_check_layout(fig)) == 1                # one legend: inside, or below the axes
     if scale == "log":                                # runs at rest: triangles at the bottom
         assert any(ln.get_marker() == "v" for ln in ax.get_lines())
 
@@ -582,8 +586,7 @@ def test_hb_vs_ode_title_scales_legend(decades, scale):
     _check_title(fig, text)
     amp_ax, lam_ax = fig.axes[:2]
     assert _scales(amp_ax) == ("linear", scale) and _scales(lam_ax) == ("linear", "linear")
-    (legend,) = _check_layout(fig)
-    assert legend.axes is amp_ax
+    assert len(_check_layout(fig)) == 1
 
 
 def test_history_kinds_titles_scales_legends(sweep_hist):
@@ -608,8 +611,7 @@ def test_lyapunov_title_scales_legend():
     _check_title(fig, "Lyapunov exponents of a synthetic rotor Chaos indicator: largest Lyapunov "
                       "exponent (tangent equations)")
     assert _scales(fig.axes[0]) == ("linear", "linear")          # exponents change sign
-    (legend,) = _check_layout(fig)
-    assert legend.axes is fig.axes[0]
+    assert len(_check_layout(fig)) == 1
 
 
 @pytest.mark.parametrize("decades,scale", [(0.0, "linear"), (4.0, "log")])
@@ -619,8 +621,7 @@ def test_bifurcation_says_bifurcation_diagram_once(decades, scale):
                       "Harmonic-balance branches by pseudo-arclength continuation")
     assert _plain(fig.get_suptitle()).lower().count("bifurcation diagram") == 1
     assert _scales(fig.axes[0]) == ("linear", scale)
-    (legend,) = _check_layout(fig)
-    assert legend.axes is fig.axes[0]
+    assert len(_check_layout(fig)) == 1
     # Without the phrase in the sweep's title the figure says what it is.
     fig = bifurcation(_bifurcation_sweep(title="Hydraulic blade dampers"))
     _check_title(fig, "Hydraulic blade dampers Bifurcation diagram: harmonic-balance branches by "
@@ -647,8 +648,7 @@ def test_sizing_plots_titles_scales_legends(decades, scale):
     _check_title(fig, f"{title} Limit cycles before and after sizing")
     roll, lag = fig.axes
     assert _scales(roll) == ("linear", scale) and _scales(lag) == ("linear", scale)
-    legends = _check_layout(fig)
-    assert all(leg.axes in (roll, lag) for leg in legends)
+    _check_layout(fig)
     fig = sizing_plots.convergence(record)
     _check_title(fig, f"{title} Optimiser convergence (converged, 40 iterations)")
     objective, constraint, residual, design = fig.axes

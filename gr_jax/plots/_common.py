@@ -320,8 +320,8 @@ def choose_scale(*arrays) -> str:
 
 def scale_axis(ax, which: str, *arrays, bottom_zero: bool = False, headroom: float = 1.0) -> str:
     """Set the ``which`` ("x" or "y") scale of ``ax`` from its data by :func:`choose_scale`, and
-    the limits that go with it: on a log axis from half the smallest positive value drawn (never
-    below 1e-6 of the largest) to ``headroom`` times the largest; on a linear axis from zero when
+    the limits that go with it: on a log axis from half the smallest positive value to 1.5 times
+    the largest (1.15 without ``headroom``); on a linear axis from zero when
     ``bottom_zero`` (an amplitude), with the same headroom. Returns the scale."""
     scale = choose_scale(*arrays)
     vals = np.concatenate([np.asarray(a, float).ravel() for a in arrays if a is not None] or [np.zeros(0)])
@@ -332,7 +332,7 @@ def scale_axis(ax, which: str, *arrays, bottom_zero: bool = False, headroom: flo
     if scale == "log":
         pos = vals[vals > 0]
         top = float(pos.max())
-        lim(max(0.5 * float(pos.min()), 1e-6 * top), top * (1.5 if headroom > 1 else 1.15))
+        lim(0.5 * float(pos.min()), top * (1.5 if headroom > 1 else 1.15))
     elif bottom_zero:
         top = float(vals.max()) if vals.size else 0.0
         lim(0.0, headroom * top if top > 0 else 1.0)
@@ -343,11 +343,37 @@ def scale_axis(ax, which: str, *arrays, bottom_zero: bool = False, headroom: flo
 MAX_INSIDE_ENTRIES = 9
 
 
+def _points_under(legend, ax) -> int:
+    """How many drawn data points of ``ax`` (line vertices and markers) the legend covers."""
+    box = legend.get_window_extent()
+    n = 0
+    for line in ax.get_lines():
+        xy = np.asarray(line.get_xydata(), float)
+        if xy.size == 0:
+            continue
+        xy = xy[np.all(np.isfinite(xy), axis=1)]
+        if xy.size == 0:
+            continue
+        d = line.get_transform().transform(xy)
+        n += int(np.sum((d[:, 0] > box.x0) & (d[:, 0] < box.x1) & (d[:, 1] > box.y0) & (d[:, 1] < box.y1)))
+    return n
+
+
 def place_legend(fig, ax, handles, labels, *, title: str | None = None, loc: str = "best"):
     """One legend: inside ``ax`` (``loc``, "best" by default) when it has at most
-    MAX_INSIDE_ENTRIES entries, else below the axes of the figure in several columns."""
+    MAX_INSIDE_ENTRIES entries and covers no data point there (call it after drawing the data),
+    else below the axes of the figure in several columns."""
     kw = dict(fontsize="small", title_fontsize="small", title=title)
     if len(handles) <= MAX_INSIDE_ENTRIES:
-        return ax.legend(handles, labels, loc=loc, framealpha=0.9, **kw)
-    ncols = min(6, -(-len(handles) // 3))
-    return fig.legend(handles, labels, loc="outside lower center", ncols=ncols, **kw)
+        legend = ax.legend(handles, labels, loc=loc, framealpha=0.9, **kw)
+        fig.draw_without_rendering()             # lay the figure out, so "best" has chosen
+        if _points_under(legend, ax) == 0:
+            return legend
+        legend.remove()
+    # Below the axes: as many columns as fit the figure's width (one row if it fits, at most 6).
+    for ncols in range(min(6, len(handles)), 0, -1):
+        legend = fig.legend(handles, labels, loc="outside lower center", ncols=ncols, **kw)
+        fig.draw_without_rendering()
+        if ncols == 1 or legend.get_window_extent().width <= 0.98 * fig.bbox.width:
+            return legend
+        legend.remove()

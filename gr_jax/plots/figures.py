@@ -239,9 +239,8 @@ def growth_rate(data: SweepData, *, x: str | None = None, curves: str | None = N
     band = (Patch(color="C3" if len(curve_index) == 1 else "0.5", alpha=0.2), "linearly unstable")
     if all_same:
         values = data.axes[layout.curves]
-        ax0.legend([Line2D([], [], color="k", lw=1.6), band[0]],
-                   [f"every {symbol(layout.curves)} ({values.size} values: no linear effect)", band[1]],
-                   loc="best", fontsize="small")
+        place_legend(fig, ax0, [Line2D([], [], color="k", lw=1.6), band[0]],
+                     [f"every {symbol(layout.curves)} ({values.size} values: no linear effect)", band[1]])
     else:
         _legend(fig, ax0, data, Layout(layout.x, layout.curves, layout.panels, curve_index,
                                        layout.panel_index), colors, [band])

@@ -14,7 +14,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from ._common import SYMBOLS, figure_title, scale_axis
+from ._common import SYMBOLS, figure_title, place_legend, scale_axis
 from .render import save_figures
 
 SIZING_KINDS = ("amplitude", "convergence")
@@ -126,11 +126,30 @@ def amplitude(record) -> Figure:
             ax.set_xlim(points.min() - 0.2, points.max() + 0.2)
         scale_axis(ax, "x", *[np.asarray(ln.get_xdata(), float) for ln in ax.get_lines()])
         ax.grid(alpha=0.3)
+    # One legend: the styles are the same in every panel.
+    entries = {}
     for ax in axs:
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize="small", loc="best", framealpha=0.9)
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            entries.setdefault(label, handle)
+    place_legend(fig, axs[0], list(entries.values()), list(entries))
     _title(fig, record, "limit cycles before and after sizing")
     return fig
+
+
+def _symlog_ticks(values, linthresh: float, most: int = 4) -> list[float]:
+    """Zero and at most ``most`` decades on each side of it that the values reach, from
+    ``linthresh`` up (every decade on a symlog axis crowds its labels into each other)."""
+    values = np.asarray(values, float)
+    values = values[np.isfinite(values)]
+    ticks = [0.0]
+    for sign in (1.0, -1.0):
+        reach = values[sign * values > linthresh] * sign
+        if reach.size == 0:
+            continue
+        lo, hi = int(np.floor(np.log10(linthresh))), int(np.ceil(np.log10(reach.max())))
+        step = max(1, -(-(hi - lo) // most))
+        ticks += [sign * 10.0 ** k for k in range(hi, lo - 1, -step)]
+    return sorted(ticks)
 
 
 def convergence(record) -> Figure:
@@ -154,6 +173,7 @@ def convergence(record) -> Figure:
         # The worst constraint crosses zero (violated > 0, met < 0) and closes on it over
         # decades: symmetric log, linear within 1e-6 of zero, shows both the sign and the approach.
         axs[1].set_yscale("symlog", linthresh=1e-6)
+        axs[1].set_yticks(_symlog_ticks(g, 1e-6))
     axs[1].set_ylabel("worst scaled\nconstraint g [-]")
     residual = np.maximum(np.asarray(h["residual"], float), 1e-16)
     axs[2].plot(it, residual, color="C2")
