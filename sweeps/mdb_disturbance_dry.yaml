@@ -7,8 +7,8 @@ model:
   params: {m_hx: 0.5}
 grid:
   Omega: [1.78]
-  m_db: {start: 0.01, stop: 0.05, num: 9}
-  theta_x0: {start: 0.05, stop: 0.6, num: 12}
+  m_db: {start: 0.01, stop: 0.05, num: 100}
+  theta_x0: {start: 0.05, stop: 0.6, num: 100}
 analyses:
   hb: {}
   ode: {t_end: 100.0, window: 20.0, sign_smoothing: 0.01, bound: 100.0}

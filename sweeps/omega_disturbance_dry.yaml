@@ -8,8 +8,8 @@ model:
   blade_damper: dry_friction
   params: {m_db: 0.025, m_hx: 0.5}
 grid:
-  Omega: {start: 1.3, stop: 2.5, num: 13}
-  theta_x0: {start: 0.05, stop: 0.6, num: 12}
+  Omega: {start: 1.3, stop: 2.5, num: 100}
+  theta_x0: {start: 0.05, stop: 0.6, num: 100}
 analyses:
   hb: {}
   ode: {t_end: 100.0, window: 20.0, sign_smoothing: 0.01, bound: 100.0}
