@@ -3,6 +3,12 @@
 
 The plots read a :class:`SweepData` (numpy arrays already out of HDF5) and know nothing of files
 beyond writing images with :func:`render`.
+
+Every figure has one title (the sweep's title, then what the figure shows, wrapped at word
+boundaries: ``_common.figure_title``), one legend inside its axes where it covers no data and
+otherwise below them (``_common.place_legend``), and axis scales chosen from the data by one rule:
+logarithmic for a positive quantity spanning more than two decades, linear otherwise and for a
+quantity that changes sign (``_common.choose_scale``).
 """
 
 from .data import SweepData as SweepData

@@ -143,7 +143,9 @@ def amplitude(data: SweepData, *, x: str | None = None, curves: str | None = Non
     Harmonic balance (``hb/theta_x0``) as solid lines, every branch (sorted by amplitude, so the
     lines join like solutions); time integration (``ode/theta_x_amp``) as open circles where it
     settled, as triangles at the top where it kept growing. One colour per value of the second
-    grid axis, one panel per value of a third.
+    grid axis, one panel per value of a third. The amplitude axis is logarithmic where the limit
+    cycles span more than two decades (``choose_scale``); runs at rest then sit as open
+    triangles at its bottom edge.
 
     Args:
         data: the sweep; needs ``hb/theta_x0`` or ``ode/theta_x_amp``.
