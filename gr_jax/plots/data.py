@@ -13,7 +13,7 @@ import numpy as np
 #: Fields that are not laid out over the grid (no leading grid dimensions).
 GRID_FREE_FIELDS = frozenset({"ode/history/t"})
 
-#: Units assumed for an axis whose unit the file does not give (the paper's units, MODEL.md).
+#: Units assumed for an axis whose unit the file does not give (the paper's units, docs/model.md).
 DEFAULT_AXIS_UNITS = {
     "Omega": "Hz", "nu0": "1", "eps1": "1", "eps2": "1", "eps3": "1", "P_x": "Hz", "P_z": "Hz",
     "n_b": "Hz", "n_x": "Hz", "n_z": "Hz", "sigma": "1/rad", "m_db": "Hz^2", "m0": "Hz^2", "d": "Hz",

@@ -12,7 +12,7 @@ from ._common import (
 )
 from .data import SweepData
 
-#: The model's lag stop [deg] (MODEL.md section 1), drawn on physical lag angles.
+#: The model's lag stop [deg] (docs/model.md section 1), drawn on physical lag angles.
 LAG_STOP_DEG = 20.0
 #: Scaled lag [rad] below which the blades are at rest over the lag window (no phase to quote).
 LAG_AT_REST = 1e-4
