@@ -299,7 +299,7 @@ def test_failed_chunk_is_left_for_a_rerun_and_the_others_are_written(local_run, 
         assert cli.main(["run", local_run["config"], "--out", out, "--scheduler", address, "--no-plots",
                          "--quiet"]) == 1
     err = capsys.readouterr().err.strip()
-    assert "1 chunk(s) failed" in err and "chunk 0: FloatingPointError" in err and "run again" in err
+    assert "1 chunk failed on the cluster and was not written" in err and "chunk 0: FloatingPointError" in err and "run again" in err
     with h5py.File(out, "r") as f:
         assert f["progress/chunk_done"][()].tolist() == [0] + [1] * (N_CHUNKS - 1)
         assert "map/boundary" not in f  # written once the grid is complete

@@ -35,6 +35,8 @@ from typing import Iterator
 import numpy as np
 from distributed import WorkerPlugin
 
+from ..storage import plural
+
 #: Seconds to wait for the scheduler before giving up.
 CONNECT_TIMEOUT = 10.0
 
@@ -53,7 +55,8 @@ class ChunksFailed(RuntimeError):
     def __init__(self, path: str, failures: dict[int, str]):
         self.path, self.failures = path, dict(failures)
         first = min(self.failures)
-        super().__init__(f"{path}: {len(self.failures)} chunk(s) failed on the cluster and were not written "
+        count = plural(len(self.failures), "chunk")
+        super().__init__(f"{path}: {count} failed on the cluster and {'was' if len(self.failures) == 1 else 'were'} not written "
                          f"(chunk {first}: {self.failures[first]}); the file keeps every other chunk, "
                          f"run again to compute the missing ones")
 
