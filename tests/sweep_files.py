@@ -1,9 +1,14 @@
-"""Test helper: two sweep files hold the same datasets, bit for bit, with the same attributes."""
+"""Test helpers: sweep configs written as YAML, one-line messages, kernels shared within a test
+module, and two sweep files compared dataset by dataset."""
 
 from __future__ import annotations
 
+import contextlib
+import json
+
 import h5py
 import numpy as np
+import yaml
 
 
 def datasets(path) -> dict[str, tuple[np.ndarray, dict]]:
@@ -32,3 +37,40 @@ def assert_same_datasets(path_a, path_b) -> None:
         for key in attrs_a:
             x, y = np.asarray(attrs_a[key]), np.asarray(attrs_b[key])
             assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), (name, key)
+
+
+def write_yaml(path, config) -> str:
+    """Write ``config`` (a mapping) as a YAML file at ``path``; return the path as a string."""
+    with open(path, "w") as fh:
+        yaml.safe_dump(config, fh, sort_keys=False)
+    return str(path)
+
+
+def one_line(text: str) -> str:
+    """The only line of ``text`` (an error message must be one line)."""
+    lines = text.strip().splitlines()
+    assert len(lines) == 1, text
+    return lines[0]
+
+
+@contextlib.contextmanager
+def reused_chunk_kernels():
+    """Within the block, ``runner.make_chunk_kernel`` compiles one kernel per distinct model,
+    analyses and axis names, and hands it out again (a test module's sweeps share kernels)."""
+    from gr_jax.sweep import runner
+
+    cache = {}
+    original = runner.make_chunk_kernel
+
+    def cached(spec, devices=None):
+        key = json.dumps([spec.structure, spec.preset, spec.overrides, spec.analyses, spec.axis_names],
+                         sort_keys=True, default=str)
+        if key not in cache:
+            cache[key] = original(spec, devices)
+        return cache[key]
+
+    runner.make_chunk_kernel = cached
+    try:
+        yield cache
+    finally:
+        runner.make_chunk_kernel = original

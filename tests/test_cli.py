@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import json
 import os
 import shutil
 import subprocess
@@ -18,12 +17,11 @@ import h5py
 import matplotlib
 import numpy as np
 import pytest
-import yaml
 
 matplotlib.use("Agg")
 
+from sweep_files import one_line, reused_chunk_kernels, write_yaml
 from gr_jax import cli
-from gr_jax.sweep import runner
 
 TINY = {
     "title": "tiny CLI sweep",
@@ -36,27 +34,12 @@ TINY = {
 }
 
 
-def _write(path, config) -> str:
-    with open(path, "w") as fh:
-        yaml.safe_dump(config, fh, sort_keys=False)
-    return str(path)
 
 
 @pytest.fixture(scope="module", autouse=True)
 def reuse_kernels():
     """One compiled kernel per distinct model/analyses/axis names in this module."""
-    cache = {}
-    original = runner.make_chunk_kernel
-
-    def cached(spec, devices=None):
-        key = json.dumps([spec.structure, spec.preset, spec.overrides, spec.analyses, spec.axis_names],
-                         sort_keys=True, default=str)
-        if key not in cache:
-            cache[key] = original(spec, devices)
-        return cache[key]
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(runner, "make_chunk_kernel", cached)
+    with reused_chunk_kernels() as cache:
         yield cache
 
 
@@ -64,7 +47,7 @@ def reuse_kernels():
 def tiny_run(tmp_path_factory):
     """``gr-jax run CONFIG --out OUT`` once; its exit code, output and files."""
     folder = tmp_path_factory.mktemp("cli")
-    config = _write(folder / "tiny.yaml", TINY)
+    config = write_yaml(folder / "tiny.yaml", TINY)
     out = str(folder / "result" / "tiny.h5")
     stdout, stderr = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
@@ -73,10 +56,6 @@ def tiny_run(tmp_path_factory):
             "stderr": stderr.getvalue()}
 
 
-def _one_line(text: str) -> str:
-    lines = text.strip().splitlines()
-    assert len(lines) == 1, text
-    return lines[0]
 
 
 # --------------------------------------------------------------------------------------------
@@ -128,13 +107,13 @@ def test_rerun_of_a_complete_file_computes_nothing(tiny_run, capsys):
 def test_run_bad_options_exit_2(tiny_run, tmp_path, monkeypatch, capsys, extra, message):
     monkeypatch.chdir(tmp_path)
     assert cli.main(["run", tiny_run["config"], *extra]) == 2
-    assert message in _one_line(capsys.readouterr().err)
+    assert message in one_line(capsys.readouterr().err)
     assert os.listdir(tmp_path) == []
 
 
 def test_run_missing_config_exits_2(tmp_path, capsys):
     assert cli.main(["run", str(tmp_path / "nope.yaml")]) == 2
-    assert "cannot read the sweep file" in _one_line(capsys.readouterr().err)
+    assert "cannot read the sweep file" in one_line(capsys.readouterr().err)
 
 
 def test_run_over_a_foreign_file_fails_without_touching_it(tiny_run, tmp_path, capsys):
@@ -144,7 +123,7 @@ def test_run_over_a_foreign_file_fails_without_touching_it(tiny_run, tmp_path, c
     before = out.read_bytes()
     code = cli.main(["run", tiny_run["config"], "--out", str(out), "--no-plots", "--quiet"])
     assert code in (1, 2)
-    assert "not a gr_jax sweep file" in _one_line(capsys.readouterr().err)
+    assert "not a gr_jax sweep file" in one_line(capsys.readouterr().err)
     assert out.read_bytes() == before
 
 
@@ -154,17 +133,17 @@ def test_run_over_a_foreign_file_fails_without_touching_it(tiny_run, tmp_path, c
 
 def test_validate_good_config(tiny_run, capsys):
     assert cli.main(["validate", tiny_run["config"]]) == 0
-    line = _one_line(capsys.readouterr().out)
+    line = one_line(capsys.readouterr().out)
     assert "valid" in line and "6 points" in line and "Omega[3]" in line and "sigma[2]" in line
 
 
 def test_validate_bad_config_console_script(tmp_path):
     config = dict(TINY, grid={"Omega": {"start": 1.0, "stop": 2.0, "num": -3}})
-    path = _write(tmp_path / "bad.yaml", config)
+    path = write_yaml(tmp_path / "bad.yaml", config)
     proc = subprocess.run(["gr-jax", "validate", path], capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 2
     assert proc.stdout == ""
-    line = _one_line(proc.stderr)
+    line = one_line(proc.stderr)
     assert line.endswith("grid.Omega.num: must be a positive integer, got -3")
     assert path in line
     assert os.listdir(tmp_path) == ["bad.yaml"]
@@ -172,8 +151,8 @@ def test_validate_bad_config_console_script(tmp_path):
 
 def test_validate_bad_config_in_process(tmp_path, capsys):
     config = dict(TINY, analyses={"odee": {}})
-    assert cli.main(["validate", _write(tmp_path / "bad.yaml", config)]) == 2
-    assert "analyses.odee: unknown key (did you mean 'ode'?)" in _one_line(capsys.readouterr().err)
+    assert cli.main(["validate", write_yaml(tmp_path / "bad.yaml", config)]) == 2
+    assert "analyses.odee: unknown key (did you mean 'ode'?)" in one_line(capsys.readouterr().err)
 
 
 # --------------------------------------------------------------------------------------------
@@ -205,7 +184,7 @@ def test_info_of_a_partial_file_shows_pending(tiny_run, tmp_path, capsys):
 @pytest.mark.parametrize("command", ["info", "plot"])
 def test_missing_file_exits_2(tmp_path, capsys, command):
     assert cli.main([command, str(tmp_path / "missing.h5")]) == 2
-    assert "no such file" in _one_line(capsys.readouterr().err)
+    assert "no such file" in one_line(capsys.readouterr().err)
 
 
 def test_info_of_a_non_sweep_file_exits_2(tmp_path, capsys):
@@ -213,7 +192,7 @@ def test_info_of_a_non_sweep_file_exits_2(tmp_path, capsys):
     with h5py.File(path, "w") as f:
         f["x"] = 1.0
     assert cli.main(["info", str(path)]) == 2
-    assert "not a gr_jax sweep file" in _one_line(capsys.readouterr().err)
+    assert "not a gr_jax sweep file" in one_line(capsys.readouterr().err)
 
 
 def test_plot_map_writes_png_and_pdf(tiny_run, tmp_path, capsys):
@@ -227,14 +206,14 @@ def test_plot_map_writes_png_and_pdf(tiny_run, tmp_path, capsys):
 def test_plot_unknown_kind_exits_2(tiny_run, tmp_path, capsys):
     out = tmp_path / "plots"
     assert cli.main(["plot", tiny_run["out"], "--kind", "mapp", "--out", str(out)]) == 2
-    assert "unknown plot kind 'mapp'" in _one_line(capsys.readouterr().err)
+    assert "unknown plot kind 'mapp'" in one_line(capsys.readouterr().err)
     assert not out.exists()
 
 
 def test_plot_kind_without_data_exits_2(tiny_run, tmp_path, capsys):
     # no time integration in this file: nothing to draw a time history of
     assert cli.main(["plot", tiny_run["out"], "--kind", "time_history", "--out", str(tmp_path / "p")]) == 2
-    assert "needs dataset 'ode/history/t'" in _one_line(capsys.readouterr().err)
+    assert "needs dataset 'ode/history/t'" in one_line(capsys.readouterr().err)
 
 
 # --------------------------------------------------------------------------------------------
@@ -270,9 +249,9 @@ def test_figures_only_runs_the_named_sweep(tmp_path, capsys):
     sweeps.mkdir()
     fig = dict(TINY, title="Fig. T: tiny", output="ignored.h5", plots=["amplitude"])
     fig["grid"] = {"Omega": [1.2, 2.0, 2.65], "sigma": [0.4, 1.0]}  # 6 points: the kernel is reused
-    _write(sweeps / "figT.yaml", fig)
+    write_yaml(sweeps / "figT.yaml", fig)
     # another figure sweep that --only leaves out (it would be slow and is invalid besides)
-    _write(sweeps / "figU.yaml", dict(TINY, grid={"Omega": {"start": 1.0, "stop": 2.0, "num": -1}}))
+    write_yaml(sweeps / "figU.yaml", dict(TINY, grid={"Omega": {"start": 1.0, "stop": 2.0, "num": -1}}))
     out = tmp_path / "out"
     assert cli.main(["figures", "--sweeps", str(sweeps), "--out", str(out), "--only", "figT"]) == 0
     assert sorted(os.listdir(out)) == ["figT.h5", "figT_amplitude.pdf", "figT_amplitude.png"]
@@ -283,10 +262,10 @@ def test_figures_only_runs_the_named_sweep(tmp_path, capsys):
     # without --only the invalid sweep is reported before anything runs
     out2 = tmp_path / "out2"
     assert cli.main(["figures", "--sweeps", str(sweeps), "--out", str(out2)]) == 2
-    assert "figU.yaml: grid.Omega.num: must be a positive integer, got -1" in _one_line(capsys.readouterr().err)
+    assert "figU.yaml: grid.Omega.num: must be a positive integer, got -1" in one_line(capsys.readouterr().err)
     assert not out2.exists()
 
 
 def test_figures_with_no_figure_sweeps_exits_2(tmp_path, capsys):
     assert cli.main(["figures", "--sweeps", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
-    assert "no figure sweeps" in _one_line(capsys.readouterr().err)
+    assert "no figure sweeps" in one_line(capsys.readouterr().err)

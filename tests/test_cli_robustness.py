@@ -22,7 +22,6 @@ import threading
 import time
 import tomllib
 import zipfile
-from importlib import resources
 
 import h5py
 import matplotlib
@@ -31,6 +30,7 @@ import yaml
 
 matplotlib.use("Agg")
 
+from sweep_files import one_line, reused_chunk_kernels, write_yaml
 from gr_jax import cli
 from gr_jax.sweep import runner
 
@@ -57,16 +57,8 @@ SLOW = {
 }
 
 
-def _write(path, config) -> str:
-    with open(path, "w") as fh:
-        yaml.safe_dump(config, fh, sort_keys=False)
-    return str(path)
 
 
-def _one_line(text: str) -> str:
-    lines = text.strip().splitlines()
-    assert len(lines) == 1, text
-    return lines[0]
 
 
 def _env(**changes) -> dict[str, str]:
@@ -87,32 +79,21 @@ def _gr_jax(*args) -> list[str]:
 @pytest.fixture(scope="module", autouse=True)
 def one_kernel():
     """The tiny sweep compiles once for the module."""
-    cache = {}
-    original = runner.make_chunk_kernel
-
-    def cached(spec, devices=None):
-        key = json.dumps([spec.structure, spec.preset, spec.overrides, spec.analyses, spec.axis_names],
-                         sort_keys=True, default=str)
-        if key not in cache:
-            cache[key] = original(spec, devices)
-        return cache[key]
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(runner, "make_chunk_kernel", cached)
-        yield
+    with reused_chunk_kernels() as cache:
+        yield cache
 
 
 @pytest.fixture
 def tiny(tmp_path, monkeypatch) -> str:
     """The tiny config in an empty working folder (its default output lands there)."""
     monkeypatch.chdir(tmp_path)
-    return _write(tmp_path / "tiny.yaml", TINY)
+    return write_yaml(tmp_path / "tiny.yaml", TINY)
 
 
 @pytest.fixture(scope="module")
 def tiny_h5(tmp_path_factory) -> str:
     folder = tmp_path_factory.mktemp("robust")
-    config = _write(folder / "tiny.yaml", TINY)
+    config = write_yaml(folder / "tiny.yaml", TINY)
     out = str(folder / "tiny.h5")
     assert cli.main(["run", config, "--out", out, "--no-plots", "--quiet"]) == 0
     return out
@@ -125,20 +106,20 @@ def tiny_h5(tmp_path_factory) -> str:
 def test_plots_naming_a_file_exits_2_before_any_work(tiny, tmp_path, capsys):
     (tmp_path / "afile").write_text("keep me")
     assert cli.main(["run", tiny, "--plots", "afile", "--quiet"]) == 2
-    line = _one_line(capsys.readouterr().err)
+    line = one_line(capsys.readouterr().err)
     assert line == f"gr-jax: --plots: {tmp_path / 'afile'} is a file, not a folder"
     assert sorted(os.listdir(tmp_path)) == ["afile", "tiny.yaml"]  # no HDF5 file
     assert (tmp_path / "afile").read_text() == "keep me"
 
     assert cli.main(["run", tiny, "--plots", "afile/sub", "--quiet"]) == 2
-    assert "--plots: cannot make folder afile/sub: " in _one_line(capsys.readouterr().err)
+    assert "--plots: cannot make folder afile/sub: " in one_line(capsys.readouterr().err)
     assert sorted(os.listdir(tmp_path)) == ["afile", "tiny.yaml"]
 
 
 def test_default_plots_folder_taken_by_a_file_exits_2_before_any_work(tiny, tmp_path, capsys):
     (tmp_path / "tiny_plots").write_text("keep me")
     assert cli.main(["run", tiny, "--quiet"]) == 2
-    assert _one_line(capsys.readouterr().err) == \
+    assert one_line(capsys.readouterr().err) == \
         f"gr-jax: plots folder: {tmp_path / 'tiny_plots'} is a file, not a folder (give --plots DIR)"
     assert sorted(os.listdir(tmp_path)) == ["tiny.yaml", "tiny_plots"]
     assert cli.main(["run", tiny, "--quiet", "--no-plots"]) == 0  # no plots, no folder needed
@@ -149,7 +130,7 @@ def test_size_out_naming_a_folder_exits_2_before_any_work(tmp_path, monkeypatch,
     (tmp_path / "d.h5").mkdir()
     sizing = cli.example_files()["size_sigma_roll_limit.yaml"]
     assert cli.main(["size", sizing, "--out", "d.h5", "--quiet"]) == 2
-    assert _one_line(capsys.readouterr().err).startswith("gr-jax: --out: d.h5 is a folder, not a file")
+    assert one_line(capsys.readouterr().err).startswith("gr-jax: --out: d.h5 is a folder, not a file")
     assert sorted(os.listdir(tmp_path)) == ["d.h5"] and os.listdir(tmp_path / "d.h5") == []
 
 
@@ -157,7 +138,7 @@ def test_plot_out_naming_a_file_exits_2(tiny_h5, tmp_path, capsys):
     target = tmp_path / "afile"
     target.write_text("keep me")
     assert cli.main(["plot", tiny_h5, "--out", str(target)]) == 2
-    assert _one_line(capsys.readouterr().err) == f"gr-jax: --out: {target} is a file, not a folder"
+    assert one_line(capsys.readouterr().err) == f"gr-jax: --out: {target} is a file, not a folder"
     assert target.read_text() == "keep me"
 
 
@@ -167,7 +148,7 @@ def test_out_naming_a_folder_exits_2_and_leaves_nothing(tiny, tmp_path, capsys, 
     folder.mkdir()
     (folder / "inside").write_text("keep me")
     assert cli.main(["run", tiny, "--out", "d.h5", "--quiet", *overwrite]) == 2
-    line = _one_line(capsys.readouterr().err)
+    line = one_line(capsys.readouterr().err)
     assert line.startswith("gr-jax: --out: d.h5 is a folder, not a file")
     assert sorted(os.listdir(tmp_path)) == ["d.h5", "tiny.yaml"]  # no d.h5.creating
     assert os.listdir(folder) == ["inside"] and (folder / "inside").read_text() == "keep me"
@@ -176,16 +157,16 @@ def test_out_naming_a_folder_exits_2_and_leaves_nothing(tiny, tmp_path, capsys, 
 def test_config_output_naming_a_folder_exits_2(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "results.h5").mkdir()
-    config = _write(tmp_path / "c.yaml", dict(TINY, output="results.h5"))
+    config = write_yaml(tmp_path / "c.yaml", dict(TINY, output="results.h5"))
     assert cli.main(["run", config, "--quiet"]) == 2
-    assert f"{config}: output: results.h5 is a folder, not a file" in _one_line(capsys.readouterr().err)
+    assert f"{config}: output: results.h5 is a folder, not a file" in one_line(capsys.readouterr().err)
     assert os.listdir(tmp_path / "results.h5") == []
 
 
 def test_out_under_a_regular_file_exits_2(tiny, tmp_path, capsys):
     (tmp_path / "afile").write_text("keep me")
     assert cli.main(["run", tiny, "--out", "afile/x.h5", "--quiet"]) == 2
-    assert _one_line(capsys.readouterr().err) == \
+    assert one_line(capsys.readouterr().err) == \
         f"gr-jax: --out afile/x.h5: {tmp_path / 'afile'} is a file, not a folder"
     assert (tmp_path / "afile").read_text() == "keep me"
 
@@ -197,7 +178,7 @@ def test_out_in_a_folder_nobody_may_write_exits_2(tiny, tmp_path, monkeypatch, c
     monkeypatch.setattr(os, "access", lambda path, mode, **kw: False if os.fspath(path) == str(locked)
                         else real_access(path, mode, **kw))
     assert cli.main(["run", tiny, "--out", "locked/x.h5", "--quiet"]) == 2
-    assert _one_line(capsys.readouterr().err) == \
+    assert one_line(capsys.readouterr().err) == \
         f"gr-jax: --out locked/x.h5: cannot write in {locked} (permission denied)"
     assert os.listdir(locked) == []
 
@@ -209,7 +190,7 @@ def test_out_in_a_read_only_folder_exits_2(tiny, tmp_path, capsys):
     locked.chmod(0o555)
     try:
         assert cli.main(["run", tiny, "--out", "locked/x.h5", "--quiet"]) == 2
-        assert "cannot write in" in _one_line(capsys.readouterr().err)
+        assert "cannot write in" in one_line(capsys.readouterr().err)
         assert os.listdir(locked) == []
     finally:
         locked.chmod(0o755)
@@ -222,7 +203,7 @@ def test_read_only_plots_folder_keeps_the_file_and_exits_1(tiny, tmp_path, capsy
     locked.chmod(0o555)
     try:
         assert cli.main(["run", tiny, "--plots", "plots", "--quiet"]) == 1
-        assert "plots: cannot write the plots (Permission denied)" in _one_line(capsys.readouterr().err)
+        assert "plots: cannot write the plots (Permission denied)" in one_line(capsys.readouterr().err)
         assert os.listdir(locked) == [] and (tmp_path / "tiny.h5").exists()
     finally:
         locked.chmod(0o755)
@@ -231,13 +212,13 @@ def test_read_only_plots_folder_keeps_the_file_and_exits_1(tiny, tmp_path, capsy
 def test_out_where_no_file_can_be_made_exits_2(tiny, capsys):
     # /proc refuses new files even to root, for whom os.access says yes
     assert cli.main(["run", tiny, "--out", "/proc/gr-jax-test.h5", "--quiet"]) == 2
-    assert _one_line(capsys.readouterr().err).startswith("gr-jax: --out /proc/gr-jax-test.h5: cannot write in /proc (")
+    assert one_line(capsys.readouterr().err).startswith("gr-jax: --out /proc/gr-jax-test.h5: cannot write in /proc (")
 
 
 def test_unwritable_plots_folder_keeps_the_file_and_exits_1(tiny, tmp_path, capsys):
     assert cli.main(["run", tiny, "--plots", "/proc/gr-jax-test-plots", "--quiet"]) == 1
     captured = capsys.readouterr()
-    line = _one_line(captured.err)
+    line = one_line(captured.err)
     assert line.startswith("gr-jax: /proc/gr-jax-test-plots: cannot write the plots (")
     assert "tiny.h5 is written: gr-jax plot tiny.h5 --out DIR draws them elsewhere" in line
     assert "wrote tiny.h5: 4 points" in captured.out
@@ -263,7 +244,7 @@ def _read_stderr(proc, lines: list[str]) -> threading.Thread:
 @pytest.mark.parametrize("merged", [False, True], ids=["stdout", "stdout-and-stderr"])
 def test_output_closed_early_still_draws_the_plots(tmp_path, merged):
     """``gr-jax run CONFIG | head -1`` (and ``2>&1 | head -1``, where the progress bar goes too)."""
-    config = _write(tmp_path / "tiny.yaml", TINY)
+    config = write_yaml(tmp_path / "tiny.yaml", TINY)
     args = ("run", config) if merged else ("run", config, "--quiet")
     proc = subprocess.Popen(_gr_jax(*args), cwd=tmp_path, env=_env(PYTHONUNBUFFERED="1"), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT if merged else subprocess.PIPE, text=True)
@@ -283,7 +264,7 @@ def test_output_closed_early_still_draws_the_plots(tmp_path, merged):
 
 @pytest.mark.timeout(TIMEOUT)
 def test_ctrl_c_is_one_line_exit_130_and_the_file_resumes(tmp_path):
-    config = _write(tmp_path / "slow.yaml", SLOW)
+    config = write_yaml(tmp_path / "slow.yaml", SLOW)
     proc = subprocess.Popen(_gr_jax("run", config, "--no-plots"), cwd=tmp_path, env=_env(),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     err: list[str] = []
@@ -317,7 +298,7 @@ def test_missing_scheduler_file_exits_2_at_once(tiny, tmp_path, capsys):
     start = time.monotonic()
     assert cli.main(["run", tiny, "--scheduler", "sched.json", "--quiet"]) == 2
     assert time.monotonic() - start < 5  # not a wait for the file to appear
-    assert _one_line(capsys.readouterr().err) == \
+    assert one_line(capsys.readouterr().err) == \
         "gr-jax: --scheduler sched.json: no such scheduler file (dask scheduler --scheduler-file PATH writes it)"
     assert sorted(os.listdir(tmp_path)) == ["tiny.yaml"]
 
@@ -338,7 +319,7 @@ def test_scheduler_names_a_file_or_an_address(tmp_path, monkeypatch, name, is_fi
 def test_scheduler_naming_a_folder_exits_2(tiny, tmp_path, capsys):
     (tmp_path / "shared").mkdir()
     assert cli.main(["run", tiny, "--scheduler", "shared", "--quiet"]) == 2
-    assert _one_line(capsys.readouterr().err) == "gr-jax: --scheduler shared: is a folder, not a scheduler file"
+    assert one_line(capsys.readouterr().err) == "gr-jax: --scheduler shared: is a folder, not a scheduler file"
     assert sorted(os.listdir(tmp_path)) == ["shared", "tiny.yaml"]
 
 
@@ -349,7 +330,7 @@ def test_unexpected_error_is_one_line_exit_1_and_debug_shows_it(tiny, tmp_path, 
     monkeypatch.setattr(runner, "run_sweep", broken)
     monkeypatch.delenv(cli.DEBUG_VARIABLE, raising=False)
     assert cli.main(["run", tiny, "--quiet"]) == 1
-    assert _one_line(capsys.readouterr().err) == (
+    assert one_line(capsys.readouterr().err) == (
         "gr-jax: run: unexpected error: ZeroDivisionError: something nobody foresaw "
         "(please report this; GR_JAX_DEBUG=1 shows the traceback)")
     monkeypatch.setenv(cli.DEBUG_VARIABLE, "1")
@@ -488,7 +469,7 @@ def test_examples_copy_never_overwrites_without_overwrite(tmp_path, capsys):
 
     (target / "quickstart.yaml").write_text("my edits")
     assert cli.main(["examples", "--copy", str(target)]) == 2
-    line = _one_line(capsys.readouterr().err)
+    line = one_line(capsys.readouterr().err)
     assert line.startswith(f"gr-jax: --copy: {target}") and "nothing copied (--overwrite replaces them)" in line
     assert (target / "quickstart.yaml").read_text() == "my edits"
 
@@ -498,7 +479,7 @@ def test_examples_copy_never_overwrites_without_overwrite(tmp_path, capsys):
     afile = tmp_path / "afile"
     afile.write_text("keep me")
     assert cli.main(["examples", "--copy", str(afile)]) == 2
-    assert _one_line(capsys.readouterr().err) == f"gr-jax: --copy: {afile} is a file, not a folder"
+    assert one_line(capsys.readouterr().err) == f"gr-jax: --copy: {afile} is a file, not a folder"
 
 
 def test_example_outputs_are_relative_so_copies_run_anywhere():
@@ -510,7 +491,7 @@ def test_example_outputs_are_relative_so_copies_run_anywhere():
 
 def test_figures_without_sweeps_uses_the_packaged_files(tmp_path, capsys):
     assert cli.main(["figures", "--out", str(tmp_path / "o"), "--only", "fig99"]) == 2
-    assert "the example sweeps of gr_jax (gr_jax.examples): no figure sweeps" in _one_line(capsys.readouterr().err)
+    assert "the example sweeps of gr_jax (gr_jax.examples): no figure sweeps" in one_line(capsys.readouterr().err)
     assert not (tmp_path / "o").exists()
 
 

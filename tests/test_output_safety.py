@@ -9,7 +9,6 @@ processes (a live writer, a killed creation) go through a small script around ``
 from __future__ import annotations
 
 import copy
-import json
 import os
 import signal
 import subprocess
@@ -22,6 +21,7 @@ import numpy as np
 import pytest
 import yaml
 
+from sweep_files import one_line, reused_chunk_kernels, write_yaml
 from gr_jax import cli
 from gr_jax.storage import ResultField, SweepFile, completion_warning, describe, read_sweep, writer_pid
 from gr_jax.storage import OutputBusy, OutputLock
@@ -53,32 +53,14 @@ HUGE = {
 LINEAR_HB_BYTES_PER_POINT = (8 + 1 + 8) + 4 * (8 + 8 + 8 + 1) + 2 + 1
 
 
-def _write(path, config) -> str:
-    with open(path, "w") as fh:
-        yaml.safe_dump(config, fh, sort_keys=False)
-    return str(path)
 
 
-def _one_line(text: str) -> str:
-    lines = text.strip().splitlines()
-    assert len(lines) == 1, text
-    return lines[0]
 
 
 @pytest.fixture(scope="module", autouse=True)
 def reuse_kernels():
     """One compiled kernel per distinct model/analyses/axis names in this module."""
-    cache = {}
-    original = runner.make_chunk_kernel
-
-    def cached(spec, devices=None):
-        key = json.dumps([spec.structure, spec.analyses, spec.axis_names], sort_keys=True, default=str)
-        if key not in cache:
-            cache[key] = original(spec, devices)
-        return cache[key]
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(runner, "make_chunk_kernel", cached)
+    with reused_chunk_kernels() as cache:
         yield cache
 
 
@@ -97,7 +79,7 @@ def _run(*args) -> int:
 
 
 def test_huge_grid_prints_the_estimate_and_is_refused_with_nothing_written(in_tmp, monkeypatch, capsys):
-    config = _write(in_tmp / "huge.yaml", HUGE)
+    config = write_yaml(in_tmp / "huge.yaml", HUGE)
     calls = []
     monkeypatch.setattr(SweepFile, "create", lambda *a, **k: calls.append("create"))
     monkeypatch.setattr(runner, "make_chunk_kernel", lambda *a, **k: calls.append("kernel"))
@@ -108,7 +90,7 @@ def test_huge_grid_prints_the_estimate_and_is_refused_with_nothing_written(in_tm
     assert out.splitlines()[0].startswith(f"huge.h5: new file, {n_points} points in 390625000 chunks of 256 points; ")
     assert f"({file_bytes:,} bytes)" in out and "free in" in out
     assert "(from per-point costs measured" in out.splitlines()[1]
-    line = _one_line(err)
+    line = one_line(err)
     assert f"would take 12 TB ({file_bytes:,} bytes)" in line and "free" in line and "nothing written" in line
     assert os.listdir(in_tmp) == ["huge.yaml"]
     assert calls == []  # refused before any file or kernel is made
@@ -148,23 +130,23 @@ def test_estimated_size_matches_a_created_file(tmp_path):
 
 
 def test_max_file_size_needs_force(in_tmp, monkeypatch, capsys):
-    config = _write(in_tmp / "small.yaml", {**SMALL, "run": {"chunk_size": 2, "max_file_size": "1 kB"}})
+    config = write_yaml(in_tmp / "small.yaml", {**SMALL, "run": {"chunk_size": 2, "max_file_size": "1 kB"}})
     assert _run(config, "--no-plots", "--quiet") == 2
-    line = _one_line(capsys.readouterr().err)
+    line = one_line(capsys.readouterr().err)
     assert "above max_file_size 1 kB" in line and "--force" in line and "nothing written" in line
     assert os.listdir(in_tmp) == ["small.yaml"]
     assert cli.main(["validate", config]) == 2
-    assert "max_file_size" in _one_line(capsys.readouterr().err)
+    assert "max_file_size" in one_line(capsys.readouterr().err)
     assert _run(config, "--no-plots", "--quiet", "--force") == 0
     assert read_sweep(in_tmp / "small.h5").is_complete
 
 
 def test_a_file_the_disk_cannot_hold_is_refused_even_with_force(in_tmp, monkeypatch, capsys):
-    config = _write(in_tmp / "small.yaml", SMALL)
+    config = write_yaml(in_tmp / "small.yaml", SMALL)
     usage = estimate.shutil.disk_usage(in_tmp)
     monkeypatch.setattr(estimate.shutil, "disk_usage", lambda folder: usage._replace(free=10_000_000))
     assert _run(config, "--force") == 2
-    line = _one_line(capsys.readouterr().err)
+    line = one_line(capsys.readouterr().err)
     assert "has 10 MB free" in line and "margin" in line and "nothing written" in line
     assert os.listdir(in_tmp) == ["small.yaml"]
 
@@ -187,20 +169,20 @@ def test_a_resume_needs_room_for_the_unwritten_part_of_its_file(tmp_path, monkey
 
 
 def test_validate_prints_the_estimates(tmp_path, capsys):
-    config = _write(tmp_path / "small.yaml", SMALL)
+    config = write_yaml(tmp_path / "small.yaml", SMALL)
     assert cli.main(["validate", config]) == 0
-    line = _one_line(capsys.readouterr().out)
+    line = one_line(capsys.readouterr().out)
     assert "valid; 6 points" in line and "3 chunks of 2 points" in line and " bytes)" in line
     assert "free in" in line and "(from per-point costs measured" in line
-    assert cli.main(["validate", _write(tmp_path / "huge.yaml", HUGE)]) == 2
-    assert "would take 12 TB" in _one_line(capsys.readouterr().err)
+    assert cli.main(["validate", write_yaml(tmp_path / "huge.yaml", HUGE)]) == 2
+    assert "would take 12 TB" in one_line(capsys.readouterr().err)
 
 
 def test_one_point_is_singular(in_tmp, capsys):
     one = copy.deepcopy(SMALL)
     one["grid"] = {"Omega": [1.5]}
     one["output"] = "one.h5"
-    config = _write(in_tmp / "one.yaml", one)
+    config = write_yaml(in_tmp / "one.yaml", one)
     assert cli.main(["validate", config]) == 0
     out = capsys.readouterr().out
     assert "valid; 1 point (" in out and "1 chunk of 1 point," in out
@@ -325,10 +307,10 @@ def _stop(proc) -> None:
 
 
 def test_a_live_run_holds_its_output_and_info_watches_it(in_tmp, capsys):
-    config_a = _write(in_tmp / "a.yaml", SMALL)
+    config_a = write_yaml(in_tmp / "a.yaml", SMALL)
     other = copy.deepcopy(SMALL)
     other["grid"]["Omega"]["num"] = 5
-    config_b = _write(in_tmp / "b.yaml", other)
+    config_b = write_yaml(in_tmp / "b.yaml", other)
     writer = _child(in_tmp, "pause", "run", config_a, "--out", "A.h5", "--no-plots", "--quiet")
     try:
         _wait_for(writer, "CHUNK-DONE 0")
@@ -350,7 +332,7 @@ def test_a_live_run_holds_its_output_and_info_watches_it(in_tmp, capsys):
             config = config_b if extra else config_a
             assert _run(config, "--out", "A.h5", "--no-plots", "--quiet", *extra) == 2
             err = capsys.readouterr().err
-            assert _one_line(err) == f"gr-jax: A.h5 is being written by another run (pid {writer.pid})"
+            assert one_line(err) == f"gr-jax: A.h5 is being written by another run (pid {writer.pid})"
         after = os.stat("A.h5")
         assert (after.st_ino, after.st_size, after.st_mtime_ns) == (before.st_ino, before.st_size, before.st_mtime_ns)
         with open("A.h5", "rb") as fh:
@@ -368,7 +350,7 @@ def test_a_live_run_holds_its_output_and_info_watches_it(in_tmp, capsys):
 
 
 def test_a_killed_creation_leaves_nothing_after_the_next_run(in_tmp, capsys):
-    config = _write(in_tmp / "small.yaml", SMALL)
+    config = write_yaml(in_tmp / "small.yaml", SMALL)
     assert _run(config, "--no-plots", "--quiet") == 0
     with open("small.h5", "rb") as fh:
         complete = fh.read()
@@ -398,7 +380,7 @@ def test_a_killed_creation_leaves_nothing_after_the_next_run(in_tmp, capsys):
 
 
 def test_a_run_cut_short_before_its_post_processing_is_finished_by_the_next(in_tmp, monkeypatch, capsys):
-    config = _write(in_tmp / "small.yaml", SMALL)
+    config = write_yaml(in_tmp / "small.yaml", SMALL)
 
     def killed(spec, sweep_file):
         raise KeyboardInterrupt("killed between the last chunk and the boundary")
@@ -431,7 +413,7 @@ def test_a_run_cut_short_before_its_post_processing_is_finished_by_the_next(in_t
 
 
 def test_a_rerun_of_a_complete_file_writes_nothing(in_tmp, capsys):
-    config = _write(in_tmp / "small.yaml", SMALL)
+    config = write_yaml(in_tmp / "small.yaml", SMALL)
     assert _run(config, "--no-plots", "--quiet") == 0
     with open("small.h5", "rb") as fh:
         content = fh.read()
@@ -451,7 +433,7 @@ def test_a_rerun_of_a_complete_file_writes_nothing(in_tmp, capsys):
 
 
 def test_a_resume_says_what_it_keeps_from_the_file(in_tmp, capsys):
-    config = _write(in_tmp / "small.yaml", SMALL)
+    config = write_yaml(in_tmp / "small.yaml", SMALL)
     assert _run(config, "--no-plots", "--quiet") == 0
     with h5py.File("small.h5", "r+") as f:  # as if killed after chunk 0
         f["progress/chunk_done"][1:] = 0
@@ -459,7 +441,7 @@ def test_a_resume_says_what_it_keeps_from_the_file(in_tmp, capsys):
     edited = copy.deepcopy(SMALL)
     edited["title"] = "a new title"
     edited["plots"] = ["map"]
-    config_2 = _write(in_tmp / "edited.yaml", edited)
+    config_2 = write_yaml(in_tmp / "edited.yaml", edited)
     capsys.readouterr()
     assert _run(config_2, "--out", "small.h5", "--chunk-size", "3", "--no-plots", "--quiet") == 0
     out = capsys.readouterr().out.splitlines()
@@ -483,14 +465,14 @@ def test_a_resume_says_what_it_keeps_from_the_file(in_tmp, capsys):
 
 
 def test_plot_of_a_partial_file_warns(in_tmp, capsys):
-    config = _write(in_tmp / "small.yaml", SMALL)
+    config = write_yaml(in_tmp / "small.yaml", SMALL)
     assert _run(config, "--no-plots", "--quiet") == 0
     with h5py.File("small.h5", "r+") as f:
         f["progress/chunk_done"][1:] = 0
     capsys.readouterr()
     assert cli.main(["plot", "small.h5", "--kind", "growth_rate", "--out", str(in_tmp / "plots")]) == 0
     out, err = capsys.readouterr()
-    assert _one_line(err) == "gr-jax: warning: small.h5 is incomplete: 1 of 3 chunks; unfinished points are blank"
+    assert one_line(err) == "gr-jax: warning: small.h5 is incomplete: 1 of 3 chunks; unfinished points are blank"
     assert out.count("wrote ") == 2
 
 

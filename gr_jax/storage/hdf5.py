@@ -825,6 +825,16 @@ def _open_readonly(path: str) -> h5py.File:
         raise NotASweepFile(f"{path}: not a readable HDF5 file ({e})") from None
 
 
+def _chunks_complete(stored) -> bool:
+    """Every chunk is written (the post-processing may still be pending)."""
+    return bool(stored.chunk_done.all())
+
+
+def _is_complete(stored) -> bool:
+    """Every chunk and the post-processing are done."""
+    return _chunks_complete(stored) and stored.post_processed
+
+
 @dataclasses.dataclass(frozen=True)
 class StoredProgress:
     """The identity and completion of a sweep file, without its data (see `read_progress`)."""
@@ -836,13 +846,8 @@ class StoredProgress:
     chunk_done: np.ndarray
     post_processed: bool
 
-    @property
-    def chunks_complete(self) -> bool:
-        return bool(self.chunk_done.all())
-
-    @property
-    def is_complete(self) -> bool:
-        return self.chunks_complete and self.post_processed
+    chunks_complete = property(_chunks_complete, doc=_chunks_complete.__doc__)
+    is_complete = property(_is_complete, doc=_is_complete.__doc__)
 
 
 def read_progress(path: str | os.PathLike) -> StoredProgress:
@@ -927,15 +932,8 @@ class StoredSweep:
         """Grid points in completed chunks."""
         return _points_done(self.chunk_done, self.chunk_size, self.n_points)
 
-    @property
-    def chunks_complete(self) -> bool:
-        """Every chunk is written (the post-processing may still be pending)."""
-        return bool(self.chunk_done.all())
-
-    @property
-    def is_complete(self) -> bool:
-        """Every chunk and the post-processing are done."""
-        return self.chunks_complete and self.post_processed
+    chunks_complete = property(_chunks_complete, doc=_chunks_complete.__doc__)
+    is_complete = property(_is_complete, doc=_is_complete.__doc__)
 
     @property
     def config_text(self) -> str:
