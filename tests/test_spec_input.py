@@ -21,6 +21,7 @@ import pytest
 import yaml
 
 from gr_jax import cli
+from gr_jax.analyses.step_stability import fastest_linear_mode, stability_bound
 from gr_jax.parameters import tang_dowell_1986
 from gr_jax.sizing.config import load_sizing, parse_sizing
 from gr_jax.sweep.spec import (
@@ -28,10 +29,8 @@ from gr_jax.sweep.spec import (
     MAX_NESTING,
     PLOT_KINDS,
     ConfigError,
-    fastest_linear_mode,
     load_spec,
     parse_spec,
-    stability_bound,
 )
 
 SWEEP = """\
@@ -540,7 +539,7 @@ def test_fastest_mode_bounds_the_rotating_frame_frequencies():
     from gr_jax.analyses.linear import multiblade_eigenvalues
 
     spec = parse_spec(_sweep(grid="{Omega: [1.0, 2.0, 3.0], P_x: [0.8, 1.2]}"))
-    rate, point = fastest_linear_mode(spec.base_params, spec.axes)
+    rate, point = fastest_linear_mode(spec.base_params, spec.axes[0].values, {a.name: a.values for a in spec.axes[1:]})
     assert point == {"Omega": 3.0, "P_x": 1.2}
     s = np.abs(np.asarray(multiblade_eigenvalues(spec.base_params.replace(P_x=1.2), 3.0))).max()
     assert rate == pytest.approx(2 * math.pi * (s + 3.0), rel=1e-9)
