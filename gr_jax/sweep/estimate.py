@@ -176,7 +176,8 @@ def duration_text(seconds: float) -> str:
         return f"{seconds / 3600:.2g} h"
     if seconds < 730 * 86400:
         return f"{seconds / 86400:.0f} days"
-    return f"{seconds / (365.25 * 86400):.2g} years"
+    years = seconds / (365.25 * 86400)
+    return f"{years:.1f} years" if years < 10 else f"{years:,.0f} years"
 
 
 @dataclass(frozen=True)
