@@ -131,7 +131,7 @@ class ScipyHarmonicBalance:
         self.jac = jax.jit(jax.jacfwd(residual))
 
     def seeds(self, omega, sigma):
-        directions = np.asarray(hb._mode_seeds(self.params.replace(sigma=sigma), jnp.asarray(omega), 1))
+        directions = np.asarray(hb.mode_seeds(self.params.replace(sigma=sigma), jnp.asarray(omega), 1))
         n = directions.shape[-1]
         out = np.repeat(directions, len(hb.DEFAULT_SEED_AMPLITUDES), axis=0)
         out[:, n - 2] = np.log(np.asarray(hb.DEFAULT_SEED_AMPLITUDES))

@@ -293,10 +293,10 @@ def section_hb_profile(sizes, repeats, tmp, results):
     for cap in (16, 32, 64):
         fn = jax.jit(lambda b, w, cap=cap: hb.limit_cycles(b, w, max_steps=cap))
         out["max_steps"][cap] = per_point(fn, batch, omegas)
-    seeds = jax.jit(jax.vmap(lambda p, w: hb._mode_seeds(p, w, 2)))
+    seeds = jax.jit(jax.vmap(lambda p, w: hb.mode_seeds(p, w, 2)))
     out["seeds"] = per_point(seeds, batch, omegas)
     y0 = seeds(batch, omegas)[:, 0].at[:, 2].set(0.0)  # the least-stable mode at theta_x0 = 1 rad
-    one = jax.jit(jax.vmap(lambda p, w, y: hb._solve_point(p, w, y, 1e-10, 1e-10, 64)))
+    one = jax.jit(jax.vmap(lambda p, w, y: hb.solve_point(p, w, y, 1e-10, 1e-10, 64)))
     out["one_solve"] = per_point(one, batch, omegas, y0)
     full = hb.limit_cycles(batch, omegas)
     out["solves_per_point"] = 2 * len(hb.DEFAULT_SEED_AMPLITUDES)

@@ -307,7 +307,7 @@ def summary_table(h5_path: str) -> str:
 def _is_sizing_config(path: str) -> bool:
     """A sizing file has a top-level ``design`` key (a sweep file has ``grid``). A file that cannot
     be read as a config is not one: the sweep reader then says why."""
-    from .sweep.spec import ConfigError, read_yaml_file
+    from .config_checks import ConfigError, read_yaml_file
 
     try:
         _, raw = read_yaml_file(path, "a config is a mapping")

@@ -23,10 +23,10 @@ import yaml
 from gr_jax import cli
 from gr_jax.analyses.step_stability import fastest_linear_mode, stability_bound
 from gr_jax.parameters import tang_dowell_1986
+from gr_jax.config_checks import MAX_NESTING
 from gr_jax.sizing.config import load_sizing, parse_sizing
 from gr_jax.sweep.spec import (
     DEFAULT_MAX_FILE_SIZE,
-    MAX_NESTING,
     PLOT_KINDS,
     ConfigError,
     load_spec,

@@ -522,7 +522,7 @@ def limit_cycle_branch(
     of ``options`` are in those units: with amplitudes of order 100 rad (m_hx = 0) raise
     ``max_step`` accordingly, or the parameter advances very slowly.
     """
-    hba._check(params)
+    hba.check_rotor(params)
     if parameter not in OMEGA_NAMES and parameter not in PARAMETER_NAMES:
         raise ValueError(f"parameter: {parameter!r} is neither Omega nor one of {', '.join(PARAMETER_NAMES)}")
     if parameter in BLADE_COEFFICIENTS and not params.uses(parameter):

@@ -146,7 +146,7 @@ class HBOnset(eqx.Module):
 # Checks and batching
 
 
-def _check(params: RotorParams) -> None:
+def check_rotor(params: RotorParams) -> None:
     if not isinstance(params, RotorParams):
         raise TypeError(f"params: expected RotorParams, got {type(params).__name__}")
     require_cyclic_rotor(params, _ANALYSIS)
@@ -158,14 +158,14 @@ def _float(x):
     return jnp.asarray(x, dtype=jnp.result_type(float))
 
 
-def _batch_shape(params: RotorParams, *arrays) -> tuple[int, ...]:
+def batch_shape(params: RotorParams, *arrays) -> tuple[int, ...]:
     shapes = [jnp.shape(getattr(params, n)) for n in SCALAR_COEFFICIENTS]
     shapes += [jnp.shape(getattr(params, n))[:-1] for n in BLADE_COEFFICIENTS]
     shapes += [jnp.shape(a) for a in arrays]
     return tuple(np.broadcast_shapes(*shapes))
 
 
-def _flatten_params(params: RotorParams, shape: tuple[int, ...]) -> RotorParams:
+def flatten_params(params: RotorParams, shape: tuple[int, ...]) -> RotorParams:
     """Broadcast every leaf to ``shape`` (+ (N,) for per-blade ones) and flatten the batch."""
     size = int(np.prod(shape, dtype=int))
     names = SCALAR_COEFFICIENTS + BLADE_COEFFICIENTS
@@ -177,7 +177,7 @@ def _flatten_params(params: RotorParams, shape: tuple[int, ...]) -> RotorParams:
     return eqx.tree_at(lambda p: tuple(getattr(p, n) for n in names), params, tuple(new))
 
 
-def _unflatten(tree, shape):
+def unflatten(tree, shape):
     return jax.tree_util.tree_map(lambda x: x.reshape(shape + x.shape[1:]), tree)
 
 
@@ -185,7 +185,7 @@ def _unflatten(tree, shape):
 # Seeds from the multiblade eigenvectors
 
 
-def _mode_seeds(params: RotorParams, omega, n_modes: int):
+def mode_seeds(params: RotorParams, omega, n_modes: int):
     """Normalised seeds (log theta_x0 = 0) from the n_modes least-stable coupled modes.
 
     Only modes with 0 < Im s < omega are eligible (the regressing whirl); when fewer exist the
@@ -220,7 +220,7 @@ def _generic_seed(params: RotorParams, omega):
 def linear_seed(params: RotorParams, omega, theta_x0=1.0, mode: int = 0):
     """Normalised unknowns y from the ``mode``-th least-stable coupled multiblade mode (0: the
     least stable) with 0 < Im s < omega, scaled to roll amplitude theta_x0 [rad]."""
-    seed = _mode_seeds(params, _float(omega), mode + 1)[mode]
+    seed = mode_seeds(params, _float(omega), mode + 1)[mode]
     i_log = hbm.num_unknowns(params) - 2
     return seed.at[i_log].set(jnp.log(_float(theta_x0)))
 
@@ -251,7 +251,7 @@ def _amplitude_bounds(n: int):
     return lower, upper
 
 
-def _solve_point(params, omega, y0, rtol, atol, max_steps: int):
+def solve_point(params, omega, y0, rtol, atol, max_steps: int):
     """One Newton solve; returns a LimitCycle with NaN where the root fails a check."""
     n = hbm.num_unknowns(params)
     lower, upper = _amplitude_bounds(n)
@@ -312,12 +312,12 @@ def _distinct(keys, valid, size: int):
 
 
 def _limit_cycles_point(params, omega, log_seeds, rtol, atol, max_steps, max_branches, n_modes):
-    directions = _mode_seeds(params, omega, n_modes)  # (n_modes, n)
+    directions = mode_seeds(params, omega, n_modes)  # (n_modes, n)
     n = directions.shape[-1]
     y0 = jnp.broadcast_to(directions[:, None, :], (n_modes, log_seeds.shape[0], n))
     y0 = y0.at[:, :, n - 2].set(jnp.broadcast_to(log_seeds[None, :], (n_modes, log_seeds.shape[0])))
     y0 = y0.reshape(-1, n)
-    sols = jax.vmap(lambda y: _solve_point(params, omega, y, rtol, atol, max_steps))(y0)
+    sols = jax.vmap(lambda y: solve_point(params, omega, y, rtol, atol, max_steps))(y0)
     keys = jnp.stack([sols.y[:, n - 2], sols.y[:, n - 1] / omega], axis=-1)
     index, filled, n_found = _distinct(keys, sols.converged, max_branches)
 
@@ -333,15 +333,15 @@ def _limit_cycles_point(params, omega, log_seeds, rtol, atol, max_steps, max_bra
 
 @functools.partial(jax.jit, static_argnames=("max_steps", "max_branches", "n_modes"))
 def _limit_cycles_core(params, omega, log_seeds, rtol, atol, *, max_steps, max_branches, n_modes):
-    shape = _batch_shape(params, omega)
-    flat = _flatten_params(params, shape)
+    shape = batch_shape(params, omega)
+    flat = flatten_params(params, shape)
     omega_flat = jnp.broadcast_to(omega, shape).reshape(-1)
     point = lambda p, w: _limit_cycles_point(  # noqa: E731
         p, w, log_seeds, rtol, atol, max_steps, max_branches, n_modes)
     branches, n_branches, n_found = jax.vmap(point)(flat, omega_flat)
     return LimitCycles(
         omega=jnp.broadcast_to(omega, shape),
-        branches=_unflatten(branches, shape),
+        branches=unflatten(branches, shape),
         n_branches=n_branches.reshape(shape),
         n_found=n_found.reshape(shape),
     )
@@ -378,7 +378,7 @@ def limit_cycles(
         dry friction in the blades the smaller of two roots is typically the unstable threshold
         cycle, the larger the stable one (docs/model.md section 5). Stability is not computed here.
     """
-    _check(params)
+    check_rotor(params)
     if max_branches < 1 or n_modes < 1 or max_steps < 1:
         raise ValueError("max_branches, n_modes and max_steps must be >= 1")
     log_seeds = jnp.log(_float(seed_amplitudes)).reshape(-1)
@@ -388,7 +388,7 @@ def limit_cycles(
 
 @functools.partial(jax.jit, static_argnames=("max_steps",))
 def _solve_core(params, omega, y0, rtol, atol, *, max_steps):
-    return _solve_point(params, omega, jax.lax.stop_gradient(y0), rtol, atol, max_steps)
+    return solve_point(params, omega, jax.lax.stop_gradient(y0), rtol, atol, max_steps)
 
 
 def solve_limit_cycle(
@@ -417,7 +417,7 @@ def solve_limit_cycle(
         implicit function theorem at the root (optimistix's ImplicitAdjoint), not through the
         Newton iterations.
     """
-    _check(params)
+    check_rotor(params)
     omega = _float(omega)
     if y0 is None:
         y0 = linear_seed(params, omega, theta_x0_seed, mode)
@@ -438,7 +438,7 @@ def _onset_point(params, ratios, rtol, atol, max_steps, max_onsets):
     omegas = jax.lax.stop_gradient(critical) * ratios
 
     def one(omega_seed):
-        mode = _mode_seeds(params, omega_seed, 1)[0]
+        mode = mode_seeds(params, omega_seed, 1)[0]
         z0 = jnp.concatenate([mode[: n - 2], mode[n - 1:], omega_seed[None]])
         z, success, steps = _newton(_onset_residual, z0, params, rtol, atol, max_steps)
         res = jnp.max(jnp.abs(hbm.onset_residual(params, z)))
@@ -465,10 +465,10 @@ def _onset_point(params, ratios, rtol, atol, max_steps, max_onsets):
 
 @functools.partial(jax.jit, static_argnames=("max_steps", "max_onsets"))
 def _onset_core(params, ratios, rtol, atol, *, max_steps, max_onsets):
-    shape = _batch_shape(params)
-    flat = _flatten_params(params, shape)
+    shape = batch_shape(params)
+    flat = flatten_params(params, shape)
     out = jax.vmap(lambda p: _onset_point(p, ratios, rtol, atol, max_steps, max_onsets))(flat)
-    return _unflatten(out, shape)
+    return unflatten(out, shape)
 
 
 def hb_onset(
@@ -492,7 +492,7 @@ def hb_onset(
 
     Returns ``HBOnset`` with fields ``batch + (max_onsets,)``, ascending omega, NaN-padded.
     """
-    _check(params)
+    check_rotor(params)
     ratios = _float(seed_ratios).reshape(-1)
     return _onset_core(params, ratios, _float(rtol), _float(atol),
                        max_steps=int(max_steps), max_onsets=int(max_onsets))

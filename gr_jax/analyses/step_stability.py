@@ -94,9 +94,9 @@ def stability_bound(method: str) -> float:
     if method not in _STABILITY_BOUNDS:
         import diffrax
 
-        from .time_integration import _rk4_tableau
+        from .time_integration import RK4_TABLEAU
 
-        tableau = {"rk4": _rk4_tableau, "tsit5": diffrax.Tsit5.tableau, "dopri5": diffrax.Dopri5.tableau,
+        tableau = {"rk4": RK4_TABLEAU, "tsit5": diffrax.Tsit5.tableau, "dopri5": diffrax.Dopri5.tableau,
                    "dopri8": diffrax.Dopri8.tableau}[method]
         y = np.arange(1, 10001) * 1e-3
         growth = np.log(np.abs(_stability_function(tableau, 1j * y))) / y

@@ -268,10 +268,10 @@ def rest_is_stable(params: RotorParams, omega):
     """Whether the rest state is stable: friction at rest in the blades (``FRICTION_AT_REST``),
     or a negative linear growth rate (multiblade, viscous part only) at ``omega`` [Hz]."""
     if params.blade_damper in FRICTION_AT_REST:
-        return jnp.ones(hb._batch_shape(params, _float(omega)), dtype=bool)
+        return jnp.ones(hb.batch_shape(params, _float(omega)), dtype=bool)
     omega = _float(omega)
-    shape = hb._batch_shape(params, omega)
-    flat = hb._flatten_params(linearized(params), shape)
+    shape = hb.batch_shape(params, omega)
+    flat = hb.flatten_params(linearized(params), shape)
     rate = jax.vmap(growth_rate)(flat, jnp.broadcast_to(omega, shape).reshape(-1))
     return (rate < 0).reshape(shape)
 
@@ -504,9 +504,9 @@ def disturbance_threshold(
     omega, lower, upper = _float(omega), _float(lower), _float(upper)
     if hb_result is None:
         hb_result = hb_threshold(params, omega)
-    bshape = hb._batch_shape(params, omega, lower, upper, hb_result.theta_x0)
+    bshape = hb.batch_shape(params, omega, lower, upper, hb_result.theta_x0)
     size = int(np.prod(bshape, dtype=int))
-    flat = hb._flatten_params(params, bshape)
+    flat = hb.flatten_params(params, bshape)
     b = lambda x: jnp.broadcast_to(x, bshape).reshape((size,))
     hb_flat = jax.tree_util.tree_map(b, hb_result)
     omega_flat = b(omega)
@@ -514,7 +514,7 @@ def disturbance_threshold(
     out = _threshold_core(flat, omega_flat, y_unit, scale, below, b(lower), b(upper), _float(decay_fraction),
                           _float(grow_factor), jnp.asarray(int(n_bisect), jnp.int32), options=options,
                           edge=bool(edge))
-    out = hb._unflatten(out, bshape)
+    out = hb.unflatten(out, bshape)
     return DisturbanceThreshold(**{f: getattr(out, f) for f in DisturbanceThreshold.__dataclass_fields__
                                    if f != "shape"}, shape=shape)
 

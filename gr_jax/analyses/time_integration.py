@@ -84,7 +84,7 @@ _DEFAULT_ATOL = 1e-10
 # --------------------------------------------------------------------------------------------
 # Classical RK4 (diffrax has no constant-step-only 4th-order scheme)
 
-_rk4_tableau = diffrax.ButcherTableau(
+RK4_TABLEAU = diffrax.ButcherTableau(
     c=np.array([0.5, 0.5, 1.0]),
     b_sol=np.array([1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0]),
     b_error=np.zeros(4),  # no embedded estimate: constant step only
@@ -99,7 +99,7 @@ class RK4(diffrax.AbstractERK):
     faster); this is the diffrax form it is checked against.
     """
 
-    tableau: ClassVar[diffrax.ButcherTableau] = _rk4_tableau
+    tableau: ClassVar[diffrax.ButcherTableau] = RK4_TABLEAU
     interpolation_cls: ClassVar = diffrax.ThirdOrderHermitePolynomialInterpolation.from_k
 
     def order(self, terms):

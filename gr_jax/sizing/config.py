@@ -30,9 +30,20 @@ from typing import Any
 import numpy as np
 
 from ..analyses.thresholds import FRICTION_AT_REST
+from ..config_checks import (
+    ConfigError,
+    check_keys,
+    choice,
+    mapping,
+    number,
+    positive_int,
+    read_yaml_file,
+    read_yaml_mapping,
+    show,
+    suggest,
+)
 from ..parameters import BLADE_COEFFICIENTS, RotorParams, require_equal_blades
 from ..sweep import spec as sweep_spec
-from ..sweep.spec import ConfigError, _check_keys, _choice, _mapping, _number, _positive_int, _show, _suggest
 from .objectives import HB_QUANTITIES, LAG_STOP_DEG, QUANTITIES
 from .optimizer import Sharpness
 
@@ -107,7 +118,7 @@ class SizingSpec:
         return {v.name: v.init for v in self.design}
 
     def content_hash(self) -> str:
-        blob = dict(structure=self.structure, preset=self.preset, overrides=sweep_spec._jsonable(self.overrides),
+        blob = dict(structure=self.structure, preset=self.preset, overrides=sweep_spec.jsonable(self.overrides),
                     design=[(v.name, v.init, v.lower, v.upper) for v in self.design],
                     speeds=np.asarray(self.speeds).tolist(),
                     points=None if self.points is None else np.asarray(self.points).tolist(),
@@ -122,28 +133,28 @@ class SizingSpec:
 
 
 def _design_section(raw, base: RotorParams, overrides: dict) -> tuple[DesignVariable, ...]:
-    design = _mapping(raw, "design")
+    design = mapping(raw, "design")
     if not design:
         raise ConfigError("design", "give at least one design variable, e.g. {sigma: {init: 0.5, lower: 0.01, upper: 5.0}}")
     out = []
     for name, entry in design.items():
         path = f"design.{name}"
         if name not in DESIGN_VARIABLES:
-            raise ConfigError(path, f"not a damper coefficient{_suggest(name, DESIGN_VARIABLES)}; a design variable is one "
+            raise ConfigError(path, f"not a damper coefficient{suggest(name, DESIGN_VARIABLES)}; a design variable is one "
                               f"of {', '.join(DESIGN_VARIABLES)}")
         if not base.uses(name):
-            raise ConfigError(path, sweep_spec._unused_message(base, name))
+            raise ConfigError(path, sweep_spec.unused_message(base, name))
         if name in overrides:
             raise ConfigError(path, f"also set in model.params.{name}; the design's init is its starting value, "
                               "set it in one place")
-        entry = _mapping(entry, path)
-        _check_keys(entry, _DESIGN_KEYS, path)
+        entry = mapping(entry, path)
+        check_keys(entry, _DESIGN_KEYS, path)
         for key in _DESIGN_KEYS:
             if key not in entry:
                 raise ConfigError(f"{path}.{key}", "missing (a design variable needs init, lower and upper)")
-        lower = _number(entry["lower"], f"{path}.lower", nonnegative=True)
-        upper = _number(entry["upper"], f"{path}.upper", positive=True)
-        init = _number(entry["init"], f"{path}.init")
+        lower = number(entry["lower"], f"{path}.lower", nonnegative=True)
+        upper = number(entry["upper"], f"{path}.upper", positive=True)
+        init = number(entry["init"], f"{path}.init")
         if upper <= lower:
             raise ConfigError(f"{path}.upper", f"must be above lower ({lower!r}), got {upper!r}")
         if not lower <= init <= upper:
@@ -158,51 +169,51 @@ def _design_section(raw, base: RotorParams, overrides: dict) -> tuple[DesignVari
 
 
 def _speeds(raw, path: str) -> np.ndarray:
-    axis = sweep_spec._axis("Omega", raw, path)
+    axis = sweep_spec.parse_axis("Omega", raw, path)
     if np.any(axis.values <= 0):
         i = int(np.flatnonzero(axis.values <= 0)[0])
-        raise ConfigError(sweep_spec._value_path(path, raw, i), f"rotor speeds must be > 0 Hz, got {float(axis.values[i])!r}")
+        raise ConfigError(sweep_spec.value_path(path, raw, i), f"rotor speeds must be > 0 Hz, got {float(axis.values[i])!r}")
     if np.any(np.diff(axis.values) <= 0):
         raise ConfigError(path, "rotor speeds must increase")
     return axis.values
 
 
 def _objective_section(raw, names: tuple[str, ...]) -> tuple[str, dict[str, float]]:
-    objective = _mapping(raw, "objective")
-    _check_keys(objective, _OBJECTIVE_KEYS, "objective")
+    objective = mapping(raw, "objective")
+    check_keys(objective, _OBJECTIVE_KEYS, "objective")
     if "minimize" not in objective:
         raise ConfigError("objective.minimize", f"missing: the quantity to minimise, one of {', '.join(QUANTITIES)}")
-    name = _choice(objective["minimize"], tuple(QUANTITIES), "objective.minimize")
+    name = choice(objective["minimize"], tuple(QUANTITIES), "objective.minimize")
     if name == "disturbance_threshold":
         raise ConfigError("objective.minimize", "a disturbance threshold is made large, not small: bound it with "
                           "constraints.disturbance_threshold: {min: value}")
-    weights_raw = _mapping(objective.get("weights"), "objective.weights")
+    weights_raw = mapping(objective.get("weights"), "objective.weights")
     weights = {}
     for var, w in weights_raw.items():
         if var not in names:
-            raise ConfigError(f"objective.weights.{var}", f"not a design variable{_suggest(var, names)}; the design "
+            raise ConfigError(f"objective.weights.{var}", f"not a design variable{suggest(var, names)}; the design "
                               f"variables are {', '.join(names)}")
-        weights[var] = _number(w, f"objective.weights.{var}", positive=True)
+        weights[var] = number(w, f"objective.weights.{var}", positive=True)
     if weights and name != "size":
         raise ConfigError("objective.weights", f"weights define the damper size; the objective is {name!r}")
     return name, weights
 
 
 def _constraints_section(raw) -> dict[str, tuple[str, float]]:
-    constraints = _mapping(raw, "constraints")
+    constraints = mapping(raw, "constraints")
     out = {}
     for name, entry in constraints.items():
         path = f"constraints.{name}"
         if name not in QUANTITIES:
-            raise ConfigError(path, f"unknown quantity{_suggest(name, QUANTITIES)}; expected one of {', '.join(QUANTITIES)}")
+            raise ConfigError(path, f"unknown quantity{suggest(name, QUANTITIES)}; expected one of {', '.join(QUANTITIES)}")
         if _is_plain_number(entry):
             raise ConfigError(path, f"give the sense and the limit, {{max: {entry}}} or {{min: {entry}}}")
-        entry = _mapping(entry, path)
-        _check_keys(entry, ("max", "min"), path)
+        entry = mapping(entry, path)
+        check_keys(entry, ("max", "min"), path)
         if len(entry) != 1:
-            raise ConfigError(path, f"needs exactly one of max or min, got {_show(entry)}")
+            raise ConfigError(path, f"needs exactly one of max or min, got {show(entry)}")
         sense, value = next(iter(entry.items()))
-        limit = _number(value, f"{path}.{sense}")
+        limit = number(value, f"{path}.{sense}")
         if name in HB_QUANTITIES + ("size",) and sense == "max" and limit <= 0:
             raise ConfigError(f"{path}.max", f"{name} is >= 0: a limit {limit!r} can never be met")
         if name == "disturbance_threshold" and sense == "min" and limit <= 0:
@@ -216,16 +227,16 @@ def _is_plain_number(x) -> bool:
 
 
 def _hb_section(raw) -> dict[str, Any]:
-    out = sweep_spec.hb_options(_mapping(raw, "hb"), "hb")
+    out = sweep_spec.hb_options(mapping(raw, "hb"), "hb")
     if "seed_amplitudes" in out:
         out["seed_amplitudes"] = tuple(out["seed_amplitudes"])  # the spec is frozen and hashed
     return out
 
 
 def _disturbance_section(raw) -> dict[str, Any]:
-    settings = _mapping(raw, "disturbance")
-    _check_keys(settings, _DISTURBANCE_KEYS, "disturbance")
-    out = {k: _number(settings[k], f"disturbance.{k}", positive=True) for k in _DISTURBANCE_KEYS if k in settings}
+    settings = mapping(raw, "disturbance")
+    check_keys(settings, _DISTURBANCE_KEYS, "disturbance")
+    out = {k: number(settings[k], f"disturbance.{k}", positive=True) for k in _DISTURBANCE_KEYS if k in settings}
     lower, upper = out.get("lower", 0.05), out.get("upper", 2.0)
     if lower >= upper:
         raise ConfigError("disturbance.upper", f"must be above lower ({lower!r}), got {upper!r}")
@@ -233,45 +244,45 @@ def _disturbance_section(raw) -> dict[str, Any]:
 
 
 def _optimizer_section(raw) -> tuple[dict[str, Any], Sharpness]:
-    settings = _mapping(raw, "optimizer")
-    _check_keys(settings, _OPTIMIZER_KEYS, "optimizer")
+    settings = mapping(raw, "optimizer")
+    check_keys(settings, _OPTIMIZER_KEYS, "optimizer")
     out: dict[str, Any] = {"tol": 1e-6, "max_iter": 200}
     for key in ("tol", "penalty"):
         if key in settings:
-            out[key] = _number(settings[key], f"optimizer.{key}", positive=True)
+            out[key] = number(settings[key], f"optimizer.{key}", positive=True)
     for key in ("max_iter", "max_inner"):
         if key in settings:
-            out[key] = _positive_int(settings[key], f"optimizer.{key}")
+            out[key] = positive_int(settings[key], f"optimizer.{key}")
     sharp: dict[str, Any] = {}
     for key in ("p", "beta", "gap_tol", "gap_tol_hz"):
         if key in settings:
-            sharp[key] = _number(settings[key], f"optimizer.{key}", positive=True)
+            sharp[key] = number(settings[key], f"optimizer.{key}", positive=True)
     if "p" in sharp and sharp["p"] < 1:
         raise ConfigError("optimizer.p", f"a p-norm needs p >= 1, got {sharp['p']!r}")
     if "tighten" in settings:
-        sharp["growth"] = _number(settings["tighten"], "optimizer.tighten", positive=True)
+        sharp["growth"] = number(settings["tighten"], "optimizer.tighten", positive=True)
         if sharp["growth"] <= 1:
             raise ConfigError("optimizer.tighten", f"the sharpness grows by this factor per stage: must be > 1, got {sharp['growth']!r}")
     if "max_stages" in settings:
-        sharp["max_stages"] = _positive_int(settings["max_stages"], "optimizer.max_stages")
+        sharp["max_stages"] = positive_int(settings["max_stages"], "optimizer.max_stages")
     return out, Sharpness(**sharp)
 
 
 def _check_section(raw, n_design: int) -> dict[str, Any]:
-    settings = _mapping(raw, "check")
-    _check_keys(settings, _CHECK_KEYS, "check")
+    settings = mapping(raw, "check")
+    check_keys(settings, _CHECK_KEYS, "check")
     out = dict(CHECK_DEFAULTS)
     if "time_integration" in settings:
         value = settings["time_integration"]
         if not isinstance(value, bool):
-            raise ConfigError("check.time_integration", f"must be true or false, got {_show(value)}")
+            raise ConfigError("check.time_integration", f"must be true or false, got {show(value)}")
         out["time_integration"] = value
     if "speeds" in settings:
-        out["speeds"] = _positive_int(settings["speeds"], "check.speeds")
+        out["speeds"] = positive_int(settings["speeds"], "check.speeds")
     if "grid" in settings:
         grid = settings["grid"]
         if grid != 0:
-            grid = _positive_int(grid, "check.grid")
+            grid = positive_int(grid, "check.grid")
             if grid < 3:
                 raise ConfigError("check.grid", f"a brute-force grid needs >= 3 points per design variable, got {grid}")
             if grid**n_design > 200_000:
@@ -325,17 +336,17 @@ SIZING_FILE = "a sizing file is a mapping with model, design, speeds, objective 
 def parse_sizing(text: str, *, source: str = "<config>") -> SizingSpec:
     """Validate the YAML text of a sizing file; raise ``ConfigError`` naming the first bad path.
     ``source`` says where the text came from; the messages leave it to the caller to name it."""
-    return sizing_from_mapping(sweep_spec.read_yaml_mapping(text, SIZING_FILE), text)
+    return sizing_from_mapping(read_yaml_mapping(text, SIZING_FILE), text)
 
 
 def sizing_from_mapping(raw: dict, text: str) -> SizingSpec:
     """Validate a sizing file read from YAML (``raw``; ``text`` its source, kept in the spec)."""
-    _check_keys(raw, _TOP_KEYS, "")
+    check_keys(raw, _TOP_KEYS, "")
     for key in ("model", "design", "speeds", "objective", "output"):
         if key not in raw:
             raise ConfigError(key, "missing (a sizing file needs model, design, speeds, objective and output)")
     structure: dict[str, Any] = {}
-    preset, overrides, base = sweep_spec._model_section(raw["model"], structure)
+    preset, overrides, base = sweep_spec.model_section(raw["model"], structure)
     for name, value in overrides.items():
         if name in BLADE_COEFFICIENTS and isinstance(value, list) and name in (raw.get("design") or {}):
             raise ConfigError(f"model.params.{name}", "per-blade values cannot be a design variable")
@@ -354,18 +365,18 @@ def sizing_from_mapping(raw: dict, text: str) -> SizingSpec:
     check = _check_section(raw.get("check"), len(design))
     output = raw["output"]
     if not isinstance(output, str) or not output.strip():
-        raise ConfigError("output", f"must be a file path, got {_show(output)}")
+        raise ConfigError("output", f"must be a file path, got {show(output)}")
     if not output.endswith((".h5", ".hdf5")):
         raise ConfigError("output", f"must end in .h5 or .hdf5, got {output!r}")
     plots_raw = raw.get("plots", list(SIZING_PLOTS))
     if plots_raw is False:
         plots_raw = []
     if not isinstance(plots_raw, list):
-        raise ConfigError("plots", f"must be a list of {', '.join(SIZING_PLOTS)}, got {_show(plots_raw)}")
-    plots = tuple(_choice(k, SIZING_PLOTS, f"plots[{i}]") for i, k in enumerate(plots_raw))
+        raise ConfigError("plots", f"must be a list of {', '.join(SIZING_PLOTS)}, got {show(plots_raw)}")
+    plots = tuple(choice(k, SIZING_PLOTS, f"plots[{i}]") for i, k in enumerate(plots_raw))
     title = raw.get("title", "")
     if not isinstance(title, str):
-        raise ConfigError("title", f"must be a string, got {_show(title)}")
+        raise ConfigError("title", f"must be a string, got {show(title)}")
     return SizingSpec(structure=structure, preset=preset, overrides=overrides, design=design, speeds=speeds,
                       points=points, objective=objective, weights=weights, constraints=constraints, hb=hb,
                       disturbance=disturbance, optimizer=optimizer, sharpness=sharpness, check=check, output=output,
@@ -374,5 +385,5 @@ def sizing_from_mapping(raw: dict, text: str) -> SizingSpec:
 
 def load_sizing(path: str) -> SizingSpec:
     """Read and validate a sizing file (``ConfigError`` messages do not name ``path``)."""
-    text, raw = sweep_spec.read_yaml_file(path, SIZING_FILE, what="sizing file")
+    text, raw = read_yaml_file(path, SIZING_FILE, what="sizing file")
     return sizing_from_mapping(raw, text)

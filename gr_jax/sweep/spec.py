@@ -7,18 +7,30 @@ The parameter names are a contract shared by YAML, HDF5 and the Python API (``GR
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import json
 import math
-import re
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import yaml
 
 from ..analyses.step_stability import STEP_MARGIN, fastest_linear_mode, stability_bound
+from ..config_checks import (
+    MAX_COUNT,
+    ConfigError,
+    check_keys,
+    choice,
+    is_number,
+    mapping,
+    number,
+    parse_file_size,
+    positive_int,
+    read_yaml_file,
+    read_yaml_mapping,
+    show,
+    suggest,
+)
 from ..parameters import (
     BLADE_COEFFICIENTS,
     BLADE_DAMPERS,
@@ -72,20 +84,8 @@ MAX_AXIS_VALUES = 10**8
 #: Most samples of one trajectory (analyses.ode.samples, analyses.ode.history): each is kept in
 #: memory for every point of a chunk.
 MAX_SAMPLES = 10**6
-#: Largest count any setting may hold: the solvers count in 32-bit integers.
-MAX_COUNT = 2**31 - 1
 #: Most limit cycles harmonic balance keeps per grid point (it finds a few; each is a column).
 MAX_BRANCHES = 64
-#: Deepest nesting of YAML mappings and lists a config may have (a real one has 4 or 5 levels).
-MAX_NESTING = 64
-
-
-class ConfigError(ValueError):
-    """Invalid sweep input. ``path`` is the dotted YAML path; ``str(err)`` is 'path: message'."""
-
-    def __init__(self, path: str, message: str):
-        self.path = path
-        super().__init__(f"{path}: {message}" if path else message)
 
 
 @dataclass(frozen=True)
@@ -132,17 +132,17 @@ class SweepSpec:
 
     def content_hash(self) -> str:
         """Hash of everything that defines the datasets (not output path, plots or title)."""
-        blob = dict(structure=self.structure, preset=self.preset, overrides=_jsonable(self.overrides),
+        blob = dict(structure=self.structure, preset=self.preset, overrides=jsonable(self.overrides),
                     axes=[(a.name, np.asarray(a.values, dtype=float).tolist()) for a in self.axes],
-                    analyses=_jsonable(self.analyses))
+                    analyses=jsonable(self.analyses))
         return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()
 
 
-def _jsonable(x):
+def jsonable(x):
     if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
+        return {k: jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, np.ndarray):
         return x.tolist()
     return x
@@ -150,65 +150,6 @@ def _jsonable(x):
 
 # --------------------------------------------------------------------------------------------
 # Small checkers
-
-
-def _suggest(key: str, allowed) -> str:
-    close = difflib.get_close_matches(str(key), list(allowed), n=1, cutoff=0.6)
-    return f" (did you mean {close[0]!r}?)" if close else ""
-
-
-def _check_keys(mapping: dict, allowed, path: str) -> None:
-    for key in mapping:
-        if key not in allowed:
-            where = f"{path}.{key}" if path else str(key)
-            raise ConfigError(where, f"unknown key{_suggest(key, allowed)}; expected one of {', '.join(allowed)}")
-
-
-def _mapping(value, path: str) -> dict:
-    if value is None:
-        return {}
-    if not isinstance(value, dict):
-        raise ConfigError(path, f"must be a mapping, got {_show(value)}")
-    return value
-
-
-def _is_number(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
-
-
-def _number(value, path: str, *, positive=False, nonnegative=False) -> float:
-    if not _is_number(value) or not math.isfinite(float(value)):
-        raise ConfigError(path, f"must be a finite number, got {_show(value)}")
-    if positive and value <= 0:
-        raise ConfigError(path, f"must be > 0, got {_show(value)}")
-    if nonnegative and value < 0:
-        raise ConfigError(path, f"must be >= 0, got {_show(value)}")
-    return float(value)
-
-
-def _positive_int(value, path: str, *, most: int = MAX_COUNT, what: str = "") -> int:
-    """A count >= 1 and <= ``most``. A whole number written as a float (``1e3``, ``64.0``) counts:
-    people write large counts that way. ``what`` names the unit in the message ('blades')."""
-    count = value
-    if isinstance(value, float) and math.isfinite(value) and value.is_integer():
-        count = int(value)
-    if isinstance(count, bool) or not isinstance(count, int) or count <= 0:
-        raise ConfigError(path, f"must be a positive integer, got {_show(value)}")
-    if count > most:
-        unit = f" {what}" if what else ""
-        raise ConfigError(path, f"must be at most {most}{unit}, got {_show(value)}")
-    return count
-
-
-def _choice(value, choices, path: str) -> str:
-    if not isinstance(value, str) or value not in choices:
-        raise ConfigError(path, f"must be one of {', '.join(choices)}, got {_show(value)}{_suggest(value, choices)}")
-    return value
-
-
-def _show(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _param_error(err: ValueError, prefix: str) -> ConfigError:
@@ -224,65 +165,65 @@ def _param_error(err: ValueError, prefix: str) -> ConfigError:
 # Sections
 
 
-def _model_section(raw, structure_out: dict) -> tuple[str, dict, RotorParams]:
-    model = _mapping(raw, "model")
-    _check_keys(model, _MODEL_KEYS, "model")
+def model_section(raw, structure_out: dict) -> tuple[str, dict, RotorParams]:
+    model = mapping(raw, "model")
+    check_keys(model, _MODEL_KEYS, "model")
     preset = model.get("preset", "tang_dowell_1986")
-    _choice(preset, tuple(PRESETS), "model.preset")
+    choice(preset, tuple(PRESETS), "model.preset")
     structure = {}
     if "blade_damper" in model:
-        structure["blade_damper"] = _choice(model["blade_damper"], BLADE_DAMPERS, "model.blade_damper")
+        structure["blade_damper"] = choice(model["blade_damper"], BLADE_DAMPERS, "model.blade_damper")
     if "fuselage" in model:
-        structure["fuselage"] = _choice(model["fuselage"], FUSELAGES, "model.fuselage")
+        structure["fuselage"] = choice(model["fuselage"], FUSELAGES, "model.fuselage")
     if "geometry" in model:
-        structure["geometry"] = _choice(model["geometry"], GEOMETRIES, "model.geometry")
+        structure["geometry"] = choice(model["geometry"], GEOMETRIES, "model.geometry")
     if "N" in model:
-        structure["N"] = _positive_int(model["N"], "model.N", most=MAX_BLADES, what="blades")
-    params_raw = _mapping(model.get("params"), "model.params")
+        structure["N"] = positive_int(model["N"], "model.N", most=MAX_BLADES, what="blades")
+    params_raw = mapping(model.get("params"), "model.params")
     overrides = {}
     for name, value in params_raw.items():
         path = f"model.params.{name}"
         if name not in PARAMETER_NAMES:
-            hint = " (set it under grid or analyses.ode)" if name in INITIAL_CONDITIONS + ("Omega",) else _suggest(name, PARAMETER_NAMES)
+            hint = " (set it under grid or analyses.ode)" if name in INITIAL_CONDITIONS + ("Omega",) else suggest(name, PARAMETER_NAMES)
             raise ConfigError(path, f"unknown parameter{hint}")
         if name in BLADE_COEFFICIENTS and isinstance(value, list):
-            overrides[name] = [_number(v, f"{path}[{i}]") for i, v in enumerate(value)]
+            overrides[name] = [number(v, f"{path}[{i}]") for i, v in enumerate(value)]
         else:
-            overrides[name] = _number(value, path)
+            overrides[name] = number(value, path)
     try:
         base = PRESETS[preset](**structure, **overrides)
     except ValueError as err:
         raise _param_error(err, "model.params") from None
     for name in overrides:
         if not base.uses(name):
-            raise ConfigError(f"model.params.{name}", _unused_message(base, name))
+            raise ConfigError(f"model.params.{name}", unused_message(base, name))
     structure_out.update(N=base.N, blade_damper=base.blade_damper, geometry=base.geometry, fuselage=base.fuselage)
     return preset, overrides, base
 
 
-def _unused_message(params: RotorParams, name: str) -> str:
+def unused_message(params: RotorParams, name: str) -> str:
     if name in BLADE_COEFFICIENTS:
         used = ", ".join(DAMPER_COEFFICIENTS[params.blade_damper]) or "only n_b"
         return f"blade_damper {params.blade_damper!r} does not use {name} (it uses {used})"
     return f"fuselage {params.fuselage!r} does not use {name} (it needs fuselage: roll_pitch)"
 
 
-def _axis(name: str, raw, path: str) -> Axis:
+def parse_axis(name: str, raw, path: str) -> Axis:
     if isinstance(raw, list):
         if not raw:
             raise ConfigError(path, "the axis is empty: give at least one value")
-        values = np.array([_number(v, f"{path}[{i}]") for i, v in enumerate(raw)], dtype=float)
+        values = np.array([number(v, f"{path}[{i}]") for i, v in enumerate(raw)], dtype=float)
         _check_monotonic(values, path)
         return Axis(name, values, "list")
     if isinstance(raw, dict):
-        _check_keys(raw, _AXIS_KEYS, path)
+        check_keys(raw, _AXIS_KEYS, path)
         for key in ("start", "stop", "num"):
             if key not in raw:
                 raise ConfigError(f"{path}.{key}", "missing (a range needs start, stop and num)")
-        start = _number(raw["start"], f"{path}.start")
-        stop = _number(raw["stop"], f"{path}.stop")
-        num = _positive_int(raw["num"], f"{path}.num", most=MAX_AXIS_VALUES, what="values per axis")
-        spacing = _choice(raw.get("spacing", "linear"), ("linear", "log"), f"{path}.spacing")
+        start = number(raw["start"], f"{path}.start")
+        stop = number(raw["stop"], f"{path}.stop")
+        num = positive_int(raw["num"], f"{path}.num", most=MAX_AXIS_VALUES, what="values per axis")
+        spacing = choice(raw.get("spacing", "linear"), ("linear", "log"), f"{path}.spacing")
         if spacing == "log":
             for key, v in (("start", start), ("stop", stop)):
                 if v <= 0:
@@ -293,9 +234,9 @@ def _axis(name: str, raw, path: str) -> Axis:
         values = np.geomspace(start, stop, num) if spacing == "log" else np.linspace(start, stop, num)
         _check_monotonic(values, path)
         return Axis(name, values, spacing)
-    if _is_number(raw):
-        return Axis(name, np.array([_number(raw, path)]), "list")
-    raise ConfigError(path, f"must be a list of values or a mapping {{start, stop, num}}, got {_show(raw)}")
+    if is_number(raw):
+        return Axis(name, np.array([number(raw, path)]), "list")
+    raise ConfigError(path, f"must be a list of values or a mapping {{start, stop, num}}, got {show(raw)}")
 
 
 def _check_monotonic(values: np.ndarray, path: str) -> None:
@@ -316,7 +257,7 @@ def _check_monotonic(values: np.ndarray, path: str) -> None:
                           f"values {order} until {path}[{i - 1}]; sort the axis (increasing or decreasing)")
 
 
-def _value_path(path: str, raw, index: int, num: int | None = None) -> str:
+def value_path(path: str, raw, index: int, num: int | None = None) -> str:
     """YAML path of value ``index`` of an axis: path[i] for a list; for a range path.start,
     path.stop, or path[i] for a value between them (``num``: the range's length)."""
     if isinstance(raw, list):
@@ -331,20 +272,20 @@ def _value_path(path: str, raw, index: int, num: int | None = None) -> str:
 
 
 def _grid_section(raw, base: RotorParams) -> tuple[Axis, ...]:
-    grid = _mapping(raw, "grid")
+    grid = mapping(raw, "grid")
     axes = []
     for name, value in grid.items():
         path = f"grid.{name}"
         if name == "N":  # a contract name, but not an axis: checked first so it is not 'unknown'
             raise ConfigError(path, "the number of blades is structure, not a value: run one sweep per N (model.N)")
         if name not in GRID_NAMES:
-            raise ConfigError(path, f"unknown parameter{_suggest(name, GRID_NAMES)}; an axis is one of {', '.join(GRID_NAMES)}")
-        axis = _axis(name, value, path)
+            raise ConfigError(path, f"unknown parameter{suggest(name, GRID_NAMES)}; an axis is one of {', '.join(GRID_NAMES)}")
+        axis = parse_axis(name, value, path)
         if name in PARAMETER_NAMES and not base.uses(name):
-            raise ConfigError(path, _unused_message(base, name))
+            raise ConfigError(path, unused_message(base, name))
         if name == "Omega" and np.any(axis.values <= 0):
             i = int(np.flatnonzero(axis.values <= 0)[0])
-            raise ConfigError(_value_path(path, value, i), f"rotor speeds must be > 0 Hz, got {float(axis.values[i])!r}")
+            raise ConfigError(value_path(path, value, i), f"rotor speeds must be > 0 Hz, got {float(axis.values[i])!r}")
         if name == "theta_z0" and not base.pitch:
             raise ConfigError(path, "fuselage 'roll' has no pitch disturbance (it needs fuselage: roll_pitch)")
         axes.append(axis)
@@ -378,7 +319,7 @@ def _check_grid_points(base: RotorParams, axes: tuple[Axis, ...], grid: dict) ->
     involved = [k for k, a in param_axes.items() if a.name in violation.names]
 
     def where(k: int) -> str:
-        return _value_path(f"grid.{axes[k].name}", grid[axes[k].name], index[k], axes[k].values.size)
+        return value_path(f"grid.{axes[k].name}", grid[axes[k].name], index[k], axes[k].values.size)
 
     def shown(name: str) -> str:
         k = next((k for k in involved if axes[k].name == name), None)
@@ -395,24 +336,24 @@ def _check_grid_points(base: RotorParams, axes: tuple[Axis, ...], grid: dict) ->
 
 
 def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[str, dict]:
-    analyses = _mapping(raw, "analyses")
-    _check_keys(analyses, ANALYSES, "analyses")
+    analyses = mapping(raw, "analyses")
+    check_keys(analyses, ANALYSES, "analyses")
     if not analyses:
         raise ConfigError("analyses", "give at least one of linear, hb, ode, lyapunov")
     names = {a.name for a in axes}
     out: dict[str, dict] = {}
     for name, settings in analyses.items():
         path = f"analyses.{name}"
-        settings = _mapping(settings, path)
+        settings = mapping(settings, path)
         if name in IDENTICAL_BLADE_ANALYSES:
             _require_identical_blades(base, path)
         if name in ("linear", "hb") and base.N < 3:
             raise ConfigError("model.N", f"analyses.{name} needs N >= 3 blades (multiblade coordinates), got {base.N}")
         if name == "linear":
-            _check_keys(settings, (), path)
+            check_keys(settings, (), path)
             out[name] = {}
         elif name == "hb":
-            _check_keys(settings, _HB_KEYS, path)
+            check_keys(settings, _HB_KEYS, path)
             if base.geometry != "linear":
                 raise ConfigError("model.geometry", f"analyses.hb is derived for geometry 'linear', got {base.geometry!r}")
             out[name] = hb_options(settings, path)
@@ -423,24 +364,24 @@ def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[st
         elif name == "branches":
             out[name] = _branches_section(settings, path, base, axes)
         else:
-            _check_keys(settings, _ODE_KEYS, path)
+            check_keys(settings, _ODE_KEYS, path)
             if base.N < 2:
                 raise ConfigError("model.N", "analyses.ode needs N >= 2 blades (one blade is an unbalanced rotor the model omits)")
             ode: dict[str, Any] = _disturbances(settings, path, base, names)
             if "method" in settings:
-                ode["method"] = _choice(settings["method"], ("tsit5", "dopri5", "dopri8", "rk4"), f"{path}.method")
+                ode["method"] = choice(settings["method"], ("tsit5", "dopri5", "dopri8", "rk4"), f"{path}.method")
             if "precision" in settings:
-                ode["precision"] = _choice(settings["precision"], ("float64", "float32"), f"{path}.precision")
+                ode["precision"] = choice(settings["precision"], ("float64", "float32"), f"{path}.precision")
             for key in ("t_end", "window", "dt", "rtol", "atol", "sign_smoothing", "bound"):
                 if key in settings:
-                    ode[key] = _number(settings[key], f"{path}.{key}", positive=True)
+                    ode[key] = number(settings[key], f"{path}.{key}", positive=True)
             if "max_steps" in settings:
-                ode["max_steps"] = _positive_int(settings["max_steps"], f"{path}.max_steps")
+                ode["max_steps"] = positive_int(settings["max_steps"], f"{path}.max_steps")
             if "samples" in settings:
-                ode["samples"] = _positive_int(settings["samples"], f"{path}.samples", most=MAX_SAMPLES,
+                ode["samples"] = positive_int(settings["samples"], f"{path}.samples", most=MAX_SAMPLES,
                                                what="samples of the final window")
             if "history" in settings:
-                ode["history"] = _positive_int(settings["history"], f"{path}.history", most=MAX_SAMPLES,
+                ode["history"] = positive_int(settings["history"], f"{path}.history", most=MAX_SAMPLES,
                                                what="samples of a history")
                 if ode["history"] < 2:
                     # The history is sampled uniformly from t = 0 to t_end, both ends included.
@@ -517,20 +458,20 @@ def _disturbances(settings: dict, path: str, base: RotorParams, grid_names: set)
                 raise ConfigError(f"{path}.{key}", f"also a grid axis (grid.{key}); set it in one place")
             if key == "theta_z0" and not base.pitch:
                 raise ConfigError(f"{path}.{key}", "fuselage 'roll' has no pitch disturbance")
-            out[key] = _number(settings[key], f"{path}.{key}")
+            out[key] = number(settings[key], f"{path}.{key}")
     return out
 
 
 def _lyapunov_section(settings: dict, path: str, base: RotorParams, grid_names: set) -> dict:
-    _check_keys(settings, _LYAPUNOV_KEYS, path)
+    check_keys(settings, _LYAPUNOV_KEYS, path)
     if base.N < 2:
         raise ConfigError("model.N", "analyses.lyapunov needs N >= 2 blades")
     out: dict[str, Any] = _disturbances(settings, path, base, grid_names)
     for key in ("t_transient", "t_record", "dt", "renorm_interval", "sign_smoothing", "bound"):
         if key in settings:
-            out[key] = _number(settings[key], f"{path}.{key}", positive=True)
+            out[key] = number(settings[key], f"{path}.{key}", positive=True)
     if "n_blocks" in settings:
-        out["n_blocks"] = _positive_int(settings["n_blocks"], f"{path}.n_blocks")
+        out["n_blocks"] = positive_int(settings["n_blocks"], f"{path}.n_blocks")
     full = {**LYAPUNOV_DEFAULTS, **out}
     for key in ("t_transient", "t_record", "renorm_interval"):
         steps = full[key] / full["dt"]
@@ -544,19 +485,19 @@ def _lyapunov_section(settings: dict, path: str, base: RotorParams, grid_names: 
 
 
 def _threshold_section(settings: dict, path: str, base: RotorParams, axes) -> dict:
-    _check_keys(settings, _THRESHOLD_KEYS, path)
+    check_keys(settings, _THRESHOLD_KEYS, path)
     if base.N < 3 or base.geometry != "linear":
         raise ConfigError(path, "the threshold is compared with harmonic balance: it needs N >= 3 and geometry 'linear'")
     if len([a for a in axes if a.name != "theta_x0"]) > 2:
         raise ConfigError(path, "thresholds are computed per column of at most two axes besides theta_x0")
     out: dict[str, Any] = {}
     if "shape" in settings:
-        out["shape"] = _choice(settings["shape"], ("roll", "cycle"), f"{path}.shape")
+        out["shape"] = choice(settings["shape"], ("roll", "cycle"), f"{path}.shape")
     for key in ("lower", "upper", "t_end", "sign_smoothing"):
         if key in settings:
-            out[key] = _number(settings[key], f"{path}.{key}", positive=True)
+            out[key] = number(settings[key], f"{path}.{key}", positive=True)
     if "n_bisect" in settings:
-        out["n_bisect"] = _positive_int(settings["n_bisect"], f"{path}.n_bisect")
+        out["n_bisect"] = positive_int(settings["n_bisect"], f"{path}.n_bisect")
     lower, upper = out.get("lower", 0.05), out.get("upper", 2.0)
     if lower >= upper:
         raise ConfigError(f"{path}.upper", f"must be above lower ({lower!r}), got {upper!r}")
@@ -564,7 +505,7 @@ def _threshold_section(settings: dict, path: str, base: RotorParams, axes) -> di
 
 
 def _branches_section(settings: dict, path: str, base: RotorParams, axes) -> dict:
-    _check_keys(settings, _BRANCH_KEYS, path)
+    check_keys(settings, _BRANCH_KEYS, path)
     if base.N < 3 or base.geometry != "linear":
         raise ConfigError(path, "branches are harmonic-balance solutions: they need N >= 3 and geometry 'linear'")
     if settings.get("parameter", "Omega") != "Omega":
@@ -577,9 +518,9 @@ def _branches_section(settings: dict, path: str, base: RotorParams, axes) -> dic
     out: dict[str, Any] = {"parameter": "Omega"}
     for key in ("start_omega", "stop_omega", "start"):
         if key in settings:
-            out[key] = _number(settings[key], f"{path}.{key}", positive=True)
+            out[key] = number(settings[key], f"{path}.{key}", positive=True)
     if "max_points" in settings:
-        out["max_points"] = _positive_int(settings["max_points"], f"{path}.max_points")
+        out["max_points"] = positive_int(settings["max_points"], f"{path}.max_points")
         if out["max_points"] < 2:
             raise ConfigError(f"{path}.max_points", f"must be >= 2, got {out['max_points']}")
     return out
@@ -588,7 +529,7 @@ def _branches_section(settings: dict, path: str, base: RotorParams, axes) -> dic
 def hb_options(settings: dict, path: str) -> dict[str, Any]:
     """The options of harmonic balance (``limit_cycles``) from a mapping at ``path``: max_branches,
     n_modes, max_steps, rtol, atol, seed_amplitudes (a list). Shared by sweep and sizing files."""
-    _check_keys(settings, _HB_KEYS, path)
+    check_keys(settings, _HB_KEYS, path)
     hb: dict[str, Any] = {}
     # n_modes seeds from the eigenvalues of the coupled multiblade system: 6 with the roll
     # fuselage (8 with pitch); more no longer fit the seed array. max_branches is a trailing
@@ -597,15 +538,15 @@ def hb_options(settings: dict, path: str) -> dict[str, Any]:
               "n_modes": (6, "(the coupled system has 6 eigenvalues with the roll fuselage)"), "max_steps": (MAX_COUNT, "")}
     for key, (most, what) in limits.items():
         if key in settings:
-            hb[key] = _positive_int(settings[key], f"{path}.{key}", most=most, what=what)
+            hb[key] = positive_int(settings[key], f"{path}.{key}", most=most, what=what)
     for key in ("rtol", "atol"):
         if key in settings:
-            hb[key] = _number(settings[key], f"{path}.{key}", positive=True)
+            hb[key] = number(settings[key], f"{path}.{key}", positive=True)
     if "seed_amplitudes" in settings:
         seeds = settings["seed_amplitudes"]
         if not isinstance(seeds, list) or not seeds:
-            raise ConfigError(f"{path}.seed_amplitudes", f"must be a non-empty list of amplitudes, got {_show(seeds)}")
-        hb["seed_amplitudes"] = [_number(v, f"{path}.seed_amplitudes[{i}]", positive=True) for i, v in enumerate(seeds)]
+            raise ConfigError(f"{path}.seed_amplitudes", f"must be a non-empty list of amplitudes, got {show(seeds)}")
+        hb["seed_amplitudes"] = [number(v, f"{path}.seed_amplitudes[{i}]", positive=True) for i, v in enumerate(seeds)]
     return hb
 
 
@@ -637,119 +578,6 @@ def integration_options(ode: dict):
 # Entry points
 
 
-class ConfigLoader(yaml.SafeLoader):
-    """PyYAML's SafeLoader with numbers as people write them and a refusal of what would go wrong
-    quietly or loudly later.
-
-    Floats resolve as in YAML 1.2: ``1e-8``, ``1E+3``, ``5e2``, ``-2.5e-3``, ``.5``, ``1.`` and
-    ``+1.5`` are numbers (YAML 1.1, PyYAML's default, reads ``1e-8`` as a string), and ``.inf``,
-    ``.nan`` stay floats for ``_number`` to refuse. Integers resolve as before. Nesting deeper
-    than ``MAX_NESTING`` is refused while composing (PyYAML's composer recurses per level and
-    would overflow the stack); duplicated keys are refused by ``read_yaml_mapping``.
-    """
-
-    def __init__(self, stream):
-        super().__init__(stream)
-        self._depth = 0
-
-    def compose_node(self, parent, index):
-        self._depth += 1
-        try:
-            if self._depth > MAX_NESTING:
-                mark = self.peek_event().start_mark
-                raise ConfigError("", f"nested more than {MAX_NESTING} levels deep at line {mark.line + 1}, "
-                                  f"column {mark.column + 1}: a config is a few levels of mappings and lists")
-            return super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
-
-
-ConfigLoader.yaml_implicit_resolvers = {
-    first: [(tag, regexp) for tag, regexp in resolvers if tag != "tag:yaml.org,2002:float"]
-    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
-}
-ConfigLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*\.[0-9_]*|\.[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)?
-                |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
-                |[-+]?\.(?:inf|Inf|INF)
-                |\.(?:nan|NaN|NAN))$""", re.X),
-    list("-+0123456789."))
-
-
-def _duplicate_keys(node) -> None:
-    """Refuse a key given twice in one mapping, at any depth (YAML would keep the last one)."""
-    stack = [(node, "")]
-    seen_nodes: set[int] = set()  # an alias repeats a node (or nests it in itself): visit it once
-    while stack:
-        node, path = stack.pop()
-        if id(node) in seen_nodes:
-            continue
-        seen_nodes.add(id(node))
-        if isinstance(node, yaml.MappingNode):
-            seen: dict = {}
-            for key, value in node.value:
-                if key.tag == "tag:yaml.org,2002:merge":
-                    continue
-                name = key.value if isinstance(key, yaml.ScalarNode) else str(key.value)
-                where = f"{path}.{name}" if path else str(name)
-                if (key.tag, name) in seen:
-                    first = seen[(key.tag, name)]
-                    raise ConfigError(where, f"duplicate key at line {key.start_mark.line + 1} (first at line "
-                                      f"{first.line + 1}); YAML would keep only the last: give each key once")
-                seen[(key.tag, name)] = key.start_mark
-                stack.append((value, where))
-        elif isinstance(node, yaml.SequenceNode):
-            stack.extend((item, f"{path}[{i}]") for i, item in enumerate(node.value))
-
-
-def read_yaml_mapping(text: str, expected: str) -> dict:
-    """The YAML text as a mapping (``ConfigLoader``); ``ConfigError`` with the line and column of
-    a syntax error, naming a duplicated key, or naming ``expected`` (what the file should be)
-    when it is empty or not a mapping. The messages do not name the file: the caller does."""
-    loader = ConfigLoader(text)
-    try:
-        node = loader.get_single_node()
-        if node is not None:
-            _duplicate_keys(node)
-        raw = loader.construct_document(node) if node is not None else None
-    except ConfigError:
-        raise
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ConfigError("", f"not valid YAML{where}: {getattr(err, 'problem', None) or err}") from None
-    except RecursionError:
-        raise ConfigError("", "nested too deeply to read") from None
-    except (ValueError, OverflowError) as err:  # a scalar YAML resolved but cannot build (a date 2024-13-01)
-        raise ConfigError("", f"not valid YAML: {err}") from None
-    finally:
-        loader.dispose()
-    if raw is None:
-        raise ConfigError("", f"the file is empty; {expected}")
-    if not isinstance(raw, dict):
-        raise ConfigError("", f"{expected}; got {_show(raw)}")
-    return raw
-
-
-def read_yaml_file(path: str, expected: str, *, what: str = "sweep file") -> tuple[str, dict]:
-    """The text of a config file and its mapping (``read_yaml_mapping``). A file that cannot be
-    read, or is not UTF-8, is a ``ConfigError`` as well; ``what`` names the file in messages
-    ('sweep file', 'sizing file'). The messages do not name the path: the caller does."""
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read()
-    except OSError as err:
-        raise ConfigError("", f"cannot read the {what} ({err.strerror or err})") from None
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError as err:
-        line = data[:err.start].count(b"\n") + 1
-        raise ConfigError("", f"the {what} is not UTF-8 text: byte 0x{data[err.start]:02x} at line {line} "
-                          "(save it as UTF-8)") from None
-    return text, read_yaml_mapping(text, expected)
-
-
 SWEEP_FILE = "a sweep file is a mapping with model, grid, analyses and output"
 
 
@@ -761,61 +589,36 @@ def parse_spec(text: str, *, source: str = "<config>") -> SweepSpec:
 
 def spec_from_mapping(raw: dict, text: str) -> SweepSpec:
     """Validate a sweep read from YAML (``raw``; ``text`` its source, kept in the spec)."""
-    _check_keys(raw, _TOP_KEYS, "")
+    check_keys(raw, _TOP_KEYS, "")
     for key in ("model", "analyses", "output"):
         if key not in raw:
             raise ConfigError(key, "missing (a sweep needs model, grid, analyses and output)")
     structure: dict[str, Any] = {}
-    preset, overrides, base = _model_section(raw["model"], structure)
+    preset, overrides, base = model_section(raw["model"], structure)
     axes = _grid_section(raw.get("grid"), base)
     if "Omega" not in {a.name for a in axes}:
         raise ConfigError("grid.Omega", "missing: every sweep needs rotor speeds (a list, one value, or {start, stop, num})")
     analyses = _analyses_section(raw["analyses"], base, axes)
     output = raw["output"]
     if not isinstance(output, str) or not output.strip():
-        raise ConfigError("output", f"must be a file path, got {_show(output)}")
+        raise ConfigError("output", f"must be a file path, got {show(output)}")
     if not output.endswith((".h5", ".hdf5")):
         raise ConfigError("output", f"must end in .h5 or .hdf5, got {output!r}")
     plots_raw = raw.get("plots", [])
     if not isinstance(plots_raw, list):
-        raise ConfigError("plots", f"must be a list of plot kinds, got {_show(plots_raw)}")
+        raise ConfigError("plots", f"must be a list of plot kinds, got {show(plots_raw)}")
     plots = tuple(_plot_entry(k, f"plots[{i}]", axes, analyses) for i, k in enumerate(plots_raw))
-    run = _mapping(raw.get("run"), "run")
-    _check_keys(run, _RUN_KEYS, "run")
-    chunk_size = _positive_int(run["chunk_size"], "run.chunk_size") if "chunk_size" in run else DEFAULT_CHUNK_SIZE
+    run = mapping(raw.get("run"), "run")
+    check_keys(run, _RUN_KEYS, "run")
+    chunk_size = positive_int(run["chunk_size"], "run.chunk_size") if "chunk_size" in run else DEFAULT_CHUNK_SIZE
     max_file_size = (parse_file_size(run["max_file_size"], "run.max_file_size") if "max_file_size" in run
                      else DEFAULT_MAX_FILE_SIZE)
     title = raw.get("title", "")
     if not isinstance(title, str):
-        raise ConfigError("title", f"must be a string, got {_show(title)}")
+        raise ConfigError("title", f"must be a string, got {show(title)}")
     return SweepSpec(structure=structure, preset=preset, overrides=overrides, axes=axes, analyses=analyses,
                      output=output, plots=plots, chunk_size=chunk_size, max_file_size=max_file_size, text=text,
                      title=title, base_params=base)
-
-
-#: Units of a file size: decimal (kB = 1000 B) and binary (KiB = 1024 B) prefixes.
-FILE_SIZE_UNITS = {"b": 1, "kb": 10**3, "mb": 10**6, "gb": 10**9, "tb": 10**12, "pb": 10**15,
-                   "kib": 2**10, "mib": 2**20, "gib": 2**30, "tib": 2**40, "pib": 2**50}
-_FILE_SIZE = re.compile(r"^\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?|[0-9]+\.)\s*([A-Za-z]*)\s*$")
-
-
-def parse_file_size(value, path: str) -> int:
-    """A file size in bytes: a number of bytes, or a string with a unit ('500 MB', '20GB',
-    '2 GiB'; kB, MB, GB, TB, PB are powers of 1000, KiB, MiB, GiB, TiB, PiB of 1024)."""
-    if _is_number(value):
-        size = _number(value, path, positive=True)
-    elif isinstance(value, str) and (match := _FILE_SIZE.match(value)):
-        unit = match.group(2).lower() or "b"
-        if unit not in FILE_SIZE_UNITS:
-            hint = _suggest(match.group(2), ("B", "kB", "MB", "GB", "TB", "PB", "KiB", "MiB", "GiB", "TiB", "PiB"))
-            raise ConfigError(path, f"unknown unit {match.group(2)!r}{hint}; give bytes, or a number with B, kB, MB, "
-                              "GB, TB, PB (x 1000) or KiB, MiB, GiB, TiB, PiB (x 1024)")
-        size = float(match.group(1)) * FILE_SIZE_UNITS[unit]
-    else:
-        raise ConfigError(path, f"must be a size in bytes, or a string such as '500 MB' or '2 GiB', got {_show(value)}")
-    if not math.isfinite(size) or size < 1:
-        raise ConfigError(path, f"must be at least 1 byte, got {_show(value)}")
-    return int(size)
 
 
 _PLOT_OPTION_KEYS = ("kind", "x", "y", "curves", "panels", "select")
@@ -842,25 +645,25 @@ def _plot_entry(entry, path: str, axes: tuple[Axis, ...], analyses: dict):
     """A plot kind, or a mapping {kind, x, y, curves, panels, select} choosing how the grid is drawn
     (``y`` for maps; ``curves`` and ``panels`` for line plots; ``select`` fixes axes at a value)."""
     if isinstance(entry, str):
-        kind = _choice(entry, PLOT_KINDS, path)
+        kind = choice(entry, PLOT_KINDS, path)
         _check_plot_needs(kind, {}, path, axes, analyses)
         return kind
     if not isinstance(entry, dict):
-        raise ConfigError(path, f"must be a plot kind or a mapping with 'kind', got {_show(entry)}")
-    _check_keys(entry, _PLOT_OPTION_KEYS, path)
+        raise ConfigError(path, f"must be a plot kind or a mapping with 'kind', got {show(entry)}")
+    check_keys(entry, _PLOT_OPTION_KEYS, path)
     if "kind" not in entry:
         raise ConfigError(f"{path}.kind", "missing")
-    kind = _choice(entry["kind"], PLOT_KINDS, f"{path}.kind")
+    kind = choice(entry["kind"], PLOT_KINDS, f"{path}.kind")
     names = [a.name for a in axes]
     options = {}
     for key in ("x", "y", "curves", "panels"):
         if key in entry:
-            options[key] = _choice(entry[key], tuple(names), f"{path}.{key}")
+            options[key] = choice(entry[key], tuple(names), f"{path}.{key}")
     if "select" in entry:
-        select = _mapping(entry["select"], f"{path}.select")
+        select = mapping(entry["select"], f"{path}.select")
         for name, value in select.items():
-            _choice(name, tuple(names), f"{path}.select")
-            options.setdefault("select", {})[name] = _number(value, f"{path}.select.{name}")
+            choice(name, tuple(names), f"{path}.select")
+            options.setdefault("select", {})[name] = number(value, f"{path}.select.{name}")
         if len(select) == len(names):
             raise ConfigError(f"{path}.select", "fixes every grid axis; keep at least one to draw along")
     _check_plot_needs(kind, options, path, axes, analyses)
