@@ -10,16 +10,10 @@ from typing import Any
 
 import numpy as np
 
+from ..units import UNITS
+
 #: Fields that are not laid out over the grid (no leading grid dimensions).
 GRID_FREE_FIELDS = frozenset({"ode/history/t"})
-
-#: Units assumed for an axis whose unit the file does not give (the paper's units, docs/model.md).
-DEFAULT_AXIS_UNITS = {
-    "Omega": "Hz", "nu0": "1", "eps1": "1", "eps2": "1", "eps3": "1", "P_x": "Hz", "P_z": "Hz",
-    "n_b": "Hz", "n_x": "Hz", "n_z": "Hz", "sigma": "1/rad", "m_db": "Hz^2", "m0": "Hz^2", "d": "Hz",
-    "m_hx": "1/rad", "m_dx": "Hz^2", "m_hz": "1/rad", "m_dz": "Hz^2", "kappa": "1", "theta_x0": "rad",
-    "N": "1",
-}
 
 
 @dataclass(frozen=True)
@@ -31,7 +25,7 @@ class SweepData:
             grid is their cartesian product. Names are parameter names (``Omega`` [Hz], ``sigma``,
             ``m_hx``, ``theta_x0`` = initial roll disturbance [rad], ...).
         axis_units: axis name -> unit string (``"Hz"``, ``"1/rad"``, ``"rad"``); missing names fall
-            back to :data:`DEFAULT_AXIS_UNITS`.
+            back to :data:`gr_jax.units.UNITS` (the paper's units, docs/model.md).
         fields: HDF5 path -> array of shape ``grid_shape + extra`` (``hb/*`` has a trailing branch
             dimension, ``ode/xi_amp`` a trailing blade dimension, ``ode/history/*`` trailing time
             (and blade) dimensions); ``ode/history/t`` alone has shape ``(time,)`` [s].
@@ -88,7 +82,7 @@ class SweepData:
 
     def unit(self, axis: str) -> str:
         """The unit of a grid axis (or of a parameter that is not an axis)."""
-        return str(self.axis_units.get(axis, DEFAULT_AXIS_UNITS.get(axis, "")))
+        return str(self.axis_units.get(axis, UNITS.get(axis, "")))
 
     def has(self, *paths: str) -> bool:
         """True if every one of these datasets is present."""

@@ -14,6 +14,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
+from ..units import UNITS
 from ._common import SYMBOLS, figure_title, place_legend, scale_axis
 from .render import save_figures
 
@@ -38,8 +39,6 @@ def _design_text(record, which: str) -> str:
 
 
 def _attrs_units(group, name) -> str:
-    from ..sweep.spec import UNITS
-
     return UNITS.get(name, "1")
 
 

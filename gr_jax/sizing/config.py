@@ -44,6 +44,7 @@ from ..config_checks import (
 )
 from ..parameters import BLADE_COEFFICIENTS, RotorParams, require_equal_blades
 from ..sweep import spec as sweep_spec
+from ..units import UNITS
 from .objectives import HB_QUANTITIES, LAG_STOP_DEG, QUANTITIES
 from .optimizer import Sharpness
 
@@ -74,7 +75,7 @@ class DesignVariable:
 
     @property
     def units(self) -> str:
-        return sweep_spec.UNITS.get(self.name, "1")
+        return UNITS.get(self.name, "1")
 
 
 @dataclass(frozen=True)

@@ -44,19 +44,13 @@ from ..parameters import (
     require_equal_blades,
     tang_dowell_1986,
 )
+from ..units import UNITS
 
 PRESETS = {"tang_dowell_1986": tang_dowell_1986}
 #: Initial conditions that a grid axis (or analyses.ode) may set [rad].
 INITIAL_CONDITIONS = ("theta_x0", "theta_z0")
 #: Every name a grid axis may take: the rotor speed, the model parameters, the disturbances.
 GRID_NAMES = ("Omega",) + PARAMETER_NAMES + INITIAL_CONDITIONS
-#: Units of each grid name (rates in Hz as in docs/model.md).
-UNITS = {
-    "Omega": "Hz", "nu0": "1", "eps1": "1", "eps2": "1", "eps3": "1", "P_x": "Hz", "P_z": "Hz",
-    "n_b": "Hz", "n_x": "Hz", "n_z": "Hz", "m_hx": "1/rad", "m_dx": "Hz^2", "m_hz": "1/rad",
-    "m_dz": "Hz^2", "kappa": "1", "sigma": "1/rad", "m_db": "Hz^2", "m0": "Hz^2", "d": "Hz",
-    "theta_x0": "rad", "theta_z0": "rad", "N": "1",
-}
 PLOT_KINDS = ("amplitude", "growth_rate", "map", "hb_vs_ode", "time_history", "phase_plane", "spectrum",
               "lyapunov", "bifurcation")
 ANALYSES = ("linear", "hb", "ode", "lyapunov", "threshold", "branches")
