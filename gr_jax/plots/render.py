@@ -8,14 +8,11 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from ..plot_kinds import PLOT_KINDS
 from ._common import MAX_PANELS
 from .data import SweepData
 from .figures import amplitude, bifurcation, growth_rate, hb_vs_ode, lyapunov, stability_map
 from .histories import phase_plane, spectrum, time_history
-
-#: The plot kinds, by the names the CLI and the YAML ``plots`` key use.
-PLOT_KINDS = ("amplitude", "growth_rate", "map", "hb_vs_ode", "time_history", "phase_plane", "spectrum",
-              "lyapunov", "bifurcation")
 
 PLOTTERS: dict[str, Callable[..., Figure]] = {
     "amplitude": amplitude,

@@ -44,6 +44,7 @@ from ..parameters import (
     require_equal_blades,
     tang_dowell_1986,
 )
+from ..plot_kinds import PLOT_KINDS
 from ..units import UNITS
 
 PRESETS = {"tang_dowell_1986": tang_dowell_1986}
@@ -51,8 +52,6 @@ PRESETS = {"tang_dowell_1986": tang_dowell_1986}
 INITIAL_CONDITIONS = ("theta_x0", "theta_z0")
 #: Every name a grid axis may take: the rotor speed, the model parameters, the disturbances.
 GRID_NAMES = ("Omega",) + PARAMETER_NAMES + INITIAL_CONDITIONS
-PLOT_KINDS = ("amplitude", "growth_rate", "map", "hb_vs_ode", "time_history", "phase_plane", "spectrum",
-              "lyapunov", "bifurcation")
 ANALYSES = ("linear", "hb", "ode", "lyapunov", "threshold", "branches")
 
 _TOP_KEYS = ("model", "grid", "analyses", "output", "plots", "run", "title")

@@ -1,0 +1,9 @@
+"""The plot kinds, by the names the CLI and the YAML ``plots`` key use.
+
+Here, below both the sweep spec (which checks a sweep's ``plots``) and ``gr_jax.plots`` (which
+draws them), so that neither imports the other for the names.
+"""
+
+#: The plot kinds, in the order the plots draw them.
+PLOT_KINDS = ("amplitude", "growth_rate", "map", "hb_vs_ode", "time_history", "phase_plane", "spectrum",
+              "lyapunov", "bifurcation")
