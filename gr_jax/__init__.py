@@ -28,7 +28,8 @@ _EXPORTS = {
     ".analyses.linear": ("LinearStability", "UnstableBands", "critical_mode", "growth_rate", "linear_stability", "multiblade_eigenvalues", "unstable_bands"),
     ".analyses.lyapunov": ("LyapunovResult", "largest_lyapunov", "lyapunov_exponent"),
     ".analyses.thresholds": ("basin_map", "disturbance_threshold", "hb_threshold"),
-    ".analyses.time_integration": ("STATUS_NAMES", "History", "IntegrationOptions", "SimulationSummary", "simulate", "simulate_history"),
+    ".analyses.status": ("STATUS_NAMES",),
+    ".analyses.time_integration": ("History", "IntegrationOptions", "SimulationSummary", "simulate", "simulate_history"),
     ".parameters": ("TANG_DOWELL_1986_ASSUMED", "RotorParams", "in_seconds", "linearized", "tang_dowell_1986"),
 }
 _MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
@@ -92,13 +93,13 @@ if TYPE_CHECKING:
         largest_lyapunov as largest_lyapunov,
         lyapunov_exponent as lyapunov_exponent,
     )
+    from .analyses.status import STATUS_NAMES as STATUS_NAMES
     from .analyses.thresholds import (
         basin_map as basin_map,
         disturbance_threshold as disturbance_threshold,
         hb_threshold as hb_threshold,
     )
     from .analyses.time_integration import (
-        STATUS_NAMES as STATUS_NAMES,
         History as History,
         IntegrationOptions as IntegrationOptions,
         SimulationSummary as SimulationSummary,

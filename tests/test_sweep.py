@@ -16,8 +16,6 @@ import sys
 import textwrap
 
 import h5py
-import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 import yaml
@@ -491,5 +489,15 @@ def test_root_attributes(main_run):
         assert f["axes/Omega"].attrs["units"] == "Hz"
 
 
-def test_jax_arrays_are_float64():
-    assert jnp.asarray(1.0).dtype == jnp.float64 and jax.config.jax_enable_x64
+def test_importing_gr_jax_turns_on_float64(main_run):
+    # In a fresh process (this one's conftest turns float64 on by itself): JAX starts in float32,
+    # and importing gr_jax makes float64 the default.
+    script = ("import jax, jax.numpy as jnp; assert jnp.asarray(1.0).dtype == jnp.float32; "
+              "import gr_jax; assert jnp.asarray(1.0).dtype == jnp.float64; print('ok')")
+    env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
+    # and the sweep's physics results are stored in float64
+    with h5py.File(main_run["path"], "r") as f:
+        for name in ("linear/growth_rate", "hb/theta_x0", "ode/theta_x_amp"):
+            assert f[name].dtype == np.float64, name

@@ -50,14 +50,16 @@ import jax.numpy as jnp
 
 from ..models.equations_of_motion import initial_state, rotating_frame_rhs
 from ..parameters import RotorParams, in_seconds
+from .status import STATUS_NAN, STATUS_SETTLED, STATUS_UNBOUNDED
 
 TWO_PI = 2.0 * math.pi
 
-STATUS_OK = 0
-#: an angle (lag or fuselage; position components) exceeded ``bound``: exponent set to NaN.
-STATUS_UNBOUNDED = 3
-#: a non-finite state or tangent.
-STATUS_NAN = 5
+#: The outcome codes of ``analyses.status``: the record was integrated (ok, the code of a settled
+#: simulation); an angle (lag or fuselage; position components) exceeded ``bound`` (unbounded:
+#: exponent set to NaN); a non-finite state or tangent (nan).
+STATUS_OK = STATUS_SETTLED
+#: (code, name) of each outcome, as ``/lyapunov/status`` stores them.
+LYAPUNOV_STATUS = ((STATUS_OK, "ok"), (STATUS_UNBOUNDED, "unbounded"), (STATUS_NAN, "nan"))
 
 
 class LyapunovResult(NamedTuple):

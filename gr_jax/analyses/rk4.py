@@ -49,11 +49,11 @@ from ..models.equations_of_motion import (
     fuselage_accelerations,
 )
 from ..parameters import RotorParams
+from .status import STATUS_NAN, STATUS_SETTLED, STATUS_UNBOUNDED
 
 #: Steps between fresh sin / cos evaluations of the azimuth (rotations in between).
 ANCHOR_INTERVAL = 32
 
-_SETTLED, _UNBOUNDED, _NAN = 0, 3, 5
 
 
 class _Escape(NamedTuple):
@@ -270,7 +270,7 @@ def solve_batch(params: RotorParams, omega, y0, ts, t_end, dt, bound, sign_smoot
     carry = lax.while_loop(lambda c: going(c) & (time(c[0] + 1) < ts[0]), step_only, carry)
     _, _, _, escape, _, samples = lax.while_loop(going, step_and_sample, carry)
 
-    status = jnp.where(escape.escaped, jnp.where(escape.finite, _UNBOUNDED, _NAN), _SETTLED)
+    status = jnp.where(escape.escaped, jnp.where(escape.finite, STATUS_UNBOUNDED, STATUS_NAN), STATUS_SETTLED)
     t_final = jnp.where(escape.escaped, escape.t, t_end)
     steps = jnp.where(escape.escaped, escape.steps, M)
     return jnp.moveaxis(jnp.stack(samples, axis=-1), 0, -2), status, t_final, steps

@@ -13,7 +13,7 @@ Units: rotor speed in Hz as everywhere in gr_jax; the equations are integrated i
 (``parameters.in_seconds``), so times, the step dt and the sign-smoothing width (rad/s of the
 state's rates; the blade rate is the scaled xi~') are in seconds. Frequencies come back in Hz.
 
-Status codes (``SimulationSummary.status``; ``STATUS_NAMES[code]``):
+Status codes (``SimulationSummary.status``; ``analyses.status.STATUS_NAMES[code]``):
 
     0 SETTLED         integrated to t_end; the amplitude of the second half of the window is
                       within growth_tolerance of the first half (a limit cycle, or at rest:
@@ -58,17 +58,17 @@ import numpy as np
 from ..models.equations_of_motion import initial_state, rotating_frame_rhs, state_size
 from ..parameters import PARAMETER_NAMES, RotorParams, in_seconds
 from . import rk4 as _rk4
+from .status import (
+    STATUS_DECAYING,
+    STATUS_GROWING,
+    STATUS_NAN,
+    STATUS_SETTLED,
+    STATUS_SOLVER_FAILURE,
+    STATUS_UNBOUNDED,
+)
 
 TWO_PI = 2.0 * math.pi
 
-STATUS_SETTLED = 0
-STATUS_GROWING = 1
-STATUS_DECAYING = 2
-STATUS_UNBOUNDED = 3
-STATUS_SOLVER_FAILURE = 4
-STATUS_NAN = 5
-#: Name of each status code, indexed by the code.
-STATUS_NAMES = ("settled", "growing", "decaying", "unbounded", "solver_failure", "nan")
 
 ADAPTIVE_METHODS = ("tsit5", "dopri5", "dopri8")
 #: Methods for a constant step dt. rk4 is the classical 4th-order Runge-Kutta scheme.
@@ -221,7 +221,7 @@ class IntegrationOptions(eqx.Module):
 class SimulationSummary(NamedTuple):
     """Summary of one trajectory's final window (leading batch axes under vmap).
 
-    status: int32 status code (module docstring, ``STATUS_NAMES``).
+    status: int32 status code (module docstring, ``analyses.status.STATUS_NAMES``).
     theta_x_amplitude: max |theta_x| over the window [rad], peak refined by a parabola.
     theta_z_amplitude: the same for pitch [rad]; 0 for the roll-only fuselage.
     lag_amplitude: (N,) max |xi~_k| per blade (scaled lag angle, kappa xi) [rad].

@@ -18,7 +18,7 @@ from typing import TextIO
 import numpy as np
 
 from ..analyses import thresholds as th
-from ..analyses import time_integration as ti
+from ..analyses.status import STATUS_NAMES
 from ..storage.sizing_file import Dataset, check_output, write_sizing_file
 from . import checks
 from .config import SizingSpec
@@ -193,7 +193,7 @@ def _record(spec, problem, result: SizingResult, gaps, curves, check) -> dict:
             "Omega": ("Hz", "rotor speeds integrated (from the largest harmonic-balance cycle)"),
             "roll_amplitude": ("rad", "settled roll amplitude by time integration"),
             "lag_deg": ("deg", "settled physical lag amplitude by time integration (largest blade)"),
-            "status": ("1", f"time-integration status ({_codes(ti.STATUS_NAMES)})"),
+            "status": ("1", f"time-integration status ({_codes(STATUS_NAMES)})"),
             "hb_roll_amplitude": ("rad", "harmonic-balance roll amplitude at the same speeds"),
             "hb_lag_deg": ("deg", "harmonic-balance lag amplitude at the same speeds"),
             "points": ("Hz", "operating points"),

@@ -38,9 +38,10 @@ import numpy as np
 
 from ..analyses.harmonic_balance import limit_cycles
 from ..analyses.linear import linear_stability
-from ..analyses.lyapunov import largest_lyapunov
+from ..analyses.lyapunov import LYAPUNOV_STATUS, largest_lyapunov
 from ..analyses.spectrum import FIG7_LINE_NAMES, response_lines
-from ..analyses.time_integration import STATUS_NAMES, simulate, simulate_history
+from ..analyses.status import STATUS_NAMES
+from ..analyses.time_integration import simulate, simulate_history
 from ..parameters import PARAMETER_NAMES
 from ..storage import ResultField, flag_attrs
 from . import regimes
@@ -146,7 +147,7 @@ def result_fields(spec: SweepSpec) -> list[Field]:
                   "Fig. 7 lines found in the roll spectrum: " + ", ".join(FIG7_LINE_NAMES), 255),
             Field("lyapunov/max_angle", "f8", (), "rad", "largest |angle| (scaled lag or fuselage) over the record", np.nan),
             Field("lyapunov/status", "i1", (), "1", "outcome of the tangent integration", -1,
-                  ((0, "ok"), (3, "unbounded"), (5, "nan"))),
+                  LYAPUNOV_STATUS),
         ]
     fields.append(Field("map/regime", "i1", (), "1", regimes.DESCRIPTION, -1, regimes.FLAGS))
     return fields

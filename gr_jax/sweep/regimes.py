@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from ..analyses.time_integration import (
+from ..analyses.status import (
     STATUS_DECAYING,
     STATUS_GROWING,
     STATUS_NAN,
