@@ -304,16 +304,25 @@ def summary_table(h5_path: str) -> str:
     return "\n".join(lines)
 
 
-def _is_sizing_config(path: str) -> bool:
-    """A sizing file has a top-level ``design`` key (a sweep file has ``grid``). A file that cannot
-    be read as a config is not one: the sweep reader then says why."""
+def _read_config(path: str) -> dict | None:
+    """The mapping of a config file, or None where it cannot be read as one (the sweep reader
+    then says why)."""
     from .config_checks import ConfigError, read_yaml_file
 
     try:
-        _, raw = read_yaml_file(path, "a config is a mapping")
+        return read_yaml_file(path, "a config is a mapping")[1]
     except ConfigError:
-        return False
+        return None
+
+
+def _is_sizing(raw: dict) -> bool:
+    """A sizing file has a top-level ``design`` key (a sweep file has ``grid``)."""
     return "design" in raw and "grid" not in raw
+
+
+def _is_sizing_config(path: str) -> bool:
+    raw = _read_config(path)
+    return raw is not None and _is_sizing(raw)
 
 
 def cmd_size(args) -> int:
@@ -500,17 +509,11 @@ def example_files() -> dict[str, str]:
 
 
 def _example_title(path: str) -> str:
-    import yaml
-
-    try:
-        with open(path, encoding="utf-8") as fh:
-            raw = yaml.safe_load(fh)
-    except (OSError, yaml.YAMLError):
-        return ""
-    if not isinstance(raw, dict):
+    raw = _read_config(path)
+    if raw is None:
         return ""
     title = raw.get("title") or ""
-    kind = "sizing" if "design" in raw and "grid" not in raw else "sweep"
+    kind = "sizing" if _is_sizing(raw) else "sweep"
     return f"{kind}: {title}" if title else kind
 
 
