@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -195,7 +196,8 @@ def test_one_point_is_singular(in_tmp, capsys):
     info = capsys.readouterr().out
     assert "= 1 point (Omega)" in info and "1/1 chunk of 1 point, 1/1 point (100.0%), complete" in info
     for text in (out, err, info):
-        assert "1 points" not in text and "1 chunks" not in text
+        # a count of one, not a rate such as "6.1 points/s"
+        assert not re.search(r"(?<![\d.,])1 (points|chunks)(?!/s)", text), text
 
 
 # --------------------------------------------------------------------------------------------
