@@ -1,10 +1,8 @@
-"""Test helpers: sweep configs written as YAML, one-line messages, kernels shared within a test
-module, and two sweep files compared dataset by dataset."""
+"""Test helpers: sweep configs written as YAML, one-line messages, and two sweep files compared
+dataset by dataset. (Compiled sweep kernels need no helper: ``gr_jax.sweep.kernel`` keeps one per
+``kernel_key`` in the process, so every test module's sweeps of one model structure share it.)"""
 
 from __future__ import annotations
-
-import contextlib
-import json
 
 import h5py
 import numpy as np
@@ -51,26 +49,3 @@ def one_line(text: str) -> str:
     lines = text.strip().splitlines()
     assert len(lines) == 1, text
     return lines[0]
-
-
-@contextlib.contextmanager
-def reused_chunk_kernels():
-    """Within the block, ``runner.make_chunk_kernel`` compiles one kernel per distinct model,
-    analyses and axis names, and hands it out again (a test module's sweeps share kernels)."""
-    from gr_jax.sweep import runner
-
-    cache = {}
-    original = runner.make_chunk_kernel
-
-    def cached(spec, devices=None):
-        key = json.dumps([spec.structure, spec.preset, spec.overrides, spec.analyses, spec.axis_names],
-                         sort_keys=True, default=str)
-        if key not in cache:
-            cache[key] = original(spec, devices)
-        return cache[key]
-
-    runner.make_chunk_kernel = cached
-    try:
-        yield cache
-    finally:
-        runner.make_chunk_kernel = original

@@ -2,7 +2,8 @@
 and the exit codes (0 success, 1 failure, 2 bad input).
 
 Most commands run in-process through ``gr_jax.cli.main`` (no JAX re-import); one exit-code check
-goes through the installed console script. The compiled kernel is reused within the module.
+goes through the installed console script. The compiled kernel is reused within the process
+(``gr_jax.sweep.kernel`` keeps one per kernel key).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import pytest
 
 matplotlib.use("Agg")
 
-from sweep_files import one_line, reused_chunk_kernels, write_yaml
+from sweep_files import one_line, write_yaml
 from gr_jax import cli
 
 TINY = {
@@ -34,13 +35,6 @@ TINY = {
 }
 
 
-
-
-@pytest.fixture(scope="module", autouse=True)
-def reuse_kernels():
-    """One compiled kernel per distinct model/analyses/axis names in this module."""
-    with reused_chunk_kernels() as cache:
-        yield cache
 
 
 @pytest.fixture(scope="module")

@@ -30,7 +30,7 @@ import yaml
 
 matplotlib.use("Agg")
 
-from sweep_files import one_line, reused_chunk_kernels, write_yaml
+from sweep_files import one_line, write_yaml
 from gr_jax import cli
 from gr_jax.sweep import runner
 
@@ -74,13 +74,6 @@ def _env(**changes) -> dict[str, str]:
 
 def _gr_jax(*args) -> list[str]:
     return [sys.executable, "-m", "gr_jax.cli", *args]
-
-
-@pytest.fixture(scope="module", autouse=True)
-def one_kernel():
-    """The tiny sweep compiles once for the module."""
-    with reused_chunk_kernels() as cache:
-        yield cache
 
 
 @pytest.fixture

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 import yaml
 
-from sweep_files import one_line, reused_chunk_kernels, write_yaml
+from sweep_files import one_line, write_yaml
 from gr_jax import cli
 from gr_jax.storage import ResultField, SweepFile, completion_warning, describe, read_sweep, writer_pid
 from gr_jax.storage import OutputBusy, OutputLock
@@ -56,13 +56,6 @@ LINEAR_HB_BYTES_PER_POINT = (8 + 1 + 8) + 4 * (8 + 8 + 8 + 1) + 2 + 1
 
 
 
-
-
-@pytest.fixture(scope="module", autouse=True)
-def reuse_kernels():
-    """One compiled kernel per distinct model/analyses/axis names in this module."""
-    with reused_chunk_kernels() as cache:
-        yield cache
 
 
 @pytest.fixture

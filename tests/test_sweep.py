@@ -2,13 +2,13 @@
 compilation per sweep, kill -9 and resume to identical datasets, regimes, boundaries, xarray.
 
 Grids are tiny (a few Omega points, t_end 30 s) and chunk sizes do not divide them, so the last
-chunk is always padded. Compiled kernels are reused within the module (``reuse_kernels``).
+chunk is always padded. Compiled kernels are reused within the process (``gr_jax.sweep.kernel``
+keeps one per kernel key).
 """
 
 from __future__ import annotations
 
 import copy
-import json
 import os
 import signal
 import subprocess
@@ -24,8 +24,10 @@ from gr_jax import cli
 from gr_jax.analyses.harmonic_balance import limit_cycles
 from gr_jax.analyses.linear import linear_stability, unstable_bands
 from gr_jax.analyses.time_integration import simulate
+from gr_jax.parameters import tang_dowell_1986
 from gr_jax.storage import SweepFile
 from gr_jax.sweep import regimes, runner
+from gr_jax.sweep.kernel import make_chunk_kernel
 from gr_jax.sweep.spec import ConfigError, integration_options, load_spec, parse_spec
 from sweep_files import assert_same_datasets as _assert_same_datasets
 
@@ -55,35 +57,16 @@ def _write(path, config: dict) -> str:
     return path
 
 
-def _kernel_key(spec) -> str:
-    # Everything the compiled kernel depends on (the axis values are inputs, not constants).
-    return json.dumps([spec.structure, spec.preset, spec.overrides, spec.analyses, spec.axis_names],
-                      sort_keys=True, default=str)
-
-
-@pytest.fixture(scope="module", autouse=True)
-def reuse_kernels():
-    """One compiled kernel per distinct model/analyses/axis names in this module."""
-    cache = {}
-    original = runner.make_chunk_kernel
-
-    def cached(spec, devices=None):
-        key = _kernel_key(spec)
-        if key not in cache:
-            cache[key] = original(spec, devices)
-        return cache[key]
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(runner, "make_chunk_kernel", cached)
-        yield cache
-
-
 @pytest.fixture(scope="module")
-def main_run(tmp_path_factory, reuse_kernels):
-    """MAIN run once, uninterrupted, counting the traces of the per-point function."""
+def main_run(tmp_path_factory):
+    """MAIN run once, uninterrupted, counting the traces of the per-point function; the
+    library's kernel of its spec (``make_chunk_kernel`` hands out the process's compiled kernel
+    of the spec's kernel key) and its compiled variants before the run."""
     folder = tmp_path_factory.mktemp("main")
     config = _write(folder / "main.yaml", MAIN)
     spec = load_spec(config)
+    kernel = make_chunk_kernel(spec)
+    variants_before = kernel._cache_size()  # 0 unless an earlier test of this process ran this kernel
     traces = []
     original = regimes.classify
 
@@ -95,7 +78,7 @@ def main_run(tmp_path_factory, reuse_kernels):
         mp.setattr(regimes, "classify", counting)
         report = runner.run_sweep(spec, output=str(folder / "A.h5"), progress=None)
     return {"spec": spec, "path": str(folder / "A.h5"), "config": config, "report": report, "traces": len(traces),
-            "kernel": reuse_kernels[_kernel_key(spec)], "folder": folder}
+            "kernel": kernel, "variants_before": variants_before, "folder": folder}
 
 
 # --------------------------------------------------------------------------------------------
@@ -228,8 +211,10 @@ def test_bad_config_exits_2_and_leaves_existing_output_untouched(tmp_path):
 def test_one_compilation_serves_every_chunk_including_the_padded_one(main_run):
     report = main_run["report"]
     assert report.chunks_total == 3 and report.chunks_computed == 3  # 10 points in 4 + 4 + 2 (padded)
-    assert main_run["traces"] == 1
+    # One compiled variant serves the three chunks, and the run traced the point function once
+    # (none if an earlier test of this process had compiled this kernel already).
     assert main_run["kernel"]._cache_size() == 1
+    assert main_run["traces"] == 1 - main_run["variants_before"]
 
 
 def _grid_index(spec, omega_index, sigma_index):
@@ -491,12 +476,19 @@ def test_root_attributes(main_run):
 
 def test_importing_gr_jax_turns_on_float64(main_run):
     # In a fresh process (this one's conftest turns float64 on by itself): JAX starts in float32,
-    # and importing gr_jax makes float64 the default.
+    # and importing gr_jax makes float64 the default, for the parameters and for the arithmetic
+    # of an analysis: its growth rate there equals this process's float64 one to rounding (in
+    # float32 it is off by 3e-6 of its value at 1.5 Hz).
     script = ("import jax, jax.numpy as jnp; assert jnp.asarray(1.0).dtype == jnp.float32; "
-              "import gr_jax; assert jnp.asarray(1.0).dtype == jnp.float64; print('ok')")
+              "import gr_jax; assert jnp.asarray(1.0).dtype == jnp.float64; "
+              "from gr_jax.parameters import tang_dowell_1986; from gr_jax.analyses.linear import linear_stability; "
+              "p = tang_dowell_1986(); assert p.sigma.dtype == jnp.float64; "
+              "g = linear_stability(p, 1.5).growth_rate; assert g.dtype == jnp.float64; print(float(g).hex())")
     env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, env=env)
-    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
+    assert proc.returncode == 0, proc.stderr
+    here = float(linear_stability(tang_dowell_1986(), 1.5).growth_rate)
+    assert abs(float.fromhex(proc.stdout.strip()) - here) <= 1e-12 * abs(here), (proc.stdout, here)
     # and the sweep's physics results are stored in float64
     with h5py.File(main_run["path"], "r") as f:
         for name in ("linear/growth_rate", "hb/theta_x0", "ode/theta_x_amp"):
