@@ -234,11 +234,12 @@ def test_vmap_equals_loop_and_grid_compiles_once(preset):
 
     # New values, same structure and shapes: no retrace of the user's jit (assert_max_traces) ...
     vmapped(batch.replace(n_b=jnp.full(3, 0.031), P_x=jnp.full(3, 1.02)), omegas + 0.05)
-    # ... and none of the library's compiled core when called directly with new values.
+    # ... and none of the library's compiled core when called directly with new values (the
+    # single-point calls of ``loop`` above compiled it for these shapes).
     before = hb._limit_cycles_core._cache_size()
     hb.limit_cycles(preset.replace(sigma=0.55, m_hx=0.4), 1.5, rtol=1e-11, atol=1e-11)
     hb.limit_cycles(preset.replace(sigma=0.45), 1.9, seed_amplitudes=np.geomspace(0.01, 10, 10))
-    assert hb._limit_cycles_core._cache_size() - before <= 1
+    assert hb._limit_cycles_core._cache_size() == before
 
 
 def test_gradient_of_amplitude_wrt_sigma_matches_finite_differences(preset):

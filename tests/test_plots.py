@@ -2,12 +2,19 @@
 
 from __future__ import annotations
 
+import re
+import zlib
+
 import matplotlib
 
 matplotlib.use("Agg")
 
+import matplotlib.collections  # noqa: E402
+import matplotlib.colors  # noqa: E402
+import matplotlib.image  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from gr_jax.plots import (  # noqa: E402
@@ -152,6 +159,122 @@ def test_plot_kinds_are_the_contract():
                           "phase_plane", "spectrum", "lyapunov", "bifurcation")
 
 
+def _drawn(fig: Figure, dpi: int) -> np.ndarray:
+    """The figure drawn in memory at ``dpi``: (rows, columns, RGBA) in [0, 1], first row on top."""
+    fig.set_dpi(dpi)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba(), float) / 255.0
+
+
+def _over_white(rgba) -> np.ndarray:
+    rgba = np.asarray(matplotlib.colors.to_rgba(rgba), float)
+    return rgba[3] * rgba[:3] + (1 - rgba[3])
+
+
+def _found_near(img: np.ndarray, xy_display: np.ndarray, color, radius: int = 2, tol: float = 0.1) -> np.ndarray:
+    """For each display point (origin bottom left), whether a pixel within ``radius`` has ``color``."""
+    rows, cols = img.shape[:2]
+    target = _over_white(color)
+    found = []
+    for x, y in xy_display:
+        r, c = int(round(rows - y)), int(round(x))
+        patch = img[max(r - radius, 0):r + radius + 1, max(c - radius, 0):c + radius + 1, :3]
+        found.append(patch.size > 0 and bool(np.any(np.max(np.abs(patch - target), axis=-1) < tol)))
+    return np.asarray(found)
+
+
+def _pdf_content(path) -> tuple[bytes, str]:
+    """A PDF's content streams inflated, and the text they draw (the strings of its text blocks
+    joined in drawing order)."""
+    raw = path.read_bytes()
+    content = b""
+    for stream in re.findall(rb"stream\r?\n(.*?)endstream", raw, re.S):
+        try:
+            content += zlib.decompress(stream)
+        except zlib.error:
+            pass
+    pieces = [re.sub(rb"\\(.)", rb"\1", string).decode("latin-1")
+              for block in re.findall(rb"\bBT\b(.*?)\bET\b", content, re.S)
+              for string in re.findall(rb"\(((?:[^()\\]|\\.)*)\)", block)]
+    return content, "".join(pieces)
+
+
+def _ascii_words(text: str) -> list[str]:
+    """The plain words of a label, as a PDF draws them in ASCII: not mathtext, other glyphs, or
+    words with a ligature (ff, fi, fl: one glyph)."""
+    text = re.sub(r"\$[^$]*\$", " ", text)
+    return [w for w in re.findall(r"[A-Za-z0-9.,]+", text)
+            if len(w) > 1 and not any(pair in w for pair in ("ff", "fi", "fl"))]
+
+
+def _assert_files_show(fig: Figure, png, pdf, dpi: int = 150) -> None:
+    """The PNG holds the figure's pixels, its curves and legends; the PDF has its page size, its
+    text and its curves' colours."""
+    image = matplotlib.image.imread(png)
+    drawn = _drawn(fig, dpi)
+    assert image.shape == drawn.shape, (image.shape, drawn.shape)
+    np.testing.assert_allclose(image, drawn, atol=1e-6)   # the file holds this figure (imread: float32)
+    lines = [(ax, ln) for ax in fig.axes if ax.get_visible() for ln in _lines_with_data(ax)]
+    assert lines or any(ax.collections for ax in fig.axes), "nothing drawn"
+    for i, (ax, ln) in enumerate(lines):
+        xy = np.column_stack([np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float)])
+        if any(later_ax is ax and np.array_equal(xy, np.column_stack([later.get_xdata(), later.get_ydata()]).astype(float),
+                                                 equal_nan=True) for later_ax, later in lines[i + 1:]):
+            continue                                   # drawn over by a later curve of the same data
+        # Midpoints of the drawn segments (both ends finite), away from the line's end caps.
+        segment = np.all(np.isfinite(xy[1:]), axis=1) & np.all(np.isfinite(xy[:-1]), axis=1)
+        ends = ln.get_transform().transform(np.where(np.isfinite(xy), xy, 0.0))
+        middle = (0.5 * (ends[1:] + ends[:-1]))[segment]
+        middle = middle[np.linspace(0, len(middle) - 1, min(len(middle), 25)).astype(int)] if len(middle) else middle
+        middle = middle[[ax.bbox.contains(x, y) for x, y in middle]]
+        if len(middle):
+            found = _found_near(image, middle, ln.get_color())
+            assert found.mean() >= 0.7, (ln.get_label(), found.mean())   # the curve is on the pixels of its data
+    for ax in fig.axes:
+        for mesh in ax.collections:
+            if isinstance(mesh, matplotlib.collections.QuadMesh):
+                packed = lambda rgb: np.round(np.asarray(rgb) * 255).astype(int) @ np.array([65536, 256, 1])  # noqa: E731
+                colors = np.unique(packed([_over_white(c) for c in mesh.get_facecolors()]))
+                box = ax.bbox
+                region = image[int(image.shape[0] - box.y1):int(image.shape[0] - box.y0), int(box.x0):int(box.x1), :3]
+                present = np.isin(colors, packed(region.reshape(-1, 3)))
+                assert len(colors) > 1 and present.mean() >= 0.8, present.mean()   # the map's cells are drawn
+    content, text = _pdf_content(pdf)
+    width, height = fig.get_size_inches() * 72
+    assert re.search(rb"/MediaBox \[ 0 0 ([0-9.]+) ([0-9.]+) \]", content + pdf.read_bytes()).groups() == (
+        f"{width:g}".encode(), f"{height:g}".encode())
+    strokes = {tuple(round(float(v), 3) for v in m) for m in
+               re.findall(rb"([0-9.]+) ([0-9.]+) ([0-9.]+) RG", content)}
+    strokes |= {(round(float(v), 3),) * 3 for v in re.findall(rb"(?<![0-9. ])\s?([0-9.]+) G\b", content)}
+    for _, ln in lines:
+        rgb = tuple(round(v, 3) for v in matplotlib.colors.to_rgb(ln.get_color()))
+        assert rgb in strokes, (ln.get_label(), rgb)              # the PDF draws each curve in its colour
+    labels = [t.get_text() for ax in fig.axes if ax.get_visible() for t in [ax.xaxis.label, ax.yaxis.label]]
+    for ax in fig.axes:
+        for axis, limits in ((ax.xaxis, ax.get_xlim()), (ax.yaxis, ax.get_ylim())):
+            low, high = sorted(limits)
+            labels += [tick.label1.get_text() for tick in axis.get_major_ticks()   # the ticks drawn
+                       if ax.get_visible() and tick.label1.get_visible() and low <= tick.get_loc() <= high]
+    labels += [t.get_text() for leg in _legends(fig) for t in leg.get_texts()]
+    if fig._suptitle is not None:
+        labels.append(fig._suptitle.get_text())
+    words = [w for label in labels for w in _ascii_words(label)]
+    assert words
+    missing = [w for w in words if w not in text]
+    assert not missing, missing                                    # tick labels, axis labels, legends, title
+    for leg in _legends(fig):
+        box = leg.get_window_extent()
+        region = image[int(image.shape[0] - box.y1):int(image.shape[0] - box.y0), int(box.x0):int(box.x1), :3]
+        for handle in leg.legend_handles:
+            color = handle.get_color() if hasattr(handle, "get_color") and not hasattr(handle, "get_facecolor") \
+                else handle.get_facecolor()
+            if np.ndim(color) == 2:
+                color = color[0]
+            target = _over_white(color)
+            assert np.any(np.max(np.abs(region - target), axis=-1) < 0.1), (leg, color)   # legend handles shown
+
+
 @pytest.mark.parametrize("kind,which", [
     ("amplitude", "1d"), ("amplitude", "2d"), ("growth_rate", "1d"), ("growth_rate", "2d"),
     ("map", "2d"), ("hb_vs_ode", "1d"), ("hb_vs_ode", "2d"), ("time_history", "hist"),
@@ -161,12 +284,11 @@ def test_each_kind_renders_png_and_pdf(kind, which, sweep_1d, sweep_2d, sweep_hi
     data = {"1d": sweep_1d, "2d": sweep_2d, "hist": sweep_hist}[which]
     paths = render(data, kind, tmp_path, stem=which)
     assert [p.name for p in paths] == [f"{which}_{kind}.png", f"{which}_{kind}.pdf"]
-    for p in paths:
-        assert p.stat().st_size > 5_000, p
     with open(paths[0], "rb") as f:
         assert f.read(8) == b"\x89PNG\r\n\x1a\n"
     with open(paths[1], "rb") as f:
         assert f.read(5) == b"%PDF-"
+    _assert_files_show(plot(data, kind), *paths)
 
 
 def test_amplitude_one_line_per_sigma_and_branch(sweep_2d):
@@ -362,9 +484,10 @@ def test_default_kinds(sweep_1d, sweep_2d, sweep_hist):
 
 def test_render_defaults_write_both_formats(sweep_2d, tmp_path):
     paths = render(sweep_2d, None, tmp_path / "figs", stem="fig2")
-    assert len(paths) == 2 * len(default_kinds(sweep_2d))
-    assert {p.suffix for p in paths} == {".png", ".pdf"}
-    assert all(p.exists() and p.stat().st_size > 5_000 for p in paths)
+    kinds = default_kinds(sweep_2d)
+    assert [p.name for p in paths] == [f"fig2_{k}.{f}" for k in kinds for f in ("png", "pdf")]
+    for k, png, pdf in zip(kinds, paths[::2], paths[1::2]):
+        _assert_files_show(plot(sweep_2d, k), png, pdf)
 
 
 # One title per figure, legends inside, log axes where the data span decades -------------------
@@ -374,8 +497,6 @@ def test_render_defaults_write_both_formats(sweep_2d, tmp_path):
 # the data (log beyond two decades of finite positive values, linear otherwise and wherever a
 # quantity changes sign), and each legend lies inside the figure (inside its axes, or below the
 # axes without leaving part of the figure empty).
-
-from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 
 from gr_jax.plots import bifurcation, lyapunov  # noqa: E402
 from gr_jax.plots import sizing as sizing_plots  # noqa: E402

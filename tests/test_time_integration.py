@@ -145,9 +145,11 @@ def test_vmap_equals_a_loop_and_values_never_recompile(preset):
     sigmas = [0.3, 0.4, 0.6]
     thetas = [0.05, 0.1, 0.2]
     batch = jax.vmap(lambda s: preset.replace(sigma=s))(jnp.asarray(sigmas))
+    # The single calls compile the preset's structure (once in this process); from then on no
+    # call traces it again: not vmapped, nor at other rotor speeds, disturbances or numeric options.
+    singles = [ti.simulate(preset.replace(sigma=s), OMEGA, th) for s, th in zip(sigmas, thetas)]
     before = eqx.debug.get_num_traces(ti._simulate_core)
     batched = jax.vmap(lambda p, th: ti.simulate(p, OMEGA, th))(batch, jnp.asarray(thetas))
-    singles = [ti.simulate(preset.replace(sigma=s), OMEGA, th) for s, th in zip(sigmas, thetas)]
     for i, single in enumerate(singles):
         # Batched XLA code rounds differently; the adaptive controller may then take a different
         # step here and there, which moves a stable limit cycle by ~rtol, not more.
@@ -156,7 +158,7 @@ def test_vmap_equals_a_loop_and_values_never_recompile(preset):
     for omega in (1.5, 1.78, 2.0):
         for opts in (ti.IntegrationOptions(), ti.IntegrationOptions(t_end=90.0, window=20.0, rtol=1e-7, bound=50.0)):
             ti.simulate(preset, omega, 0.15, options=opts)
-    assert eqx.debug.get_num_traces(ti._simulate_core) - before <= 1
+    assert eqx.debug.get_num_traces(ti._simulate_core) == before
 
 
 def test_bad_elements_do_not_spoil_a_batch(preset):
