@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from gr_jax.analyses import time_integration as ti
+from gr_jax.analyses.floquet import floquet_growth_rate
 from gr_jax.models import multiblade
 from gr_jax.parameters import TANG_DOWELL_1986_OMEGA, linearized, tang_dowell_1986
 
@@ -336,9 +337,18 @@ def test_more_blades_whirl_with_2pi_over_N_steps(N):
 
 @pytest.mark.slow
 def test_two_blades_run():
-    r = ti.simulate(tang_dowell_1986(N=2), OMEGA, 0.1)
-    assert int(r.status) in (ti.STATUS_SETTLED, ti.STATUS_DECAYING, ti.STATUS_GROWING)
-    assert np.asarray(r.lag_amplitude).shape == (2,) and np.isfinite(float(r.theta_x_amplitude))
+    # Two blades (periodic coefficients, no multiblade form): at the preset the rest state is
+    # stable by Floquet analysis (largest growth rate -0.024 Hz), so from 0.1 rad the rotor comes
+    # to rest (theta_x ~3e-8 rad in the final window, below rest_amplitude 1e-6), the two blades
+    # lagging equally in antiphase.
+    params = tang_dowell_1986(N=2)
+    assert float(floquet_growth_rate(params, OMEGA)) < -0.02
+    r = ti.simulate(params, OMEGA, 0.1)
+    assert int(r.status) == ti.STATUS_SETTLED
+    assert 0 < float(r.theta_x_amplitude) < 1e-6 and float(r.growth_ratio) < 0.5
+    lag = np.asarray(r.lag_amplitude)
+    assert lag.shape == (2,) and abs(lag[1] / lag[0] - 1) < 1e-6 and 0 < lag[0] < 1e-6
+    np.testing.assert_allclose(np.abs(np.asarray(r.inter_blade_phase)), np.pi, atol=0.05)
 
 
 @pytest.mark.slow
@@ -361,9 +371,43 @@ def test_constant_step_rk4_agrees_with_adaptive(preset, preset_result):
     _assert_summary_close(r, preset_result, rtol=1e-4)
 
 
-def test_history_shapes():
+def _modal_solution(params, omega_hz, s, mode, ts):
+    """Rotating-frame states (layout of ``_rotating_state``) at times ``ts`` [s] of the linear
+    rotor started by ``_rotating_state(params, omega_hz, mode)``: the multiblade state
+    v exp(2 pi s t) turned into blade coordinates at the azimuths psi_k = 2 pi Omega t + 2 pi k / N."""
+    N = params.N
+    w = (mode * (0.1 / mode[2]))[None, :] * np.exp(TWO_PI * s * np.asarray(ts))[:, None]
+    xs, xc, th = (w[:, i].real[:, None] for i in range(3))
+    xsd, xcd, thd = ((TWO_PI * w[:, 3 + i]).real[:, None] for i in range(3))
+    psi = TWO_PI * omega_hz * np.asarray(ts)[:, None] + TWO_PI * np.arange(N) / N
+    W = TWO_PI * omega_hz
+    xi = xc * np.cos(psi) + xs * np.sin(psi)
+    xid = xcd * np.cos(psi) + xsd * np.sin(psi) + W * (xs * np.cos(psi) - xc * np.sin(psi))
+    return np.concatenate([xi, th, xid, thd], axis=1)
+
+
+def test_history_is_the_modal_solution():
+    # Started on the least-stable Coleman mode, the linear rotor's history is that mode in closed
+    # form: every sample of every state (lags, roll and their rates) against it, and the named
+    # fields against the columns of ys. Integration error (rtol 1e-8) accumulated over the ~5
+    # periods of 5 s: measured at most 8e-9 of each state's largest value; 1e-6 asserted (a wrong
+    # sign, azimuth or column would be of order 1).
+    params = linearized(tang_dowell_1986())
+    s, mode = _least_stable_mode(params, OMEGA)
     ts = np.linspace(0.0, 5.0, 2001)  # the length of the growth-rate tests: no new compilation
+    h = ti.simulate_history(params, OMEGA, ts, y0=_rotating_state(params, OMEGA, mode), options=LINEAR_HISTORY)
+    assert int(h.status) == 0 and float(h.t_final) == 5.0
+    expected = _modal_solution(params, OMEGA, s, mode, ts)
+    ys = np.asarray(h.ys)
+    assert ys.shape == expected.shape == (2001, 8)
+    scale = np.max(np.abs(expected), axis=0)
+    for k in range(8):  # each state to 1e-6 of its own largest value (the rates are ~10x the angles)
+        np.testing.assert_allclose(ys[:, k], expected[:, k], rtol=0, atol=1e-6 * scale[k], err_msg=f"state {k}")
+    np.testing.assert_array_equal(np.asarray(h.xi), ys[:, :3])
+    np.testing.assert_array_equal(np.asarray(h.theta_x), ys[:, 3])
+    np.testing.assert_array_equal(np.asarray(h.theta_z), 0.0)
+    np.testing.assert_array_equal(np.asarray(h.ts), ts)
+    # Initial values given as angles land in their places.
     h = ti.simulate_history(linearized(tang_dowell_1986()), OMEGA, ts, 0.1, xi0=[0.0, 0.01, 0.0], options=LINEAR_HISTORY)
-    assert h.ys.shape == (2001, 8) and h.xi.shape == (2001, 3) and h.theta_x.shape == (2001,)
-    assert float(h.theta_x[0]) == 0.1 and float(h.xi[0, 1]) == 0.01
+    np.testing.assert_array_equal(np.asarray(h.ys[0]), [0.0, 0.01, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0])
     assert int(h.status) == 0 and float(h.t_final) == 5.0
