@@ -23,7 +23,8 @@ Comparison (``compare(reference, new)``), per kind of value:
 - floats: the same NaN and infinity positions (NaN means "none" in these files), and finite
   values within ``|new - ref| <= RTOL * |ref| + RTOL * scale``, ``scale`` the largest finite
   ``|ref|`` of that dataset (the absolute floor is relative to the quantity's own size: values
-  that decay to ~1e-8 of a limit cycle's amplitude are compared to that amplitude's rounding).
+  that decay to ~1e-8 of a limit cycle's amplitude, or growth rates that cross zero, are
+  compared to the rounding of the dataset's largest value).
   ``RTOL = 1e-12``: the sweeps are deterministic (same inputs, same compiled arithmetic, same
   bits on one machine); a change that reorders float64 arithmetic without changing the
   mathematics moves each operation by an ulp (2.2e-16) and the analyses (eigenvalues, Newton
@@ -42,20 +43,29 @@ Comparison (``compare(reference, new)``), per kind of value:
   ``lines_present``) come from a different chaotic record and are not compared there (they are
   counted in the report); ``status`` and ``map/regime`` stay exact.
   Elsewhere (non-chaotic points) the exponent is a float like any other.
+  Measured on the two Lyapunov example sweeps with the initial roll angle changed by 1e-13 of
+  itself (a thousand times a rounding error): the 7 chaotic exponents (2.9 to 17.5 standard
+  errors above 0) moved by up to 2.3 combined standard errors and their ``max_angle`` by up to
+  3 %; at the other 53 points (tori near 0, locked points near -0.22 1/s, and three near-zero
+  exponents 2.3-2.5 standard errors above 0, which the rule treats as chaotic) every value moved
+  by at most 5e-12 1/s, which a rounding-sized change shrinks a thousandfold, well inside the
+  float rule.
 
-Command line (from the repository root)::
+Command line (from the repository root; ``python tests/reference_outputs.py ...`` works too)::
 
-    python -m tests.reference_outputs compare REF_DIR NEW_DIR   # or: python tests/reference_outputs.py ...
+    python -m tests.reference_outputs run OUT_DIR        # every example, this checkout's gr_jax
+    python -m tests.reference_outputs compare REF_DIR NEW_DIR [--rtol R]
     python -m tests.reference_outputs store OUT_DIR FILE.h5 ...
 
-``compare`` pairs every ``*.h5`` (or stored ``*.npz`` record) under REF_DIR with the file of the
-same relative path under NEW_DIR, prints per file the verdict (``identical``: bit for bit;
-``equal``: within the tolerances; ``DIFFERENT``, with the names out of tolerance) and the largest
-difference, and exits 1 unless every file is identical or equal. ``store`` writes the record of
-each file as ``OUT_DIR/<stem>.npz``. To check a change against the outputs before it, run
-``gr-jax figures --out REF/figures`` and each other ``sweeps/*.yaml`` with ``gr-jax run`` (or
-``gr-jax size`` for the ``size_*`` ones) into ``REF/sweeps/<name>/`` on the code before the
-change, the same into NEW on the code after it, then ``compare REF NEW``.
+``run`` writes ``OUT_DIR/figures/`` (``gr-jax figures``) and, for every other ``sweeps/*.yaml``,
+``OUT_DIR/sweeps/<name>/`` (``gr-jax run``, or ``gr-jax size`` for a sizing file, in that folder,
+without plots), with each command's log and time beside. ``compare`` pairs every ``*.h5`` (or
+stored ``*.npz`` record) under REF_DIR with the file of the same relative path under NEW_DIR,
+prints per file the verdict (``identical``: bit for bit; ``equal``: within the tolerances;
+``DIFFERENT``, with each name out of tolerance and by how much) and the largest difference, and
+exits 1 unless every file is identical or equal. ``store`` writes the record of each file as
+``OUT_DIR/<stem>.npz`` (how ``tests/data/reference/`` was made). To check a change: ``run REF``
+in a checkout of the code before it, ``run NEW`` in the checkout after it, then ``compare REF NEW``.
 """
 
 from __future__ import annotations
@@ -73,6 +83,10 @@ import numpy as np
 IGNORED_FILE_ATTRS = frozenset({"created", "gr_jax_version"})
 #: Attributes of HDF5 object references (file addresses); the dimension scales are in ``meta:``.
 REFERENCE_ATTRS = frozenset({"DIMENSION_LIST", "REFERENCE_LIST"})
+
+#: This checkout and its example files.
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SWEEPS = os.path.join(ROOT, "sweeps")
 
 RTOL = 1e-12
 CHAOS_Z = 2.0
@@ -173,6 +187,7 @@ class Comparison:
     max_rel: float = 0.0                                # largest |new - ref| / |ref| (ref != 0)
     max_rel_name: str = ""
     chaotic_points: int = 0                             # Lyapunov points compared by the stderr rule
+    chaotic_max_z: float = 0.0                          # their largest |new - ref| / sqrt(s_ref^2 + s_new^2)
     not_compared: int = 0                               # values skipped at those points
 
     @property
@@ -192,8 +207,9 @@ class Comparison:
         else:
             parts.append("largest difference 0")
         if self.chaotic_points:
-            parts.append(f"{self.chaotic_points} chaotic Lyapunov point(s) compared within "
-                         f"{K_STDERR:g} standard errors, {self.not_compared} of their statistics not compared")
+            parts.append(f"{self.chaotic_points} chaotic Lyapunov point(s) compared within {K_STDERR:g} "
+                         f"standard errors (largest difference {self.chaotic_max_z:.3g} standard errors), "
+                         f"{self.not_compared} of their statistics not compared")
         return "; ".join(parts)
 
 
@@ -237,11 +253,11 @@ def _compare_floats(result: Comparison, name: str, ref: np.ndarray, new: np.ndar
         result.identical = False
         return
     finite = np.isfinite(ref) & np.isfinite(new)
+    scale = float(np.max(np.abs(ref[np.isfinite(ref)]))) if np.isfinite(ref).any() else 0.0
     if skip is not None:
         finite &= ~skip
     if not finite.any():
         return
-    scale = float(np.max(np.abs(ref[finite])))
     diff = np.abs(new[finite] - ref[finite])
     if np.any(diff != 0):
         result.identical = False
@@ -312,14 +328,15 @@ def _compare_chaotic_exponent(result: Comparison, name: str, reference: dict, ne
     s_ref, s_new = reference[stderr_name], new.get(stderr_name, np.full(ref.shape, np.nan))
     bound = K_STDERR * np.sqrt(s_ref**2 + s_new**2)
     diff = np.abs(now - ref)
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"):
         bad = chaotic & ~(diff <= bound)
+        z = np.where(chaotic, K_STDERR * diff / bound, 0.0)
     if np.any(chaotic & (diff != 0)):
         result.identical = False
+    result.chaotic_max_z = max(result.chaotic_max_z, float(np.nanmax(np.where(np.isnan(z), np.inf, z))))
     if bad.any():
-        worst = np.where(bad, diff / bound, 0).max()
         result.problems.append(f"{name}: {int(bad.sum())} of {int(chaotic.sum())} chaotic point(s) beyond "
-                               f"{K_STDERR:g} combined standard errors (largest {worst * K_STDERR:.3g} of them)")
+                               f"{K_STDERR:g} combined standard errors (largest {result.chaotic_max_z:.3g} of them)")
     _compare_floats(result, name, ref, now, rtol, skip=chaotic)
 
 
@@ -364,20 +381,74 @@ def compare_folders(reference_dir: str, new_dir: str, rtol: float = RTOL, out=sy
     return ok
 
 
+def _is_sizing(path: str) -> bool:
+    """A sizing file has a top-level ``design`` key and no ``grid`` (the rule of ``gr-jax``)."""
+    import yaml
+
+    with open(path) as fh:
+        raw = yaml.safe_load(fh)
+    return isinstance(raw, dict) and "design" in raw and "grid" not in raw
+
+
+def run_examples(out_dir: str, sweeps_dir: str = SWEEPS, only: list[str] | None = None, out=sys.stdout) -> bool:
+    """Write the outputs that ``compare`` pairs, with the gr_jax of this checkout: ``gr-jax
+    figures`` into ``OUT/figures/``, and every other ``*.yaml`` of ``sweeps_dir`` run (``gr-jax
+    run``, or ``gr-jax size`` for a sizing file) in its own folder ``OUT/sweeps/<name>/`` to its
+    default output, without plots; each command's output and time in ``OUT/.../<name>.log``.
+    ``only``: these file stems. True when every command succeeded."""
+    import subprocess
+    import time
+
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (ROOT, os.environ.get("PYTHONPATH")) if p))
+    names = sorted(os.path.splitext(n)[0] for n in os.listdir(sweeps_dir) if n.endswith(".yaml"))
+    names = [n for n in names if only is None or n in only]
+    jobs = []
+    figures = [n for n in names if n.startswith("fig")]
+    if figures:
+        argv = ["figures", "--out", os.path.join(out_dir, "figures"), "--sweeps", sweeps_dir]
+        for name in figures:
+            argv += ["--only", name]
+        jobs.append(("figures", argv, os.path.join(out_dir, "figures")))
+    for name in names:
+        if not name.startswith("fig"):
+            config = os.path.abspath(os.path.join(sweeps_dir, name + ".yaml"))
+            command = "size" if _is_sizing(config) else "run"
+            jobs.append((name, [command, config, "--no-plots", "--quiet"], os.path.join(out_dir, "sweeps", name)))
+    ok = True
+    for name, argv, folder in jobs:
+        os.makedirs(folder, exist_ok=True)
+        start = time.monotonic()
+        proc = subprocess.run([sys.executable, "-m", "gr_jax.cli", *argv], cwd=folder, env=env,
+                              capture_output=True, text=True, check=False)
+        seconds = time.monotonic() - start
+        log = os.path.join(os.path.dirname(folder), f"{name}.log")
+        with open(log, "w") as fh:
+            fh.write(proc.stdout + proc.stderr + f"\nexit {proc.returncode} after {seconds:.1f} s\n")
+        print(f"{name}: exit {proc.returncode} after {seconds:.1f} s (log: {log})", file=out)
+        ok &= proc.returncode == 0
+    return ok
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tests.reference_outputs",
-                                     description="Compare gr_jax output files against reference files.")
+                                     description="Write and compare gr_jax output files against reference files.")
     sub = parser.add_subparsers(dest="command", required=True)
     cmp_ = sub.add_parser("compare", help="compare every file under REF_DIR with the same path under NEW_DIR")
     cmp_.add_argument("reference_dir", metavar="REF_DIR")
     cmp_.add_argument("new_dir", metavar="NEW_DIR")
     cmp_.add_argument("--rtol", type=float, default=RTOL, help=f"relative tolerance of floats (default {RTOL:g})")
+    run = sub.add_parser("run", help="write OUT_DIR/figures/ and OUT_DIR/sweeps/<name>/ with this checkout's gr_jax")
+    run.add_argument("out_dir", metavar="OUT_DIR")
+    run.add_argument("--sweeps", metavar="DIR", default=SWEEPS, help="folder of example files (default: sweeps/)")
+    run.add_argument("--only", action="append", metavar="NAME", help="only this file stem (repeatable)")
     store = sub.add_parser("store", help="write the record of each FILE.h5 as OUT_DIR/<stem>.npz")
     store.add_argument("out_dir", metavar="OUT_DIR")
     store.add_argument("files", metavar="FILE.h5", nargs="+")
     args = parser.parse_args(argv)
     if args.command == "compare":
         return 0 if compare_folders(args.reference_dir, args.new_dir, rtol=args.rtol) else 1
+    if args.command == "run":
+        return 0 if run_examples(args.out_dir, args.sweeps, args.only) else 1
     for path in args.files:
         target = os.path.join(args.out_dir, os.path.splitext(os.path.basename(path))[0] + ".npz")
         store_record(path, target)
