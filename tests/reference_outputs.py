@@ -11,11 +11,12 @@ Record (``record(path)``): a flat mapping of names to numpy arrays (storable in 
 - ``attr:PATH:NAME``: attribute NAME of group or dataset PATH (``/`` for the file);
 - ``group:PATH``: that the group exists.
 
-Left out (they differ between two runs of one config, found by comparing two runs of each
-example sweep): the file's ``created`` time stamp and ``gr_jax_version``; the
+Left out: the file's ``created`` time stamp (the only value that differed between two runs of
+fig2-fig5 and the quickstart) and ``gr_jax_version`` (which a release changes); the
 ``DIMENSION_LIST``/``REFERENCE_LIST`` attributes, which hold HDF5 object references (addresses
-in the file), replaced by the scale paths in ``meta:``. Nothing else differs: the files hold no
-timing, progress time stamp or absolute path (run times and paths are printed, not stored).
+in the file), replaced by the scale paths in ``meta:``. The files hold no timing, progress time
+stamp or absolute path (run times and paths are printed, not stored; the same holds, by reading
+their attributes, for the sizing files).
 
 Comparison (``compare(reference, new)``), per kind of value:
 
