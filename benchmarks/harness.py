@@ -10,7 +10,7 @@ the steady amplitude over the last 20000 steps (31.8 s). Compile time is reporte
 first call less the median of the next ones); every figure is a median of ``--repeats`` (>= 5)
 runs. Memory and the 1-core run are measured in fresh processes (``probe.py``), the quickstart
 with the installed ``gr-jax`` command. Engine runs go through ``sweep.runner.run_sweep``, the
-code ``gr-jax run`` runs, HDF5 writes included. Needs the ``bench`` extra (scipy, numba).
+code ``gr-jax run`` runs, HDF5 writes included, on sweeps built with ``sweep_spec``. Needs the ``bench`` extra (scipy, numba).
 """
 
 from __future__ import annotations
@@ -33,7 +33,6 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-import yaml  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import baselines  # noqa: E402
@@ -42,7 +41,7 @@ from gr_jax.analyses.time_integration import peak_amplitude  # noqa: E402
 from gr_jax.parameters import tang_dowell_1986  # noqa: E402
 from gr_jax.storage import read_sweep  # noqa: E402
 from gr_jax.sweep.runner import run_sweep  # noqa: E402
-from gr_jax.sweep.spec import parse_spec  # noqa: E402
+from gr_jax.sweep.spec import sweep_spec  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -95,29 +94,28 @@ def rotor():
     return tang_dowell_1986(blade_damper="hydraulic", sigma=SIGMA, m_hx=M_HX)
 
 
-def ode_sweep_text(omegas, t_end, window, output, *, precision="float64", chunk_size=4096, samples=1024, dt=DT):
+def ode_sweep(omegas, t_end, window, output, *, precision="float64", chunk_size=4096, samples=1024, dt=DT):
+    """The time-integration sweep of the benchmarks (fixed-step RK4 at the rotor speeds ``omegas``)."""
     omegas = np.asarray(omegas)
     grid = {"Omega": {"start": float(omegas[0]), "stop": float(omegas[-1]), "num": len(omegas)}}
     ode = {"method": "rk4", "dt": dt, "t_end": t_end, "window": window, "theta_x0": THETA0, "samples": samples,
            "max_steps": int(math.ceil(t_end / dt)) + 8}
     if precision != "float64":
         ode["precision"] = precision
-    return yaml.safe_dump({
-        "model": {"preset": "tang_dowell_1986", "blade_damper": "hydraulic", "params": {"sigma": SIGMA, "m_hx": M_HX}},
-        "grid": grid, "analyses": {"ode": ode}, "output": output, "run": {"chunk_size": chunk_size}}, sort_keys=False)
+    return sweep_spec({"preset": "tang_dowell_1986", "blade_damper": "hydraulic", "params": {"sigma": SIGMA, "m_hx": M_HX}},
+                      grid, {"ode": ode}, output=output, run={"chunk_size": chunk_size})
 
 
-def hb_sweep_text(n_omega, n_sigma, output, chunk_size=8192):
-    return yaml.safe_dump({
-        "model": {"preset": "tang_dowell_1986", "blade_damper": "hydraulic", "params": {"m_hx": M_HX}},
-        "grid": {"Omega": {"start": 1.2, "stop": 2.6, "num": n_omega},
-                 "sigma": {"start": 0.1, "stop": 2.0, "num": n_sigma}},
-        "analyses": {"hb": {}}, "output": output, "run": {"chunk_size": chunk_size}}, sort_keys=False)
+def hb_sweep(n_omega, n_sigma, output, chunk_size=8192):
+    """The harmonic-balance sweep of the benchmarks: Omega x sigma."""
+    return sweep_spec({"preset": "tang_dowell_1986", "blade_damper": "hydraulic", "params": {"m_hx": M_HX}},
+                      {"Omega": {"start": 1.2, "stop": 2.6, "num": n_omega},
+                       "sigma": {"start": 0.1, "stop": 2.0, "num": n_sigma}},
+                      {"hb": {}}, output=output, run={"chunk_size": chunk_size})
 
 
-def engine_sweep(text, repeats):
-    """(cold seconds, warm median, warm runs, stored result) of run_sweep on a sweep text."""
-    spec = parse_spec(text)
+def engine_sweep(spec, repeats):
+    """(cold seconds, warm median, warm runs, stored result) of run_sweep on a sweep spec."""
     path = spec.output
     t0 = time.perf_counter()
     run_sweep(spec, overwrite=True, progress=None)
@@ -136,22 +134,22 @@ def section_ode(sizes, repeats, tmp, results):
     out = results.setdefault("ode", {})
 
     say("(a) engine ODE sweep, float64 ...")
-    text = ode_sweep_text(omegas, sizes.t_end, sizes.window, os.path.join(tmp, "ode.h5"))
-    cold, warm, runs, stored = engine_sweep(text, repeats)
+    spec = ode_sweep(omegas, sizes.t_end, sizes.window, os.path.join(tmp, "ode.h5"))
+    cold, warm, runs, stored = engine_sweep(spec, repeats)
     engine_amp = stored["ode/theta_x_amp"]
     out["engine"] = {"cold": cold, "warm": warm, "runs": runs, "compile": cold - warm, "rate": traj_steps / warm}
 
     say("    at the step that matches scipy's accuracy (10 x dt) ...")
     matched_dt = 10 * DT
-    text_m = ode_sweep_text(omegas, sizes.t_end, sizes.window, os.path.join(tmp, "ode_matched.h5"), dt=matched_dt)
-    cold_m, warm_m, runs_m, stored_m = engine_sweep(text_m, repeats)
+    spec_m = ode_sweep(omegas, sizes.t_end, sizes.window, os.path.join(tmp, "ode_matched.h5"), dt=matched_dt)
+    cold_m, warm_m, runs_m, stored_m = engine_sweep(spec_m, repeats)
     amp_m = stored_m["ode/theta_x_amp"]
     out["engine_matched"] = {"dt": matched_dt, "cold": cold_m, "warm": warm_m, "runs": runs_m,
                              "per_trajectory": warm_m / sizes.trajectories}
 
     say("    float32 ...")
-    text32 = ode_sweep_text(omegas, sizes.t_end, sizes.window, os.path.join(tmp, "ode32.h5"), precision="float32")
-    cold32, warm32, runs32, stored32 = engine_sweep(text32, repeats)
+    spec32 = ode_sweep(omegas, sizes.t_end, sizes.window, os.path.join(tmp, "ode32.h5"), precision="float32")
+    cold32, warm32, runs32, stored32 = engine_sweep(spec32, repeats)
     amp32 = stored32["ode/theta_x_amp"]
     moving = engine_amp > 1e-3
     err32 = np.abs(amp32[moving] / engine_amp[moving] - 1)
@@ -245,8 +243,8 @@ def section_hb(sizes, repeats, tmp, results):
     out = results.setdefault("hb", {})
     n_omega, n_sigma = sizes.hb_points
     say(f"(e) engine harmonic-balance grid, {n_omega * n_sigma} points ...")
-    text = hb_sweep_text(n_omega, n_sigma, os.path.join(tmp, "hb.h5"))
-    cold, warm, runs, stored = engine_sweep(text, repeats)
+    spec = hb_sweep(n_omega, n_sigma, os.path.join(tmp, "hb.h5"))
+    cold, warm, runs, stored = engine_sweep(spec, repeats)
     points = n_omega * n_sigma
     out["engine"] = {"points": points, "cold": cold, "warm": warm, "runs": runs, "compile": cold - warm,
                      "per_point": warm / points}
@@ -322,13 +320,13 @@ def section_processes(sizes, repeats, tmp, results):
         n_omega = int(round(math.sqrt(n)))
         path = os.path.join(tmp, f"mem_hb_{n}.yaml")
         with open(path, "w") as fh:
-            fh.write(hb_sweep_text(n_omega, n // n_omega, os.path.join(tmp, f"mem_hb_{n}.h5")))
+            fh.write(hb_sweep(n_omega, n // n_omega, os.path.join(tmp, f"mem_hb_{n}.h5")).text)
         memory.append({"kind": "hb", **_probe(["sweep", path], env)})
     for n in sizes.memory_ode:
         path = os.path.join(tmp, f"mem_ode_{n}.yaml")
         with open(path, "w") as fh:
-            fh.write(ode_sweep_text(np.linspace(1.2, 2.6, n), sizes.baseline_steps * DT, sizes.window / 10,
-                                    os.path.join(tmp, f"mem_ode_{n}.h5"), chunk_size=MEMORY_CHUNK))
+            fh.write(ode_sweep(np.linspace(1.2, 2.6, n), sizes.baseline_steps * DT, sizes.window / 10,
+                               os.path.join(tmp, f"mem_ode_{n}.h5"), chunk_size=MEMORY_CHUNK).text)
         memory.append({"kind": "ode", **_probe(["sweep", path], env)})
     out["memory"] = memory
 
@@ -355,8 +353,8 @@ def section_processes(sizes, repeats, tmp, results):
     path = os.path.join(tmp, "cores.yaml")
     n = min(sizes.trajectories, 4096)
     with open(path, "w") as fh:
-        fh.write(ode_sweep_text(np.linspace(1.2, 2.6, n), sizes.baseline_steps * DT * 2, sizes.window / 5,
-                                os.path.join(tmp, "cores.h5")))
+        fh.write(ode_sweep(np.linspace(1.2, 2.6, n), sizes.baseline_steps * DT * 2, sizes.window / 5,
+                           os.path.join(tmp, "cores.h5")).text)
     runs = {"one": [], "two": []}
     for _ in range(max(3, repeats // 2)):
         runs["one"].append(_probe(["sweep", path], env, taskset="0")["run_seconds"])
@@ -374,9 +372,9 @@ def section_scale_out(sizes, repeats, tmp, results):
     n_omega, n_sigma = sizes.scale_hb
     n = n_omega * n_sigma
     path = os.path.join(tmp, "scale.yaml")
-    text = hb_sweep_text(n_omega, n_sigma, os.path.join(tmp, "scale.h5"), chunk_size=sizes.scale_chunk)
+    spec = hb_sweep(n_omega, n_sigma, os.path.join(tmp, "scale.h5"), chunk_size=sizes.scale_chunk)
     with open(path, "w") as fh:
-        fh.write(text)
+        fh.write(spec.text)  # for the fresh processes of probe.py
     out = results.setdefault("scale_out", {})
     out.update(points=n, chunk=sizes.scale_chunk, chunks=-(-n // sizes.scale_chunk))
     # The local runs in fresh processes with EQX_ON_ERROR=nan and XLA's CPU pool of one thread, as
@@ -389,7 +387,6 @@ def section_scale_out(sizes, repeats, tmp, results):
         assert probe["devices"] == devices, probe
         warm = statistics.median(probe["warm_seconds"])
         out[f"devices_{devices}"] = {"cold": probe["seconds"], "warm": warm, "runs": probe["warm_seconds"], "rate": n / warm}
-    spec = parse_spec(text)
     for workers in (1, 2):
         say(f"    Dask LocalCluster, {workers} worker process(es) ...")
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,

@@ -3,7 +3,8 @@
 The pipeline: ``parameters`` (one pytree of coefficients, the Tang & Dowell 1986 preset) ->
 ``models`` (damper laws, equations of motion, multiblade and harmonic-balance forms) ->
 ``analyses`` (linear stability, Floquet, harmonic balance, time integration) -> ``sweep``
-(YAML spec, chunked kernel) -> ``storage`` (HDF5) -> ``plots`` and the ``gr-jax`` CLI.
+(a spec from Python objects or YAML, chunked kernel, ``sweep_spec`` / ``compute_sweep`` /
+``run_sweep``) -> ``storage`` (HDF5) -> ``plots`` and the ``gr-jax`` CLI.
 
 Importing gr_jax turns on float64 in JAX (``jax_enable_x64``): the physics is float64 by default.
 It changes no environment variable and imports the analyses (and equinox with them) on first use
@@ -31,6 +32,9 @@ _EXPORTS = {
     ".analyses.status": ("STATUS_NAMES",),
     ".analyses.time_integration": ("History", "IntegrationOptions", "SimulationSummary", "simulate", "simulate_history"),
     ".parameters": ("TANG_DOWELL_1986_ASSUMED", "RotorParams", "in_seconds", "linearized", "tang_dowell_1986"),
+    ".sweep.compute": ("SweepResult", "compute_sweep"),
+    ".sweep.runner": ("run_sweep",),
+    ".sweep.spec": ("SweepSpec", "load_spec", "sweep_spec"),
 }
 _MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 #: Subpackages that ``gr_jax.<name>`` reaches without an import of their own, as when the names
@@ -113,3 +117,6 @@ if TYPE_CHECKING:
         linearized as linearized,
         tang_dowell_1986 as tang_dowell_1986,
     )
+    from .sweep.compute import SweepResult as SweepResult, compute_sweep as compute_sweep
+    from .sweep.runner import run_sweep as run_sweep
+    from .sweep.spec import SweepSpec as SweepSpec, load_spec as load_spec, sweep_spec as sweep_spec

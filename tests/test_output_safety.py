@@ -384,11 +384,11 @@ def test_a_killed_creation_leaves_nothing_after_the_next_run(in_tmp, capsys):
 def test_a_run_cut_short_before_its_post_processing_is_finished_by_the_next(in_tmp, monkeypatch, capsys):
     config = write_yaml(in_tmp / "small.yaml", SMALL)
 
-    def killed(spec, sweep_file):
+    def killed(spec):
         raise KeyboardInterrupt("killed between the last chunk and the boundary")
 
     with monkeypatch.context() as mp:
-        mp.setattr(runner, "write_boundaries", killed)
+        mp.setattr(runner, "post_groups", killed)
         assert _run(config, "--no-plots", "--quiet") == 130  # the CLI's exit code for an interruption
     assert "interrupted" in capsys.readouterr().err
     data = read_sweep("small.h5")

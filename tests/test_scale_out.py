@@ -179,7 +179,7 @@ def killing_task(target, marker: str, log: str):
     process computed each chunk, and kills its own worker process with SIGKILL the first time it
     starts the chunk whose first point is ``target`` (Omega, sigma)."""
 
-    def task(config_text, values, points):
+    def task(spec, values, points):
         import os
         import signal
 
@@ -195,7 +195,7 @@ def killing_task(target, marker: str, log: str):
                 with open(log, "a") as fh:
                     fh.write(f"killed {os.getpid()} {first[0]!r} {first[1]!r}\n")
                 os.kill(os.getpid(), signal.SIGKILL)
-        results = on_worker.compute_chunk(config_text, values, points)
+        results = on_worker.compute_chunk(spec, values, points)
         with open(log, "a") as fh:
             fh.write(f"computed {os.getpid()} {first[0]!r} {first[1]!r}\n")
         return results
@@ -279,12 +279,12 @@ def test_cli_scheduler_resumes_a_local_run(local_run, client, tmp_path, monkeypa
 def failing_task(target):
     """A stand-in for ``cluster.compute_chunk`` that raises for the chunk starting at ``target``."""
 
-    def task(config_text, values, points):
+    def task(spec, values, points):
         from gr_jax.sweep import cluster as on_worker
 
         if (float(values["Omega"][0]), float(values["sigma"][0])) == target:
             raise FloatingPointError("test: this chunk fails on the worker")
-        return on_worker.compute_chunk(config_text, values, points)
+        return on_worker.compute_chunk(spec, values, points)
 
     return task
 

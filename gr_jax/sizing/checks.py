@@ -11,7 +11,7 @@ limit on its side (harmonic balance keeps one harmonic: the ODE amplitudes of th
 2-4 % above it, see the README).
 
 ``grid_check`` runs a brute-force grid over the same design variables through the sweep engine
-(``sweep.runner.run_sweep`` on a generated sweep file): nested grids, each ``num`` points per
+(``sweep.compute_sweep`` on a sweep built with ``sweep.sweep_spec``, in memory): nested grids, each ``num`` points per
 variable (log-spaced where the lower bound is > 0), the first over the bounds, each next over
 the cells next to the best feasible point of the one before, until its step is below
 ``GRID_RESOLUTION`` relative. Feasibility and the objective are computed from the sweep's
@@ -20,13 +20,9 @@ datasets with exact maxima over the speeds (no smoothing).
 
 from __future__ import annotations
 
-import os
-import tempfile
-
 import jax
 import jax.numpy as jnp
 import numpy as np
-import yaml
 
 from ..analyses import thresholds as th
 from ..analyses import time_integration as ti
@@ -159,28 +155,31 @@ def _level_values(lower, upper, num, log):
     return np.geomspace(lower, upper, num) if log else np.linspace(lower, upper, num)
 
 
-def _sweep_text(spec, values: dict[str, np.ndarray], output: str) -> str:
+def _grid_sweep(spec, values: dict[str, np.ndarray]):
+    """The sweep of one level of the brute-force grid: the design variables at ``values`` by the
+    sizing speeds (or, for the disturbance threshold, its points), with the analyses the
+    constraints and the objective read."""
+    from ..sweep.spec import sweep_spec
+
     model = {"preset": spec.preset, **spec.structure}
     if spec.overrides:
         model["params"] = dict(spec.overrides)
-    grid = {name: [float(v) for v in vals] for name, vals in values.items()}
+    grid = dict(values)
     if "disturbance_threshold" in spec.used:
-        grid["Omega"] = [float(w) for w in spec.points]
-        analyses = {"threshold": {**{k: float(v) for k, v in spec.disturbance.items()}}}
+        grid["Omega"] = spec.points
+        analyses = {"threshold": dict(spec.disturbance)}
     else:
-        grid["Omega"] = [float(w) for w in spec.speeds]
+        grid["Omega"] = spec.speeds
         analyses = {}
         if any(q in HB_QUANTITIES for q in spec.used):
-            analyses["hb"] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in spec.hb.items()}
+            analyses["hb"] = dict(spec.hb)
         if "peak_growth_rate" in spec.used:
             analyses["linear"] = {}
-    text = {"title": "brute-force grid of a sizing problem", "model": model, "grid": grid, "analyses": analyses,
-            "output": output, "run": {"chunk_size": 2048}}
-    return yaml.safe_dump(text, sort_keys=False)
+    return sweep_spec(model, grid, analyses, title="brute-force grid of a sizing problem", run={"chunk_size": 2048})
 
 
-def _grid_quantities(spec, stored, shape) -> dict[str, np.ndarray]:
-    """Exact sizing quantities at every design point of a sweep (``storage.StoredSweep``; design
+def grid_quantities(spec, stored, shape) -> dict[str, np.ndarray]:
+    """Exact sizing quantities at every design point of a sweep (``sweep.SweepResult``; design
     axes first, Omega last)."""
     out = {}
     kappa = float(spec.base_params.kappa)
@@ -213,18 +212,16 @@ def _feasible(spec, quantities):
     return np.asarray(ok)
 
 
-def grid_check(spec, optimum: dict[str, float], optimum_objective: float, *, num: int, workdir: str | None = None,
-               progress=None) -> dict:
-    """The brute-force nested grids of the module docstring, each run by the sweep engine.
+def grid_check(spec, optimum: dict[str, float], optimum_objective: float, *, num: int) -> dict:
+    """The brute-force nested grids of the module docstring, each computed by the sweep engine
+    in memory (``compute_sweep``).
 
     Returns: per level the design values, objective and feasibility; the best feasible point,
     its objective, the ratio best / optimum and the finest relative step ``resolution``;
     ``better`` = the number of feasible grid points whose objective is below the optimum's by
     more than the grid's resolution (0 for a proof).
     """
-    from ..storage import read_sweep
-    from ..sweep.runner import run_sweep
-    from ..sweep.spec import parse_spec
+    from ..sweep.compute import compute_sweep
 
     names = spec.names
     log = {v.name: v.lower > 0 for v in spec.design}
@@ -232,35 +229,31 @@ def grid_check(spec, optimum: dict[str, float], optimum_objective: float, *, num
     levels = []
     best = None
     resolution = np.inf
-    with tempfile.TemporaryDirectory(dir=workdir) as tmp:
-        for level in range(GRID_LEVELS):
-            values = {n: _level_values(*ranges[n], num, log[n]) for n in names}
-            path = os.path.join(tmp, f"level{level}.h5")
-            sweep = parse_spec(_sweep_text(spec, values, path), source=f"grid level {level}")
-            run_sweep(sweep, output=path, progress=progress)
-            stored = read_sweep(path)
-            shape = tuple(num for _ in names)
-            mesh = dict(zip(names, np.meshgrid(*[values[n] for n in names], indexing="ij")))
-            quantities = _grid_quantities(spec, stored, shape)
-            objective = _objective_values(spec, mesh, quantities)
-            feasible = _feasible(spec, quantities)
-            levels.append({"values": values, "objective": objective, "feasible": feasible, "quantities": quantities})
-            if not feasible.any():
-                break
-            flat = np.where(feasible, objective, np.inf)
-            index = np.unravel_index(int(np.argmin(flat)), shape)
-            point = {n: float(values[n][i]) for n, i in zip(names, index)}
-            if best is None or flat[index] < best[1]:
-                best = (point, float(flat[index]))
-            steps = []
-            for n, i in zip(names, index):
-                v = values[n]
-                lo, hi = v[max(i - 1, 0)], v[min(i + 1, num - 1)]
-                steps.append((v[1] / v[0] - 1) if log[n] else (v[1] - v[0]) / max(abs(v[i]), 1e-300))
-                ranges[n] = (float(lo), float(hi))
-            resolution = max(steps)
-            if resolution <= GRID_RESOLUTION:
-                break
+    for level in range(GRID_LEVELS):
+        values = {n: _level_values(*ranges[n], num, log[n]) for n in names}
+        stored = compute_sweep(_grid_sweep(spec, values))
+        shape = tuple(num for _ in names)
+        mesh = dict(zip(names, np.meshgrid(*[values[n] for n in names], indexing="ij")))
+        quantities = grid_quantities(spec, stored, shape)
+        objective = _objective_values(spec, mesh, quantities)
+        feasible = _feasible(spec, quantities)
+        levels.append({"values": values, "objective": objective, "feasible": feasible, "quantities": quantities})
+        if not feasible.any():
+            break
+        flat = np.where(feasible, objective, np.inf)
+        index = np.unravel_index(int(np.argmin(flat)), shape)
+        point = {n: float(values[n][i]) for n, i in zip(names, index)}
+        if best is None or flat[index] < best[1]:
+            best = (point, float(flat[index]))
+        steps = []
+        for n, i in zip(names, index):
+            v = values[n]
+            lo, hi = v[max(i - 1, 0)], v[min(i + 1, num - 1)]
+            steps.append((v[1] / v[0] - 1) if log[n] else (v[1] - v[0]) / max(abs(v[i]), 1e-300))
+            ranges[n] = (float(lo), float(hi))
+        resolution = max(steps)
+        if resolution <= GRID_RESOLUTION:
+            break
     out = {"levels": levels, "resolution": resolution}
     if best is None:
         out.update(best=None, best_objective=np.nan, ratio=np.nan, better=0)

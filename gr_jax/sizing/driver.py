@@ -94,8 +94,7 @@ def run_sizing(spec: SizingSpec, *, output: str | None = None, overwrite: bool =
                 f"{'holds' if c['holds'] else 'VIOLATED'} within {checks.TIME_INTEGRATION_TOLERANCE:.0%}")
     if spec.check["grid"]:
         say(f"brute-force grid, {spec.check['grid']} points per design variable, nested ...")
-        grid = checks.grid_check(spec, result.design, float(result.quantities[spec.objective]), num=spec.check["grid"],
-                                 workdir=os.path.dirname(os.path.abspath(path)))
+        grid = checks.grid_check(spec, result.design, float(result.quantities[spec.objective]), num=spec.check["grid"])
         check["grid"] = grid
         if grid["best"] is None:
             say("  no feasible grid point")

@@ -194,6 +194,16 @@ class ResultField:
         dtype = np.dtype(self.dtype)
         return np.dtype(np.uint8) if dtype == np.bool_ else dtype
 
+    def dataset_attrs(self) -> dict[str, Any]:
+        """The attributes of the field's dataset: units, description, long_name, fill_value
+        (gr_jax_dtype "bool" for booleans), then ``attrs``."""
+        out: dict[str, Any] = {"units": self.units, "description": self.description,
+                               "long_name": self.description or self.path, "fill_value": self.fill_value}
+        if np.dtype(self.dtype) == np.bool_:
+            out["gr_jax_dtype"] = "bool"
+        out.update(self.attrs)
+        return out
+
     @property
     def fill_value(self):
         dtype = self.storage_dtype
@@ -464,13 +474,7 @@ class SweepFile:
                 for i, dim in enumerate(dims):
                     dset.dims[i].attach_scale(scales[dim])
                 _link_scales(group, [scales[d] for d in dims])
-                dset.attrs["units"] = field.units
-                dset.attrs["description"] = field.description
-                dset.attrs["long_name"] = field.description or field.path
-                dset.attrs["fill_value"] = field.fill_value
-                if np.dtype(field.dtype) == np.bool_:
-                    dset.attrs["gr_jax_dtype"] = "bool"
-                for key, value in field.attrs.items():
+                for key, value in field.dataset_attrs().items():
                     dset.attrs[key] = value
 
             progress = f.create_group("progress")

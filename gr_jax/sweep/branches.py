@@ -20,6 +20,7 @@ import numpy as np
 from ..analyses.continuation import END_REASONS, ContinuationOptions, limit_cycle_branch
 from ..analyses.harmonic_balance import limit_cycles
 from ..parameters import PARAMETER_NAMES
+from .groups import Group
 from .spec import SweepSpec
 
 #: Blade dampers whose limit cycles grow from zero amplitude at an onset.
@@ -90,8 +91,8 @@ def branch_columns(spec: SweepSpec) -> dict:
     return out
 
 
-def write_branches(spec: SweepSpec, sweep_file) -> None:
-    """Store ``branch_columns`` under /branches with units and descriptions."""
+def branch_group(spec: SweepSpec) -> Group:
+    """``branch_columns`` as the group /branches, with units and descriptions."""
     curves = branch_columns(spec)
     axis = curves.pop("axis") or "column"
     curves.pop("values")
@@ -128,6 +129,6 @@ def write_branches(spec: SweepSpec, sweep_file) -> None:
         units, text = describe[name]
         attrs[name] = {"units": units, "description": text}
     lo, hi = _interval(spec)
-    sweep_file.write_group("branches", datasets, dataset_attrs=attrs, dims=dims,
-                           attrs={"parameter": "Omega", "interval": np.array([lo, hi]), "axis": axis,
-                                  "start": "onset" if spec.base_params.blade_damper in ONSET_DAMPERS else "solutions"})
+    return Group("branches", datasets, dataset_attrs=attrs, dims=dims,
+                 attrs={"parameter": "Omega", "interval": np.array([lo, hi]), "axis": axis,
+                        "start": "onset" if spec.base_params.blade_damper in ONSET_DAMPERS else "solutions"})

@@ -5,10 +5,11 @@ running Dask scheduler, submits every unfinished chunk of the sweep file as one 
 each chunk's results as they arrive: the client is the only writer, the file has the layout of a
 local run, and a run that stops (the client killed, the cluster gone) resumes like a local one.
 
-A task carries the config text and the chunk's axis values, padded to the chunk size as a local
-run pads them; a worker parses the config once, compiles the kernel once per process (and keeps
-it on disk in the persistent compilation cache) and returns the chunk's results. Every point is
-therefore computed by the same compiled program as in a local run and the files are equal.
+A task carries the ``SweepSpec`` (pickled: a few kB) and the chunk's axis values, padded to the
+chunk size as a local run pads them; a worker compiles the kernel once per process (keyed as a
+local run keys it, and kept on disk in the persistent compilation cache) and returns the chunk's
+results. Every point is therefore computed by the same compiled program as in a local run and
+the files are equal.
 
 Losing a worker is Dask's business: the scheduler runs the tasks of a worker that died on the
 others (each task at most ``distributed.scheduler.allowed-failures`` times, 3 by default, before it
@@ -149,22 +150,15 @@ def describe_cluster(client) -> str:
 # --------------------------------------------------------------------------------------------
 # On the workers
 
-#: Sweep specs parsed on this worker, by config text.
-_SPECS: dict[str, object] = {}
-
-
-def compute_chunk(config_text: str, values: dict[str, np.ndarray], points: int) -> dict[str, np.ndarray]:
-    """Run on a worker: the results of one chunk (its first ``points`` points), computed on the
-    worker's first JAX device (start one worker per device: one thread each).
+def compute_chunk(spec, values: dict[str, np.ndarray], points: int) -> dict[str, np.ndarray]:
+    """Run on a worker: the results of one chunk of ``spec`` (a ``SweepSpec``; its first
+    ``points`` points), computed on the worker's first JAX device (start one worker per device:
+    one thread each).
 
     values: {axis name: (chunk size,) axis values}, padded as the local runner pads them.
     """
     from .kernel import make_chunk_kernel, sweep_devices
-    from .spec import parse_spec
 
-    spec = _SPECS.get(config_text)
-    if spec is None:
-        spec = _SPECS[config_text] = parse_spec(config_text, source="<sweep sent by the client>")
     kernel = make_chunk_kernel(spec, sweep_devices(1))
     results = kernel(values)
     return {path: np.asarray(v)[:points] for path, v in results.items()}
@@ -184,7 +178,7 @@ class ClusterRun:
     """The chunks of one sweep file submitted to a cluster, yielded as their results arrive."""
 
     client: object
-    config_text: str
+    spec: object  # the SweepSpec, sent with every task
     failures: dict[int, str] = field(default_factory=dict)
     first_result_seconds: float = 0.0
 
@@ -196,9 +190,9 @@ class ClusterRun:
         token = uuid.uuid4().hex[:8]
         futures = {}
         for index, (values, points) in chunk_values.items():
-            # The config (a few kB) travels with each task: no task depends on data that a lost
+            # The spec (a few kB) travels with each task: no task depends on data that a lost
             # worker could take with it.
-            future = self.client.submit(compute_chunk, self.config_text, values, points,
+            future = self.client.submit(compute_chunk, self.spec, values, points,
                                         key=f"gr-jax-chunk-{index}-{token}", pure=False)
             futures[future.key] = (index, future)
         start = time.perf_counter()

@@ -26,21 +26,18 @@ from collections import deque
 from dataclasses import dataclass
 from typing import TextIO
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from .. import __version__
-from ..analyses.linear import unstable_bands
 from ..parameters import PARAMETER_NAMES, TANG_DOWELL_1986_ASSUMED
 from ..storage import ConfigMismatch, OutputLock, SweepFile, plural
-from . import regimes
+from .boundaries import MAX_BANDS, boundary_curves
+from .chunks import LocalChunks, chunk_values
 from .estimate import OutputTooLarge, RunPlan, plan_run
-from .kernel import concurrent_chunks, history_times, make_chunk_kernel, pad_points, result_fields, sweep_devices
+from .groups import post_groups
+from .kernel import concurrent_chunks, make_chunk_kernel, result_fields, sweep_devices
 from .spec import SweepSpec
-
-#: Most Omega bands kept per boundary curve.
-MAX_BANDS = 4
+from .thresholds import threshold_columns
 
 
 @dataclass(frozen=True)
@@ -148,6 +145,9 @@ def run_sweep(spec: SweepSpec, *, output: str | None = None, overwrite: bool = F
     """
     from . import cluster
 
+    if not (output or spec.output):
+        raise ValueError("output: this spec names no output file; give run_sweep(spec, output=PATH), "
+                         "or compute_sweep(spec) for the results in memory")
     if scheduler is not None and devices is not None:
         raise ValueError("devices: not with a scheduler (each Dask worker computes on its first device; "
                          "start one worker per device)")
@@ -202,10 +202,11 @@ def _run_locked(spec, path, plan: RunPlan, progress, device_list, client) -> Run
         if pending:
             bar = Progress(spec.n_points, sweep_file.points_done(), progress)
             if client is not None:
-                remote = ClusterRun(client, spec.text)
-                chunks = remote.chunks({index: _chunk_values(sweep_file, index, size) for index in pending})
+                remote = ClusterRun(client, spec)
+                chunks = remote.chunks({index: chunk_values(sweep_file.axes, index, size) for index in pending})
             else:
-                chunks = LocalChunks(make_chunk_kernel(spec, device_list), sweep_file, pending, size)
+                chunks = LocalChunks(make_chunk_kernel(spec, device_list), pending,
+                                     lambda index: chunk_values(sweep_file.axes, index, size))
             for index, results in chunks:
                 sweep_file.write_chunk(index, results)
                 start, stop = sweep_file.chunk_bounds(index)
@@ -224,194 +225,15 @@ def _run_locked(spec, path, plan: RunPlan, progress, device_list, client) -> Run
 
 
 def post_process(spec: SweepSpec, sweep_file: SweepFile) -> None:
-    """Write every group computed after the chunks (boundaries, thresholds, branches, history
-    times), then record that they are all there (``SweepFile.mark_post_processed``): a run killed
-    before that leaves a file that says "post-processing pending", finished by the next run."""
-    write_boundaries(spec, sweep_file)
-    if "threshold" in spec.analyses:
-        write_thresholds(spec, sweep_file)
-    if "branches" in spec.analyses:
-        from .branches import write_branches
-
-        write_branches(spec, sweep_file)
-    if "ode" in spec.analyses and "history" in spec.analyses["ode"]:
-        sweep_file.write_group("ode/history", {"t": history_times(spec)},
-                               dataset_attrs={"t": {"units": "s", "description": "times of the histories"}},
-                               dims={"t": ("time",)})
+    """Write every group computed after the chunks (``groups.post_groups``: boundaries,
+    thresholds, branches, history times), then record that they are all there
+    (``SweepFile.mark_post_processed``): a run killed before that leaves a file that says
+    "post-processing pending", finished by the next run."""
+    for group in post_groups(spec):
+        sweep_file.write_group(group.path, group.datasets, dataset_attrs=group.dataset_attrs, dims=group.dims,
+                               attrs=group.attrs)
     sweep_file.mark_post_processed()
 
 
-def _chunk_values(sweep_file: SweepFile, index: int, size: int) -> tuple[dict[str, np.ndarray], int]:
-    """The axis values of chunk ``index`` padded to the compiled size, and its number of points."""
-    coords = sweep_file.chunk_coordinates(index)
-    points = len(next(iter(coords.values())))
-    return {name: pad_points(np.asarray(v, dtype=float), size) for name, v in coords.items()}, points
-
-
-class LocalChunks:
-    """(index, results) of each pending chunk, computed here, in order. The chunks are dealt out
-    to the kernel's devices in turn, up to ``concurrent_chunks`` of them running at once
-    (``ChunkKernel.dispatch`` returns before the chunk is done); as the oldest is read back the
-    next one starts. ``first_seconds``: the first chunk's time (with its compilation, or its load
-    from the cache)."""
-
-    def __init__(self, kernel, sweep_file: SweepFile, pending: list[int], size: int):
-        self.kernel, self.sweep_file, self.pending, self.size = kernel, sweep_file, pending, size
-        self.at_once = concurrent_chunks(kernel.devices)
-        self.first_seconds = 0.0
-
-    def __iter__(self):
-        devices = self.kernel.devices
-        running: deque = deque()
-        t0 = time.perf_counter()
-        for count, index in enumerate(self.pending):
-            values, points = _chunk_values(self.sweep_file, index, self.size)
-            running.append((index, points, self.kernel.dispatch(values, devices[count % len(devices)])))
-            if len(running) >= self.at_once:
-                yield self._finish(running.popleft(), t0)
-        while running:
-            yield self._finish(running.popleft(), t0)
-
-    def _finish(self, item, t0):
-        index, points, pending_results = item
-        results = jax.device_get(pending_results)
-        if not self.first_seconds:
-            self.first_seconds = time.perf_counter() - t0
-        return index, {path: np.asarray(v)[:points] for path, v in results.items()}
-
-
-def boundary_curves(spec: SweepSpec) -> dict[str, np.ndarray] | None:
-    """Edges of the linearly unstable Omega band at each value of the map's other axis.
-
-    For grids of one or two axes with Omega among them and the linear analysis requested: the
-    band edges are refined by bisection on the multiblade growth rate to 1e-6 Hz within the
-    grid's Omega range. Returns None where no such curve is defined.
-    """
-    if "linear" not in spec.analyses or "Omega" not in spec.axis_names or len(spec.axes) > 2:
-        return None
-    omega = next(a for a in spec.axes if a.name == "Omega").values
-    if len(omega) < 2:
-        return None
-    others = [a for a in spec.axes if a.name != "Omega"]
-    base = spec.base_params
-    if others and others[0].name in PARAMETER_NAMES:
-        other = others[0]
-        batch = jax.vmap(lambda v: base.replace(**{other.name: v}))(jnp.asarray(other.values))
-        bands = jax.vmap(lambda p: unstable_bands(p, omega.min(), omega.max(), num=max(len(omega), 201),
-                                                  max_bands=MAX_BANDS))(batch)
-        values = other.values
-    else:
-        one = unstable_bands(base, omega.min(), omega.max(), num=max(len(omega), 201), max_bands=MAX_BANDS)
-        n = len(others[0].values) if others else 1
-        bands = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), one)
-        values = others[0].values if others else np.array([np.nan])
-    edges = np.asarray(bands.edges)
-    return {
-        "axis": others[0].name if others else "",
-        "values": np.asarray(values),
-        "lower": edges[..., 0],
-        "upper": edges[..., 1],
-        "open_lower": np.asarray(bands.open_lower),
-        "open_upper": np.asarray(bands.open_upper),
-        "count": np.asarray(bands.count),
-    }
-
-
-def write_boundaries(spec: SweepSpec, sweep_file: SweepFile) -> None:
-    """Store ``boundary_curves`` under /map/boundary (nothing for maps where none is defined)."""
-    curves = boundary_curves(spec)
-    if curves is None:
-        return
-    other = curves["axis"] or "point"
-    dims2 = (other, "band")
-    datasets = {k: curves[k] for k in ("lower", "upper", "open_lower", "open_upper", "count")}
-    datasets = {k: (v.astype(np.uint8) if v.dtype == bool else v) for k, v in datasets.items()}
-    attrs = {
-        "lower": {"units": "Hz", "description": "lower edge of each linearly unstable Omega band (NaN: none)"},
-        "upper": {"units": "Hz", "description": "upper edge of each linearly unstable Omega band (NaN: none)"},
-        "open_lower": {"units": "1", "description": "1 where the band reaches the lowest Omega of the grid"},
-        "open_upper": {"units": "1", "description": "1 where the band reaches the highest Omega of the grid"},
-        "count": {"units": "1", "description": "number of unstable bands"},
-    }
-    dims = {k: dims2 for k in ("lower", "upper", "open_lower", "open_upper")}
-    dims["count"] = (other,)
-    sweep_file.write_group("map/boundary", datasets, dataset_attrs=attrs, dims=dims,
-                           attrs={"axis": curves["axis"], "method": "bisection of the multiblade growth rate, xtol 1e-6 Hz",
-                                  "regime_codes": " ".join(f"{i}={n}" for i, n in regimes.FLAGS)})
-
-
-def threshold_columns(spec: SweepSpec) -> dict[str, np.ndarray]:
-    """Disturbance thresholds per column: every combination of the grid axes but theta_x0.
-
-    For each column, the smallest roll disturbance theta_x(0) that sends the rotor to the large
-    limit cycle, by bisection on time integration (``analyses.thresholds.disturbance_threshold``,
-    with the amplitude of the unstable cycle that the bracket's trajectories shadow), and the
-    harmonic-balance threshold cycle; ``hb_applies`` where the two cycles agree within 10 %.
-    """
-    from ..analyses import thresholds as th
-
-    settings = dict(spec.analyses["threshold"])
-    columns = [a for a in spec.axes if a.name != "theta_x0"]
-    grids = np.meshgrid(*[a.values for a in columns], indexing="ij") if columns else []
-    flat = {a.name: g.reshape(-1) for a, g in zip(columns, grids)}
-    n = len(next(iter(flat.values()))) if flat else 1
-    params_names = [name for name in flat if name in PARAMETER_NAMES]
-    base = spec.base_params
-    if params_names:
-        batch = jax.vmap(lambda v: base.replace(**{k: v[i] for i, k in enumerate(params_names)}))(
-            jnp.stack([jnp.asarray(flat[k]) for k in params_names], axis=-1))
-    else:
-        batch = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), base)
-    omega = jnp.asarray(flat["Omega"])
-    options = th.THRESHOLD_OPTIONS
-    replace = {k: settings.pop(k) for k in ("t_end", "sign_smoothing") if k in settings}
-    if replace:
-        import dataclasses
-        fields = {f.name: getattr(options, f.name) for f in dataclasses.fields(options)}
-        fields.update(replace)
-        fields["window"] = min(fields["window"], fields["t_end"])
-        options = type(options)(**fields)
-    hb = th.hb_threshold(batch, omega)
-    # 26 halvings narrow the bracket to ~1e-8 of the range: the trajectories from its two ends
-    # then shadow the unstable cycle long enough to measure its amplitude (edge=True).
-    settings.setdefault("n_bisect", 26)
-    found = th.disturbance_threshold(batch, omega, options=options, hb_result=hb, edge=True, **settings)
-    shape = tuple(len(a.values) for a in columns)
-    hb_amp = np.where(np.asarray(hb.exists), np.asarray(hb.theta_x0), np.nan)
-    edge = np.asarray(found.edge_amplitude)
-    applies = np.isfinite(edge) & np.isfinite(hb_amp) & (np.abs(edge / hb_amp - 1.0) <= th.HB_AGREEMENT)
-    return {
-        "axes": [a.name for a in columns],
-        "threshold": np.asarray(found.threshold).reshape(shape),
-        "lower": np.asarray(found.lower).reshape(shape),
-        "upper": np.asarray(found.upper).reshape(shape),
-        "status": np.asarray(found.status).astype(np.int8).reshape(shape),
-        "cycle_amplitude": edge.reshape(shape),
-        "hb_threshold": hb_amp.reshape(shape),
-        "hb_applies": applies.astype(np.uint8).reshape(shape),
-    }
-
-
-def write_thresholds(spec: SweepSpec, sweep_file: SweepFile) -> None:
-    """Store ``threshold_columns`` under /threshold (dims: the grid axes but theta_x0)."""
-    from ..analyses.thresholds import THRESHOLD_STATUS_NAMES
-
-    curves = threshold_columns(spec)
-    dims = tuple(curves.pop("axes"))
-    shape_name = spec.analyses["threshold"].get("shape", "roll")
-    attrs = {
-        "threshold": {"units": "rad", "description": f"smallest {shape_name} disturbance that reaches the large limit cycle (bisection on time integration; NaN: none in range)"},
-        "lower": {"units": "rad", "description": "largest disturbance tried that did not reach the large cycle"},
-        "upper": {"units": "rad", "description": "smallest disturbance tried that did"},
-        "status": {"units": "1", "description": "outcome of the bisection",
-                   "flag_values": np.arange(len(THRESHOLD_STATUS_NAMES)), "flag_meanings": " ".join(THRESHOLD_STATUS_NAMES)},
-        "cycle_amplitude": {"units": "rad", "description": "roll amplitude of the unstable cycle the trajectories at the bracket shadow (time integration)"},
-        "hb_threshold": {"units": "rad", "description": "roll amplitude of the harmonic-balance threshold (unstable) limit cycle"},
-        "hb_applies": {"units": "1", "description": "1 where the time-domain unstable cycle is within 10 % of the harmonic-balance one"},
-    }
-    sweep_file.write_group("threshold", curves, dataset_attrs=attrs, dims={k: dims for k in curves},
-                           attrs={"shape": shape_name})
-
-
 __all__ = ["run_sweep", "RunReport", "ConfigMismatch", "OutputTooLarge", "boundary_curves", "post_process",
-           "threshold_columns"]
+           "threshold_columns", "MAX_BANDS"]

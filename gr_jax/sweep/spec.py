@@ -1,4 +1,8 @@
-"""The sweep file: YAML in, a validated ``SweepSpec`` out, before any work is done.
+"""A sweep: YAML or Python objects in, a validated ``SweepSpec`` out, before any work is done.
+
+Two front ends share one validation: ``parse_spec`` / ``load_spec`` read the YAML text of a
+sweep file, ``sweep_spec`` takes Python objects (a ``RotorParams`` or the model mapping, numpy
+arrays or axis mappings for the grid) and makes the same mapping of plain values first.
 
 Every error is one line that names the YAML path and the offending value, e.g.
 ``grid.Omega.num: must be a positive integer, got -3``; ``ConfigError`` carries the path.
@@ -81,7 +85,7 @@ MAX_SAMPLES = 10**6
 MAX_BRANCHES = 64
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Axis:
     """One grid axis: a parameter (or Omega, or a disturbance) and its values."""
 
@@ -93,10 +97,24 @@ class Axis:
     def units(self) -> str:
         return UNITS.get(self.name, "1")
 
+    def __eq__(self, other) -> bool:
+        """Axes are equal when their names, spacings and values (exactly) are."""
+        if not isinstance(other, Axis):
+            return NotImplemented
+        return (self.name == other.name and self.spacing == other.spacing
+                and np.array_equal(np.asarray(self.values), np.asarray(other.values)))
+
+    __hash__ = None
+
 
 @dataclass(frozen=True)
 class SweepSpec:
-    """A validated sweep: the model, the grid, the analyses with their settings, the output."""
+    """A validated sweep: the model, the grid, the analyses with their settings, the output.
+
+    Made by ``sweep_spec`` (Python objects) or ``parse_spec`` / ``load_spec`` (YAML). ``text`` is
+    the sweep's YAML (the file's text, or for ``sweep_spec`` a dump of the mapping it validated),
+    stored in the HDF5 file as its ``config``. ``output`` is "" for a spec made without one.
+    """
 
     structure: dict[str, Any]          # N, blade_damper, geometry, fuselage
     preset: str
@@ -107,7 +125,7 @@ class SweepSpec:
     plots: tuple  # plot kinds, or (kind, {option: value}) pairs
     chunk_size: int
     max_file_size: int = DEFAULT_MAX_FILE_SIZE  # bytes a run may write without --force (not hashed)
-    text: str = ""
+    text: str = field(default="", compare=False)  # the YAML; equal specs may differ in comments, layout
     title: str = ""
     base_params: RotorParams | None = field(default=None, compare=False, repr=False)
 
@@ -582,8 +600,14 @@ def parse_spec(text: str, *, source: str = "<config>") -> SweepSpec:
 
 def spec_from_mapping(raw: dict, text: str) -> SweepSpec:
     """Validate a sweep read from YAML (``raw``; ``text`` its source, kept in the spec)."""
+    return _validate(raw, text, output_required=True)
+
+
+def _validate(raw: dict, text: str, *, output_required: bool) -> SweepSpec:
+    """The one validation of a sweep mapping of plain values (both front ends); ``ConfigError``
+    names the first bad path. output_required: False lets a Python-built spec have no output."""
     check_keys(raw, _TOP_KEYS, "")
-    for key in ("model", "analyses", "output"):
+    for key in ("model", "analyses") + (("output",) if output_required else ()):
         if key not in raw:
             raise ConfigError(key, "missing (a sweep needs model, grid, analyses and output)")
     structure: dict[str, Any] = {}
@@ -592,11 +616,12 @@ def spec_from_mapping(raw: dict, text: str) -> SweepSpec:
     if "Omega" not in {a.name for a in axes}:
         raise ConfigError("grid.Omega", "missing: every sweep needs rotor speeds (a list, one value, or {start, stop, num})")
     analyses = _analyses_section(raw["analyses"], base, axes)
-    output = raw["output"]
-    if not isinstance(output, str) or not output.strip():
-        raise ConfigError("output", f"must be a file path, got {show(output)}")
-    if not output.endswith((".h5", ".hdf5")):
-        raise ConfigError("output", f"must end in .h5 or .hdf5, got {output!r}")
+    output = raw.get("output", "")
+    if "output" in raw:
+        if not isinstance(output, str) or not output.strip():
+            raise ConfigError("output", f"must be a file path, got {show(output)}")
+        if not output.endswith((".h5", ".hdf5")):
+            raise ConfigError("output", f"must end in .h5 or .hdf5, got {output!r}")
     plots_raw = raw.get("plots", [])
     if not isinstance(plots_raw, list):
         raise ConfigError("plots", f"must be a list of plot kinds, got {show(plots_raw)}")
@@ -677,6 +702,101 @@ def _check_plot_needs(kind: str, options: dict, path: str, axes: tuple[Axis, ...
         if len(drawn) != 2:
             raise ConfigError(path, f"a map plot needs a 2-D grid, this one draws {len(drawn)} axes ({', '.join(drawn)})"
                               + ("; fix the others with select" if len(drawn) > 2 else ""))
+
+
+def sweep_spec(model, grid, analyses, *, output: str | None = None, plots=(), title: str = "",
+               run: dict | None = None) -> SweepSpec:
+    """A sweep built from Python objects, validated exactly as a sweep file is.
+
+    model: a ``RotorParams`` (one rotor: its structure N, blade_damper, geometry, fuselage, and
+        every value that differs from the Tang & Dowell 1986 preset of that structure), or the
+        mapping of a sweep file's ``model`` section ({preset, blade_damper, N, params: {...}}).
+    grid: {axis name: values}, the values a 1-D array or list, one number, or a range mapping
+        {start, stop, num, spacing}; Omega [Hz] is required; the names are ``GRID_NAMES``.
+    analyses: {analysis: settings} as in a sweep file ({"linear": {}, "hb": {"max_branches": 4}}).
+    output: the HDF5 path ``run_sweep`` writes by default (None: none; give ``run_sweep`` one).
+    plots: plot kinds, or mappings {kind, x, y, curves, panels, select}; title: the file's title.
+    run: {chunk_size, max_file_size}.
+
+    numpy arrays and scalars become lists and Python numbers, tuples lists; then the mapping goes
+    through the checks of ``parse_spec``, so an error is the same ``ConfigError`` with the same
+    YAML path (``grid.Omega[2]: ...``). The spec's ``text`` is the YAML dump of that mapping
+    (``sweep_mapping``): ``parse_spec(spec.text)`` gives an equal spec with the same
+    ``content_hash`` when ``output`` is given (a sweep file needs one).
+    """
+    raw = sweep_mapping(model, grid, analyses, output=output, plots=plots, title=title, run=run)
+    return _validate(raw, mapping_text(raw), output_required=False)
+
+
+def sweep_mapping(model, grid, analyses, *, output: str | None = None, plots=(), title: str = "",
+                  run: dict | None = None) -> dict[str, Any]:
+    """The sweep-file mapping of ``sweep_spec``'s arguments, in plain YAML values (not validated):
+    keys title, model, grid, analyses, output, plots, run, each only where given."""
+    raw: dict[str, Any] = {}
+    if title:
+        raw["title"] = title
+    raw["model"] = model_mapping(model) if isinstance(model, RotorParams) else plain(model)
+    raw["grid"] = plain(grid)
+    raw["analyses"] = plain(analyses)
+    if output is not None:
+        raw["output"] = plain(output)
+    plots = plain(plots)
+    if plots:
+        raw["plots"] = [dict(kind=p[0], **p[1]) if isinstance(p, list) and len(p) == 2 and isinstance(p[1], dict)
+                        else p for p in plots]
+    if run is not None:
+        raw["run"] = plain(run)
+    return raw
+
+
+def mapping_text(raw: dict) -> str:
+    """The YAML text of a sweep mapping of plain values (floats written so they read back exactly)."""
+    import yaml
+
+    return yaml.safe_dump(raw, sort_keys=False)
+
+
+def plain(value):
+    """``value`` in plain YAML values: numpy and JAX arrays become (nested) lists, numpy scalars
+    Python numbers, tuples lists, mapping keys strings; anything else is left for the checks."""
+    if isinstance(value, dict):
+        return {str(k) if isinstance(k, np.str_) else k: plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray) or (hasattr(value, "__array__") and hasattr(value, "shape")
+                                         and not isinstance(value, (str, bytes))):
+        array = np.asarray(value)
+        return array.item() if array.ndim == 0 else array.tolist()
+    return value
+
+
+def model_mapping(params: RotorParams) -> dict[str, Any]:
+    """The ``model`` section of a sweep file for one rotor: the preset, the structure, and in
+    ``params`` each value that differs from the preset of the same structure (a per-blade value
+    whose blades are all equal as one number). Raises ``ConfigError`` at ``model.params.<name>``
+    for a batched value (a sweep's model is one rotor: give the batch as grid axes)."""
+    structure = {"blade_damper": params.blade_damper, "fuselage": params.fuselage, "geometry": params.geometry,
+                 "N": int(params.N)}
+    reference = tang_dowell_1986(**structure)
+    overrides: dict[str, Any] = {}
+    for name in PARAMETER_NAMES:
+        value = np.asarray(getattr(params, name), dtype=float)
+        blades = name in BLADE_COEFFICIENTS
+        if value.ndim > 1 or (value.ndim == 1 and not (blades and value.shape == (params.N,))):
+            raise ConfigError(f"model.params.{name}", f"a sweep's model is one rotor, got values of shape "
+                              f"{value.shape}: give the values as a grid axis")
+        if np.array_equal(*np.broadcast_arrays(value, np.asarray(getattr(reference, name), dtype=float))):
+            continue
+        if value.ndim == 1 and not np.all(value == value[0]):
+            overrides[name] = value.tolist()
+        else:
+            overrides[name] = float(value.reshape(-1)[0])
+    model: dict[str, Any] = {"preset": "tang_dowell_1986", **structure}
+    if overrides:
+        model["params"] = overrides
+    return model
 
 
 def load_spec(path: str) -> SweepSpec:

@@ -1,0 +1,93 @@
+"""A sweep computed into memory: grid-shaped numpy arrays, no file.
+
+``compute_sweep(spec)`` runs the chunks of ``run_sweep`` (the same compiled kernel on the same
+padded chunks, dealt out to the local devices the same way) and the groups after them
+(``groups.post_groups``), and returns them as a ``SweepResult``: the arrays equal, to the bit,
+what ``storage.read_sweep`` reads from the file that ``run_sweep`` writes for the spec.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .chunks import LocalChunks, chunk_values
+from .groups import post_groups
+from .kernel import make_chunk_kernel, result_fields, sweep_devices
+from .spec import SweepSpec
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """The results of a sweep in memory (see ``compute_sweep``).
+
+    Attributes:
+        axes: grid axis name -> values, in grid order (the first varies slowest).
+        fields: dataset path -> values, as ``StoredSweep.fields``: the grid results
+            ("linear/growth_rate", shape grid_shape + extra dims, in the dtype the file stores)
+            and the groups' datasets ("map/boundary/lower", "threshold/threshold", ...).
+        grid_fields: the paths of ``fields`` laid out over the grid, in the file's order.
+        field_attrs: dataset path -> attributes as the file's (units, description, fill_value, flag meanings).
+        field_dims: dataset path -> dimension names (grid axes, then extra dims).
+        group_attrs: group path ("map/boundary", "threshold", "branches") -> its attributes.
+        chunk_size: points per compiled call.
+    """
+
+    axes: dict[str, np.ndarray]
+    fields: dict[str, np.ndarray]
+    grid_fields: tuple[str, ...]
+    field_attrs: dict[str, dict[str, Any]] = field(default_factory=dict)
+    field_dims: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    group_attrs: dict[str, dict[str, Any]] = field(default_factory=dict)
+    chunk_size: int = 0
+
+    def __getitem__(self, path: str) -> np.ndarray:
+        """Values of a dataset, e.g. result["linear/growth_rate"]."""
+        return self.fields[path]
+
+    @property
+    def grid_shape(self) -> tuple[int, ...]:
+        return tuple(len(v) for v in self.axes.values())
+
+
+def compute_sweep(spec: SweepSpec, *, chunk_size: int | None = None, devices: int | None = None) -> SweepResult:
+    """Compute every result of ``spec`` in memory.
+
+    chunk_size: points per compiled call (default: the spec's run.chunk_size; at most the grid's
+    points, as ``run_sweep`` chunks it); devices: how many local JAX devices the chunks are dealt
+    out to (default: all). The results equal those of ``run_sweep`` with the same chunk size,
+    read back with ``read_sweep``. Memory: every result of the grid at once (``estimate.file_size``
+    says how much); use ``run_sweep`` for grids that do not fit.
+    """
+    size = min(int(chunk_size or spec.chunk_size), spec.n_points)
+    if size < 1:
+        raise ValueError(f"chunk_size: must be a positive integer, got {chunk_size!r}")
+    axes = {a.name: np.asarray(a.values, dtype=float) for a in spec.axes}
+    shape = spec.shape
+    fields = result_fields(spec)
+    n_chunks = -(-spec.n_points // size)
+    flat = {f.path: np.empty((spec.n_points,) + tuple(s for _, s in f.extra_dims), dtype=f.storage_dtype)
+            for f in fields}
+    kernel = make_chunk_kernel(spec, sweep_devices(devices))
+    for index, results in LocalChunks(kernel, list(range(n_chunks)), lambda i: chunk_values(axes, i, size)):
+        start = index * size
+        for path, values in results.items():
+            flat[path][start:start + len(values)] = values
+    out = {f.path: flat[f.path].reshape(shape + flat[f.path].shape[1:]) for f in fields}
+    attrs = {f.path: f.dataset_attrs() for f in fields}
+    dims = {f.path: spec.axis_names + tuple(name for name, _ in f.extra_dims) for f in fields}
+    group_attrs = {}
+    for group in post_groups(spec):
+        for name, values in group.datasets.items():
+            path = f"{group.path}/{name}"
+            out[path] = np.asarray(values)
+            attrs[path] = dict(group.dataset_attrs[name])
+            dims[path] = tuple(group.dims.get(name, ()))
+        group_attrs[group.path] = dict(group.attrs)
+    return SweepResult(axes=axes, fields=out, grid_fields=tuple(f.path for f in fields), field_attrs=attrs,
+                       field_dims=dims, group_attrs=group_attrs, chunk_size=size)
+
+
+__all__ = ["SweepResult", "compute_sweep"]
