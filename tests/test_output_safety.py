@@ -388,7 +388,7 @@ def test_a_run_cut_short_before_its_post_processing_is_finished_by_the_next(in_t
         raise KeyboardInterrupt("killed between the last chunk and the boundary")
 
     with monkeypatch.context() as mp:
-        mp.setattr(runner, "post_groups", killed)
+        mp.setattr(runner, "sweep_stages", killed)
         assert _run(config, "--no-plots", "--quiet") == 130  # the CLI's exit code for an interruption
     assert "interrupted" in capsys.readouterr().err
     data = read_sweep("small.h5")

@@ -8,6 +8,7 @@ from .hdf5 import (
     OutputBusy as OutputBusy,
     OutputLock as OutputLock,
     ResultField as ResultField,
+    StageField as StageField,
     StorageError as StorageError,
     StoredSweep as StoredSweep,
     SweepFile as SweepFile,

@@ -106,6 +106,7 @@ __all__ = [
     "OutputBusy",
     "OutputLock",
     "ResultField",
+    "StageField",
     "StorageError",
     "StoredSweep",
     "SweepFile",
@@ -122,8 +123,10 @@ __all__ = [
 
 FORMAT_NAME = "gr_jax.sweep"
 #: 2: result datasets are not filled at creation (the mask says which points hold results) and
-#: /progress/post_done records the post-processing.
-FORMAT_VERSION = 2
+#: /progress/post_done records the post-processing. 3: the stages after the grid chunks (the
+#: boundary, thresholds, branches) are written chunk by chunk with their own completion masks
+#: /progress/stage_<name>. Version 2 files read as before; a run that finishes one adds the masks.
+FORMAT_VERSION = 3
 _RESERVED_ROOT_ATTRS = (
     "gr_jax_version",
     "config",
@@ -206,16 +209,57 @@ class ResultField:
 
     @property
     def fill_value(self):
-        dtype = self.storage_dtype
-        if self.fill is not None:
-            return dtype.type(self.fill)
-        if np.issubdtype(dtype, np.inexact):
-            return dtype.type(np.nan)
-        if np.issubdtype(dtype, np.signedinteger):
-            return dtype.type(-1)
-        if np.issubdtype(dtype, np.unsignedinteger):
-            return dtype.type(np.iinfo(dtype).max)
-        raise ValueError(f"ResultField {self.path!r}: unsupported dtype {dtype}")
+        return _fill_value(self.storage_dtype, self.fill, f"ResultField {self.path!r}")
+
+
+def _fill_value(dtype: np.dtype, fill, what: str):
+    """`fill` in `dtype`; None: NaN for floats, -1 for signed and the maximum for unsigned integers."""
+    if fill is not None:
+        return dtype.type(fill)
+    if np.issubdtype(dtype, np.inexact):
+        return dtype.type(np.nan)
+    if np.issubdtype(dtype, np.signedinteger):
+        return dtype.type(-1)
+    if np.issubdtype(dtype, np.unsignedinteger):
+        return dtype.type(np.iinfo(dtype).max)
+    raise ValueError(f"{what}: unsupported dtype {dtype}")
+
+
+@dataclasses.dataclass(frozen=True)
+class StageField:
+    """One dataset of a stage (``SweepFile.begin_stage``), written chunk by chunk over the stage's
+    work items.
+
+    Attributes:
+        name: the dataset's name in the stage's group ("threshold" in /threshold).
+        dtype: numpy dtype of the values; bool is stored as uint8.
+        dims: dimension names: one per work-item dimension, then one per trailing dimension. A
+            grid axis of the same size is attached as its coordinates; another name becomes a
+            dimension of the group without coordinates (as ``write_group`` does).
+        trailing: sizes of the trailing dimensions (("band", 4) -> (4,)).
+        attrs: the dataset's attributes, written as given (``units`` required).
+        fill: value of items not computed yet (None: NaN, -1 or the unsigned maximum by dtype).
+    """
+
+    name: str
+    dtype: Any
+    dims: tuple[str, ...]
+    trailing: tuple[int, ...] = ()
+    attrs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    fill: Any = None
+
+    @property
+    def storage_dtype(self) -> np.dtype:
+        dtype = np.dtype(self.dtype)
+        return np.dtype(np.uint8) if dtype == np.bool_ else dtype
+
+    @property
+    def fill_value(self):
+        return _fill_value(self.storage_dtype, self.fill, f"StageField {self.name!r}")
+
+
+#: Prefix of a stage's completion mask in /progress: /progress/stage_<name>.
+STAGE_PREFIX = "stage_"
 
 
 def flag_attrs(meanings: Mapping[str, int]) -> dict[str, Any]:
@@ -317,6 +361,33 @@ def _link_scales(group: h5py.Group, scales: Sequence[h5py.Dataset]) -> None:
             group.file[name] = h5py.SoftLink(scale.name)
 
 
+def _stage_masks(progress: h5py.Group) -> dict[str, h5py.Dataset]:
+    """The stages' completion masks in /progress, by stage name (none in version 2 files)."""
+    return {key[len(STAGE_PREFIX):]: progress[key] for key in progress
+            if key.startswith(STAGE_PREFIX) and "group" in progress[key].attrs}
+
+
+@dataclasses.dataclass
+class _Stage:
+    """A stage's completion mask in an open file and what its attributes say."""
+
+    mask: h5py.Dataset
+    done: np.ndarray
+    group: str
+    chunk_size: int
+    n_items: int
+    item_shape: tuple[int, ...]
+    fields: tuple[str, ...]
+    fills: tuple[Any, ...]
+
+    @classmethod
+    def load(cls, mask: h5py.Dataset, h5file) -> _Stage:
+        a = mask.attrs
+        return cls(mask=mask, done=mask[()].astype(bool), group=_attr_str(a["group"]), chunk_size=int(a["chunk_size"]),
+                   n_items=int(a["n_items"]), item_shape=tuple(json.loads(_attr_str(a["item_shape"]))),
+                   fields=tuple(json.loads(_attr_str(a["fields"]))), fills=tuple(json.loads(_attr_str(a["fills"]))))
+
+
 class SweepFile:
     """An open sweep file: the grid, the result fields, and the completion mask.
 
@@ -350,6 +421,7 @@ class SweepFile:
         self._post_dset = progress.get("post_done")
         self._post_done = bool(self._post_dset[0]) if self._post_dset is not None else True
         self.config_hash = _attr_str(root["config_hash"])
+        self._stages = {name: _Stage.load(mask, h5file) for name, mask in _stage_masks(progress).items()}
 
     # ---------------------------------------------------------------- creation and opening
     @classmethod
@@ -606,6 +678,129 @@ class SweepFile:
         self._mask[index] = True
 
     # ---------------------------------------------------------------- free-form writes
+    # ---------------------------------------------------------------- stages
+    def has_stage(self, name: str) -> bool:
+        """Whether the stage ``name`` has its datasets and completion mask in the file."""
+        return name in self._stages
+
+    def begin_stage(self, name: str, *, group: str, item_shape: Sequence[int], chunk_size: int,
+                    fields: Sequence[StageField], attrs: Mapping[str, Any] | None = None) -> None:
+        """Allocate the datasets of stage ``name`` under ``group`` (shape ``item_shape`` + each
+        field's trailing sizes; not filled) and its completion mask /progress/stage_<name>, one
+        ``uint8`` per chunk of ``chunk_size`` work items (flat C-order indices, as the grid's).
+        Nothing happens when the stage is in the file already (a resumed run keeps its chunking).
+
+        Like ``write_group`` this changes metadata: call it once the grid chunks are complete.
+        The mask is made last, so a run killed before it leaves datasets that the next call
+        replaces. A version 2 file that gets a stage is marked version 3.
+        """
+        if name in self._stages:
+            return
+        path = group.strip("/")
+        if not path or path.split("/")[0] in ("axes", "progress"):
+            raise ValueError(f"begin_stage({name!r}): {group!r} is not a place for stage datasets")
+        item_shape = tuple(int(n) for n in item_shape)
+        n_items = math.prod(item_shape)
+        if n_items < 1 or int(chunk_size) < 1:
+            raise ValueError(f"begin_stage({name!r}): needs work items and a chunk size >= 1")
+        n_chunks = -(-n_items // int(chunk_size))
+        protected = {p.rsplit("/", 1)[1] for p in self.field_paths if p.rsplit("/", 1)[0] == path}
+        for field in fields:
+            if "units" not in field.attrs:
+                raise ValueError(f"begin_stage({name!r}): dataset {field.name!r} needs a 'units' attribute")
+            if field.name in protected or field.name in self._file["axes"]:
+                raise ValueError(f"begin_stage({name!r}): {field.name!r} is a result field or an axis")
+            if len(field.dims) != len(item_shape) + len(field.trailing):
+                raise ValueError(f"begin_stage({name!r}): {field.name!r} has {len(item_shape) + len(field.trailing)} "
+                                 f"dims, got names {field.dims}")
+        h5 = self._file
+        grp = h5.require_group(path)
+        datasets = {}
+        for field in fields:
+            if field.name in grp:
+                del grp[field.name]  # of a begin that was killed before its mask
+            dset = _new_dataset(grp, field.name, item_shape + tuple(field.trailing), field.storage_dtype,
+                                field.fill_value, write_fill=False)
+            for key, value in field.attrs.items():
+                dset.attrs[key] = value
+            datasets[field.name] = dset
+        for field in fields:
+            dset = datasets[field.name]
+            for i, (dim, size) in enumerate(zip(field.dims, dset.shape)):
+                dset.dims[i].attach_scale(self._dimension(grp, dim, size))
+        for key, value in (attrs or {}).items():
+            grp.attrs[key] = value
+        if int(_attr_str(h5.attrs.get("gr_jax_format_version", FORMAT_VERSION))) < FORMAT_VERSION:
+            h5.attrs["gr_jax_format_version"] = FORMAT_VERSION
+        h5.flush()  # the datasets are in place before the mask says the stage is
+        progress = h5["progress"]
+        key = STAGE_PREFIX + name
+        chunk_dim = _not_a_variable_dim(progress, f"{key}_chunk", n_chunks)
+        mask = _new_dataset(progress, key, (n_chunks,), np.uint8, 0)
+        mask.dims[0].attach_scale(chunk_dim)
+        mask.attrs["units"] = "1"
+        mask.attrs["description"] = f"1 where the chunk's results of the stage {name} are written"
+        mask.attrs["long_name"] = f"{name} chunk done"
+        mask.attrs["group"] = path
+        mask.attrs["chunk_size"] = int(chunk_size)
+        mask.attrs["n_items"] = int(n_items)
+        mask.attrs["item_shape"] = json.dumps(list(item_shape))
+        mask.attrs["fields"] = json.dumps([field.name for field in fields])
+        mask.attrs["fills"] = json.dumps([field.fill_value.item() for field in fields])
+        h5.flush()
+        self._stages[name] = _Stage.load(mask, h5)
+
+    def stage_chunk_size(self, name: str) -> int:
+        """Work items per chunk of stage ``name`` (the file's own)."""
+        return self._stages[name].chunk_size
+
+    def pending_stage_chunks(self, name: str) -> list[int]:
+        """Sorted indices of the chunks of stage ``name`` not written yet."""
+        return [int(i) for i in np.flatnonzero(~self._stages[name].done)]
+
+    def stage_complete(self, name: str) -> bool:
+        """Every chunk of stage ``name`` is written (False for a stage not begun)."""
+        return name in self._stages and bool(self._stages[name].done.all())
+
+    def write_stage_chunk(self, name: str, index: int, values: Mapping[str, np.ndarray]) -> None:
+        """Write the results of chunk ``index`` of stage ``name``, then mark it done (as
+        ``write_chunk``: data, flush, mask entry, flush). values: every field name -> array of
+        shape (items in the chunk, *trailing); a last chunk padded to the chunk size is cut."""
+        stage = self._stages[name]
+        if not 0 <= index < stage.done.size:
+            raise IndexError(f"stage {name} chunk {index}: out of range 0..{stage.done.size - 1}")
+        start = index * stage.chunk_size
+        stop = min(start + stage.chunk_size, stage.n_items)
+        n = stop - start
+        if set(values) != set(stage.fields):
+            raise KeyError(f"write_stage_chunk({name!r}, {index}): fields {sorted(values)}, expected {sorted(stage.fields)}")
+        grp = self._file[stage.group]
+        prepared = {}
+        for key, value in values.items():
+            dset = grp[key]
+            trailing = dset.shape[len(stage.item_shape):]
+            array = np.asarray(value)
+            if array.shape[:1] == (stage.chunk_size,) and n < stage.chunk_size:
+                array = array[:n]
+            if array.shape != (n, *trailing):
+                raise ValueError(f"write_stage_chunk({name!r}, {index}): {key} has shape {array.shape}, "
+                                 f"expected {(n, *trailing)}")
+            prepared[key] = np.ascontiguousarray(array, dtype=dset.dtype)
+        blocks = _flat_range_blocks(start, stop, stage.item_shape)
+        for key, array in prepared.items():
+            dset = grp[key]
+            trailing = dset.shape[len(stage.item_shape):]
+            offset = 0
+            for starts, counts in blocks:
+                size = math.prod(counts)
+                region = tuple(slice(s, s + c) for s, c in zip(starts, counts))
+                dset[region] = array[offset:offset + size].reshape(*counts, *trailing)
+                offset += size
+        self._file.flush()
+        stage.mask[index] = 1
+        self._file.flush()
+        stage.done[index] = True
+
     def write_group(
         self,
         path: str,
@@ -849,6 +1044,7 @@ class StoredProgress:
     n_points: int
     chunk_done: np.ndarray
     post_processed: bool
+    stage_done: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
     chunks_complete = property(_chunks_complete, doc=_chunks_complete.__doc__)
     is_complete = property(_is_complete, doc=_is_complete.__doc__)
@@ -870,6 +1066,7 @@ def read_progress(path: str | os.PathLike) -> StoredProgress:
             n_points=int(progress.attrs["n_points"]),
             chunk_done=progress["chunk_done"][()].astype(bool),
             post_processed=bool(post[0]) if post is not None else True,
+            stage_done={name: mask[()].astype(bool) for name, mask in _stage_masks(progress).items()},
         )
 
 
@@ -899,6 +1096,8 @@ class StoredSweep:
         chunk_size, n_points: as in /progress.
         attrs: root attributes (config, config_hash, created, gr_jax_version, preset values).
         post_processed: /progress/post_done (True for format version 1 files).
+        stage_done: stage name -> its completion mask, one bool per chunk (/progress/stage_<name>;
+            none in files before format version 3).
     """
 
     path: str
@@ -914,6 +1113,7 @@ class StoredSweep:
     n_points: int
     attrs: dict[str, Any]
     post_processed: bool = True
+    stage_done: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
     def __getitem__(self, path: str) -> np.ndarray:
         """Values of a dataset, e.g. data["linear/growth_rate"]."""
@@ -1003,6 +1203,14 @@ def read_sweep(path: str | os.PathLike, *, values: bool = True) -> StoredSweep:
             done_points = np.repeat(chunk_done, chunk_size)[:n_points]
             for p in grid_fields:
                 _blank_unfinished(fields[p], f[p].fillvalue, done_points)
+        stages = _stage_masks(progress)
+        stage_done = {name: mask[()].astype(bool) for name, mask in stages.items()}
+        for name, mask in stages.items():
+            stage = _Stage.load(mask, f)
+            if values and not stage.done.all():
+                done_items = np.repeat(stage.done, stage.chunk_size)[:stage.n_items]
+                for key, fill in zip(stage.fields, stage.fills):
+                    _blank_unfinished(fields[f"{stage.group}/{key}"], fill, done_items)
         post = progress.get("post_done")
         return StoredSweep(
             path=path,
@@ -1018,6 +1226,7 @@ def read_sweep(path: str | os.PathLike, *, values: bool = True) -> StoredSweep:
             n_points=n_points,
             attrs=_decode_attrs(f.attrs),
             post_processed=bool(post[0]) if post is not None else True,
+            stage_done=stage_done,
         )
 
 
@@ -1089,6 +1298,9 @@ def describe(path: str | os.PathLike) -> str:
         f"completion: {data.chunks_done}/{plural(data.n_chunks, 'chunk')} of {plural(data.chunk_size, 'point')}, "
         f"{data.points_done}/{plural(data.n_points, 'point')} ({pct:.1f}%), {_completion_state(data)}"
     )
+    if not data.is_complete:
+        for name, done in data.stage_done.items():
+            lines.append(f"  stage {name}: {int(done.sum())}/{plural(done.size, 'chunk')} written")
     return "\n".join(lines)
 
 

@@ -9,9 +9,14 @@ its slow-flow stability per point:
 - rotors with blade dry friction have no onset (the friction holds small motions): the branches
   start from the harmonic-balance solutions at ``start`` [Hz] (every branch found there), each
   followed downwards and upwards in Omega.
+
+The stage's work items are the other axis's values (one item, dimension ``column``, for a grid
+of Omega alone), a chunk of them continued at a time.
 """
 
 from __future__ import annotations
+
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -20,8 +25,9 @@ import numpy as np
 from ..analyses.continuation import END_REASONS, ContinuationOptions, limit_cycle_branch
 from ..analyses.harmonic_balance import limit_cycles
 from ..parameters import PARAMETER_NAMES
-from .groups import Group
+from ..storage import StageField
 from .spec import SweepSpec
+from .stages import Stage, stage_chunk_size
 
 #: Blade dampers whose limit cycles grow from zero amplitude at an onset.
 ONSET_DAMPERS = ("viscous", "hydraulic", "combined")
@@ -36,17 +42,28 @@ def _interval(spec: SweepSpec) -> tuple[float, float]:
     return float(settings.get("start_omega", omega.min())), float(settings.get("stop_omega", omega.max()))
 
 
-def branch_columns(spec: SweepSpec) -> dict:
-    """Every branch of every column: arrays (column, branch, point) and folds (column, branch, fold)."""
+def _other(spec: SweepSpec):
+    others = [a for a in spec.axes if a.name != "Omega" and a.name in PARAMETER_NAMES]
+    return others[0] if others else None
+
+
+def _n_runs(spec: SweepSpec) -> int:
+    """Branch slots per column: one per onset, or per seed solution and direction."""
+    return 2 if spec.base_params.blade_damper in ONSET_DAMPERS else 2 * MAX_SEEDS
+
+
+def branch_chunk(spec: SweepSpec, values: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Every branch of a chunk of columns ({item name: (chunk,) values}): arrays (chunk, branch,
+    point) and folds (chunk, branch, fold); n_points, n_folds, end_reason (chunk, branch)."""
     settings = spec.analyses["branches"]
     options = ContinuationOptions(max_points=settings.get("max_points", 256))
     lo, hi = _interval(spec)
-    others = [a for a in spec.axes if a.name != "Omega" and a.name in PARAMETER_NAMES]
-    other = others[0] if others else None
+    other = _other(spec)
     base = spec.base_params
-    values = other.values if other is not None else np.array([np.nan])
-    batch = (jax.vmap(lambda v: base.replace(**{other.name: v}))(jnp.asarray(values)) if other is not None
-             else jax.tree_util.tree_map(lambda x: x[None], base))
+    (_, chunk), = values.items()
+    chunk = np.asarray(chunk)
+    batch = (jax.vmap(lambda v: base.replace(**{other.name: v}))(jnp.asarray(chunk)) if other is not None
+             else jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x[None], (chunk.size,) + jnp.shape(x)), base))
     runs = []
     if base.blade_damper in ONSET_DAMPERS:
         # Widen the onset search a little: an onset just outside [lo, hi] still starts a branch
@@ -56,7 +73,7 @@ def branch_columns(spec: SweepSpec) -> dict:
                 p, "Omega", interval=(lo, hi), onset=i, options=options))(batch))
     else:
         omega0 = float(settings.get("start", 0.5 * (lo + hi)))
-        seeds = limit_cycles(batch, jnp.full(values.shape, omega0), max_branches=MAX_SEEDS)
+        seeds = limit_cycles(batch, jnp.full(chunk.shape, omega0), max_branches=MAX_SEEDS)
         for b in range(MAX_SEEDS):
             y = seeds.branches.y[:, b]
             for direction in (-1.0, 1.0):
@@ -73,7 +90,7 @@ def branch_columns(spec: SweepSpec) -> dict:
         # A branch from the lower onset that ends on the upper one is the branch from the upper
         # onset traversed backwards: keep one copy.
         n = out["n_points"]
-        for c in range(values.size):
+        for c in range(chunk.size):
             if n[c, 0] > 0 and n[c, 1] > 0:
                 end0 = out["parameter"][c, 0, n[c, 0] - 1]
                 start1 = out["parameter"][c, 1, 0]
@@ -86,49 +103,59 @@ def branch_columns(spec: SweepSpec) -> dict:
         out[name] = np.where(valid, out[name], np.nan)
     out["fold_parameter"] = np.where(out["fold_converged"].astype(bool), out["fold_parameter"], np.nan)
     out["fold_theta_x0"] = np.where(out["fold_converged"].astype(bool), out["fold_theta_x0"], np.nan)
+    return out
+
+
+#: Each dataset of /branches: dtype, trailing dimension, units, description.
+_DATASETS = {
+    "parameter": ("f8", "point", "Hz", "rotor speed Omega of each branch point"),
+    "theta_x0": ("f8", "point", "rad", "roll amplitude of the limit cycle"),
+    "xi0": ("f8", "point", "rad", "scaled lag amplitude xi~0 of the limit cycle"),
+    "lam": ("f8", "point", "Hz", "whirl frequency lambda"),
+    "stable": ("u1", "point", "1", "1 where the slow-flow eigenvalues (phase mode removed) all have Re < 0"),
+    "growth_rate": ("f8", "point", "Hz", "largest real part of the slow-flow eigenvalues (phase mode removed)"),
+    "converged": ("u1", "point", "1", "1 where the corrector converged to a physical root"),
+    "fold_parameter": ("f8", "fold", "Hz", "rotor speed of each fold (Moore-Spence Newton, to 1e-6 Hz or better)"),
+    "fold_theta_x0": ("f8", "fold", "rad", "roll amplitude at each fold"),
+    "fold_lam": ("f8", "fold", "Hz", "whirl frequency at each fold"),
+    "fold_converged": ("u1", "fold", "1", "1 where the fold was located"),
+    "n_points": ("i8", None, "1", "points on each branch"),
+    "n_folds": ("i8", None, "1", "folds found on each branch"),
+    "end_reason": ("i4", None, "1", "why the branch ended (bound: at an onset, amplitude 0): " + ", ".join(
+        f"{i} {n}" for i, n in enumerate(END_REASONS))),
+}
+
+
+def branch_stage(spec: SweepSpec) -> Stage:
+    """The stage /branches of ``spec``: dims (other axis or ``column``, branch_index, point | fold)."""
+    other = _other(spec)
+    axis = other.name if other is not None else "column"
+    items = {axis: np.asarray(other.values) if other is not None else np.array([np.nan])}
+    options = ContinuationOptions(max_points=spec.analyses["branches"].get("max_points", 256))
+    sizes = {"point": options.max_points, "fold": options.max_folds}
+    runs = _n_runs(spec)
+    fields = []
+    for name, (dtype, last, units, text) in _DATASETS.items():
+        dims = (axis, "branch_index") + ((last,) if last else ())
+        trailing = (runs,) + ((sizes[last],) if last else ())
+        fields.append(StageField(name, dtype, dims, trailing, {"units": units, "description": text}))
+    lo, hi = _interval(spec)
+    attrs = {"parameter": "Omega", "interval": np.array([lo, hi]), "axis": axis,
+             "start": "onset" if spec.base_params.blade_damper in ONSET_DAMPERS else "solutions"}
+    return Stage("branches", "branches", items, tuple(fields), partial(branch_chunk, spec),
+                 stage_chunk_size(spec, len(items[axis])), attrs)
+
+
+def branch_columns(spec: SweepSpec) -> dict:
+    """Every branch of every column at once (``branch_chunk`` over all columns); ``axis``: the
+    other axis's name ("" for none) and ``values`` its values."""
+    stage = branch_stage(spec)
+    other = _other(spec)
+    (name, values), = stage.items.items()
+    out = branch_chunk(spec, {name: values})
     out["axis"] = other.name if other is not None else ""
     out["values"] = values
     return out
 
 
-def branch_group(spec: SweepSpec) -> Group:
-    """``branch_columns`` as the group /branches, with units and descriptions."""
-    curves = branch_columns(spec)
-    axis = curves.pop("axis") or "column"
-    curves.pop("values")
-    fold_names = ("fold_parameter", "fold_theta_x0", "fold_lam", "fold_converged")
-    datasets, dims, attrs = {}, {}, {}
-    describe = {
-        "parameter": ("Hz", "rotor speed Omega of each branch point"),
-        "theta_x0": ("rad", "roll amplitude of the limit cycle"),
-        "xi0": ("rad", "scaled lag amplitude xi~0 of the limit cycle"),
-        "lam": ("Hz", "whirl frequency lambda"),
-        "stable": ("1", "1 where the slow-flow eigenvalues (phase mode removed) all have Re < 0"),
-        "growth_rate": ("Hz", "largest real part of the slow-flow eigenvalues (phase mode removed)"),
-        "converged": ("1", "1 where the corrector converged to a physical root"),
-        "fold_parameter": ("Hz", "rotor speed of each fold (Moore-Spence Newton, to 1e-6 Hz or better)"),
-        "fold_theta_x0": ("rad", "roll amplitude at each fold"),
-        "fold_lam": ("Hz", "whirl frequency at each fold"),
-        "fold_converged": ("1", "1 where the fold was located"),
-        "n_points": ("1", "points on each branch"),
-        "n_folds": ("1", "folds found on each branch"),
-        "end_reason": ("1", "why the branch ended (bound: at an onset, amplitude 0): " + ", ".join(
-            f"{i} {n}" for i, n in enumerate(END_REASONS))),
-    }
-    for name, value in curves.items():
-        array = np.asarray(value)
-        if array.dtype == bool:
-            array = array.astype(np.uint8)
-        datasets[name] = array
-        if name in fold_names:
-            dims[name] = (axis, "branch_index", "fold")
-        elif array.ndim == 3:
-            dims[name] = (axis, "branch_index", "point")
-        else:
-            dims[name] = (axis, "branch_index")
-        units, text = describe[name]
-        attrs[name] = {"units": units, "description": text}
-    lo, hi = _interval(spec)
-    return Group("branches", datasets, dataset_attrs=attrs, dims=dims,
-                 attrs={"parameter": "Omega", "interval": np.array([lo, hi]), "axis": axis,
-                        "start": "onset" if spec.base_params.blade_damper in ONSET_DAMPERS else "solutions"})
+__all__ = ["branch_chunk", "branch_columns", "branch_stage"]

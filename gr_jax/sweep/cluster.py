@@ -4,6 +4,8 @@
 running Dask scheduler, submits every unfinished chunk of the sweep file as one task and writes
 each chunk's results as they arrive: the client is the only writer, the file has the layout of a
 local run, and a run that stops (the client killed, the cluster gone) resumes like a local one.
+The chunks of the stages after the grid (thresholds, branches, the boundary: ``sweep.stages``)
+are tasks too (``compute_stage``), submitted once the grid's chunks are written.
 
 A task carries the ``SweepSpec`` (pickled: a few kB) and the chunk's axis values, padded to the
 chunk size as a local run pads them; a worker compiles the kernel once per process (keyed as a
@@ -53,12 +55,14 @@ class SchedulerFileMissing(SchedulerUnreachable):
 class ChunksFailed(RuntimeError):
     """Some chunks failed on the cluster; the others are written and a rerun resumes the rest."""
 
-    def __init__(self, path: str, failures: dict[int, str]):
+    def __init__(self, path: str, failures: dict[int | str, str]):
+        # failures: {grid chunk index: reason}, and {"<stage> chunk <i>": reason} for the stages
         self.path, self.failures = path, dict(failures)
-        first = min(self.failures)
+        first = min(self.failures, key=lambda k: (0, k, "") if isinstance(k, int) else (1, 0, k))
+        label = f"chunk {first}" if isinstance(first, int) else first
         count = plural(len(self.failures), "chunk")
         super().__init__(f"{path}: {count} failed on the cluster and {'was' if len(self.failures) == 1 else 'were'} not written "
-                         f"(chunk {first}: {self.failures[first]}); the file keeps every other chunk, "
+                         f"({label}: {self.failures[first]}); the file keeps every other chunk, "
                          f"run again to compute the missing ones")
 
 
@@ -164,6 +168,17 @@ def compute_chunk(spec, values: dict[str, np.ndarray], points: int) -> dict[str,
     return {path: np.asarray(v)[:points] for path, v in results.items()}
 
 
+def compute_stage(spec, stage: str, values: dict[str, np.ndarray], points: int) -> dict[str, np.ndarray]:
+    """Run on a worker: the results of one chunk of the stage ``stage`` of ``spec`` (its first
+    ``points`` work items; ``sweep.stages``), computed on the worker's default JAX device.
+
+    values: {item name: (chunk size,) values}, padded as the local runner pads them.
+    """
+    from .stages import compute_stage_chunk, stage_of
+
+    return compute_stage_chunk(stage_of(spec, stage), values, points)
+
+
 def worker_error_mode() -> str:
     """Run on a worker: how equinox's runtime checks behave there (``EQX_ON_ERROR``)."""
     return os.environ.get("EQX_ON_ERROR", "raise")
@@ -179,6 +194,7 @@ class ClusterRun:
 
     client: object
     spec: object  # the SweepSpec, sent with every task
+    stage: str | None = None  # a stage after the grid (sweep.stages); None: the grid's chunks
     failures: dict[int, str] = field(default_factory=dict)
     first_result_seconds: float = 0.0
 
@@ -192,8 +208,12 @@ class ClusterRun:
         for index, (values, points) in chunk_values.items():
             # The spec (a few kB) travels with each task: no task depends on data that a lost
             # worker could take with it.
-            future = self.client.submit(compute_chunk, self.spec, values, points,
-                                        key=f"gr-jax-chunk-{index}-{token}", pure=False)
+            if self.stage is None:
+                future = self.client.submit(compute_chunk, self.spec, values, points,
+                                            key=f"gr-jax-chunk-{index}-{token}", pure=False)
+            else:
+                future = self.client.submit(compute_stage, self.spec, self.stage, values, points,
+                                            key=f"gr-jax-{self.stage}-{index}-{token}", pure=False)
             futures[future.key] = (index, future)
         start = time.perf_counter()
         try:
@@ -221,5 +241,5 @@ def _reason(err) -> str:
     return f"{type(err).__name__}: {text[0]}" if text else type(err).__name__
 
 
-__all__ = ["connect", "set_up_workers", "describe_cluster", "compute_chunk", "ClusterRun", "ChunksFailed",
+__all__ = ["connect", "set_up_workers", "describe_cluster", "compute_chunk", "compute_stage", "ClusterRun", "ChunksFailed",
            "SchedulerUnreachable", "SchedulerFileMissing", "SweepWorkerSetup", "CONNECT_TIMEOUT"]

@@ -1,9 +1,10 @@
 """A sweep computed into memory: grid-shaped numpy arrays, no file.
 
-``compute_sweep(spec)`` runs the chunks of ``run_sweep`` (the same compiled kernel on the same
-padded chunks, dealt out to the local devices the same way) and the groups after them
-(``groups.post_groups``), and returns them as a ``SweepResult``: the arrays equal, to the bit,
-what ``storage.read_sweep`` reads from the file that ``run_sweep`` writes for the spec.
+``compute_sweep(spec)`` runs the chunks of ``run_sweep``: the grid's (the same compiled kernel on
+the same padded chunks, dealt out to the local devices the same way; none for a sweep without
+point analyses) and each stage's after it (``sweep.stages``), and returns them as a
+``SweepResult``: the arrays equal, to the bit, what ``storage.read_sweep`` reads from the file
+that ``run_sweep`` writes for the spec with the same chunk size.
 """
 
 from __future__ import annotations
@@ -14,9 +15,10 @@ from typing import Any
 import numpy as np
 
 from .chunks import LocalChunks, chunk_values
-from .groups import post_groups
-from .kernel import make_chunk_kernel, result_fields, sweep_devices
+from .groups import whole_groups
+from .kernel import has_point_analyses, make_chunk_kernel, placeholder_chunk, result_fields, sweep_devices
 from .spec import SweepSpec
+from .stages import compute_stage_chunk, sweep_stages
 
 
 @dataclass(frozen=True)
@@ -55,9 +57,9 @@ class SweepResult:
 def compute_sweep(spec: SweepSpec, *, chunk_size: int | None = None, devices: int | None = None) -> SweepResult:
     """Compute every result of ``spec`` in memory.
 
-    chunk_size: points per compiled call (default: the spec's run.chunk_size; at most the grid's
-    points, as ``run_sweep`` chunks it); devices: how many local JAX devices the chunks are dealt
-    out to (default: all). The results equal those of ``run_sweep`` with the same chunk size,
+    chunk_size: points (and work items of each stage) per chunk (default: the spec's
+    run.chunk_size; at most the grid's points, or a stage's items, as ``run_sweep`` chunks them);
+    devices: how many local JAX devices the grid's chunks are dealt out to (default: all). The results equal those of ``run_sweep`` with the same chunk size,
     read back with ``read_sweep``. Memory: every result of the grid at once (``estimate.file_size``
     says how much); use ``run_sweep`` for grids that do not fit.
     """
@@ -70,8 +72,12 @@ def compute_sweep(spec: SweepSpec, *, chunk_size: int | None = None, devices: in
     n_chunks = -(-spec.n_points // size)
     flat = {f.path: np.empty((spec.n_points,) + tuple(s for _, s in f.extra_dims), dtype=f.storage_dtype)
             for f in fields}
-    kernel = make_chunk_kernel(spec, sweep_devices(devices))
-    for index, results in LocalChunks(kernel, list(range(n_chunks)), lambda i: chunk_values(axes, i, size)):
+    if has_point_analyses(spec):
+        kernel = make_chunk_kernel(spec, sweep_devices(devices))
+        chunks = LocalChunks(kernel, list(range(n_chunks)), lambda i: chunk_values(axes, i, size))
+    else:
+        chunks = ((i, placeholder_chunk(spec, chunk_values(axes, i, size)[1])) for i in range(n_chunks))
+    for index, results in chunks:
         start = index * size
         for path, values in results.items():
             flat[path][start:start + len(values)] = values
@@ -79,13 +85,25 @@ def compute_sweep(spec: SweepSpec, *, chunk_size: int | None = None, devices: in
     attrs = {f.path: f.dataset_attrs() for f in fields}
     dims = {f.path: spec.axis_names + tuple(name for name, _ in f.extra_dims) for f in fields}
     group_attrs = {}
-    for group in post_groups(spec):
+    for stage in sweep_stages(spec):
+        stage_size = stage.size(chunk_size)
+        arrays = {f.name: np.empty((stage.n_items,) + tuple(f.trailing), dtype=f.storage_dtype) for f in stage.fields}
+        for index in range(-(-stage.n_items // stage_size)):
+            values, points = chunk_values(stage.items, index, stage_size)
+            for name, result in compute_stage_chunk(stage, values, points).items():
+                arrays[name][index * stage_size:index * stage_size + points] = result
+        for f in stage.fields:
+            path = f"{stage.group}/{f.name}"
+            out[path] = arrays[f.name].reshape(stage.item_shape + tuple(f.trailing))
+            attrs[path] = dict(f.attrs)
+            dims[path] = tuple(f.dims)
+        group_attrs[stage.group] = dict(stage.attrs)
+    for group in whole_groups(spec):
         for name, values in group.datasets.items():
             path = f"{group.path}/{name}"
             out[path] = np.asarray(values)
             attrs[path] = dict(group.dataset_attrs[name])
             dims[path] = tuple(group.dims.get(name, ()))
-        group_attrs[group.path] = dict(group.attrs)
     return SweepResult(axes=axes, fields=out, grid_fields=tuple(f.path for f in fields), field_attrs=attrs,
                        field_dims=dims, group_attrs=group_attrs, chunk_size=size)
 

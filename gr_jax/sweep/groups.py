@@ -1,10 +1,6 @@
-"""The groups a sweep computes from its spec after the grid chunks: what they hold and in what order.
-
-A group is a set of free-form datasets under one HDF5 path (``/map/boundary``, ``/threshold``,
-``/branches``, ``/ode/history/t``) with their attributes and dimension names (``Group``): the
-science modules (``sweep.boundaries``, ``sweep.thresholds``, ``sweep.branches``) compute them,
-``sweep.runner`` writes them with ``SweepFile.write_group`` and ``sweep.compute`` returns them.
-"""
+"""The one group a sweep writes whole, without chunks: /ode/history/t, the times of the kept
+time histories (everything else is computed in chunks: the grid, and the stages of
+``sweep.stages``)."""
 
 from __future__ import annotations
 
@@ -28,30 +24,15 @@ class Group:
     attrs: dict[str, Any] = field(default_factory=dict)
 
 
-def history_group(spec: SweepSpec) -> Group:
-    """/ode/history/t: the times [s] of the kept time histories."""
+def whole_groups(spec: SweepSpec) -> list[Group]:
+    """The groups written whole after the stages: /ode/history/t [s] when histories are kept."""
+    if "ode" not in spec.analyses or "history" not in spec.analyses["ode"]:
+        return []
     from .kernel import history_times
 
-    return Group("ode/history", {"t": history_times(spec)},
-                 dataset_attrs={"t": {"units": "s", "description": "times of the histories"}},
-                 dims={"t": ("time",)})
+    return [Group("ode/history", {"t": history_times(spec)},
+                  dataset_attrs={"t": {"units": "s", "description": "times of the histories"}},
+                  dims={"t": ("time",)})]
 
 
-def post_groups(spec: SweepSpec) -> list[Group]:
-    """Every group of the sweep, computed, in the order they are written: the stability
-    boundaries (where defined), the thresholds, the branches, the history times."""
-    from .boundaries import boundary_group
-    from .branches import branch_group
-    from .thresholds import threshold_group
-
-    groups = []
-    boundary = boundary_group(spec)
-    if boundary is not None:
-        groups.append(boundary)
-    if "threshold" in spec.analyses:
-        groups.append(threshold_group(spec))
-    if "branches" in spec.analyses:
-        groups.append(branch_group(spec))
-    if "ode" in spec.analyses and "history" in spec.analyses["ode"]:
-        groups.append(history_group(spec))
-    return groups
+__all__ = ["Group", "whole_groups"]

@@ -227,6 +227,23 @@ def sweep_devices(count: int | None = None) -> tuple[jax.Device, ...]:
     return tuple(devices[:count])
 
 
+#: The analyses computed per grid point by the kernel (the others run as stages, ``sweep.stages``).
+POINT_ANALYSES = ("linear", "hb", "ode", "lyapunov")
+
+
+def has_point_analyses(spec: SweepSpec) -> bool:
+    """Whether the sweep computes anything per grid point; without, every grid field is
+    /map/regime = -1 (not computed) and no kernel runs (``placeholder_chunk``)."""
+    return any(name in spec.analyses for name in POINT_ANALYSES)
+
+
+def placeholder_chunk(spec: SweepSpec, points: int) -> dict[str, np.ndarray]:
+    """The grid results of ``points`` points of a sweep without point analyses: each field's
+    fill value (/map/regime = -1), as the kernel computes them for such a sweep."""
+    return {f.path: np.full((points,) + tuple(n for _, n in f.extra_dims), f.fill_value, dtype=f.storage_dtype)
+            for f in result_fields(spec)}
+
+
 #: Compiled kernels of this process, by ``kernel_key``.
 _KERNELS: dict[str, _Compiled] = {}
 

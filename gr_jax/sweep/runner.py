@@ -1,20 +1,26 @@
-"""Run a sweep: chunk the grid, compute each chunk with one compiled kernel, write it to HDF5.
+"""Run a sweep into HDF5: its stages, each a set of work items computed in chunks and written
+chunk by chunk.
 
-Memory is bounded by the chunk size, not by the grid. Each finished chunk is written and marked
-in the file's completion mask, so a run that is killed resumes on the next ``run_sweep`` of the
-same config and recomputes only the unfinished chunks (the chunking is stored in the file, so a
-resumed run computes every chunk exactly as an uninterrupted run would).
+The first stage is the grid: its chunks of points are computed by one compiled kernel
+(``sweep.kernel``; a sweep without point analyses runs none and writes /map/regime = -1). The
+stages after it (``sweep.stages``: the boundary, the thresholds, the branches) take their work
+items from the spec and are written the same way under their own completion masks. Memory is
+bounded by the chunk size, not by the grid. Each finished chunk is written and marked in its
+mask, so a run that is killed resumes on the next ``run_sweep`` of the same config and
+recomputes only the unfinished chunks (the chunking is stored in the file, so a resumed run
+computes every chunk exactly as an uninterrupted run would).
 
-The chunks run here, dealt out to the local JAX devices (``kernel.ChunkKernel``), or as tasks on
-a Dask cluster (``scheduler=``, ``sweep.cluster``); either way this process alone writes the file.
+The chunks run here (the grid's dealt out to the local JAX devices, ``kernel.ChunkKernel``), or
+as tasks on a Dask cluster (``scheduler=``, ``sweep.cluster``); either way this process alone
+writes the file.
 
 Before anything is written the run is planned (``estimate.plan_run``: the file's size, the disk
 space, the time) and refused when the file would not fit (``OutputTooLarge``). Then the run holds
 the output's lock (``storage.OutputLock``) until it is done, so a second run on the same file
-stops at once (``OutputBusy``) instead of replacing or interleaving with it. After the last chunk
-the post-processing groups are written and then recorded (``/progress/post_done``); a rerun of a
-file whose post-processing was cut short does only that, and a rerun of a complete file writes
-nothing at all.
+stops at once (``OutputBusy``) instead of replacing or interleaving with it. After the grid's
+last chunk the stages run, then the groups written whole, and the end is recorded
+(``/progress/post_done``); a rerun of a file whose stages were cut short computes only their
+missing chunks, and a rerun of a complete file writes nothing at all.
 """
 
 from __future__ import annotations
@@ -34,9 +40,17 @@ from ..storage import ConfigMismatch, OutputLock, SweepFile, plural
 from .boundaries import MAX_BANDS, boundary_curves
 from .chunks import LocalChunks, chunk_values
 from .estimate import OutputTooLarge, RunPlan, plan_run
-from .groups import post_groups
-from .kernel import concurrent_chunks, make_chunk_kernel, result_fields, sweep_devices
+from .groups import whole_groups
+from .kernel import (
+    concurrent_chunks,
+    has_point_analyses,
+    make_chunk_kernel,
+    placeholder_chunk,
+    result_fields,
+    sweep_devices,
+)
 from .spec import SweepSpec
+from .stages import Stage, compute_stage_chunk, sweep_stages
 from .thresholds import threshold_columns
 
 
@@ -174,14 +188,14 @@ def _run(spec, output, overwrite, chunk_size, progress, device_list, client, for
         if plan.state == "complete":
             return RunReport(path=path, chunks_computed=0, chunks_total=plan.n_chunks, resumed=True,
                              compile_seconds=0.0, run_seconds=0.0, points=plan.n_points, already_complete=True)
-        return _run_locked(spec, path, plan, progress, device_list, client)
+        return _run_locked(spec, path, plan, progress, device_list, client, chunk_size)
 
 
-def _run_locked(spec, path, plan: RunPlan, progress, device_list, client) -> RunReport:
+def _run_locked(spec, path, plan: RunPlan, progress, device_list, client, chunk_size) -> RunReport:
     from .cluster import ChunksFailed, ClusterRun, describe_cluster
 
     sweep_file, resumed = open_sweep_file(spec, path, overwrite=plan.creates, chunk_size=plan.chunk_size)
-    failures: dict[int, str] = {}
+    failures: dict[int | str, str] = {}
     compile_seconds = 0.0
     with sweep_file:
         size = sweep_file.chunk_size
@@ -201,7 +215,11 @@ def _run_locked(spec, path, plan: RunPlan, progress, device_list, client) -> Run
         t_start = time.perf_counter()
         if pending:
             bar = Progress(spec.n_points, sweep_file.points_done(), progress)
-            if client is not None:
+            remote = chunks = None
+            if not has_point_analyses(spec):  # nothing per point: /map/regime = -1, no kernel
+                chunks = ((index, placeholder_chunk(spec, chunk_values(sweep_file.axes, index, size)[1]))
+                          for index in pending)
+            elif client is not None:
                 remote = ClusterRun(client, spec)
                 chunks = remote.chunks({index: chunk_values(sweep_file.axes, index, size) for index in pending})
             else:
@@ -211,29 +229,64 @@ def _run_locked(spec, path, plan: RunPlan, progress, device_list, client) -> Run
                 sweep_file.write_chunk(index, results)
                 start, stop = sweep_file.chunk_bounds(index)
                 bar.update(stop - start)
-            if client is not None:
-                failures, compile_seconds = remote.failures, remote.first_result_seconds
-            else:
+            if remote is not None:
+                failures, compile_seconds = dict(remote.failures), remote.first_result_seconds
+            elif isinstance(chunks, LocalChunks):
                 compile_seconds = chunks.first_seconds
-        run_seconds = time.perf_counter() - t_start
         if sweep_file.chunks_complete and not sweep_file.post_processed:
-            post_process(spec, sweep_file)
+            failures.update(post_process(spec, sweep_file, client=client, chunk_size=chunk_size))
+        run_seconds = time.perf_counter() - t_start
     if failures:
         raise ChunksFailed(path, failures)
     return RunReport(path=path, chunks_computed=len(pending), chunks_total=total_chunks, resumed=resumed,
                      compile_seconds=compile_seconds, run_seconds=run_seconds, points=spec.n_points)
 
 
-def post_process(spec: SweepSpec, sweep_file: SweepFile) -> None:
-    """Write every group computed after the chunks (``groups.post_groups``: boundaries,
-    thresholds, branches, history times), then record that they are all there
-    (``SweepFile.mark_post_processed``): a run killed before that leaves a file that says
-    "post-processing pending", finished by the next run."""
-    for group in post_groups(spec):
+def post_process(spec: SweepSpec, sweep_file: SweepFile, *, client=None, chunk_size: int | None = None) -> dict[str, str]:
+    """Run every stage after the grid (``stages.sweep_stages``: boundary, thresholds, branches),
+    each chunk by chunk into the file (``run_stage``), then write the groups written whole
+    (``groups.whole_groups``: the history times) and record that all is there
+    (``SweepFile.mark_post_processed``). A run killed before that leaves a file that says
+    "post-processing pending", whose next run computes only the stage chunks not written.
+    Returns the failed stage chunks on a cluster, {"<stage> chunk <i>": reason}; then nothing
+    is marked and a rerun computes them."""
+    failures: dict[str, str] = {}
+    for stage in sweep_stages(spec):
+        failures.update(run_stage(spec, stage, sweep_file, client=client, chunk_size=chunk_size))
+    if failures:
+        return failures
+    for group in whole_groups(spec):
         sweep_file.write_group(group.path, group.datasets, dataset_attrs=group.dataset_attrs, dims=group.dims,
                                attrs=group.attrs)
     sweep_file.mark_post_processed()
+    return failures
 
 
-__all__ = ["run_sweep", "RunReport", "ConfigMismatch", "OutputTooLarge", "boundary_curves", "post_process",
-           "threshold_columns", "MAX_BANDS"]
+def run_stage(spec: SweepSpec, stage: Stage, sweep_file: SweepFile, *, client=None,
+              chunk_size: int | None = None) -> dict[str, str]:
+    """Compute the unwritten chunks of ``stage`` (of ``spec``) and write each as it is done (the stage's
+    datasets and mask are made first, ``SweepFile.begin_stage``; a file that has them keeps its
+    chunking). The chunks run here in order, or as tasks on the Dask ``client``'s cluster.
+    Returns the chunks that failed there, {"<stage> chunk <i>": reason}."""
+    from .cluster import ClusterRun
+
+    sweep_file.begin_stage(stage.name, group=stage.group, item_shape=stage.item_shape,
+                           chunk_size=stage.size(chunk_size), fields=stage.fields, attrs=stage.attrs)
+    size = sweep_file.stage_chunk_size(stage.name)
+    pending = sweep_file.pending_stage_chunks(stage.name)
+    if not pending:
+        return {}
+    work = {index: chunk_values(stage.items, index, size) for index in pending}
+    if client is not None:
+        remote = ClusterRun(client, spec, stage=stage.name)
+        chunks = remote.chunks(work)
+    else:
+        remote = None
+        chunks = ((index, compute_stage_chunk(stage, *work[index])) for index in pending)
+    for index, results in chunks:
+        sweep_file.write_stage_chunk(stage.name, index, results)
+    return {f"{stage.name} chunk {index}": reason for index, reason in (remote.failures if remote else {}).items()}
+
+
+__all__ = ["run_sweep", "run_stage", "RunReport", "ConfigMismatch", "OutputTooLarge", "boundary_curves",
+           "post_process", "threshold_columns", "MAX_BANDS"]
