@@ -1,5 +1,5 @@
 """Scale out: chunks dealt out to several JAX devices, and run as tasks on a Dask cluster of 2
-worker processes that loses a worker in the middle of a sweep.
+worker processes that loses a worker in the middle of a sweep; threshold chunks as tasks too.
 
 Every file is compared bit for bit with the file of a plain local run of the same config: each
 chunk is computed by the same compiled program on the same padded values wherever it runs, so
@@ -309,6 +309,53 @@ def test_failed_chunk_is_left_for_a_rerun_and_the_others_are_written(local_run, 
                      "--quiet"]) == 0
     assert written == [0]
     assert_same_datasets(local_run["path"], out)
+
+
+#: Thresholds only over two speeds: no grid kernel, two threshold chunks of one column each.
+THRESHOLD_ONLY = {
+    "title": "thresholds on a cluster",
+    "model": {"preset": "tang_dowell_1986", "blade_damper": "dry_friction", "params": {"m_db": 0.025, "m_hx": 0.5}},
+    "grid": {"Omega": [1.78, 2.2]},
+    "analyses": {"threshold": {"n_bisect": 6, "lower": 0.05, "upper": 1.0, "t_end": 40.0}},
+    "output": "thr.h5",
+    "run": {"chunk_size": 1},
+}
+
+
+def logging_stage_task(log: str):
+    """A stand-in for ``cluster.compute_stage`` that logs the process and stage of each chunk."""
+
+    def task(spec, stage, values, points):
+        import os
+
+        from gr_jax.sweep import cluster as on_worker
+
+        results = on_worker.compute_stage(spec, stage, values, points)
+        with open(log, "a") as fh:
+            fh.write(f"{os.getpid()} {stage} {float(values['Omega'][0])!r}\n")
+        return results
+
+    return task
+
+
+@pytest.mark.timeout(TIMEOUT)
+def test_threshold_chunks_run_on_the_cluster(client, tmp_path, monkeypatch):
+    config = tmp_path / "thr.yaml"
+    config.write_text(yaml.safe_dump(THRESHOLD_ONLY, sort_keys=False))
+    spec = load_spec(str(config))
+    reference = str(tmp_path / "local.h5")
+    runner.run_sweep(spec, output=reference, progress=None)
+
+    log = str(tmp_path / "log.txt")
+    monkeypatch.setattr(cluster, "compute_stage", logging_stage_task(log))
+    monkeypatch.setattr(cluster, "compute_chunk", lambda *a: pytest.fail("a grid chunk of a threshold-only sweep ran"))
+    out = str(tmp_path / "cluster.h5")
+    runner.run_sweep(spec, output=out, progress=None, scheduler=client)
+    events = [line.split() for line in open(log).read().splitlines()]
+    workers = set(client.run(os.getpid).values())
+    assert sorted((e[1], float(e[2])) for e in events) == [("threshold", 1.78), ("threshold", 2.2)]
+    assert {int(e[0]) for e in events} <= workers and os.getpid() not in workers
+    assert_same_datasets(reference, out)
 
 
 def test_unreachable_scheduler_exits_2_before_any_file(local_run, tmp_path, monkeypatch, capsys):

@@ -645,3 +645,72 @@ def test_format_1_files_without_post_done_count_their_chunks(tmp_path):
         assert sf.is_complete
         sf.mark_post_processed()  # nothing to record
     assert describe(path).endswith("(100.0%), complete")
+
+
+# --------------------------------------------------------------------------------------------
+# Stages: datasets over work items of their own, written chunk by chunk under their own mask
+
+
+def _stage_fields():
+    from gr_jax.storage import StageField
+
+    return [
+        StageField("lower", np.float64, ("sigma", "band"), (2,), {"units": "Hz", "description": "band edges"}),
+        StageField("count", np.int64, ("sigma",), (), {"units": "1", "description": "bands"}),
+        StageField("ok", bool, ("sigma",), (), {"units": "1", "description": "found"}),
+    ]
+
+
+def _stage_values(start, stop):
+    k = np.arange(start, stop)
+    return {"lower": k[:, None] + 0.5 * np.arange(2)[None, :], "count": k * 10, "ok": k % 2 == 0}
+
+
+def test_a_stage_is_written_chunk_by_chunk_and_resumes(tmp_path):
+    path = tmp_path / "s.h5"
+    with _create(path) as sf:
+        _finish(sf)
+        assert not sf.has_stage("edges")
+        sf.begin_stage("edges", group="map/edges", item_shape=(3,), chunk_size=2, fields=_stage_fields(),
+                       attrs={"axis": "sigma"})
+        assert sf.pending_stage_chunks("edges") == [0, 1] and not sf.stage_complete("edges")
+        sf.write_stage_chunk("edges", 0, _stage_values(0, 2))
+    stored = read_sweep(path)
+    assert list(stored.stage_done) == ["edges"] and stored.stage_done["edges"].tolist() == [True, False]
+    assert stored["map/edges/lower"][:2].tolist() == [[0.0, 0.5], [1.0, 1.5]]
+    assert np.isnan(stored["map/edges/lower"][2]).all()  # unfinished: the fill, not raw bytes
+    assert stored["map/edges/count"].tolist() == [0, 10, -1] and stored["map/edges/ok"].tolist() == [1, 0, 255]
+    assert stored.field_dims["map/edges/lower"] == ("sigma", "band")
+    assert "  stage edges: 1/2 chunks written" in describe(path)
+    with SweepFile.open_for_resume(path, "hash-A") as sf:
+        # begun already: kept with its own chunking
+        sf.begin_stage("edges", group="map/edges", item_shape=(3,), chunk_size=3, fields=_stage_fields())
+        assert sf.stage_chunk_size("edges") == 2 and sf.pending_stage_chunks("edges") == [1]
+        sf.write_stage_chunk("edges", 1, {k: np.concatenate([v, v[-1:]]) for k, v in _stage_values(2, 3).items()})
+        assert sf.stage_complete("edges")
+        sf.mark_post_processed()
+    stored = read_sweep(path)
+    assert stored.is_complete and stored["map/edges/count"].tolist() == [0, 10, 20]
+    assert "stage edges" not in describe(path)
+    with h5py.File(path, "r") as f:
+        assert f.attrs["gr_jax_format_version"] == 3
+        assert dict(f["map/edges"].attrs) == {"axis": "sigma"}
+        lower = f["map/edges/lower"]
+        assert {k for k in lower.attrs} == {"units", "description", "DIMENSION_LIST"}
+        assert lower.dims[0][0].name == "/axes/sigma"  # a grid axis of the size: its coordinates
+        assert f["progress/stage_edges"].attrs["n_items"] == 3
+
+
+def test_format_2_files_read_and_describe_as_before(tmp_path):
+    """Files written before the stages had their own masks: no /progress/stage_*."""
+    path = tmp_path / "v2.h5"
+    with _create(path) as sf:
+        _finish(sf)
+        sf.mark_post_processed()
+    with h5py.File(path, "r+") as f:
+        f.attrs["gr_jax_format_version"] = 2
+    stored = read_sweep(path)
+    assert stored.is_complete and stored.stage_done == {} and read_progress(path).stage_done == {}
+    assert describe(path).endswith("(100.0%), complete")
+    with SweepFile.open_for_resume(path, "hash-A") as sf:
+        assert sf.is_complete and not sf.has_stage("threshold")

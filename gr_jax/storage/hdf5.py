@@ -18,15 +18,27 @@ Layout (the names are a contract with users):
     as ``uint8``. Each result group also holds soft links ``/<analysis>/<axis> -> /axes/<axis>``
     (see ``_link_scales`` for why). Integer codes carry CF ``flag_values`` and ``flag_meanings``
     (see ``flag_attrs``).
-``/map/boundary``, ``/ode/history/t``, ...
+``/map/boundary``, ``/threshold``, ``/branches``
+    Stage datasets (``SweepFile.begin_stage``): over the work items of a stage after the grid
+    (values of an axis, columns of several), allocated when the stage begins and written chunk
+    by chunk (``write_stage_chunk``), with the attributes the stage declares (``units``,
+    ``description``) and the group's own attributes.
+``/ode/history/t``, ...
     Free-form datasets written after the sweep by ``SweepFile.write_group`` (with ``units``).
 ``/progress/chunk_done``
     Completion mask, one ``uint8`` per chunk (1 = written); attributes ``chunk_size``,
     ``n_points``, ``n_chunks``. Chunk ``i`` covers the flat (C-order) grid indices
     ``[i * chunk_size, min((i + 1) * chunk_size, n_points))``.
+``/progress/stage_<name>``
+    Completion mask of stage ``<name>`` (``boundary``, ``threshold``, ``branches``), one ``uint8``
+    per chunk of its work items; attributes ``group`` (where its datasets are), ``chunk_size``,
+    ``n_items``, ``item_shape`` and ``fields`` / ``fills`` (JSON: its datasets and the values
+    ``read_sweep`` shows for unfinished items). Chunk ``i`` covers the flat (C-order) item
+    indices ``[i * chunk_size, min((i + 1) * chunk_size, n_items))``. (Format version 3; version 2
+    files wrote these groups whole after the chunks and have no stage masks.)
 ``/progress/post_done``
-    One ``uint8`` (shape (1,)): 1 once every post-processing step after the chunks (``/map/boundary``,
-    ``/threshold``, ``/branches``, ``/ode/history/t``, ...) is written, set last
+    One ``uint8`` (shape (1,)): 1 once every step after the grid's chunks (every stage, and the
+    groups written whole such as ``/ode/history/t``) is written, set last
     (``SweepFile.mark_post_processed``). A file is complete when every chunk is done and this is
     1. (Format version 1 files have no such dataset; their chunks' completion stands for both.)
 
@@ -62,10 +74,12 @@ Crash safety (a run killed with SIGKILL at any moment leaves a file that opens a
   With the default (superblock v0) HDF5 also sets a "file open for writing" flag byte while the
   file is open r+, but ignores it when opening: a killed writer's file opens normally.
 
-Free-form writes (``write_group``, ``set_attrs``), for instance ``/map/boundary`` after a sweep,
-create HDF5 objects and so change metadata; they are meant for after the chunks are complete, and
-writing them again replaces the previous version, so a post-processing step cut short can rerun
-(``/progress/post_done`` is still 0 then, written only after them, as raw data).
+Free-form writes (``write_group``, ``set_attrs``) and the start of a stage (``begin_stage``)
+create HDF5 objects and so change metadata; they are meant for after the grid's chunks are
+complete. Writing a group again replaces the previous version, and a stage begun again without
+its mask (made last) replaces its datasets, so a step cut short can rerun
+(``/progress/post_done`` is still 0 then, written only after them, as raw data). A stage's chunks
+are raw data writes like the grid's: data, flush, mask entry, flush.
 Flushing hands the data to the operating system, which survives the death of the process (not a
 power cut: no fsync).
 

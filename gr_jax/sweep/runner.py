@@ -28,7 +28,6 @@ from __future__ import annotations
 import os
 import sys
 import time
-from collections import deque
 from dataclasses import dataclass
 from typing import TextIO
 
