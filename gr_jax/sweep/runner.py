@@ -33,21 +33,13 @@ from typing import TextIO
 
 import numpy as np
 
-from .. import __version__
-from ..parameters import PARAMETER_NAMES, TANG_DOWELL_1986_ASSUMED
 from ..storage import ConfigMismatch, OutputLock, SweepFile, plural
 from .boundaries import MAX_BANDS, boundary_curves
 from .chunks import LocalChunks, chunk_values
 from .estimate import OutputTooLarge, RunPlan, plan_run
+from .files import file_attributes, open_sweep_file
 from .groups import whole_groups
-from .kernel import (
-    concurrent_chunks,
-    has_point_analyses,
-    make_chunk_kernel,
-    placeholder_chunk,
-    result_fields,
-    sweep_devices,
-)
+from .kernel import concurrent_chunks, has_point_analyses, make_chunk_kernel, placeholder_chunk, sweep_devices
 from .spec import SweepSpec
 from .stages import Stage, compute_stage_chunk, sweep_stages
 from .thresholds import threshold_columns
@@ -104,37 +96,6 @@ def _duration(seconds: float) -> str:
         return "?"
     seconds = int(round(seconds))
     return f"{seconds // 3600}h{seconds % 3600 // 60:02d}m" if seconds >= 3600 else f"{seconds // 60}m{seconds % 60:02d}s"
-
-
-def file_attributes(spec: SweepSpec) -> dict[str, str]:
-    """Root attributes of a sweep file: version, title, structure and the preset's assumed values."""
-    attrs = {"gr_jax_version": __version__, "title": spec.title, "preset": spec.preset}
-    attrs.update({k: str(v) for k, v in spec.structure.items()})
-    base = spec.base_params
-    for name in PARAMETER_NAMES:
-        value = np.asarray(getattr(base, name))
-        attrs[f"param_{name}"] = str(value.tolist())
-    for name, (value, why) in TANG_DOWELL_1986_ASSUMED.items():
-        if spec.preset == "tang_dowell_1986":
-            overridden = " (overridden by this config)" if name in spec.overrides or name in spec.axis_names else ""
-            attrs[f"assumed_{name}"] = f"{value}: {why}{overridden}"
-    return attrs
-
-
-def open_sweep_file(spec: SweepSpec, path: str, *, overwrite: bool, chunk_size: int) -> tuple[SweepFile, bool]:
-    """Create the sweep's file, or reopen it to resume. Returns (file, resumed).
-
-    An existing file of the same config resumes (with its own chunk size); one written by a
-    different config raises ``ConfigMismatch`` unless ``overwrite``. Nothing is changed on refusal.
-    """
-    if os.path.exists(path) and not overwrite:
-        return SweepFile.open_for_resume(path, spec.content_hash()), True
-    axes = {a.name: a.values for a in spec.axes}
-    units = {a.name: a.units for a in spec.axes}
-    f = SweepFile.create(path, axes=axes, axis_units=units, fields=result_fields(spec), chunk_size=chunk_size,
-                         config_text=spec.text, config_hash=spec.content_hash(), attrs=file_attributes(spec),
-                         overwrite=overwrite)
-    return f, False
 
 
 def run_sweep(spec: SweepSpec, *, output: str | None = None, overwrite: bool = False,
@@ -288,4 +249,4 @@ def run_stage(spec: SweepSpec, stage: Stage, sweep_file: SweepFile, *, client=No
 
 
 __all__ = ["run_sweep", "run_stage", "RunReport", "ConfigMismatch", "OutputTooLarge", "boundary_curves",
-           "post_process", "threshold_columns", "MAX_BANDS"]
+           "file_attributes", "open_sweep_file", "post_process", "threshold_columns", "MAX_BANDS"]

@@ -1,0 +1,52 @@
+"""The HDF5 file of a sweep: its root attributes and its creation (or reopening to resume).
+
+``file_attributes`` lays out what the root of the file says about the sweep (version, title,
+structure, the base parameter values, the preset's assumed values); ``open_sweep_file`` makes
+the file with the grid's datasets (``kernel.result_fields``) or reopens one of the same config.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from .. import __version__
+from ..parameters import PARAMETER_NAMES, TANG_DOWELL_1986_ASSUMED
+from ..storage import SweepFile
+from .kernel import result_fields
+from .spec import SweepSpec
+
+
+def file_attributes(spec: SweepSpec) -> dict[str, str]:
+    """Root attributes of a sweep file: version, title, structure and the preset's assumed values."""
+    attrs = {"gr_jax_version": __version__, "title": spec.title, "preset": spec.preset}
+    attrs.update({k: str(v) for k, v in spec.structure.items()})
+    base = spec.base_params
+    for name in PARAMETER_NAMES:
+        value = np.asarray(getattr(base, name))
+        attrs[f"param_{name}"] = str(value.tolist())
+    for name, (value, why) in TANG_DOWELL_1986_ASSUMED.items():
+        if spec.preset == "tang_dowell_1986":
+            overridden = " (overridden by this config)" if name in spec.overrides or name in spec.axis_names else ""
+            attrs[f"assumed_{name}"] = f"{value}: {why}{overridden}"
+    return attrs
+
+
+def open_sweep_file(spec: SweepSpec, path: str, *, overwrite: bool, chunk_size: int) -> tuple[SweepFile, bool]:
+    """Create the sweep's file, or reopen it to resume. Returns (file, resumed).
+
+    An existing file of the same config resumes (with its own chunk size); one written by a
+    different config raises ``ConfigMismatch`` unless ``overwrite``. Nothing is changed on refusal.
+    """
+    if os.path.exists(path) and not overwrite:
+        return SweepFile.open_for_resume(path, spec.content_hash()), True
+    axes = {a.name: a.values for a in spec.axes}
+    units = {a.name: a.units for a in spec.axes}
+    f = SweepFile.create(path, axes=axes, axis_units=units, fields=result_fields(spec), chunk_size=chunk_size,
+                         config_text=spec.text, config_hash=spec.content_hash(), attrs=file_attributes(spec),
+                         overwrite=overwrite)
+    return f, False
+
+
+__all__ = ["file_attributes", "open_sweep_file"]
