@@ -193,7 +193,7 @@ def _run_locked(spec, path, plan: RunPlan, progress, device_list, client, chunk_
                 failures, compile_seconds = dict(remote.failures), remote.first_result_seconds
             elif isinstance(chunks, LocalChunks):
                 compile_seconds = chunks.first_seconds
-        run_seconds = time.perf_counter() - t_start  # the grid's chunks, as before the stages had chunks
+        run_seconds = time.perf_counter() - t_start  # the grid's chunks (the stages after them not counted)
         if sweep_file.chunks_complete and not sweep_file.post_processed:
             failures.update(post_process(spec, sweep_file, client=client, chunk_size=chunk_size))
     if failures:
