@@ -733,8 +733,10 @@ class SweepFile:
         for field in fields:
             if field.name in grp:
                 del grp[field.name]  # of a begin that was killed before its mask
+            # HDF5's own fill value stays 0, as in the groups that were written whole before the
+            # stages had chunks; the value shown for unfinished items is the mask's ``fills``.
             dset = _new_dataset(grp, field.name, item_shape + tuple(field.trailing), field.storage_dtype,
-                                field.fill_value, write_fill=False)
+                                0, write_fill=False)
             for key, value in field.attrs.items():
                 dset.attrs[key] = value
             datasets[field.name] = dset
