@@ -4,11 +4,14 @@
 running Dask scheduler, submits every unfinished chunk of the sweep file as one task and writes
 each chunk's results as they arrive: the client is the only writer, the file has the layout of a
 local run, and a run that stops (the client killed, the cluster gone) resumes like a local one.
+The chunks of the stages after the grid (thresholds, branches, the boundary: ``sweep.stages``)
+are tasks too (``compute_stage``), submitted once the grid's chunks are written.
 
-A task carries the config text and the chunk's axis values, padded to the chunk size as a local
-run pads them; a worker parses the config once, compiles the kernel once per process (and keeps
-it on disk in the persistent compilation cache) and returns the chunk's results. Every point is
-therefore computed by the same compiled program as in a local run and the files are equal.
+A task carries the ``SweepSpec`` (pickled: a few kB) and the chunk's axis values, padded to the
+chunk size as a local run pads them; a worker compiles the kernel once per process (keyed as a
+local run keys it, and kept on disk in the persistent compilation cache) and returns the chunk's
+results. Every point is therefore computed by the same compiled program as in a local run and
+the files are equal.
 
 Losing a worker is Dask's business: the scheduler runs the tasks of a worker that died on the
 others (each task at most ``distributed.scheduler.allowed-failures`` times, 3 by default, before it
@@ -52,12 +55,14 @@ class SchedulerFileMissing(SchedulerUnreachable):
 class ChunksFailed(RuntimeError):
     """Some chunks failed on the cluster; the others are written and a rerun resumes the rest."""
 
-    def __init__(self, path: str, failures: dict[int, str]):
+    def __init__(self, path: str, failures: dict[int | str, str]):
+        # failures: {grid chunk index: reason}, and {"<stage> chunk <i>": reason} for the stages
         self.path, self.failures = path, dict(failures)
-        first = min(self.failures)
+        first = min(self.failures, key=lambda k: (0, k, "") if isinstance(k, int) else (1, 0, k))
+        label = f"chunk {first}" if isinstance(first, int) else first
         count = plural(len(self.failures), "chunk")
         super().__init__(f"{path}: {count} failed on the cluster and {'was' if len(self.failures) == 1 else 'were'} not written "
-                         f"(chunk {first}: {self.failures[first]}); the file keeps every other chunk, "
+                         f"({label}: {self.failures[first]}); the file keeps every other chunk, "
                          f"run again to compute the missing ones")
 
 
@@ -149,25 +154,29 @@ def describe_cluster(client) -> str:
 # --------------------------------------------------------------------------------------------
 # On the workers
 
-#: Sweep specs parsed on this worker, by config text.
-_SPECS: dict[str, object] = {}
-
-
-def compute_chunk(config_text: str, values: dict[str, np.ndarray], points: int) -> dict[str, np.ndarray]:
-    """Run on a worker: the results of one chunk (its first ``points`` points), computed on the
-    worker's first JAX device (start one worker per device: one thread each).
+def compute_chunk(spec, values: dict[str, np.ndarray], points: int) -> dict[str, np.ndarray]:
+    """Run on a worker: the results of one chunk of ``spec`` (a ``SweepSpec``; its first
+    ``points`` points), computed on the worker's first JAX device (start one worker per device:
+    one thread each).
 
     values: {axis name: (chunk size,) axis values}, padded as the local runner pads them.
     """
     from .kernel import make_chunk_kernel, sweep_devices
-    from .spec import parse_spec
 
-    spec = _SPECS.get(config_text)
-    if spec is None:
-        spec = _SPECS[config_text] = parse_spec(config_text, source="<sweep sent by the client>")
     kernel = make_chunk_kernel(spec, sweep_devices(1))
     results = kernel(values)
     return {path: np.asarray(v)[:points] for path, v in results.items()}
+
+
+def compute_stage(spec, stage: str, values: dict[str, np.ndarray], points: int) -> dict[str, np.ndarray]:
+    """Run on a worker: the results of one chunk of the stage ``stage`` of ``spec`` (its first
+    ``points`` work items; ``sweep.stages``), computed on the worker's default JAX device.
+
+    values: {item name: (chunk size,) values}, padded as the local runner pads them.
+    """
+    from .stages import compute_stage_chunk, stage_of
+
+    return compute_stage_chunk(stage_of(spec, stage), values, points)
 
 
 def worker_error_mode() -> str:
@@ -184,7 +193,8 @@ class ClusterRun:
     """The chunks of one sweep file submitted to a cluster, yielded as their results arrive."""
 
     client: object
-    config_text: str
+    spec: object  # the SweepSpec, sent with every task
+    stage: str | None = None  # a stage after the grid (sweep.stages); None: the grid's chunks
     failures: dict[int, str] = field(default_factory=dict)
     first_result_seconds: float = 0.0
 
@@ -196,10 +206,14 @@ class ClusterRun:
         token = uuid.uuid4().hex[:8]
         futures = {}
         for index, (values, points) in chunk_values.items():
-            # The config (a few kB) travels with each task: no task depends on data that a lost
+            # The spec (a few kB) travels with each task: no task depends on data that a lost
             # worker could take with it.
-            future = self.client.submit(compute_chunk, self.config_text, values, points,
-                                        key=f"gr-jax-chunk-{index}-{token}", pure=False)
+            if self.stage is None:
+                future = self.client.submit(compute_chunk, self.spec, values, points,
+                                            key=f"gr-jax-chunk-{index}-{token}", pure=False)
+            else:
+                future = self.client.submit(compute_stage, self.spec, self.stage, values, points,
+                                            key=f"gr-jax-{self.stage}-{index}-{token}", pure=False)
             futures[future.key] = (index, future)
         start = time.perf_counter()
         try:
@@ -227,5 +241,5 @@ def _reason(err) -> str:
     return f"{type(err).__name__}: {text[0]}" if text else type(err).__name__
 
 
-__all__ = ["connect", "set_up_workers", "describe_cluster", "compute_chunk", "ClusterRun", "ChunksFailed",
+__all__ = ["connect", "set_up_workers", "describe_cluster", "compute_chunk", "compute_stage", "ClusterRun", "ChunksFailed",
            "SchedulerUnreachable", "SchedulerFileMissing", "SweepWorkerSetup", "CONNECT_TIMEOUT"]
