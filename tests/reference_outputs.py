@@ -11,6 +11,11 @@ Record (``record(path)``): a flat mapping of names to numpy arrays (storable in 
 - ``attr:PATH:NAME``: attribute NAME of group or dataset PATH (``/`` for the file);
 - ``group:PATH``: that the group exists.
 
+Storage-format changes after the references were written (format 2): the format version may be
+newer, and the completion masks of the stages after the grid (``/progress/stage_<name>``,
+format 3) may be present where the reference has none (``FORMAT_ADDITIONS``); both are run
+bookkeeping, every result dataset is compared.
+
 Left out: the file's ``created`` time stamp (the only value that differed between two runs of
 fig2-fig5 and the quickstart) and ``gr_jax_version`` (which a release changes); the
 ``DIMENSION_LIST``/``REFERENCE_LIST`` attributes, which hold HDF5 object references (addresses
@@ -88,6 +93,20 @@ REFERENCE_ATTRS = frozenset({"DIMENSION_LIST", "REFERENCE_LIST"})
 #: This checkout and its example files.
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SWEEPS = os.path.join(ROOT, "sweeps")
+
+#: The storage format's version attribute: a newer format than the reference's is allowed.
+FORMAT_VERSION_ATTR = "attr:/:gr_jax_format_version"
+#: What the storage formats after the references' (version 2) add: the completion masks of the
+#: stages after the grid (format 3, ``/progress/stage_<name>``). Bookkeeping of the run, not
+#: results: present in a new file, absent from the reference, and not a difference.
+FORMAT_ADDITIONS = ("progress/stage_",)
+
+
+def is_format_addition(name: str) -> bool:
+    """Whether record entry ``name`` belongs to what a later storage format adds."""
+    path = name.split(":", 1)[1] if ":" in name else name
+    return any(path.startswith(prefix) for prefix in FORMAT_ADDITIONS)
+
 
 RTOL = 1e-12
 CHAOS_Z = 2.0
@@ -190,6 +209,7 @@ class Comparison:
     chaotic_points: int = 0                             # Lyapunov points compared by the stderr rule
     chaotic_max_z: float = 0.0                          # their largest |new - ref| / sqrt(s_ref^2 + s_new^2)
     not_compared: int = 0                               # values skipped at those points
+    additions: list[str] = field(default_factory=list)  # entries a later storage format adds
 
     @property
     def ok(self) -> bool:
@@ -211,6 +231,9 @@ class Comparison:
             parts.append(f"{self.chaotic_points} chaotic Lyapunov point(s) compared within {K_STDERR:g} "
                          f"standard errors (largest difference {self.chaotic_max_z:.3g} standard errors), "
                          f"{self.not_compared} of their statistics not compared")
+        if self.additions:
+            stages = sorted({a.split(":", 1)[1].split(":")[0] for a in self.additions if a.startswith("data:")})
+            parts.append(f"format additions: {', '.join(stages) or len(self.additions)}")
         return "; ".join(parts)
 
 
@@ -273,13 +296,19 @@ def _compare_floats(result: Comparison, name: str, ref: np.ndarray, new: np.ndar
 def compare(reference: dict[str, np.ndarray], new: dict[str, np.ndarray], rtol: float = RTOL) -> Comparison:
     """Compare two records (``reference`` first) with the tolerances of the module docstring."""
     result = Comparison()
-    missing, extra = sorted(set(reference) - set(new)), sorted(set(new) - set(reference))
+    missing = sorted(set(reference) - set(new))
+    extra = sorted(n for n in set(new) - set(reference) if not is_format_addition(n))
+    result.additions = sorted(n for n in set(new) - set(reference) if is_format_addition(n))
     if missing:
         result.problems.append(f"missing in the new file: {', '.join(missing)}")
     if extra:
         result.problems.append(f"not in the reference: {', '.join(extra)}")
     for name in sorted(set(reference) & set(new)):
         ref, now = reference[name], new[name]
+        if name == FORMAT_VERSION_ATTR:
+            if int(np.asarray(now).item()) < int(np.asarray(ref).item()):
+                result.problems.append(f"{name}: format {now} is older than the reference's {ref}")
+            continue
         if ref.dtype != now.dtype or ref.shape != now.shape:
             result.problems.append(f"{name}: {now.dtype}{list(now.shape)} instead of {ref.dtype}{list(ref.shape)}")
             result.identical = False

@@ -20,7 +20,16 @@ import numpy as np
 import pytest
 
 from gr_jax import cli
-from reference_outputs import CHAOS_Z, K_STDERR, RTOL, compare, compare_files, compare_folders, record
+from reference_outputs import (
+    CHAOS_Z,
+    FORMAT_VERSION_ATTR,
+    K_STDERR,
+    RTOL,
+    compare,
+    compare_files,
+    compare_folders,
+    record,
+)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SWEEPS = os.path.join(ROOT, "sweeps")
@@ -134,6 +143,20 @@ def test_nan_positions_integers_strings_and_layout_are_exact(fig3):
     fewer = dict(fig3)
     del fewer["data:hb/lam"]
     assert compare(fig3, fewer).problems == ["missing in the new file: data:hb/lam"]
+
+
+def test_only_the_later_formats_bookkeeping_may_be_added(fig3):
+    # A newer format version and the stage completion masks it adds are not differences ...
+    later = _changed(fig3, FORMAT_VERSION_ATTR, np.array(int(fig3[FORMAT_VERSION_ATTR]) + 1))
+    later["data:progress/stage_boundary"] = np.ones(1, np.uint8)
+    later["group:progress/stage_boundary"] = np.array(True)
+    result = compare(fig3, later)
+    assert result.ok and result.additions == ["data:progress/stage_boundary", "group:progress/stage_boundary"]
+    # ... but an older version, or anything else the reference lacks, is.
+    older = compare(fig3, _changed(fig3, FORMAT_VERSION_ATTR, np.array(int(fig3[FORMAT_VERSION_ATTR]) - 1)))
+    assert not older.ok and "older" in older.problems[0]
+    extra = compare(fig3, _changed(fig3, "data:progress/chunk_extra", np.ones(1)))
+    assert extra.problems == ["not in the reference: data:progress/chunk_extra"]
 
 
 def test_lyapunov_exponents_at_chaotic_points_within_k_standard_errors():
