@@ -291,7 +291,7 @@ def section_hb_profile(sizes, repeats, tmp, results):
 
     out = {"points": n, "max_steps": {}}
     for cap in (16, 32, 64):
-        fn = jax.jit(lambda b, w, cap=cap: hb.limit_cycles(b, w, max_steps=cap))
+        fn = jax.jit(lambda b, w, cap=cap: hb.limit_cycles(b, w, options=hb.HBOptions(max_steps=cap)))
         out["max_steps"][cap] = per_point(fn, batch, omegas)
     seeds = jax.jit(jax.vmap(lambda p, w: hb.mode_seeds(p, w, 2)))
     out["seeds"] = per_point(seeds, batch, omegas)

@@ -23,19 +23,20 @@ __version__ = "0.1.0"
 #: The public names, by the module that defines them (imported on first use).
 _EXPORTS = {
     ".analyses.continuation": ("ContinuationOptions", "LimitCycleBranch", "continue_curve", "limit_cycle_branch"),
-    ".analyses.floquet": ("FloquetResult", "floquet_analysis", "floquet_growth_rate", "floquet_growth_rates"),
-    ".analyses.harmonic_balance": ("HBOnset", "LimitCycle", "LimitCycles", "hb_onset", "limit_cycles", "linear_seed", "solve_limit_cycle"),
+    ".analyses.floquet": ("FloquetOptions", "FloquetResult", "floquet_analysis", "floquet_growth_rate", "floquet_growth_rates"),
+    ".analyses.harmonic_balance": ("HBOnset", "HBOnsetOptions", "HBOptions", "LimitCycle", "LimitCycles", "hb_onset", "limit_cycles", "linear_seed", "solve_limit_cycle"),
     ".analyses.linear": ("LinearStability", "UnstableBands", "critical_mode", "growth_rate", "linear_stability", "multiblade_eigenvalues", "unstable_bands"),
     ".analyses.lyapunov": ("LyapunovResult", "largest_lyapunov", "lyapunov_exponent"),
-    ".analyses.thresholds": ("basin_map", "disturbance_threshold", "hb_threshold"),
-    ".analyses.status": ("STATUS_NAMES",),
-    ".analyses.time_integration": ("History", "IntegrationOptions", "SimulationSummary", "simulate", "simulate_history"),
+    ".analyses.thresholds": ("ThresholdOptions", "basin_map", "disturbance_threshold", "hb_threshold"),
+    ".analyses.time_integration": ("IntegrationOptions", "SimulationSummary", "TimeHistory", "simulate", "simulate_history"),
+    ".batching": ("batch_rotor",),
     ".parameters": ("TANG_DOWELL_1986_ASSUMED", "RotorParams", "in_seconds", "linearized", "tang_dowell_1986"),
+    ".results": ("RESULTS", "ResultCodes"),
 }
 _MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 #: Subpackages that ``gr_jax.<name>`` reaches without an import of their own, as when the names
 #: above were imported eagerly.
-_SUBMODULES = ("analyses", "models", "parameters", "plots", "sizing", "storage", "sweep")
+_SUBMODULES = ("analyses", "batching", "models", "parameters", "plots", "results", "sizing", "storage", "sweep")
 
 
 def __getattr__(name: str):
@@ -65,6 +66,7 @@ if TYPE_CHECKING:
         limit_cycle_branch as limit_cycle_branch,
     )
     from .analyses.floquet import (
+        FloquetOptions as FloquetOptions,
         FloquetResult as FloquetResult,
         floquet_analysis as floquet_analysis,
         floquet_growth_rate as floquet_growth_rate,
@@ -72,6 +74,8 @@ if TYPE_CHECKING:
     )
     from .analyses.harmonic_balance import (
         HBOnset as HBOnset,
+        HBOnsetOptions as HBOnsetOptions,
+        HBOptions as HBOptions,
         LimitCycle as LimitCycle,
         LimitCycles as LimitCycles,
         hb_onset as hb_onset,
@@ -93,19 +97,20 @@ if TYPE_CHECKING:
         largest_lyapunov as largest_lyapunov,
         lyapunov_exponent as lyapunov_exponent,
     )
-    from .analyses.status import STATUS_NAMES as STATUS_NAMES
     from .analyses.thresholds import (
+        ThresholdOptions as ThresholdOptions,
         basin_map as basin_map,
         disturbance_threshold as disturbance_threshold,
         hb_threshold as hb_threshold,
     )
     from .analyses.time_integration import (
-        History as History,
         IntegrationOptions as IntegrationOptions,
         SimulationSummary as SimulationSummary,
+        TimeHistory as TimeHistory,
         simulate as simulate,
         simulate_history as simulate_history,
     )
+    from .batching import batch_rotor as batch_rotor
     from .parameters import (
         TANG_DOWELL_1986_ASSUMED as TANG_DOWELL_1986_ASSUMED,
         RotorParams as RotorParams,
@@ -113,3 +118,4 @@ if TYPE_CHECKING:
         linearized as linearized,
         tang_dowell_1986 as tang_dowell_1986,
     )
+    from .results import RESULTS as RESULTS, ResultCodes as ResultCodes

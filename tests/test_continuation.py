@@ -23,6 +23,7 @@ from gr_jax.analyses import continuation as cont
 from gr_jax.analyses import harmonic_balance as hb
 from gr_jax.models import slow_flow as sf
 from gr_jax.parameters import tang_dowell_1986
+from gr_jax.results import CONTINUATION
 
 # --------------------------------------------------------------------------------------------
 # The generic engine on a Duffing oscillator's describing-function curve
@@ -72,7 +73,7 @@ def duffing_curve():
 def test_duffing_points_satisfy_the_closed_form(duffing_curve):
     c = duffing_curve
     n = int(c.n_points)
-    assert cont.END_REASONS[int(c.end_reason)] == "interval"
+    assert CONTINUATION.name(int(c.status)) == "interval"
     assert bool(jnp.all(c.converged[:n]))
     z = np.asarray(c.z[:n])
     a, w = np.hypot(z[:, 0], z[:, 1]), z[:, 2]
@@ -146,12 +147,12 @@ def _split(branch):
 def test_branch_runs_from_lower_onset_through_the_fold_back_to_the_upper_onset(branch, onsets):
     n, omega, i_fold = _split(branch)
     a = np.asarray(branch.theta_x0[:n])
-    assert cont.END_REASONS[int(branch.end_reason)] == "bound"  # ended at theta_x0 = 0
+    assert CONTINUATION.name(int(branch.status)) == "bound"  # ended at theta_x0 = 0
     assert bool(jnp.all(branch.converged[:n]))
     # Both ends are HB onsets: the Newton onset solves of hb_onset, to rounding.
     assert a[0] == 0.0 and a[-1] == 0.0
-    assert abs(omega[0] - float(onsets.omega[0])) < 1e-10   # 1.0989 Hz
-    assert abs(omega[-1] - float(onsets.omega[1])) < 1e-8   # 2.5972 Hz
+    assert abs(omega[0] - float(onsets.Omega[0])) < 1e-10   # 1.0989 Hz
+    assert abs(omega[-1] - float(onsets.Omega[1])) < 1e-8   # 2.5972 Hz
     assert abs(float(branch.lam[n - 1]) - float(onsets.lam[1])) < 1e-8
     # One fold, past the upper onset: the subcritical end of the band.
     assert int(branch.n_folds) == 1 and bool(branch.fold_converged[0])
@@ -253,10 +254,10 @@ def test_roll_pitch_branch():
     b = cont.limit_cycle_branch(params)
     onsets = hb.hb_onset(params)
     n = int(b.n_points)
-    assert cont.END_REASONS[int(b.end_reason)] == "bound" and bool(jnp.all(b.converged[:n]))
-    assert abs(float(b.parameter[0]) - float(onsets.omega[0])) < 1e-10
-    assert abs(float(b.parameter[n - 1]) - float(onsets.omega[1])) < 1e-8
-    assert int(b.n_folds) == 1 and float(b.fold_parameter[0]) > float(onsets.omega[1])
+    assert CONTINUATION.name(int(b.status)) == "bound" and bool(jnp.all(b.converged[:n]))
+    assert abs(float(b.parameter[0]) - float(onsets.Omega[0])) < 1e-10
+    assert abs(float(b.parameter[n - 1]) - float(onsets.Omega[1])) < 1e-8
+    assert int(b.n_folds) == 1 and float(b.fold_parameter[0]) > float(onsets.Omega[1])
     # Isotropic hub: the whirl is circular, equal roll and pitch amplitudes.
     np.testing.assert_allclose(b.theta_z0[1:n - 1], b.theta_x0[1:n - 1], rtol=1e-8)
     # Point-wise Newton (solve_limit_cycle, one vmapped call) from seeds perturbed by a few %
@@ -281,9 +282,9 @@ def test_continuation_in_sigma(preset):
     # From the 1.78 Hz solution, sigma from 0.4 up to 1.0: compared with point-wise Newton at
     # the same sigma (one vmapped solve over a batch of parameters).
     lc = hb.solve_limit_cycle(preset, 1.78)
-    b = cont.limit_cycle_branch(preset, "sigma", omega=1.78, start=lc, interval=(0.1, 1.0))
+    b = cont.limit_cycle_branch(preset, "sigma", Omega=1.78, start=lc, interval=(0.1, 1.0))
     n = int(b.n_points)
-    assert cont.END_REASONS[int(b.end_reason)] == "interval" and bool(jnp.all(b.converged[:n]))
+    assert CONTINUATION.name(int(b.status)) == "interval" and bool(jnp.all(b.converged[:n]))
     sigma = np.asarray(b.parameter[:n])
     assert abs(sigma[0] - 0.4) < 1e-14 and abs(sigma[-1] - 1.0) < 1e-12
     assert np.all(np.diff(sigma) > 0) and np.all(np.diff(np.asarray(b.theta_x0[:n])) < 0)
@@ -302,10 +303,10 @@ def test_hydraulic_only_scaling_in_sigma_is_exact():
     params = tang_dowell_1986(m_hx=0.0)
     lc = hb.solve_limit_cycle(params, 1.78)
     options = cont.ContinuationOptions(max_step=10.0, step=1.0)
-    b = cont.limit_cycle_branch(params, "sigma", omega=1.78, start=lc, interval=(0.3, 1.0), options=options,
+    b = cont.limit_cycle_branch(params, "sigma", Omega=1.78, start=lc, interval=(0.3, 1.0), options=options,
                                 direction=-1.0)
     n = int(b.n_points)
-    assert cont.END_REASONS[int(b.end_reason)] == "interval"
+    assert CONTINUATION.name(int(b.status)) == "interval"
     product = np.asarray(b.theta_x0[:n] * b.parameter[:n])
     np.testing.assert_allclose(product, product[0], rtol=1e-10)
     np.testing.assert_allclose(b.lam[:n], b.lam[0], rtol=1e-10)
@@ -329,9 +330,9 @@ def test_input_errors(preset):
     with pytest.raises(ValueError, match="parameter"):
         cont.limit_cycle_branch(preset, "sigmaa")
     with pytest.raises(ValueError, match="start"):
-        cont.limit_cycle_branch(preset, "sigma", omega=1.78)
+        cont.limit_cycle_branch(preset, "sigma", Omega=1.78)
     with pytest.raises(ValueError, match="does not use"):
-        cont.limit_cycle_branch(preset, "m_db", omega=1.78, start=jnp.zeros(4))
+        cont.limit_cycle_branch(preset, "m_db", Omega=1.78, start=jnp.zeros(4))
     with pytest.raises(ValueError, match="max_points"):
         cont.ContinuationOptions(max_points=1)
     assert math.isclose(float(cont.parameter_value(preset, 1.78, "sigma")), 0.4)

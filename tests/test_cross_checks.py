@@ -58,7 +58,7 @@ def test_harmonic_balance_onset_against_multiblade_boundary(preset):
     assert lower == pytest.approx(1.11, abs=0.01) and upper == pytest.approx(2.63, abs=0.01)
 
     onset = hb_onset(preset)
-    speeds = np.asarray(onset.omega)[np.asarray(onset.converged)]
+    speeds = np.asarray(onset.Omega)[np.asarray(onset.converged)]
     assert speeds.size == 2
     # Harmonic balance keeps only the regressing whirl, so its onset is about 1 % off the exact
     # boundary (docs/model.md section 6); 2 % is that error with a margin, far below the band width.

@@ -5,10 +5,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gr_jax.analyses.floquet import FloquetResult, floquet_analysis, floquet_growth_rate, floquet_growth_rates
+from gr_jax.analyses.floquet import FloquetOptions, FloquetResult, floquet_analysis, floquet_growth_rate, floquet_growth_rates
 from gr_jax.analyses.linear import multiblade_eigenvalues
 from gr_jax.models.equations_of_motion import state_size
 from gr_jax.parameters import tang_dowell_1986
+from gr_jax.results import FLOQUET
 
 # Rotor speeds [Hz] outside (0.8, 3.2) and inside (1.3, 1.78, 2.4) the preset's band 1.11-2.63 Hz.
 OMEGAS = jnp.array([0.8, 1.3, 1.78, 2.4, 3.2])
@@ -35,7 +36,7 @@ AGREEMENT = 1e-9
 def test_floquet_growth_rates_equal_multiblade_real_parts(N, overrides):
     params = tang_dowell_1986(N=N, **overrides)
     floquet = jax.vmap(lambda w: floquet_analysis(params, w))(OMEGAS)
-    assert np.all(floquet.success)
+    assert np.all(floquet.status == FLOQUET.ok)
     multiblade = jax.vmap(lambda w: jnp.real(multiblade_eigenvalues(params, w)))(OMEGAS)
     assert floquet.growth_rates.shape == multiblade.shape == (OMEGAS.shape[0], state_size(params))
     # Every mode, not only the least stable: both sets sorted descending.
@@ -86,10 +87,10 @@ def test_undamped_two_bladed_monodromy_is_symplectic():
 
 @pytest.mark.slow  # max_steps is static: one more compile
 def test_failed_integration_is_data_not_an_exception():
-    result = floquet_analysis(tang_dowell_1986(), 1.78, max_steps=3)
-    assert not bool(result.success)
+    result = floquet_analysis(tang_dowell_1986(), 1.78, options=FloquetOptions(max_steps=3))
+    assert int(result.status) == FLOQUET.solver_failure
 
 
 def test_nonpositive_rotor_speed_is_rejected():
-    with pytest.raises(ValueError, match="omega: .*> 0"):
+    with pytest.raises(ValueError, match="Omega: .*> 0"):
         floquet_analysis(tang_dowell_1986(), 0.0)

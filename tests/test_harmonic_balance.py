@@ -80,7 +80,7 @@ def test_linear_seed_mapping_matches_hb_onset(preset):
     # of |(u, w)|. A sign error in w or u would make the difference >= 25 %; asserted 10 % / 2 %.
     onset = hb.hb_onset(preset)
     for k in range(2):
-        omega = float(onset.omega[k])
+        omega = float(onset.Omega[k])
         seed = np.asarray(hb.linear_seed(preset, omega, theta_x0=1.0))
         assert seed[2] == 0.0  # log theta_x0 = log 1
         assert seed[3] == pytest.approx(float(onset.lam[k]), rel=0.02)
@@ -236,8 +236,8 @@ def test_vmap_equals_loop_and_grid_compiles_once(preset):
     vmapped(batch.replace(n_b=jnp.full(3, 0.031), P_x=jnp.full(3, 1.02)), omegas + 0.05)
     # ... and none of the library's compiled core when called directly with new values.
     before = hb._limit_cycles_core._cache_size()
-    hb.limit_cycles(preset.replace(sigma=0.55, m_hx=0.4), 1.5, rtol=1e-11, atol=1e-11)
-    hb.limit_cycles(preset.replace(sigma=0.45), 1.9, seed_amplitudes=np.geomspace(0.01, 10, 10))
+    hb.limit_cycles(preset.replace(sigma=0.55, m_hx=0.4), 1.5, options=hb.HBOptions(rtol=1e-11, atol=1e-11))
+    hb.limit_cycles(preset.replace(sigma=0.45), 1.9, options=hb.HBOptions(seed_amplitudes=tuple(np.geomspace(0.01, 10, 10))))
     assert hb._limit_cycles_core._cache_size() - before <= 1
 
 
@@ -279,7 +279,7 @@ def test_solve_limit_cycle_matches_branch_search(preset, preset_result):
 def test_hb_onset_is_close_to_the_multiblade_boundary(preset):
     onset = hb.hb_onset(preset)
     assert int(onset.n_onsets) == 2
-    low, high = (float(w) for w in onset.omega[:2])
+    low, high = (float(w) for w in onset.Omega[:2])
     edge_low, edge_high = multiblade_band(preset)
     # docs/model.md section 6: about 1 % off the exact boundary, because HB keeps only the regressing
     # whirl. Measured -0.85 % and -1.14 % at the preset; asserted within 2 %.

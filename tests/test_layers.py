@@ -43,13 +43,13 @@ def test_the_units_of_a_sizing_figure_load_no_analysis():
     assert _heavy(_loaded_after(code)) == []
 
 
-@pytest.mark.parametrize("module", ["gr_jax.units", "gr_jax.plot_kinds", "gr_jax.config_checks"])
+@pytest.mark.parametrize("module", ["gr_jax.units", "gr_jax.plot_kinds", "gr_jax.config_checks", "gr_jax.results"])
 def test_the_shared_tables_load_no_analysis(module):
     # ``import gr_jax`` imports jax (to turn on float64), so only the analyses are refused here.
     assert _heavy(_loaded_after(f"import {module}")) == []
 
 
-@pytest.mark.parametrize("name", ["units", "plot_kinds"])
+@pytest.mark.parametrize("name", ["units", "plot_kinds", "results"])
 def test_the_tables_import_nothing(name):
     """Run on their own (without the package's __init__), the tables load no jax at all."""
     path = os.path.join(ROOT, "gr_jax", f"{name}.py")

@@ -132,7 +132,7 @@ def test_fewer_than_three_blades_is_rejected(N):
 
 
 def test_empty_scan_is_rejected():
-    with pytest.raises(ValueError, match="omega_min: the scan needs omega_min < omega_max"):
+    with pytest.raises(ValueError, match="Omega_min: the scan needs Omega_min < Omega_max"):
         unstable_bands(tang_dowell_1986(), 2.0, 1.0)
 
 

@@ -71,8 +71,8 @@ def test_agrees_with_the_adaptive_bisection(center):
     # outcome rule; these arguments are those of tests/test_thresholds.py, so the suite compiles
     # that kernel once. Bracket width 5.5e-8 relative; measured 0.32036127.
     hb = th.hb_threshold(ROTOR, OMEGA)
-    r = th.disturbance_threshold(ROTOR, OMEGA, lower=0.2, upper=0.5, n_bisect=24, shape="roll", hb_result=hb,
-                                 edge=True)
+    r = th.disturbance_threshold(ROTOR, OMEGA, options=th.ThresholdOptions(lower=0.2, upper=0.5, n_bisect=24, shape="roll",
+                                 edge=True), hb_result=hb)
     assert int(r.status) == th.THRESHOLD_FOUND
     # The constant step dt = 0.01 s is the dominant difference: a_T moves by -4.3e-5 relative from
     # dt = 0.01 to 0.0025 here, and dt = 0.0025 agrees with the bisection to 1e-7; the horizon

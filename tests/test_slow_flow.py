@@ -122,7 +122,7 @@ def test_trivial_state_growth_rate_vanishes_at_the_hb_onset_and_tracks_the_multi
     onset = hb.hb_onset(params)
     for k in range(2):
         # Exactly (rounding) zero at the HB onset: the onset system is the slow flow's null space.
-        eig = sf.trivial_eigenvalues(params, onset.omega[k], onset.lam[k])
+        eig = sf.trivial_eigenvalues(params, onset.Omega[k], onset.lam[k])
         assert abs(float(jnp.real(eig[0]))) < 1e-12
     # Near and inside the band, in the frame of the multiblade critical frequency, the slow-flow
     # growth rate approximates the multiblade growth rate. Differences measured: 1.7e-3 Hz at

@@ -21,7 +21,7 @@ import pytest
 import yaml
 
 from gr_jax import cli
-from gr_jax.analyses.harmonic_balance import limit_cycles
+from gr_jax.analyses.harmonic_balance import HBOptions, limit_cycles
 from gr_jax.analyses.linear import linear_stability, unstable_bands
 from gr_jax.analyses.time_integration import simulate
 from gr_jax.storage import SweepFile
@@ -248,7 +248,7 @@ def test_chunk_equals_single_point_analyses(main_run, omega_index, sigma_index):
     lin = linear_stability(params, omega)
     np.testing.assert_allclose(stored["linear/growth_rate"], lin.growth_rate, rtol=1e-9, atol=1e-12)
     assert stored["linear/stable"] == int(lin.stable)
-    hb = limit_cycles(params, omega, max_branches=3)
+    hb = limit_cycles(params, omega, options=HBOptions(max_branches=3))
     np.testing.assert_allclose(stored["hb/theta_x0"], hb.branches.theta_x0, rtol=1e-7, atol=1e-10)
     np.testing.assert_allclose(stored["hb/lam"], hb.branches.lam, rtol=1e-7, atol=1e-10)
     assert stored["hb/n_branches"] == int(hb.n_branches)

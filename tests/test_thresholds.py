@@ -105,14 +105,14 @@ def test_paper_situation_decay_decay_growth(rotor, hb_result):
 @pytest.fixture(scope="module")
 def roll_threshold(rotor, hb_result):
     # Range ratio 2.5 and 24 steps: bracket ~5e-8 relative, narrow enough for edge tracking.
-    return th.disturbance_threshold(rotor, OMEGA, lower=0.2, upper=0.5, n_bisect=24, shape="roll",
-                                    hb_result=hb_result, edge=True)
+    return th.disturbance_threshold(rotor, OMEGA, options=th.ThresholdOptions(lower=0.2, upper=0.5, n_bisect=24, shape="roll",
+                                    edge=True), hb_result=hb_result)
 
 
 @pytest.fixture(scope="module")
 def cycle_threshold(rotor, hb_result):
-    return th.disturbance_threshold(rotor, OMEGA, lower=0.15, upper=0.4, n_bisect=24, shape="cycle",
-                                    hb_result=hb_result, edge=True)
+    return th.disturbance_threshold(rotor, OMEGA, options=th.ThresholdOptions(lower=0.15, upper=0.4, n_bisect=24, shape="cycle",
+                                    edge=True), hb_result=hb_result)
 
 
 def test_roll_threshold_brackets_a_change_of_outcome(rotor, hb_result, roll_threshold):
@@ -155,9 +155,9 @@ def test_thresholds_against_harmonic_balance(hb_result, roll_threshold, cycle_th
 
 
 def test_no_threshold_in_range_is_flagged(rotor, hb_result):
-    r = th.disturbance_threshold(rotor, OMEGA, lower=0.05, upper=0.2, n_bisect=2, hb_result=hb_result)
+    r = th.disturbance_threshold(rotor, OMEGA, options=th.ThresholdOptions(lower=0.05, upper=0.2, n_bisect=2), hb_result=hb_result)
     assert int(r.status) == th.THRESHOLD_ALWAYS_DECAYS and np.isnan(float(r.threshold))
-    r = th.disturbance_threshold(rotor, OMEGA, lower=0.4, upper=0.6, n_bisect=2, hb_result=hb_result)
+    r = th.disturbance_threshold(rotor, OMEGA, options=th.ThresholdOptions(lower=0.4, upper=0.6, n_bisect=2), hb_result=hb_result)
     assert int(r.status) == th.THRESHOLD_ALWAYS_GROWS and np.isnan(float(r.threshold))
 
 
@@ -169,7 +169,7 @@ def test_no_threshold_in_range_is_flagged(rotor, hb_result):
 def test_basin_map_equals_single_simulations(rotor):
     disturbances = np.array([0.25, 0.30, 0.35])
     omegas = np.array([1.6, 1.78])
-    bm = th.basin_map(rotor, disturbances, omega=omegas, n_bisect=24, lower=0.2, upper=0.5)
+    bm = th.basin_map(rotor, disturbances, Omega=omegas, options=th.ThresholdOptions(n_bisect=24, lower=0.2, upper=0.5, edge=True))
     assert bm.outcome.shape == (3, 2) and bm.threshold.threshold.shape == (2,)
     np.testing.assert_array_equal(np.asarray(bm.outcome[:, 1]), [th.OUTCOME_DECAYS, th.OUTCOME_DECAYS, th.OUTCOME_GROWS])
     for i, j in ((0, 0), (2, 0), (1, 1), (2, 1)):
@@ -203,7 +203,7 @@ def test_combined_damper_has_a_threshold():
     params = tang_dowell_1986(blade_damper="combined", sigma=0.4, m0=0.05, d=0.0)
     h = th.hb_threshold(params, 2.8)
     assert bool(h.exists) and abs(float(h.theta_x0) / 0.6225 - 1) < 1e-3
-    r = th.disturbance_threshold(params, 2.8, lower=0.2, upper=2.0, n_bisect=8, shape="cycle", hb_result=h)
+    r = th.disturbance_threshold(params, 2.8, options=th.ThresholdOptions(lower=0.2, upper=2.0, n_bisect=8, shape="cycle"), hb_result=h)
     assert int(r.status) == th.THRESHOLD_FOUND
     y_unit = th.cycle_state(params, 2.8, h)
     s = jax.vmap(lambda a: ti.simulate(params, 2.8, 0.0, y0=a * y_unit, options=OPTIONS))(jnp.array([float(r.lower), float(r.upper)]))

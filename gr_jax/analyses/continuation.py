@@ -21,7 +21,8 @@ scalar parameter, written z = (u, p) in R^(n+1).
 
 Everything is in ``jax.lax`` loops with static sizes (``max_points``, ``max_newton``,
 ``max_folds``) and NaN padding: the whole continuation jits once per structure and vmaps over
-parameter batches. Failure is data (``end_reason``, ``converged``), never an exception.
+parameter batches. Failure is data (``status``, a ``results.CONTINUATION`` code, and the
+per-point ``converged``), never an exception.
 
 Harmonic balance (``limit_cycle_branch``): the unknowns are v = (u, w[, z_c, z_s], theta_x0, lam)
 with xi~c = theta_x0 u, xi~s = theta_x0 w, theta_zc = theta_x0 z_c, theta_zs = theta_x0 z_s and
@@ -43,6 +44,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..batching import map_batch
 from ..models import harmonic_balance as hbm
 from ..models import slow_flow as sfm
 from ..parameters import (
@@ -50,16 +52,16 @@ from ..parameters import (
     PARAMETER_NAMES,
     RotorParams,
 )
+from ..results import CONTINUATION
 from . import harmonic_balance as hba
 
-#: End reasons (``Curve.end_reason``; ``END_REASONS[code]``).
-END_RUNNING = 0
-END_BOUND = 1          # a component reached its bound (an onset: amplitude 0) -- last point on it
-END_INTERVAL = 2       # the parameter left [p_min, p_max] -- last point on the interval's end
-END_MAX_POINTS = 3
-END_STEP_FAILURE = 4   # h fell below min_step
-END_START_FAILURE = 5  # the start point did not converge
-END_REASONS = ("running", "bound", "interval", "max_points", "step_failure", "start_failure")
+# Why a curve ended (``Curve.status``): the codes of ``results.CONTINUATION``.
+END_RUNNING = CONTINUATION.running
+END_BOUND = CONTINUATION.bound
+END_INTERVAL = CONTINUATION.interval
+END_MAX_POINTS = CONTINUATION.max_points
+END_STEP_FAILURE = CONTINUATION.step_failure
+END_START_FAILURE = CONTINUATION.start_failure
 
 
 class ContinuationOptions(eqx.Module):
@@ -102,7 +104,8 @@ class ContinuationOptions(eqx.Module):
             if isinstance(value, (int, float)) and not (value > 0):
                 raise ValueError(f"{name}: must be > 0, got {value!r}")
 
-    def _numbers(self):
+    def numbers(self) -> dict:
+        """The numbers of the options as float64 arrays (the dynamic arguments of a continuation)."""
         f = lambda x: jnp.asarray(x, dtype=jnp.result_type(float))
         return dict(step=f(self.step), min_step=f(self.min_step), max_step=f(self.max_step), tol=f(self.tol),
                     residual_tol=f(self.residual_tol), target=f(self.target_iterations),
@@ -118,7 +121,7 @@ class Curve(eqx.Module):
         converged: (max_points,) the point satisfies max |G| < residual_tol.
         iterations: (max_points,) corrector iterations.
         n_points: points stored.
-        end_reason: why it stopped (``END_REASONS``).
+        status: why it stopped, a ``results.CONTINUATION`` code.
         folds: (max_folds, n + 1) fold points (extrema of p along the curve), NaN-padded.
         fold_converged: (max_folds,) Moore-Spence Newton converged.
         fold_index: (max_folds,) index i of the stored point before each fold (fold between i, i+1).
@@ -130,7 +133,7 @@ class Curve(eqx.Module):
     converged: jax.Array
     iterations: jax.Array
     n_points: jax.Array
-    end_reason: jax.Array
+    status: jax.Array
     folds: jax.Array
     fold_converged: jax.Array
     fold_index: jax.Array
@@ -286,7 +289,7 @@ def _continue(G, z0, direction, lower, upper, fix_index, numbers, *, max_points,
     fold_index = jnp.full((max_folds + 1,), -1).at[dest].set(jnp.arange(max_points - 1))[:max_folds]
     folds = jnp.where(fold_ok[:, None], folds, nan_row[None, :])
     return Curve(z=Z, tangent=T, converged=s["conv"], iterations=s["iters"], n_points=s["count"],
-                 end_reason=reason.astype(jnp.int32), folds=folds, fold_converged=fold_ok, fold_index=fold_index,
+                 status=reason.astype(jnp.int32), folds=folds, fold_converged=fold_ok, fold_index=fold_index,
                  n_folds=jnp.sum(change))
 
 
@@ -327,7 +330,7 @@ def continue_curve(
     def G(z):
         return residual_fn(z[: n1 - 1], z[n1 - 1], args)
 
-    return _continue(G, z0, jnp.asarray(direction, dtype=z0.dtype), lower, upper, fix, options._numbers(),
+    return _continue(G, z0, jnp.asarray(direction, dtype=z0.dtype), lower, upper, fix, options.numbers(),
                      max_points=options.max_points, max_newton=options.max_newton, max_folds=options.max_folds,
                      max_attempts=options.max_attempts)
 
@@ -336,24 +339,24 @@ def continue_curve(
 # Harmonic-balance branches
 
 #: Accepted names of the rotor-speed parameter.
-OMEGA_NAMES = ("Omega", "omega")
+OMEGA_NAMES = ("Omega",)
 
 
-def with_parameter(params: RotorParams, omega, name: str, value):
-    """(params, omega) with the parameter ``name`` set to ``value`` (all blades for a blade one)."""
+def with_parameter(params: RotorParams, Omega, name: str, value):
+    """(params, Omega) with the parameter ``name`` set to ``value`` (all blades for a blade one)."""
     if name in OMEGA_NAMES:
         return params, value
     if name in BLADE_COEFFICIENTS:
         new = jnp.broadcast_to(value, getattr(params, name).shape).astype(getattr(params, name).dtype)
     else:
         new = jnp.asarray(value, dtype=getattr(params, name).dtype)
-    return eqx.tree_at(lambda p: getattr(p, name), params, new), omega
+    return eqx.tree_at(lambda p: getattr(p, name), params, new), Omega
 
 
-def parameter_value(params: RotorParams, omega, name: str):
-    """Current value of parameter ``name`` (blade 0 for a blade coefficient)."""
+def parameter_value(params: RotorParams, Omega, name: str):
+    """Current value of parameter ``name`` (blade 0 for a blade coefficient; Omega [Hz])."""
     if name in OMEGA_NAMES:
-        return omega
+        return Omega
     leaf = getattr(params, name)
     return leaf[..., 0] if name in BLADE_COEFFICIENTS else leaf
 
@@ -361,12 +364,12 @@ def parameter_value(params: RotorParams, omega, name: str):
 def branch_residual(v, value, args):
     """Eq. 7 / theta_x0 in v = (u, w[, z_c, z_s], theta_x0, lam) at parameter ``value``.
 
-    args = (params, omega, name). Smooth through theta_x0 = 0 for laws with zero slope at rest.
+    args = (params, Omega, name). Smooth through theta_x0 = 0 for laws with zero slope at rest.
     """
-    params, omega, name = args
-    params, omega = with_parameter(params, omega, name, value)
+    params, Omega, name = args
+    params, Omega = with_parameter(params, Omega, name, value)
     Y_hat, a, lam = sfm.normalized_state(params, v)
-    return sfm.residual(params, omega, lam, Y_hat, scale=a)
+    return sfm.residual(params, Omega, lam, Y_hat, scale=a)
 
 
 class LimitCycleBranch(eqx.Module):
@@ -374,7 +377,7 @@ class LimitCycleBranch(eqx.Module):
 
     Per point (shape ``batch + (max_points,)``, NaN / False past ``n_points``):
         parameter: value of the continuation parameter.
-        omega: rotor speed [Hz] (= parameter for an Omega continuation).
+        Omega: rotor speed [Hz] (= parameter for an Omega continuation).
         theta_x0 [rad], xi0 (scaled lag), phi0 [rad], lam [Hz], theta_z0 [rad] (0 for roll),
         xi_c, xi_s, theta_zc, theta_zs: the HB solution (docs/model.md section 5).
         stable: slow-flow stable (every eigenvalue left after removing the phase one has Re < 0);
@@ -382,16 +385,18 @@ class LimitCycleBranch(eqx.Module):
             and one eigenvalue is zero.
         growth_rate: largest real part of those eigenvalues [Hz].
         converged: corrector converged (max |residual / theta_x0| < residual_tol) and the root is
-            physical (theta_x0 >= 0, 0 < lam < omega).
+            physical (theta_x0 >= 0, 0 < lam < Omega).
         v: the continuation unknowns (u, w[, z_c, z_s], theta_x0, lam).
     Folds (``batch + (max_folds,)``, located by Newton on the Moore-Spence system): fold_parameter,
         fold_v (its unknowns v), fold_theta_x0, fold_lam, fold_converged, n_folds (found; more
         than max_folds are counted but not stored).
-    n_points, end_reason (``END_REASONS``; ``bound`` = the branch ended at an onset, theta_x0 = 0).
+    n_points; status: why the branch ended, a ``results.CONTINUATION`` code (``bound``: at an
+        onset, theta_x0 = 0).
+    For a batch (``gr_jax.batching``) every field has the batch shape in front.
     """
 
     parameter: jax.Array
-    omega: jax.Array
+    Omega: jax.Array
     theta_x0: jax.Array
     xi0: jax.Array
     phi0: jax.Array
@@ -412,28 +417,28 @@ class LimitCycleBranch(eqx.Module):
     fold_converged: jax.Array
     n_folds: jax.Array
     n_points: jax.Array
-    end_reason: jax.Array
+    status: jax.Array
 
 
-def _package_branch(params, omega, name, curve: Curve) -> LimitCycleBranch:
+def _package_branch(params, Omega, name, curve: Curve) -> LimitCycleBranch:
     n1 = curve.z.shape[-1]
     n = n1 - 1
     v, value = curve.z[:, :n], curve.z[:, n]
     stored = jnp.arange(curve.z.shape[0]) < curve.n_points
 
     def point(vi, pi):
-        p, w = with_parameter(params, omega, name, pi)
+        p, w = with_parameter(params, Omega, name, pi)
         stab = sfm.normalized_stability(p, w, jnp.where(jnp.isfinite(vi), vi, 1.0))
         return stab.growth_rate, w
 
-    rate, omegas = jax.vmap(point)(v, value)
+    rate, Omegas = jax.vmap(point)(v, value)
     a, lam = v[:, n - 2], v[:, n - 1]
     xi_c, xi_s = a * v[:, 0], a * v[:, 1]
     if params.pitch:
         zc, zs = a * v[:, 2], a * v[:, 3]
     else:
         zc = zs = jnp.zeros_like(a)
-    ok = stored & curve.converged & (a >= 0) & (lam > 0) & (lam < omegas)
+    ok = stored & curve.converged & (a >= 0) & (lam > 0) & (lam < Omegas)
     mask = lambda x: jnp.where(ok, x, jnp.nan)
     rate = jnp.where(ok, rate, jnp.nan)
 
@@ -442,28 +447,28 @@ def _package_branch(params, omega, name, curve: Curve) -> LimitCycleBranch:
 
     fa, flam, fp = jax.vmap(fold_point)(curve.folds)
     return LimitCycleBranch(
-        parameter=mask(value), omega=mask(omegas), theta_x0=mask(a), xi0=mask(jnp.hypot(xi_c, xi_s)),
+        parameter=mask(value), Omega=mask(Omegas), theta_x0=mask(a), xi0=mask(jnp.hypot(xi_c, xi_s)),
         phi0=mask(jnp.arctan2(xi_s, xi_c)), lam=mask(lam), theta_z0=mask(jnp.hypot(zc, zs)),
         xi_c=mask(xi_c), xi_s=mask(xi_s), theta_zc=mask(zc), theta_zs=mask(zs),
         stable=ok & (rate < 0) & (a > 0), growth_rate=rate, converged=ok, v=jnp.where(ok[:, None], v, jnp.nan),
         fold_parameter=fp, fold_v=curve.folds[:, :n], fold_theta_x0=fa, fold_lam=flam, fold_converged=curve.fold_converged,
-        n_folds=curve.n_folds, n_points=curve.n_points, end_reason=curve.end_reason,
+        n_folds=curve.n_folds, n_points=curve.n_points, status=curve.status,
     )
 
 
 def _onset_start(params, onset_index: int):
     """Continuation start (v, Omega) at the onset_index-th HB onset, theta_x0 = 0."""
     onset = hba.hb_onset(params)
-    omega = onset.omega[onset_index]
+    Omega = onset.Omega[onset_index]
     lam = onset.lam[onset_index]
-    seed = hba.linear_seed(params, jnp.where(jnp.isfinite(omega), omega, 1.0))
+    seed = hba.linear_seed(params, jnp.where(jnp.isfinite(Omega), Omega, 1.0))
     n = seed.shape[0]
     v = seed.at[0].set(onset.u[onset_index]).at[1].set(onset.w[onset_index]).at[n - 2].set(0.0).at[n - 1].set(lam)
-    return v, omega
+    return v, Omega
 
 
 @functools.partial(jax.jit, static_argnames=("name", "onset_index", "from_onset", "sizes"))
-def _branch_core(params, omega, v0, p0, direction, p_min, p_max, numbers, *, name, onset_index, from_onset, sizes):
+def _branch_core(params, Omega, v0, p0, direction, p_min, p_max, numbers, *, name, onset_index, from_onset, sizes):
     if from_onset:
         v0, p0 = _onset_start(params, onset_index)
     n = v0.shape[0]
@@ -479,11 +484,11 @@ def _branch_core(params, omega, v0, p0, direction, p_min, p_max, numbers, *, nam
     max_points, max_newton, max_folds, max_attempts = sizes
 
     def G(z):
-        return branch_residual(z[:n], z[n], (params, omega, name))
+        return branch_residual(z[:n], z[n], (params, Omega, name))
 
     curve = _continue(G, z0, dvec, lower, upper, fix, numbers, max_points=max_points, max_newton=max_newton,
                       max_folds=max_folds, max_attempts=max_attempts)
-    return _package_branch(params, omega, name, curve)
+    return _package_branch(params, Omega, name, curve)
 
 
 def limit_cycle_branch(
@@ -491,7 +496,7 @@ def limit_cycle_branch(
     parameter: str = "Omega",
     *,
     interval=(0.5, 4.0),
-    omega=None,
+    Omega=None,
     start=None,
     onset: int = 0,
     direction: float = 1.0,
@@ -500,23 +505,25 @@ def limit_cycle_branch(
     """Follow a branch of harmonic-balance limit cycles in one parameter, through folds.
 
     Args:
-        params: ``RotorParams`` (N >= 3, linear geometry, identical blades; roll or roll_pitch).
-            To map over a batch, call this inside ``jax.vmap`` with an unbatched structure.
+        params: ``RotorParams`` (N >= 3, linear geometry, identical blades; roll or roll_pitch),
+            optionally with leading batch axes (``gr_jax.batching``): one branch per rotor.
         parameter: ``"Omega"`` (rotor speed [Hz]) or a name in ``parameters.PARAMETER_NAMES``
             (a blade coefficient is set on every blade).
         interval: (p_min, p_max): the branch ends on the first end it reaches.
-        omega: the rotor speed [Hz] when the parameter is not Omega (required then); ignored
-            for an Omega continuation started at an onset.
+        Omega: the rotor speed [Hz] when the parameter is not Omega (required then); ignored
+            for an Omega continuation started at an onset. Leading axes broadcast with the batch.
         start: None to start at a harmonic-balance onset (Omega only: ``hb_onset``, theta_x0 = 0,
             heading into increasing theta_x0); or a solution to start from: a ``LimitCycle`` (its
             ``y``), normalised HB unknowns y (log theta_x0), at the current parameter value
-            (``omega`` for Omega, else the value in ``params``).
+            (``Omega`` for Omega, else the value in ``params``); leading axes broadcast with
+            the batch.
         onset: which onset (ascending, 0 = lowest) to start at.
         direction: +1 / -1: initial direction in the parameter (for a start from a solution).
         options: ``ContinuationOptions``.
 
     Returns ``LimitCycleBranch``. A branch from the lower onset of a hydraulic rotor crosses the
-    band, folds, and ends (``end_reason`` = ``bound``) at the next onset on its unstable part.
+    band, folds, and ends (``status`` = ``results.CONTINUATION.bound``) at the next onset on its
+    unstable part.
 
     The arclength is measured in the plain Euclidean norm of (v, parameter), so the step limits
     of ``options`` are in those units: with amplitudes of order 100 rad (m_hx = 0) raise
@@ -533,33 +540,38 @@ def limit_cycle_branch(
     from_onset = start is None
     if from_onset and parameter not in OMEGA_NAMES:
         raise ValueError("start: a continuation in a parameter other than Omega needs a start solution "
-                         "(start=LimitCycle or normalised y) and omega")
-    if parameter not in OMEGA_NAMES and omega is None:
-        raise ValueError(f"omega: a continuation in {parameter} needs the rotor speed omega [Hz]")
+                         "(start=LimitCycle or normalised y) and Omega")
+    if parameter not in OMEGA_NAMES and Omega is None:
+        raise ValueError(f"Omega: a continuation in {parameter} needs the rotor speed Omega [Hz]")
     if from_onset:
         v0 = jnp.zeros((hbm.num_unknowns(params),))
         p0 = f(0.0)
-        omega_arg = f(0.0) if omega is None else f(omega)
+        Omega_arg = f(0.0) if Omega is None else f(Omega)
     else:
         y = start.y if isinstance(start, hba.LimitCycle) else f(start)
         n = y.shape[-1]
         a = jnp.exp(y[..., n - 2])
         v0 = y.at[..., n - 2].set(a)
         if parameter in OMEGA_NAMES:
-            if omega is None:
-                raise ValueError("omega: the rotor speed of the start solution is needed")
-            p0 = f(omega)
+            if Omega is None:
+                raise ValueError("Omega: the rotor speed of the start solution is needed")
+            p0 = f(Omega)
         else:
-            p0 = parameter_value(params, omega, parameter)
-        omega_arg = f(omega)
+            p0 = parameter_value(params, Omega, parameter)
+        Omega_arg = f(Omega)
     sizes = (options.max_points, options.max_newton, options.max_folds, options.max_attempts)
-    return _branch_core(params, omega_arg, f(v0), f(p0), f(direction), f(interval[0]), f(interval[1]),
-                        options._numbers(), name=parameter, onset_index=int(onset), from_onset=from_onset,
-                        sizes=sizes)
+    numbers = options.numbers()
+    fixed = (f(direction), f(interval[0]), f(interval[1]))
+
+    def point(p, w, v, q):
+        return _branch_core(p, w, v, q, *fixed, numbers, name=parameter, onset_index=int(onset),
+                            from_onset=from_onset, sizes=sizes)
+
+    return map_batch(point, params, Omega_arg, f(v0), f(p0), names=("Omega", "start", "start"),
+                     core_ndims=(0, 1, 0))
 
 
 __all__ = [
-    "END_REASONS",
     "ContinuationOptions",
     "Curve",
     "LimitCycleBranch",

@@ -29,14 +29,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..batching import map_batch
 from ..models.equations_of_motion import rotating_frame_rhs, state_size
 from ..parameters import RotorParams, in_seconds, linearized
+from ..results import FLOQUET
 
 TWO_PI = 2.0 * math.pi
 
 
 class FloquetResult(NamedTuple):
-    """Floquet analysis of the linear rotating-frame system at one rotor speed.
+    """Floquet analysis of the linear rotating-frame system at one rotor speed (for a batch,
+    every field has the batch shape in front).
 
     Attributes:
         growth_rates: log|mu| / (2 pi T) for every multiplier [Hz], sorted descending
@@ -46,8 +49,9 @@ class FloquetResult(NamedTuple):
         exponents: log(mu) / T [1/s] (principal branch of the logarithm), same order.
         monodromy: the state-transition matrix over one rotor period, in the state order of
             ``models.equations_of_motion`` (blade lags [xi~], fuselage angles, then rates [1/s]).
-        success: the integration finished (diffrax reported success); if False the other
-            fields are not meaningful (e.g. raise max_steps).
+        status: a ``results.FLOQUET`` code: ``ok`` when the integration finished (diffrax
+            reported success), ``solver_failure`` otherwise, when the other fields are not
+            meaningful (e.g. raise ``FloquetOptions.max_steps``).
         num_steps: accepted integration steps.
     """
 
@@ -56,20 +60,45 @@ class FloquetResult(NamedTuple):
     multipliers: jax.Array
     exponents: jax.Array
     monodromy: jax.Array
-    success: jax.Array
+    status: jax.Array
     num_steps: jax.Array
 
 
+class FloquetOptions(eqx.Module):
+    """Options of the monodromy integration (``floquet_analysis``).
+
+    Attributes:
+        rtol, atol: step-size control of the Dopri8 integration over one period (dynamic).
+        max_steps: most integration steps (static); a solve that reaches it reports status
+            ``solver_failure``, no exception, so that one bad point does not stop a batch.
+
+    Immutable; concrete values are checked on construction (ValueError naming the field).
+    """
+
+    rtol: float = 1e-12
+    atol: float = 1e-12
+    max_steps: int = eqx.field(static=True, default=4096)
+
+    def __check_init__(self):
+        for name in ("rtol", "atol"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or (isinstance(value, (int, float)) and not (math.isfinite(value) and value > 0)):
+                raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
+        n = self.max_steps
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"max_steps: must be an integer >= 1, got {n!r}")
+
+
 def _column_field(t, Phi, args):
-    params_s, omega_rad_s = args
-    return jax.vmap(lambda y: rotating_frame_rhs(t, y, params_s, omega_rad_s), in_axes=1, out_axes=1)(Phi)
+    params_s, Omega_rad = args
+    return jax.vmap(lambda y: rotating_frame_rhs(t, y, params_s, Omega_rad), in_axes=1, out_axes=1)(Phi)
 
 
 @eqx.filter_jit
-def _floquet(params: RotorParams, omega, rtol, atol, max_steps: int) -> FloquetResult:
+def _floquet(params: RotorParams, Omega, rtol, atol, max_steps: int) -> FloquetResult:
     params_s = in_seconds(linearized(params))
-    omega_rad_s = TWO_PI * omega
-    period = 1.0 / omega
+    Omega_rad = TWO_PI * Omega
+    period = 1.0 / Omega
     n = state_size(params)
     solution = diffrax.diffeqsolve(
         diffrax.ODETerm(_column_field),
@@ -78,7 +107,7 @@ def _floquet(params: RotorParams, omega, rtol, atol, max_steps: int) -> FloquetR
         t1=period,
         dt0=period / 64.0,
         y0=jnp.eye(n),
-        args=(params_s, omega_rad_s),
+        args=(params_s, Omega_rad),
         saveat=diffrax.SaveAt(t1=True),
         stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
         max_steps=max_steps,
@@ -95,36 +124,40 @@ def _floquet(params: RotorParams, omega, rtol, atol, max_steps: int) -> FloquetR
         multipliers=multipliers,
         exponents=jnp.log(multipliers) / period,
         monodromy=monodromy,
-        success=solution.result == diffrax.RESULTS.successful,
+        status=jnp.where(solution.result == diffrax.RESULTS.successful, FLOQUET.ok, FLOQUET.solver_failure).astype(jnp.int32),
         num_steps=solution.stats["num_accepted_steps"],
     )
 
 
-def floquet_analysis(params: RotorParams, omega, *, rtol=1e-12, atol=1e-12,
-                     max_steps: int = 4096) -> FloquetResult:
+def floquet_analysis(params: RotorParams, Omega, *, options: FloquetOptions = FloquetOptions()) -> FloquetResult:
     """Floquet multipliers and growth rates of the linearised rotating-frame equations.
 
     params: RotorParams (any N >= 1, either fuselage; its nonlinear dampers are dropped by
-    ``parameters.linearized``, so only n_b, n_x, n_z and the couplings enter); omega: rotor
-    speed [Hz], > 0; rtol, atol: step-size control of the Dopri8 integration over one period
-    (dynamic); max_steps: static cap (a solve that hits it reports success=False, no exception,
-    so that one bad point does not stop a vmapped sweep).
+    ``parameters.linearized``, so only n_b, n_x, n_z and the couplings enter); Omega: rotor
+    speed [Hz], > 0; options: ``FloquetOptions`` (tolerances and max_steps of the Dopri8
+    integration over one period).
 
-    Pure and jit/vmap-able over batches of parameters and rotor speeds. Accuracy: the
+    Batches (``gr_jax.batching``): params with leading batch dimensions, broadcast against those
+    of Omega; every field gets the batch shape in front. Pure and jit/vmap-able. Accuracy: the
     multipliers carry the integration error (~rtol) relative to the largest |mu|, so the growth
     rates are good to about rtol * max|mu| / (2 pi T |mu|) Hz, far below 1e-6 Hz here.
     Returns ``FloquetResult``.
     """
-    if not isinstance(omega, jax.core.Tracer) and np.any(np.asarray(omega) <= 0):
-        raise ValueError(f"omega: Floquet analysis needs a rotor speed > 0 Hz (period 1/omega), got {omega}")
-    return _floquet(params, jnp.asarray(omega, dtype=jnp.float64), jnp.asarray(rtol, jnp.float64), jnp.asarray(atol, jnp.float64), int(max_steps))
+    if not isinstance(options, FloquetOptions):
+        raise TypeError(f"options: expected FloquetOptions, got {type(options).__name__}")
+    if not isinstance(Omega, jax.core.Tracer) and np.any(np.asarray(Omega) <= 0):
+        raise ValueError(f"Omega: Floquet analysis needs a rotor speed > 0 Hz (period 1/Omega), got {Omega}")
+    rtol, atol = jnp.asarray(options.rtol, jnp.float64), jnp.asarray(options.atol, jnp.float64)
+    max_steps = int(options.max_steps)
+    return map_batch(lambda p, w: _floquet(p, w, rtol, atol, max_steps), params,
+                     jnp.asarray(Omega, dtype=jnp.float64), names=("Omega",))
 
 
-def floquet_growth_rates(params: RotorParams, omega, **options) -> jax.Array:
+def floquet_growth_rates(params: RotorParams, Omega, *, options: FloquetOptions = FloquetOptions()) -> jax.Array:
     """All Floquet growth rates [Hz], sorted descending (see ``floquet_analysis``)."""
-    return floquet_analysis(params, omega, **options).growth_rates
+    return floquet_analysis(params, Omega, options=options).growth_rates
 
 
-def floquet_growth_rate(params: RotorParams, omega, **options) -> jax.Array:
+def floquet_growth_rate(params: RotorParams, Omega, *, options: FloquetOptions = FloquetOptions()) -> jax.Array:
     """The largest Floquet growth rate [Hz] (see ``floquet_analysis``)."""
-    return floquet_analysis(params, omega, **options).growth_rate
+    return floquet_analysis(params, Omega, options=options).growth_rate

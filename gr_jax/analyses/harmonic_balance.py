@@ -3,12 +3,15 @@
 Three entry points, all pure, jit-compiled once per structure (number of blades, damper law,
 fuselage model, static option sizes) and batched over parameter grids:
 
-- ``limit_cycles(params, omega)``: every distinct non-trivial limit cycle at each rotor speed,
+- ``limit_cycles(params, Omega)``: every distinct non-trivial limit cycle at each rotor speed,
   in a fixed-size trailing ``branch`` axis (sorted by theta_x0, padded with NaN).
-- ``solve_limit_cycle(params, omega, y0=None)``: one Newton solve from one seed; differentiable
-  (``jax.grad`` / ``jax.jvp``) with respect to every physical parameter and omega through the
+- ``solve_limit_cycle(params, Omega, y0=None)``: one Newton solve from one seed; differentiable
+  (``jax.grad`` / ``jax.jvp``) with respect to every physical parameter and Omega through the
   implicit function theorem (``optimistix.ImplicitAdjoint``).
 - ``hb_onset(params)``: the rotor speeds where the harmonic-balance amplitude goes to zero.
+
+Options are immutable modules passed as ``options=``: ``HBOptions`` (seeds, sizes, Newton
+tolerances) and ``HBOnsetOptions``.
 
 Every rate is in Hz (the equations are homogeneous in the unit). Amplitudes are the scaled lag
 xi~ (docs/model.md section 1) and radians for the fuselage.
@@ -22,9 +25,15 @@ converged, it is finite, 0 < lam < Omega (the regressing lag whirl; docs/model.m
 (by construction) and the residual max-norm is below ``atol``. Roots found from several seeds are
 merged when log theta_x0 and lam / Omega agree within ``DEDUP_TOL``.
 
-Batching: ``params`` may carry leading batch axes on its leaves (scalar leaves shape ``batch``,
-per-blade leaves ``batch + (N,)``); they broadcast against ``omega``. The kernel is one vmap of
-the single-point solve, and it also works inside a user's ``jax.vmap`` / ``jax.jit``.
+Batching (``gr_jax.batching``): ``params`` may carry leading batch axes on its leaves (scalar
+leaves shape ``batch``, per-blade leaves ``batch + (N,)``); they broadcast against ``Omega``
+(and a seed ``y0``'s leading axes). The kernel is one vmap of the single-point solve, and it also
+works inside a user's ``jax.vmap`` / ``jax.jit``.
+
+Did it work: every solution carries a per-root boolean ``converged`` (``LimitCycle``, ``HBOnset``)
+rather than a status code. It is not an outcome of the call but a property of each slot of the
+fixed-size branch / onset axes: most slots are padding (no root there) and a root either passed
+every check or it is not reported, so there is nothing between the two values to encode.
 """
 
 from __future__ import annotations
@@ -38,11 +47,10 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from ..batching import map_batch
 from ..models import harmonic_balance as hbm
 from ..models.multiblade import coupled_state_matrix
 from ..parameters import (
-    BLADE_COEFFICIENTS,
-    SCALAR_COEFFICIENTS,
     RotorParams,
     require_cyclic_rotor,
     require_equal_blades,
@@ -72,7 +80,7 @@ class LimitCycle(eqx.Module):
         theta_x0: roll amplitude [rad] (> 0; the phase reference, theta_x = theta_x0 cos lam t).
         xi0: scaled lag amplitude sqrt(xi~c^2 + xi~s^2) (physical lag = xi0 / kappa [rad]).
         phi0: lag phase [rad], xi~_k = xi0 sin((Omega - lam) t + 2 pi k / N + phi0).
-        lam: whirl frequency in the fixed frame [Hz]; 0 < lam < omega.
+        lam: whirl frequency in the fixed frame [Hz]; 0 < lam < Omega.
         xi_c, xi_s: xi0 cos phi0, xi0 sin phi0.
         theta_zc, theta_zs, theta_z0: pitch cosine / sine amplitudes and sqrt(zc^2 + zs^2) [rad]
             (0 for the roll fuselage).
@@ -102,14 +110,14 @@ class LimitCycles(eqx.Module):
     ``max_branches`` (ascending theta_x0, NaN / converged=False past the last one found).
 
     Attributes:
-        omega: rotor speeds [Hz], shape ``batch``.
+        Omega: rotor speeds [Hz], shape ``batch``.
         branches: a ``LimitCycle`` whose fields have shape ``batch + (max_branches,)``
             (``y``: ``batch + (max_branches, n_unknowns)``).
         n_branches: number of distinct limit cycles stored per point (<= max_branches).
         n_found: number of distinct limit cycles found (> n_branches when some did not fit).
     """
 
-    omega: jax.Array
+    Omega: jax.Array
     branches: LimitCycle
     n_branches: jax.Array
     n_found: jax.Array
@@ -125,14 +133,14 @@ class HBOnset(eqx.Module):
     """Harmonic-balance onset speeds (amplitude -> 0), ascending, NaN-padded to ``max_onsets``.
 
     Attributes:
-        omega: onset rotor speeds [Hz], shape ``batch + (max_onsets,)``.
+        Omega: onset rotor speeds [Hz], shape ``batch + (max_onsets,)``.
         lam: whirl frequency at onset [Hz].
         u, w: lag shape at onset, xi~c / theta_x0 and xi~s / theta_x0.
         converged, residual_norm, iterations: as in ``LimitCycle``.
         n_onsets: number of distinct onset speeds stored.
     """
 
-    omega: jax.Array
+    Omega: jax.Array
     lam: jax.Array
     u: jax.Array
     w: jax.Array
@@ -143,10 +151,96 @@ class HBOnset(eqx.Module):
 
 
 # --------------------------------------------------------------------------------------------
-# Checks and batching
+# Options
+
+
+def _check_count(name: str, value, least: int = 1) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+        raise ValueError(f"{name}: must be an integer >= {least}, got {value!r}")
+
+
+def _check_positive(name: str, value) -> None:
+    if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
+    elif isinstance(value, bool) or isinstance(value, str):
+        raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
+
+
+def _check_seeds(name: str, values) -> None:
+    if isinstance(values, jax.core.Tracer):
+        return
+    arr = np.asarray(values, dtype=float)
+    if arr.ndim != 1 or arr.size < 1 or not np.all(np.isfinite(arr)) or not np.all(arr > 0):
+        raise ValueError(f"{name}: must be a non-empty 1-D sequence of finite numbers > 0, got {values!r}")
+
+
+class HBOptions(eqx.Module):
+    """Options of the harmonic-balance limit cycles (``limit_cycles``, ``solve_limit_cycle``).
+
+    Attributes:
+        seed_amplitudes: roll amplitudes theta_x0 [rad] to seed Newton at (the values are dynamic,
+            the count is static).
+        n_modes: how many least-stable coupled multiblade modes seed (each at every amplitude;
+            static).
+        max_branches: size of the trailing branch axis of ``LimitCycles`` (static).
+        rtol, atol: Newton tolerances on the normalised unknowns; ``atol`` also bounds the
+            normalised residual max-norm of a reported root (dynamic: changing them never
+            recompiles).
+        max_steps: Newton iterations per seed (static).
+
+    ``solve_limit_cycle`` reads rtol, atol and max_steps only. Immutable; concrete values are
+    checked on construction (ValueError naming the field).
+    """
+
+    seed_amplitudes: tuple = DEFAULT_SEED_AMPLITUDES
+    n_modes: int = eqx.field(static=True, default=2)
+    max_branches: int = eqx.field(static=True, default=4)
+    rtol: float = 1e-10
+    atol: float = 1e-10
+    max_steps: int = eqx.field(static=True, default=64)
+
+    def __check_init__(self):
+        _check_seeds("seed_amplitudes", self.seed_amplitudes)
+        for name in ("n_modes", "max_branches", "max_steps"):
+            _check_count(name, getattr(self, name))
+        for name in ("rtol", "atol"):
+            _check_positive(name, getattr(self, name))
+
+
+class HBOnsetOptions(eqx.Module):
+    """Options of the harmonic-balance onset search (``hb_onset``).
+
+    Attributes:
+        seed_ratios: Newton seeds, as multiples of the Coleman critical speed P_x / (1 - nu0)
+            (values dynamic, count static).
+        max_onsets: size of the trailing onset axis of ``HBOnset`` (static).
+        rtol, atol: Newton tolerances; ``atol`` also bounds the residual of a reported onset
+            (dynamic).
+        max_steps: Newton iterations per seed (static).
+    """
+
+    seed_ratios: tuple = DEFAULT_ONSET_SEED_RATIOS
+    max_onsets: int = eqx.field(static=True, default=4)
+    rtol: float = 1e-12
+    atol: float = 1e-12
+    max_steps: int = eqx.field(static=True, default=64)
+
+    def __check_init__(self):
+        _check_seeds("seed_ratios", self.seed_ratios)
+        for name in ("max_onsets", "max_steps"):
+            _check_count(name, getattr(self, name))
+        for name in ("rtol", "atol"):
+            _check_positive(name, getattr(self, name))
+
+
+# --------------------------------------------------------------------------------------------
+# Checks
 
 
 def check_rotor(params: RotorParams) -> None:
+    """Raise TypeError / ValueError unless ``params`` is a rotor harmonic balance applies to:
+    N >= 3, linear geometry, identical blades."""
     if not isinstance(params, RotorParams):
         raise TypeError(f"params: expected RotorParams, got {type(params).__name__}")
     require_cyclic_rotor(params, _ANALYSIS)
@@ -158,71 +252,58 @@ def _float(x):
     return jnp.asarray(x, dtype=jnp.result_type(float))
 
 
-def batch_shape(params: RotorParams, *arrays) -> tuple[int, ...]:
-    shapes = [jnp.shape(getattr(params, n)) for n in SCALAR_COEFFICIENTS]
-    shapes += [jnp.shape(getattr(params, n))[:-1] for n in BLADE_COEFFICIENTS]
-    shapes += [jnp.shape(a) for a in arrays]
-    return tuple(np.broadcast_shapes(*shapes))
-
-
-def flatten_params(params: RotorParams, shape: tuple[int, ...]) -> RotorParams:
-    """Broadcast every leaf to ``shape`` (+ (N,) for per-blade ones) and flatten the batch."""
-    size = int(np.prod(shape, dtype=int))
-    names = SCALAR_COEFFICIENTS + BLADE_COEFFICIENTS
-    new = []
-    for name in names:
-        leaf = getattr(params, name)
-        tail = (params.N,) if name in BLADE_COEFFICIENTS else ()
-        new.append(jnp.broadcast_to(leaf, shape + tail).reshape((size,) + tail))
-    return eqx.tree_at(lambda p: tuple(getattr(p, n) for n in names), params, tuple(new))
-
-
-def unflatten(tree, shape):
-    return jax.tree_util.tree_map(lambda x: x.reshape(shape + x.shape[1:]), tree)
+def _check_options(options, cls) -> None:
+    if not isinstance(options, cls):
+        raise TypeError(f"options: expected {cls.__name__}, got {type(options).__name__}")
 
 
 # --------------------------------------------------------------------------------------------
 # Seeds from the multiblade eigenvectors
 
 
-def mode_seeds(params: RotorParams, omega, n_modes: int):
+def mode_seeds(params: RotorParams, Omega, n_modes: int):
     """Normalised seeds (log theta_x0 = 0) from the n_modes least-stable coupled modes.
 
-    Only modes with 0 < Im s < omega are eligible (the regressing whirl); when fewer exist the
+    Only modes with 0 < Im s < Omega are eligible (the regressing whirl); when fewer exist the
     least-stable eligible one is repeated. Not differentiated (eig has no eigenvector JVP, and a
     seed needs none).
     """
-    params, omega = jax.lax.stop_gradient((params, omega))
-    A = coupled_state_matrix(params, omega)
+    params, Omega = jax.lax.stop_gradient((params, Omega))
+    A = coupled_state_matrix(params, Omega)
     n_q = A.shape[0] // 2
     eigenvalues, eigenvectors = jnp.linalg.eig(A)
     frequency = jnp.imag(eigenvalues)
-    eligible = (frequency > 0) & (frequency < omega)
+    eligible = (frequency > 0) & (frequency < Omega)
     key = jnp.where(eligible, jnp.real(eigenvalues), -jnp.inf)
     order = jnp.argsort(-key)
     picks = order[:n_modes]
     picks = jnp.where(eligible[picks], picks, order[0])
     seeds = hbm.linear_mode_to_normalized(params, eigenvalues[picks], eigenvectors[:n_q, picks].T)
     # A mode without roll motion cannot be normalised by theta_x: fall back to a generic whirl.
-    fallback = _generic_seed(params, omega)
+    fallback = _generic_seed(params, Omega)
     ok = jnp.all(jnp.isfinite(seeds), axis=-1, keepdims=True) & (jnp.max(jnp.abs(seeds), axis=-1, keepdims=True) < 1e6)
     return jnp.where(ok, seeds, fallback[None, :])
 
 
-def _generic_seed(params: RotorParams, omega):
-    lam = jnp.clip(params.P_x, 0.05 * omega, 0.95 * omega)
+def _generic_seed(params: RotorParams, Omega):
+    lam = jnp.clip(params.P_x, 0.05 * Omega, 0.95 * Omega)
     zero = jnp.zeros_like(lam)
     if params.pitch:
         return jnp.stack([zero, zero + 0.5, zero, zero, zero, lam])
     return jnp.stack([zero, zero + 0.5, zero, lam])
 
 
-def linear_seed(params: RotorParams, omega, theta_x0=1.0, mode: int = 0):
+def linear_seed(params: RotorParams, Omega, theta_x0=1.0, mode: int = 0):
     """Normalised unknowns y from the ``mode``-th least-stable coupled multiblade mode (0: the
-    least stable) with 0 < Im s < omega, scaled to roll amplitude theta_x0 [rad]."""
-    seed = mode_seeds(params, _float(omega), mode + 1)[mode]
+    least stable) with 0 < Im s < Omega [Hz], scaled to roll amplitude theta_x0 [rad].
+
+    Batched as ``limit_cycles`` (params, Omega and theta_x0 broadcast); y on the last axis."""
     i_log = hbm.num_unknowns(params) - 2
-    return seed.at[i_log].set(jnp.log(_float(theta_x0)))
+
+    def point(p, w, a):
+        return mode_seeds(p, w, mode + 1)[mode].at[i_log].set(jnp.log(a))
+
+    return map_batch(point, params, _float(Omega), _float(theta_x0), names=("Omega", "theta_x0"))
 
 
 # --------------------------------------------------------------------------------------------
@@ -241,8 +322,8 @@ def _newton(residual_fn, y0, args, rtol, atol, max_steps: int, lower=None, upper
 
 
 def _lc_residual(y, args):
-    params, omega = args
-    return hbm.normalized_residual(params, omega, y)
+    params, Omega = args
+    return hbm.normalized_residual(params, Omega, y)
 
 
 def _amplitude_bounds(n: int):
@@ -251,20 +332,20 @@ def _amplitude_bounds(n: int):
     return lower, upper
 
 
-def solve_point(params, omega, y0, rtol, atol, max_steps: int):
+def solve_point(params, Omega, y0, rtol, atol, max_steps: int):
     """One Newton solve; returns a LimitCycle with NaN where the root fails a check."""
     n = hbm.num_unknowns(params)
     lower, upper = _amplitude_bounds(n)
-    y, success, steps = _newton(_lc_residual, y0, (params, omega), rtol, atol, max_steps, lower, upper)
-    return _package(params, omega, y, success, steps, atol)
+    y, success, steps = _newton(_lc_residual, y0, (params, Omega), rtol, atol, max_steps, lower, upper)
+    return _package(params, Omega, y, success, steps, atol)
 
 
-def _package(params, omega, y, success, steps, atol) -> LimitCycle:
+def _package(params, Omega, y, success, steps, atol) -> LimitCycle:
     n = hbm.num_unknowns(params)
-    res = jnp.max(jnp.abs(hbm.normalized_residual(params, omega, y)))
+    res = jnp.max(jnp.abs(hbm.normalized_residual(params, Omega, y)))
     lam = y[n - 1]
     log_a = y[n - 2]
-    valid = (success & jnp.all(jnp.isfinite(y)) & (lam > 0) & (lam < omega) & (res < atol)
+    valid = (success & jnp.all(jnp.isfinite(y)) & (lam > 0) & (lam < Omega) & (res < atol)
              & (log_a > LOG_AMPLITUDE_BOUNDS[0]) & (log_a < LOG_AMPLITUDE_BOUNDS[1]))
     x = hbm.to_physical(params, y)
     xi_c, xi_s, theta_x0 = x[0], x[1], x[2]
@@ -311,14 +392,14 @@ def _distinct(keys, valid, size: int):
     return index, filled, jnp.sum(keep)
 
 
-def _limit_cycles_point(params, omega, log_seeds, rtol, atol, max_steps, max_branches, n_modes):
-    directions = mode_seeds(params, omega, n_modes)  # (n_modes, n)
+def _limit_cycles_point(params, Omega, log_seeds, rtol, atol, max_steps, max_branches, n_modes):
+    directions = mode_seeds(params, Omega, n_modes)  # (n_modes, n)
     n = directions.shape[-1]
     y0 = jnp.broadcast_to(directions[:, None, :], (n_modes, log_seeds.shape[0], n))
     y0 = y0.at[:, :, n - 2].set(jnp.broadcast_to(log_seeds[None, :], (n_modes, log_seeds.shape[0])))
     y0 = y0.reshape(-1, n)
-    sols = jax.vmap(lambda y: solve_point(params, omega, y, rtol, atol, max_steps))(y0)
-    keys = jnp.stack([sols.y[:, n - 2], sols.y[:, n - 1] / omega], axis=-1)
+    sols = jax.vmap(lambda y: solve_point(params, Omega, y, rtol, atol, max_steps))(y0)
+    keys = jnp.stack([sols.y[:, n - 2], sols.y[:, n - 1] / Omega], axis=-1)
     index, filled, n_found = _distinct(keys, sols.converged, max_branches)
 
     def pick(v):
@@ -332,96 +413,78 @@ def _limit_cycles_point(params, omega, log_seeds, rtol, atol, max_steps, max_bra
 
 
 @functools.partial(jax.jit, static_argnames=("max_steps", "max_branches", "n_modes"))
-def _limit_cycles_core(params, omega, log_seeds, rtol, atol, *, max_steps, max_branches, n_modes):
-    shape = batch_shape(params, omega)
-    flat = flatten_params(params, shape)
-    omega_flat = jnp.broadcast_to(omega, shape).reshape(-1)
-    point = lambda p, w: _limit_cycles_point(  # noqa: E731
-        p, w, log_seeds, rtol, atol, max_steps, max_branches, n_modes)
-    branches, n_branches, n_found = jax.vmap(point)(flat, omega_flat)
-    return LimitCycles(
-        omega=jnp.broadcast_to(omega, shape),
-        branches=unflatten(branches, shape),
-        n_branches=n_branches.reshape(shape),
-        n_found=n_found.reshape(shape),
-    )
+def _limit_cycles_core(params, Omega, log_seeds, rtol, atol, *, max_steps, max_branches, n_modes):
+    def point(p, w):
+        branches, n_branches, n_found = _limit_cycles_point(p, w, log_seeds, rtol, atol, max_steps, max_branches,
+                                                            n_modes)
+        return LimitCycles(Omega=w, branches=branches, n_branches=n_branches, n_found=n_found)
+
+    return map_batch(point, params, Omega, names=("Omega",))
 
 
-def limit_cycles(
-    params: RotorParams,
-    omega,
-    *,
-    seed_amplitudes=DEFAULT_SEED_AMPLITUDES,
-    n_modes: int = 2,
-    max_branches: int = 4,
-    rtol: float = 1e-10,
-    atol: float = 1e-10,
-    max_steps: int = 64,
-) -> LimitCycles:
+def limit_cycles(params: RotorParams, Omega, *, options: HBOptions = HBOptions()) -> LimitCycles:
     """Every distinct non-trivial harmonic-balance limit cycle at each rotor speed.
 
     Args:
         params: ``RotorParams`` (N >= 3, linear geometry, identical blades; roll or roll_pitch),
-            optionally with leading batch axes on its leaves.
-        omega: rotor speed(s) [Hz], any shape broadcastable with the parameter batch.
-        seed_amplitudes: roll amplitudes theta_x0 [rad] to seed Newton at (values are dynamic,
-            the count is static).
-        n_modes: how many least-stable coupled multiblade modes seed (each at every amplitude).
-        max_branches: size of the trailing branch axis (static).
-        rtol, atol: Newton tolerances on the normalised unknowns; ``atol`` also bounds the
-            normalised residual max-norm of a reported root (dynamic: changing them never
-            recompiles).
-        max_steps: Newton iterations per seed (static).
+            optionally with leading batch axes on its leaves (``gr_jax.batching``).
+        Omega: rotor speed(s) [Hz], any shape broadcastable with the parameter batch.
+        options: ``HBOptions`` (seed amplitudes and modes, max_branches, Newton tolerances and
+            max_steps).
 
     Returns:
         ``LimitCycles``: fields ``batch + (max_branches,)``, ascending theta_x0, NaN-padded; with
         dry friction in the blades the smaller of two roots is typically the unstable threshold
         cycle, the larger the stable one (docs/model.md section 5). Stability is not computed here.
+        Raises ValueError naming the argument for shapes that do not broadcast.
     """
     check_rotor(params)
-    if max_branches < 1 or n_modes < 1 or max_steps < 1:
-        raise ValueError("max_branches, n_modes and max_steps must be >= 1")
-    log_seeds = jnp.log(_float(seed_amplitudes)).reshape(-1)
-    return _limit_cycles_core(params, _float(omega), log_seeds, _float(rtol), _float(atol),
-                              max_steps=int(max_steps), max_branches=int(max_branches), n_modes=int(n_modes))
+    _check_options(options, HBOptions)
+    log_seeds = jnp.log(_float(options.seed_amplitudes)).reshape(-1)
+    return _limit_cycles_core(params, _float(Omega), log_seeds, _float(options.rtol), _float(options.atol),
+                              max_steps=int(options.max_steps), max_branches=int(options.max_branches),
+                              n_modes=int(options.n_modes))
 
 
 @functools.partial(jax.jit, static_argnames=("max_steps",))
-def _solve_core(params, omega, y0, rtol, atol, *, max_steps):
-    return solve_point(params, omega, jax.lax.stop_gradient(y0), rtol, atol, max_steps)
+def _solve_core(params, Omega, y0, rtol, atol, *, max_steps):
+    point = lambda p, w, y: solve_point(p, w, jax.lax.stop_gradient(y), rtol, atol, max_steps)  # noqa: E731
+    return map_batch(point, params, Omega, y0, names=("Omega", "y0"), core_ndims=(0, 1))
 
 
 def solve_limit_cycle(
     params: RotorParams,
-    omega,
+    Omega,
     y0=None,
     *,
     theta_x0_seed=1.0,
     mode: int = 0,
-    rtol: float = 1e-10,
-    atol: float = 1e-10,
-    max_steps: int = 64,
+    options: HBOptions = HBOptions(),
 ) -> LimitCycle:
-    """One Newton solve of the harmonic balance at one rotor speed; differentiable.
+    """One Newton solve of the harmonic balance per rotor and rotor speed; differentiable.
 
     Args:
-        params: one (unbatched) ``RotorParams``; wrap in ``jax.vmap`` for batches.
-        omega: rotor speed [Hz].
-        y0: normalised seed (u, w, [z_c, z_s,] log theta_x0, lam); default ``linear_seed(params,
-            omega, theta_x0_seed, mode)``. Seeds are not differentiated.
-        rtol, atol, max_steps: as in ``limit_cycles``.
+        params: ``RotorParams``, optionally with leading batch axes (``gr_jax.batching``).
+        Omega: rotor speed [Hz] (leading axes broadcast with the rotor's).
+        y0: normalised seed (u, w, [z_c, z_s,] log theta_x0, lam), leading axes broadcast with
+            the batch; default ``linear_seed(params, Omega, theta_x0_seed, mode)``. Seeds are not
+            differentiated.
+        theta_x0_seed: roll amplitude [rad] of the default seed; mode: which least-stable mode.
+        options: ``HBOptions`` (rtol, atol and max_steps are used).
 
     Returns:
-        ``LimitCycle`` with scalar fields (NaN and converged=False when the root fails a check).
-        ``jax.grad`` of any field with respect to params' leaves or omega goes through the
-        implicit function theorem at the root (optimistix's ImplicitAdjoint), not through the
+        ``LimitCycle`` with fields of the batch shape (NaN and converged=False when the root fails
+        a check). ``jax.grad`` of any field with respect to params' leaves or Omega goes through
+        the implicit function theorem at the root (optimistix's ImplicitAdjoint), not through the
         Newton iterations.
     """
     check_rotor(params)
-    omega = _float(omega)
+    _check_options(options, HBOptions)
+    Omega = _float(Omega)
     if y0 is None:
-        y0 = linear_seed(params, omega, theta_x0_seed, mode)
-    return _solve_core(params, omega, _float(y0), _float(rtol), _float(atol), max_steps=int(max_steps))
+        y0 = linear_seed(params, Omega, theta_x0_seed, mode)
+    return _solve_core(params, Omega, _float(y0), _float(options.rtol), _float(options.atol),
+                       max_steps=int(options.max_steps))
 
 
 # --------------------------------------------------------------------------------------------
@@ -435,24 +498,24 @@ def _onset_residual(z, params):
 def _onset_point(params, ratios, rtol, atol, max_steps, max_onsets):
     n = hbm.num_unknowns(params)
     critical = params.P_x / (1.0 - jnp.minimum(params.nu0, 0.99))
-    omegas = jax.lax.stop_gradient(critical) * ratios
+    Omegas = jax.lax.stop_gradient(critical) * ratios
 
-    def one(omega_seed):
-        mode = mode_seeds(params, omega_seed, 1)[0]
-        z0 = jnp.concatenate([mode[: n - 2], mode[n - 1:], omega_seed[None]])
+    def one(Omega_seed):
+        mode = mode_seeds(params, Omega_seed, 1)[0]
+        z0 = jnp.concatenate([mode[: n - 2], mode[n - 1:], Omega_seed[None]])
         z, success, steps = _newton(_onset_residual, z0, params, rtol, atol, max_steps)
         res = jnp.max(jnp.abs(hbm.onset_residual(params, z)))
-        omega, lam = z[n - 1], z[n - 2]
-        valid = (success & jnp.all(jnp.isfinite(z)) & (omega > 0) & (lam > 0) & (lam < omega)
+        Omega, lam = z[n - 1], z[n - 2]
+        valid = (success & jnp.all(jnp.isfinite(z)) & (Omega > 0) & (lam > 0) & (lam < Omega)
                  & (res < atol))
         return z, valid, res, steps
 
-    z, valid, res, steps = jax.vmap(one)(omegas)
+    z, valid, res, steps = jax.vmap(one)(Omegas)
     keys = (z[:, n - 1] / critical)[:, None]
     index, filled, _ = _distinct(keys, valid, max_onsets)
     pick = lambda v: jnp.where(filled, v[index], jnp.nan)  # noqa: E731
     return HBOnset(
-        omega=pick(z[:, n - 1]),
+        Omega=pick(z[:, n - 1]),
         lam=pick(z[:, n - 2]),
         u=pick(z[:, 0]),
         w=pick(z[:, 1]),
@@ -465,34 +528,25 @@ def _onset_point(params, ratios, rtol, atol, max_steps, max_onsets):
 
 @functools.partial(jax.jit, static_argnames=("max_steps", "max_onsets"))
 def _onset_core(params, ratios, rtol, atol, *, max_steps, max_onsets):
-    shape = batch_shape(params)
-    flat = flatten_params(params, shape)
-    out = jax.vmap(lambda p: _onset_point(p, ratios, rtol, atol, max_steps, max_onsets))(flat)
-    return unflatten(out, shape)
+    return map_batch(lambda p: _onset_point(p, ratios, rtol, atol, max_steps, max_onsets), params)
 
 
-def hb_onset(
-    params: RotorParams,
-    *,
-    seed_ratios=DEFAULT_ONSET_SEED_RATIOS,
-    max_onsets: int = 4,
-    rtol: float = 1e-12,
-    atol: float = 1e-12,
-    max_steps: int = 64,
-) -> HBOnset:
+def hb_onset(params: RotorParams, *, options: HBOnsetOptions = HBOnsetOptions()) -> HBOnset:
     """Rotor speeds where the harmonic-balance limit-cycle amplitude goes to zero.
 
     Solves the theta_x0 -> 0 limit of the normalised equations (``models.harmonic_balance.
     onset_residual``) for (u, w, [z_c, z_s,] lam, Omega) together, by Newton from seeds at
-    ``seed_ratios`` x the Coleman critical speed P_x / (1 - nu0) (with the multiblade eigenvector
-    there). For a hydraulic damper these are the ends of the branch of limit cycles; they differ
-    slightly from the exact multiblade stability boundary because harmonic balance keeps only the
-    regressing whirl (docs/model.md section 6). Dry friction has no small-amplitude limit and is left
-    out (see ``onset_residual``).
+    ``options.seed_ratios`` x the Coleman critical speed P_x / (1 - nu0) (with the multiblade
+    eigenvector there). For a hydraulic damper these are the ends of the branch of limit cycles;
+    they differ slightly from the exact multiblade stability boundary because harmonic balance
+    keeps only the regressing whirl (docs/model.md section 6). Dry friction has no small-amplitude
+    limit and is left out (see ``onset_residual``).
 
-    Returns ``HBOnset`` with fields ``batch + (max_onsets,)``, ascending omega, NaN-padded.
+    params: ``RotorParams``, optionally batched (``gr_jax.batching``); options: ``HBOnsetOptions``.
+    Returns ``HBOnset`` with fields ``batch + (max_onsets,)``, ascending Omega, NaN-padded.
     """
     check_rotor(params)
-    ratios = _float(seed_ratios).reshape(-1)
-    return _onset_core(params, ratios, _float(rtol), _float(atol),
-                       max_steps=int(max_steps), max_onsets=int(max_onsets))
+    _check_options(options, HBOnsetOptions)
+    ratios = _float(options.seed_ratios).reshape(-1)
+    return _onset_core(params, ratios, _float(options.rtol), _float(options.atol),
+                       max_steps=int(options.max_steps), max_onsets=int(options.max_onsets))

@@ -9,12 +9,13 @@ differential, higher cyclic) are the isolated rotating blade.
 
 Units: the rates of the parameters are in Hz and used as angular rates, so an eigenvalue s has
 Im s = modal frequency [Hz] and Re s = growth rate [Hz] (amplitude ~ exp(2 pi Re(s) t), t in s).
-The rotor speed ``omega`` is in Hz throughout this module.
+The rotor speed ``Omega`` is in Hz throughout this module.
 
 Everything here is pure and jit-able; only Python structure (N, fuselage, and the static options
-``num``, ``max_bands``, ``max_iter`` of ``unstable_bands``) is static. Batches of parameters are
-handled with ``jax.vmap`` over a RotorParams whose leaves carry a leading batch axis. The
-eigenvalue solver (``jnp.linalg.eig``) runs on CPU only.
+``num``, ``max_bands``, ``max_iter`` of ``unstable_bands``) is static. Batches follow
+``gr_jax.batching``: a RotorParams with leading batch dimensions on its leaves, broadcast against
+those of ``Omega`` (or of ``Omega_min`` / ``Omega_max``); every result field carries the batch
+shape in front. The eigenvalue solver (``jnp.linalg.eig``) runs on CPU only.
 """
 
 from __future__ import annotations
@@ -26,15 +27,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..batching import map_batch
 from ..models.multiblade import coupled_dofs, coupled_state_matrix, reactionless_eigenvalues
 from ..parameters import RotorParams, require_cyclic_rotor
 
 _FLOAT = jnp.float64
 
 
-def _as_omega(omega) -> jax.Array:
+def _as_float(x) -> jax.Array:
     # A Python float would be static under eqx.filter_jit (one compile per value): make it an array.
-    return jnp.asarray(omega, dtype=_FLOAT)
+    return jnp.asarray(x, dtype=_FLOAT)
 
 
 def _sort_by_real_descending(eigenvalues: jax.Array) -> jax.Array:
@@ -47,28 +49,29 @@ def _sort_by_real_descending(eigenvalues: jax.Array) -> jax.Array:
 # Eigenvalues
 
 
-def _coupled_eig(params: RotorParams, omega):
-    return jnp.linalg.eig(coupled_state_matrix(params, omega))
+def _coupled_eig(params: RotorParams, Omega):
+    return jnp.linalg.eig(coupled_state_matrix(params, Omega))
 
 
-def coupled_eigenvalues(params: RotorParams, omega) -> jax.Array:
+def coupled_eigenvalues(params: RotorParams, Omega) -> jax.Array:
     """Eigenvalues [Hz] of the coupled cyclic-lag / fuselage block, sorted by real part descending.
 
-    params: any RotorParams with N >= 3 (only its viscous coefficients enter); omega: rotor
-    speed [Hz]. Returns 6 complex values for the roll fuselage, 8 for roll and pitch.
-    Raises ValueError for N < 3.
+    params: any RotorParams with N >= 3 (only its viscous coefficients enter); Omega: rotor
+    speed [Hz]. Returns 6 complex values for the roll fuselage, 8 for roll and pitch (after the
+    batch shape). Raises ValueError for N < 3.
     """
-    return linear_stability(params, omega).coupled_eigenvalues
+    return linear_stability(params, Omega).coupled_eigenvalues
 
 
-def multiblade_eigenvalues(params: RotorParams, omega) -> jax.Array:
+def multiblade_eigenvalues(params: RotorParams, Omega) -> jax.Array:
     """All 2 (N + 1) (roll) or 2 (N + 2) (roll and pitch) eigenvalues [Hz] of the linear system.
 
     The coupled block (``coupled_eigenvalues``) plus N - 2 reactionless blade modes, each the
     pair -n_b +/- sqrt(n_b^2 - nu0^2 Omega^2). Sorted by real part descending (conjugates: the
-    positive imaginary part first). omega: rotor speed [Hz]. Raises ValueError for N < 3.
+    positive imaginary part first). Omega: rotor speed [Hz]. Batched as ``linear_stability``
+    (the eigenvalues on the last axis). Raises ValueError for N < 3.
     """
-    return linear_stability(params, omega).eigenvalues
+    return linear_stability(params, Omega).eigenvalues
 
 
 # --------------------------------------------------------------------------------------------
@@ -84,7 +87,7 @@ def _critical_from_eig(eigenvalues, eigenvectors, n_dofs: int):
     return eigenvalues[k], (shape_q / shape_q[2]).at[2].set(1.0)
 
 
-def critical_mode(params: RotorParams, omega) -> tuple[jax.Array, jax.Array]:
+def critical_mode(params: RotorParams, Omega) -> tuple[jax.Array, jax.Array]:
     """The least-stable coupled mode: (eigenvalue [Hz], mode shape in multiblade dofs).
 
     Of the coupled block's eigenvalues with Im s >= 0, the one with the largest real part; its
@@ -96,9 +99,10 @@ def critical_mode(params: RotorParams, omega) -> tuple[jax.Array, jax.Array]:
     section 5 (theta_x0 = 1), xi~c = Re(q_hat[0]), xi~s = -Im(q_hat[0]) for the regressing
     whirl, which has q_hat[1] ~ 1j * q_hat[0]; theta_zc = Re(q_hat[3]), theta_zs = -Im(q_hat[3]).
     A mode with (almost) no roll content, e.g. a pure pitch mode of an anisotropic fuselage,
-    makes the scaling by theta_x ill-conditioned. Raises ValueError for N < 3.
+    makes the scaling by theta_x ill-conditioned. Omega: rotor speed [Hz]; batched as
+    ``linear_stability``. Raises ValueError for N < 3.
     """
-    result = linear_stability(params, omega)
+    result = linear_stability(params, Omega)
     return result.critical_eigenvalue, result.critical_mode
 
 
@@ -107,7 +111,8 @@ def critical_mode(params: RotorParams, omega) -> tuple[jax.Array, jax.Array]:
 
 
 class LinearStability(NamedTuple):
-    """Linear stability of the trivial solution at one rotor speed (rates in Hz).
+    """Linear stability of the trivial solution at one rotor speed (rates in Hz); for a batch
+    every field has the batch shape in front.
 
     Attributes:
         growth_rate: largest real part of all eigenvalues [Hz]; > 0 is ground resonance.
@@ -135,11 +140,11 @@ class LinearStability(NamedTuple):
 
 
 @eqx.filter_jit
-def _linear_stability(params: RotorParams, omega) -> LinearStability:
-    eigenvalues, eigenvectors = _coupled_eig(params, omega)
+def _linear_stability(params: RotorParams, Omega) -> LinearStability:
+    eigenvalues, eigenvectors = _coupled_eig(params, Omega)
     n_dofs = len(coupled_dofs(params))
     coupled = _sort_by_real_descending(eigenvalues)
-    blade = jnp.tile(reactionless_eigenvalues(params, omega), params.N - 2)
+    blade = jnp.tile(reactionless_eigenvalues(params, Omega), params.N - 2)
     all_eigenvalues = _sort_by_real_descending(jnp.concatenate([coupled, blade]))
     largest = jnp.real(all_eigenvalues[0])
     critical_eigenvalue, shape_q = _critical_from_eig(eigenvalues, eigenvectors, n_dofs)
@@ -155,19 +160,21 @@ def _linear_stability(params: RotorParams, omega) -> LinearStability:
     )
 
 
-def linear_stability(params: RotorParams, omega) -> LinearStability:
-    """Multiblade linear stability at rotor speed ``omega`` [Hz] (see ``LinearStability``).
+def linear_stability(params: RotorParams, Omega) -> LinearStability:
+    """Multiblade linear stability at rotor speed ``Omega`` [Hz] (see ``LinearStability``).
 
-    Pure and jit/vmap-able: vmap over a batch of parameters and/or rotor speeds.
-    Raises ValueError for N < 3 (use ``analyses.floquet`` for any N).
+    Batches (``gr_jax.batching``): params with leading batch dimensions, broadcast against those
+    of Omega; every field gets the batch shape in front. Pure and jit/vmap-able. Raises
+    ValueError for N < 3 (use ``analyses.floquet`` for any N) or shapes that do not broadcast.
     """
     require_cyclic_rotor(params, "the multiblade analysis")
-    return _linear_stability(params, _as_omega(omega))
+    return map_batch(_linear_stability, params, _as_float(Omega), names=("Omega",))
 
 
-def growth_rate(params: RotorParams, omega) -> jax.Array:
-    """Largest real part of the multiblade eigenvalues [Hz] at rotor speed ``omega`` [Hz]."""
-    return jnp.real(multiblade_eigenvalues(params, omega)[0])
+def growth_rate(params: RotorParams, Omega) -> jax.Array:
+    """Largest real part of the multiblade eigenvalues [Hz] at rotor speed ``Omega`` [Hz]
+    (batched as ``linear_stability``)."""
+    return jnp.real(multiblade_eigenvalues(params, Omega)[..., 0])
 
 
 # --------------------------------------------------------------------------------------------
@@ -181,7 +188,8 @@ class UnstableBands(NamedTuple):
         edges: (max_bands, 2) [lower, upper] edges [Hz], in increasing order, NaN-padded.
         count: number of bands found (at most max_bands).
         open_lower, open_upper: (max_bands,) bools: the band reaches the scan limit on that side
-            (the edge reported is then omega_min / omega_max itself, not a stability boundary).
+            (the edge reported is then Omega_min / Omega_max itself, not a stability boundary).
+    For a batch every field has the batch shape in front.
         edge_error: (max_bands, 2) bound on |edge - true boundary| [Hz] (half the final bisection
             bracket; 0 for a scan limit; NaN for padding).
         truncated: more than max_bands bands were found; only the first max_bands are reported.
@@ -195,16 +203,16 @@ class UnstableBands(NamedTuple):
     truncated: jax.Array
 
 
-def _growth_rate_core(params, omega):
-    eigenvalues, _ = _coupled_eig(params, omega)
+def _growth_rate_core(params, Omega):
+    eigenvalues, _ = _coupled_eig(params, Omega)
     # The N - 2 >= 1 reactionless pairs are all equal: one of them is enough for the maximum.
-    blade_max = jnp.max(jnp.real(reactionless_eigenvalues(params, omega)))
+    blade_max = jnp.max(jnp.real(reactionless_eigenvalues(params, Omega)))
     return jnp.maximum(jnp.max(jnp.real(eigenvalues)), blade_max)
 
 
 @eqx.filter_jit
-def _unstable_bands(params, omega_min, omega_max, xtol, threshold, num: int, max_bands: int, max_iter: int):
-    grid = jnp.linspace(omega_min, omega_max, num)
+def _unstable_bands(params, Omega_min, Omega_max, xtol, threshold, num: int, max_bands: int, max_iter: int):
+    grid = jnp.linspace(Omega_min, Omega_max, num)
     rates = jax.vmap(lambda w: _growth_rate_core(params, w))(grid)
     unstable = rates > threshold
     before = jnp.concatenate([jnp.zeros((1,), bool), unstable[:-1]])
@@ -256,9 +264,9 @@ def _unstable_bands(params, omega_min, omega_max, xtol, threshold, num: int, max
     )
 
 
-def unstable_bands(params: RotorParams, omega_min, omega_max, *, num: int = 201, xtol=1e-6,
+def unstable_bands(params: RotorParams, Omega_min, Omega_max, *, num: int = 201, xtol=1e-6,
                    threshold=0.0, max_bands: int = 4, max_iter: int = 64) -> UnstableBands:
-    """Rotor-speed bands [Hz] in [omega_min, omega_max] where the linear growth rate is > 0.
+    """Rotor-speed bands [Hz] in [Omega_min, Omega_max] where the linear growth rate is > 0.
 
     (More exactly, > ``threshold`` [Hz], default 0. An undamped system is marginal outside its
     band, growth rate +/-1e-16 of round-off, which would show as spurious bands: give it a small
@@ -271,18 +279,24 @@ def unstable_bands(params: RotorParams, omega_min, omega_max, *, num: int = 201,
     achieved bound), or ``max_iter`` halvings (64 reach float64 resolution from any bracket).
     A band that reaches a scan limit is reported with that limit as its edge and flagged in
     ``open_lower`` / ``open_upper``: widen the scan to find the true boundary. A band (or a
-    stable gap) narrower than the grid spacing (omega_max - omega_min) / (num - 1) can be missed.
+    stable gap) narrower than the grid spacing (Omega_max - Omega_min) / (num - 1) can be missed.
     More than ``max_bands`` bands sets ``truncated``. A NaN growth rate counts as stable.
 
     Static (recompile when changed): num, max_bands, max_iter and the structure of params.
-    Dynamic: the parameter values, omega_min, omega_max, xtol and threshold, so this vmaps over
-    parameter batches. Raises ValueError for N < 3, num < 2, max_bands < 1, or (concrete) omega_min >= omega_max.
+    Dynamic: the parameter values, Omega_min, Omega_max, xtol and threshold. Batches
+    (``gr_jax.batching``): params with leading batch dimensions, broadcast against those of
+    Omega_min and Omega_max. Raises ValueError for N < 3, num < 2, max_bands < 1, (concrete)
+    Omega_min >= Omega_max, or shapes that do not broadcast.
     """
     require_cyclic_rotor(params, "the multiblade analysis")
     if num < 2 or max_bands < 1 or max_iter < 0:
         raise ValueError(f"num: need num >= 2, max_bands >= 1, max_iter >= 0, got {num}, {max_bands}, {max_iter}")
-    concrete = not any(isinstance(x, jax.core.Tracer) for x in (omega_min, omega_max))
-    if concrete and not np.all(np.asarray(omega_min) < np.asarray(omega_max)):
-        raise ValueError(f"omega_min: the scan needs omega_min < omega_max, got {omega_min} and {omega_max}")
-    return _unstable_bands(params, _as_omega(omega_min), _as_omega(omega_max), _as_omega(xtol),
-                           _as_omega(threshold), int(num), int(max_bands), int(max_iter))
+    concrete = not any(isinstance(x, jax.core.Tracer) for x in (Omega_min, Omega_max))
+    if concrete and not np.all(np.asarray(Omega_min) < np.asarray(Omega_max)):
+        raise ValueError(f"Omega_min: the scan needs Omega_min < Omega_max, got {Omega_min} and {Omega_max}")
+    xtol, threshold = _as_float(xtol), _as_float(threshold)
+
+    def point(p, lo, hi):
+        return _unstable_bands(p, lo, hi, xtol, threshold, int(num), int(max_bands), int(max_iter))
+
+    return map_batch(point, params, _as_float(Omega_min), _as_float(Omega_max), names=("Omega_min", "Omega_max"))

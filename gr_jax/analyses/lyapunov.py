@@ -50,16 +50,14 @@ import jax.numpy as jnp
 
 from ..models.equations_of_motion import initial_state, rotating_frame_rhs
 from ..parameters import RotorParams, in_seconds
-from .status import STATUS_NAN, STATUS_SETTLED, STATUS_UNBOUNDED
+from ..results import LYAPUNOV
 
 TWO_PI = 2.0 * math.pi
 
-#: The outcome codes of ``analyses.status``: the record was integrated (ok, the code of a settled
+#: The outcome codes of ``results.LYAPUNOV``: the record was integrated (ok, the code of a settled
 #: simulation); an angle (lag or fuselage; position components) exceeded ``bound`` (unbounded:
 #: exponent set to NaN); a non-finite state or tangent (nan).
-STATUS_OK = STATUS_SETTLED
-#: (code, name) of each outcome, as ``/lyapunov/status`` stores them.
-LYAPUNOV_STATUS = ((STATUS_OK, "ok"), (STATUS_UNBOUNDED, "unbounded"), (STATUS_NAN, "nan"))
+STATUS_OK, STATUS_UNBOUNDED, STATUS_NAN = LYAPUNOV.ok, LYAPUNOV.unbounded, LYAPUNOV.nan
 
 
 class LyapunovResult(NamedTuple):

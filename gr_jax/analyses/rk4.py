@@ -49,7 +49,9 @@ from ..models.equations_of_motion import (
     fuselage_accelerations,
 )
 from ..parameters import RotorParams
-from .status import STATUS_NAN, STATUS_SETTLED, STATUS_UNBOUNDED
+from ..results import INTEGRATION
+
+STATUS_NAN, STATUS_SETTLED, STATUS_UNBOUNDED = INTEGRATION.nan, INTEGRATION.settled, INTEGRATION.unbounded
 
 #: Steps between fresh sin / cos evaluations of the azimuth (rotations in between).
 ANCHOR_INTERVAL = 32

@@ -7,17 +7,19 @@ and a large stable one that it then grows to. This module measures that threshol
 integration and compares it with harmonic balance.
 
 Entry points (all float64, jit- and vmap-friendly; parameter batches are leading axes on the
-leaves of ``RotorParams``, as in ``harmonic_balance.limit_cycles``):
+leaves of ``RotorParams``, broadcast against those of Omega, as ``gr_jax.batching`` describes):
 
-- ``hb_threshold(params, omega)``: the harmonic-balance threshold, the smallest of two or more
+- ``hb_threshold(params, Omega)``: the harmonic-balance threshold, the smallest of two or more
   non-trivial limit cycles (``HBThreshold``).
-- ``disturbance_threshold(params, omega, ...)``: the smallest disturbance that sends the rotor to
-  the large cycle, by bisection on time integration (``DisturbanceThreshold``).
-- ``basin_map(params, disturbances, omega=..., m_db=...)``: outcome over a grid of disturbance
+- ``disturbance_threshold(params, Omega, options=ThresholdOptions(...))``: the smallest
+  disturbance that sends the rotor to the large cycle, by bisection on time integration
+  (``DisturbanceThreshold``).
+- ``basin_map(params, disturbances, Omega=..., m_db=...)``: outcome over a grid of disturbance
   sizes x rotor speeds (or x blade friction m_db), the threshold and the unstable cycle's
   amplitude per column, the HB threshold overlaid, and a per-column "harmonic balance applies"
   flag (``BasinMap``).
-- ``outcome(summary, scale)``: the classification of one trajectory (``OUTCOME_*`` codes).
+- ``outcome(summary, scale)``: the classification of one trajectory (``results.OUTCOME`` codes;
+  a threshold search's status is a ``results.THRESHOLD`` code).
 
 Disturbance shapes (``SHAPES``), both linear in the disturbance size ``a`` [rad], which is
 always the initial roll angle theta_x(0):
@@ -32,7 +34,7 @@ always the initial roll angle theta_x(0):
 Outcome rule (``outcome``). From the final window of ``time_integration.simulate`` with fuselage
 amplitude A = max(theta_x, theta_z amplitude), the threshold-cycle scale s [rad] and the
 amplitude b of the stable state below it (0 for rest): GROWS if the trajectory passed
-``options.bound`` (UNBOUNDED) or A >= grow_factor s; DECAYS if A <= b + decay_fraction (s - b);
+the integration options' ``bound`` (UNBOUNDED) or A >= grow_factor s; DECAYS if A <= b + decay_fraction (s - b);
 UNDECIDED between (still near the unstable cycle at t_end); FAILED for a solver failure or NaN.
 s and b come from harmonic balance (``hb_threshold``) where it has a threshold cycle; elsewhere
 s is the disturbance size a and b = 0. With dry friction, decaying trajectories are at ~1e-9 rad
@@ -55,6 +57,7 @@ the state in rad/s (as in ``time_integration``).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import equinox as eqx
@@ -63,7 +66,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..models.equations_of_motion import state_size
+from ..batching import batch_shape, flatten_params, unflatten
 from ..parameters import RotorParams, linearized
+from ..results import OUTCOME, THRESHOLD
 from . import harmonic_balance as hb
 from . import time_integration as ti
 from .linear import growth_rate
@@ -72,20 +77,11 @@ TWO_PI = 2.0 * np.pi
 
 SHAPES = ("roll", "cycle")
 
-OUTCOME_DECAYS = 0
-OUTCOME_GROWS = 1
-OUTCOME_UNDECIDED = 2
-OUTCOME_FAILED = 3
-#: Name of each outcome code, indexed by the code.
-OUTCOME_NAMES = ("decays", "grows", "undecided", "failed")
-
-THRESHOLD_FOUND = 0
-THRESHOLD_ALWAYS_DECAYS = 1  #: even the upper end of the range does not grow
-THRESHOLD_ALWAYS_GROWS = 2   #: even the lower end of the range grows
-THRESHOLD_NO_CYCLE = 3       #: shape='cycle' but harmonic balance has no threshold cycle
-THRESHOLD_FAILED = 4         #: a simulation at an end of the range failed (solver / NaN)
-#: Name of each threshold status code, indexed by the code.
-THRESHOLD_STATUS_NAMES = ("found", "always_decays", "always_grows", "no_cycle", "failed")
+# The codes of ``results.OUTCOME`` (one trajectory) and ``results.THRESHOLD`` (a search).
+OUTCOME_DECAYS, OUTCOME_GROWS, OUTCOME_UNDECIDED, OUTCOME_FAILED = (
+    OUTCOME.decays, OUTCOME.grows, OUTCOME.undecided, OUTCOME.failed)
+THRESHOLD_FOUND, THRESHOLD_ALWAYS_DECAYS, THRESHOLD_ALWAYS_GROWS, THRESHOLD_NO_CYCLE, THRESHOLD_FAILED = (
+    THRESHOLD.found, THRESHOLD.always_decays, THRESHOLD.always_grows, THRESHOLD.no_cycle, THRESHOLD.failed)
 
 #: Harmonic balance "applies" in a column of a basin map when the time-domain unstable cycle
 #: (``DisturbanceThreshold.edge_amplitude``) is within this relative distance of the HB
@@ -104,6 +100,59 @@ THRESHOLD_OPTIONS = ti.IntegrationOptions(t_end=100.0, window=20.0, sign_smoothi
 
 def _float(x):
     return jnp.asarray(x, dtype=jnp.result_type(float))
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
+
+
+class ThresholdOptions(eqx.Module):
+    """Settings of a disturbance-threshold search (``disturbance_threshold``, ``basin_map``).
+
+    Attributes:
+        lower, upper: the range of disturbance sizes theta_x(0) [rad], 0 < lower < upper
+            (dynamic; arrays broadcast with the batch).
+        n_bisect: bisection steps (a traced loop count: changing it does not recompile).
+        shape: the disturbance shape, 'roll' or 'cycle' (static).
+        decay_fraction, grow_factor: the outcome rule's thresholds (dynamic; see ``outcome``).
+        edge: also measure the amplitude of the unstable cycle that the bracket's trajectories
+            shadow (``DisturbanceThreshold.edge_amplitude``; two more solves with histories;
+            static). It needs a narrow bracket: n_bisect >~ 20 for a range ratio upper / lower ~ 5.
+        integration: the ``IntegrationOptions`` of every trajectory (default ``THRESHOLD_OPTIONS``).
+
+    Immutable; concrete values are checked on construction (ValueError naming the field).
+    """
+
+    lower: float = 0.05
+    upper: float = 2.0
+    n_bisect: int = 8
+    shape: str = eqx.field(static=True, default="roll")
+    decay_fraction: float = 0.5
+    grow_factor: float = 2.0
+    edge: bool = eqx.field(static=True, default=False)
+    integration: ti.IntegrationOptions = THRESHOLD_OPTIONS
+
+    def __check_init__(self):
+        if self.shape not in SHAPES:
+            raise ValueError(f"shape: unknown disturbance shape {self.shape!r}; expected one of {', '.join(SHAPES)}")
+        n = self.n_bisect
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise ValueError(f"n_bisect: must be an integer >= 0, got {n!r}")
+        if not isinstance(self.edge, bool):
+            raise ValueError(f"edge: must be True or False, got {self.edge!r}")
+        if not isinstance(self.integration, ti.IntegrationOptions):
+            raise ValueError(f"integration: expected IntegrationOptions, got {type(self.integration).__name__}")
+        for name in ("lower", "upper", "decay_fraction", "grow_factor"):
+            value = getattr(self, name)
+            if _is_number(value) and not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
+        if _is_number(self.lower) and _is_number(self.upper) and not self.lower < self.upper:
+            raise ValueError(f"upper: the range needs lower < upper, got {self.lower!r} and {self.upper!r}")
+
+
+#: The settings of ``basin_map``: 26 bisection steps narrow a range ratio of 40 to ~6e-8, which
+#: the edge amplitude needs.
+BASIN_OPTIONS = ThresholdOptions(n_bisect=26, edge=True)
 
 
 # --------------------------------------------------------------------------------------------
@@ -146,8 +195,8 @@ class DisturbanceThreshold(eqx.Module):
             status is THRESHOLD_FOUND.
         lower, upper: the final bracket [rad]: the largest size tried that did not grow and the
             smallest that grew (the initial range when status is not FOUND).
-        status: ``THRESHOLD_*`` code (``THRESHOLD_STATUS_NAMES``).
-        outcome_lower, outcome_upper: outcome codes at the final bracket's ends.
+        status: a ``results.THRESHOLD`` code.
+        outcome_lower, outcome_upper: ``results.OUTCOME`` codes at the final bracket's ends.
         n_undecided: bisection evaluations (ends included) whose outcome was UNDECIDED (counted as
             "did not grow"); > 0 means t_end was short for trajectories that close to threshold.
         n_failed: evaluations that FAILED (counted as "did not grow").
@@ -179,12 +228,12 @@ class BasinMap(eqx.Module):
 
     Attributes:
         disturbances: disturbance sizes theta_x(0) [rad], shape (n_d,).
-        omega: rotor speed of each column [Hz], shape (n_c,).
+        Omega: rotor speed of each column [Hz], shape (n_c,).
         m_db: blade dry-friction coefficient of each column (scaled m_db~, Hz^2), shape (n_c,).
-        outcome: ``OUTCOME_*`` code per grid point, shape (n_d, n_c).
+        outcome: ``results.OUTCOME`` code per grid point, shape (n_d, n_c).
         final_amplitude: fuselage amplitude of the final window [rad] (NaN when UNBOUNDED),
             shape (n_d, n_c).
-        status: ``time_integration`` status per grid point, shape (n_d, n_c).
+        status: ``results.INTEGRATION`` code per grid point, shape (n_d, n_c).
         threshold: ``DisturbanceThreshold`` per column with the map's shape, with the saddle
             cycle's amplitude (``edge_amplitude``), shape (n_c,).
         hb: ``HBThreshold`` per column, shape (n_c,).
@@ -198,7 +247,7 @@ class BasinMap(eqx.Module):
     """
 
     disturbances: jax.Array
-    omega: jax.Array
+    Omega: jax.Array
     m_db: jax.Array
     outcome: jax.Array
     final_amplitude: jax.Array
@@ -264,20 +313,18 @@ def _hb_from_cycles(cycles: hb.LimitCycles, rest_stable) -> HBThreshold:
     )
 
 
-def rest_is_stable(params: RotorParams, omega):
+def rest_is_stable(params: RotorParams, Omega):
     """Whether the rest state is stable: friction at rest in the blades (``FRICTION_AT_REST``),
-    or a negative linear growth rate (multiblade, viscous part only) at ``omega`` [Hz]."""
+    or a negative linear growth rate (multiblade, viscous part only) at ``Omega`` [Hz].
+    Batched as ``gr_jax.batching`` describes."""
+    Omega = _float(Omega)
     if params.blade_damper in FRICTION_AT_REST:
-        return jnp.ones(hb.batch_shape(params, _float(omega)), dtype=bool)
-    omega = _float(omega)
-    shape = hb.batch_shape(params, omega)
-    flat = hb.flatten_params(linearized(params), shape)
-    rate = jax.vmap(growth_rate)(flat, jnp.broadcast_to(omega, shape).reshape(-1))
-    return (rate < 0).reshape(shape)
+        return jnp.ones(batch_shape(params, Omega=Omega), dtype=bool)
+    return growth_rate(linearized(params), Omega) < 0
 
 
-def hb_threshold(params: RotorParams, omega, **limit_cycle_options) -> HBThreshold:
-    """The harmonic-balance threshold at rotor speed(s) ``omega`` [Hz].
+def hb_threshold(params: RotorParams, Omega, *, options: hb.HBOptions = hb.HBOptions()) -> HBThreshold:
+    """The harmonic-balance threshold at rotor speed(s) ``Omega`` [Hz].
 
     From every branch of ``harmonic_balance.limit_cycles`` (ascending theta_x0). Where the rest
     state is stable (``rest_is_stable``: friction at rest in the blades, or outside the linear
@@ -286,12 +333,12 @@ def hb_threshold(params: RotorParams, omega, **limit_cycle_options) -> HBThresho
     unstable (the combined damper is hydraulic below its knee, so a small stable cycle grows out
     of rest) the threshold is the second largest cycle, the one below the large stable cycle
     (it exists when >= 2 cycles are found). Stability of the cycles is not computed: this is the
-    alternation stable / unstable of branches ordered by amplitude. Extra keyword arguments go
-    to ``limit_cycles`` (e.g. more ``seed_amplitudes`` where branches are missed). Batches as
-    ``limit_cycles``.
+    alternation stable / unstable of branches ordered by amplitude. ``options`` are those of
+    ``limit_cycles`` (``HBOptions``: e.g. more ``seed_amplitudes`` where branches are missed).
+    Batches as ``limit_cycles``.
     """
-    cycles = hb.limit_cycles(params, _float(omega), **limit_cycle_options)
-    return _hb_from_cycles(cycles, rest_is_stable(params, omega))
+    cycles = hb.limit_cycles(params, _float(Omega), options=options)
+    return _hb_from_cycles(cycles, rest_is_stable(params, Omega))
 
 
 def roll_state(params: RotorParams):
@@ -299,16 +346,16 @@ def roll_state(params: RotorParams):
     return jnp.zeros(state_size(params), dtype=jnp.result_type(float)).at[params.N].set(1.0)
 
 
-def cycle_state(params: RotorParams, omega, cycle: HBThreshold):
+def cycle_state(params: RotorParams, Omega, cycle: HBThreshold):
     """State of the HB threshold cycle at t = 0 divided by its theta_x0 (theta_x(0) = 1 rad).
 
-    omega [Hz]; cycle: an unbatched ``HBThreshold`` (or ``LimitCycle``-like: fields theta_x0,
+    Omega [Hz]; cycle: an unbatched ``HBThreshold`` (or ``LimitCycle``-like: fields theta_x0,
     xi0, phi0, lam, theta_zc, theta_zs). Layout of ``equations_of_motion``; rates in rad/s.
     NaN where the cycle does not exist.
     """
     N = params.N
     arg = TWO_PI * jnp.arange(N) / N + cycle.phi0
-    P = _float(omega) - cycle.lam
+    P = _float(Omega) - cycle.lam
     xi = cycle.xi0 * jnp.sin(arg)
     xid = TWO_PI * P * cycle.xi0 * jnp.cos(arg)
     one = jnp.ones_like(cycle.theta_x0)
@@ -321,25 +368,21 @@ def cycle_state(params: RotorParams, omega, cycle: HBThreshold):
     return jnp.concatenate([q, qd]) / cycle.theta_x0
 
 
-def _unit_state(params, omega, cycle, shape):
+def _unit_state(params, Omega, cycle, shape):
     if shape == "roll":
         return roll_state(params)
-    return cycle_state(params, omega, cycle)
+    return cycle_state(params, Omega, cycle)
 
 
 # --------------------------------------------------------------------------------------------
 # Bisection (one column; vmapped over columns: each step is one batched simulate)
 
 
-def _check(params: RotorParams, shape: str, options: ti.IntegrationOptions, n_bisect) -> None:
+def _check(params: RotorParams, options: ThresholdOptions) -> None:
     if not isinstance(params, RotorParams):
         raise TypeError(f"params: expected RotorParams, got {type(params).__name__}")
-    if shape not in SHAPES:
-        raise ValueError(f"shape: unknown disturbance shape {shape!r}; expected one of {', '.join(SHAPES)}")
-    if not isinstance(options, ti.IntegrationOptions):
-        raise TypeError(f"options: expected IntegrationOptions, got {type(options).__name__}")
-    if isinstance(n_bisect, bool) or not isinstance(n_bisect, (int, np.integer)) or n_bisect < 0:
-        raise ValueError(f"n_bisect: must be an integer >= 0, got {n_bisect!r}")
+    if not isinstance(options, ThresholdOptions):
+        raise TypeError(f"options: expected ThresholdOptions, got {type(options).__name__}")
 
 
 def _classify(summary, sizes, hb_scale, hb_below, decay_fraction, grow_factor):
@@ -357,7 +400,7 @@ EDGE_SAMPLES_PER_BLOCK = 128
 EDGE_AGREEMENT = 0.01
 
 
-def _edge_amplitude(params, omega, y_unit, lo, hi, options):
+def _edge_amplitude(params, Omega, y_unit, lo, hi, options):
     """Amplitude of the saddle cycle between the outcomes, from the bracket's two trajectories.
 
     Trajectories started just below and just above the threshold both approach the unstable
@@ -374,7 +417,7 @@ def _edge_amplitude(params, omega, y_unit, lo, hi, options):
     N = params.N
 
     def blocks(a):
-        h = ti.simulate_history(params, omega, ts, y0=a * y_unit, options=options)
+        h = ti.simulate_history(params, Omega, ts, y0=a * y_unit, options=options)
         fus = jnp.abs(h.ys[:, N:N + 1 + int(params.pitch)])
         amp = jnp.max(fus, axis=-1).reshape(n_blocks, m)
         return jax.vmap(ti.peak_amplitude)(amp)
@@ -389,7 +432,7 @@ def _edge_amplitude(params, omega, y_unit, lo, hi, options):
     return jnp.where(n_used >= 2, value, jnp.nan), n_used
 
 
-def _bisect_column(params, omega, y_unit, hb_scale, hb_below, lower, upper, decay_fraction, grow_factor,
+def _bisect_column(params, Omega, y_unit, hb_scale, hb_below, lower, upper, decay_fraction, grow_factor,
                    n_bisect, *, options, edge):
     lower, upper = _float(lower), _float(upper)
 
@@ -399,7 +442,7 @@ def _bisect_column(params, omega, y_unit, hb_scale, hb_below, lower, upper, deca
         lo, hi, out_lo, out_hi, n_und, n_fail = carry
         bracketed = (out_lo != OUTCOME_GROWS) & (out_hi == OUTCOME_GROWS)
         a = jnp.where(i == 0, lower, jnp.where(i == 1, upper, jnp.sqrt(lo * hi)))  # geometric
-        s = ti.simulate(params, omega, 0.0, y0=a * y_unit, options=options)
+        s = ti.simulate(params, Omega, 0.0, y0=a * y_unit, options=options)
         c = _classify(s, a, hb_scale, hb_below, decay_fraction, grow_factor)
         grows = c == OUTCOME_GROWS
         move = (i >= 2) & bracketed  # outside a bracket the loop still runs (vmap) but changes nothing
@@ -425,7 +468,7 @@ def _bisect_column(params, omega, y_unit, hb_scale, hb_below, lower, upper, deca
     status = jnp.where(no_cycle, THRESHOLD_NO_CYCLE, status).astype(jnp.int32)
     found = status == THRESHOLD_FOUND
     if edge:
-        edge_amp, edge_blocks = _edge_amplitude(params, omega, y_unit, lo, hi, options)
+        edge_amp, edge_blocks = _edge_amplitude(params, Omega, y_unit, lo, hi, options)
         edge_amp = jnp.where(found, edge_amp, jnp.nan)
         edge_blocks = jnp.where(found, edge_blocks, 0)
     else:
@@ -438,83 +481,71 @@ def _bisect_column(params, omega, y_unit, hb_scale, hb_below, lower, upper, deca
 
 
 @functools.partial(jax.jit, static_argnames=("shape",))
-def _column_inputs(params, omega, hb_result: HBThreshold, shape):
+def _column_inputs(params, Omega, hb_result: HBThreshold, shape):
     """Unit disturbance states (n_c, state), outcome scales and below-amplitudes (n_c,) of a flat
     column batch (NaN scale where HB has no threshold: ``outcome`` then uses the disturbance)."""
     def one(p, w, h):
         return (_unit_state(p, w, h, shape), jnp.where(h.exists, h.theta_x0, jnp.nan),
                 jnp.where(h.exists, h.below_theta_x0, 0.0))
 
-    return jax.vmap(one)(params, omega, hb_result)
+    return jax.vmap(one)(params, Omega, hb_result)
 
 
 @functools.partial(jax.jit, static_argnames=("options", "edge"))
-def _threshold_core(params, omega, y_unit, scale, below, lower, upper, decay_fraction, grow_factor, n_bisect, *,
+def _threshold_core(params, Omega, y_unit, scale, below, lower, upper, decay_fraction, grow_factor, n_bisect, *,
                     options, edge):
     def column(p, w, y, sc, bl, lo, hi):
         return _bisect_column(p, w, y, sc, bl, lo, hi, decay_fraction, grow_factor, n_bisect,
                               options=options, edge=edge)
 
-    return jax.vmap(column)(params, omega, y_unit, scale, below, lower, upper)
+    return jax.vmap(column)(params, Omega, y_unit, scale, below, lower, upper)
 
 
 def disturbance_threshold(
     params: RotorParams,
-    omega,
+    Omega,
     *,
-    lower=0.05,
-    upper=2.0,
-    n_bisect: int = 8,
-    options: ti.IntegrationOptions = THRESHOLD_OPTIONS,
-    shape: str = "roll",
-    decay_fraction=0.5,
-    grow_factor=2.0,
+    options: ThresholdOptions = ThresholdOptions(),
     hb_result: HBThreshold | None = None,
-    edge: bool = False,
 ) -> DisturbanceThreshold:
     """The smallest disturbance theta_x(0) [rad] that sends the rotor to the large cycle.
 
-    Bisection (geometric mid-points, ``n_bisect`` steps, so the bracket shrinks to
+    Bisection (geometric mid-points, ``options.n_bisect`` steps, so the bracket shrinks to
     (upper / lower)^(2^-n_bisect) in ratio) on ``time_integration.simulate`` from
-    a * (unit disturbance of ``shape``: 'roll' or 'cycle', see the module docstring), with the
-    ``outcome`` rule: a disturbance "grows" when its outcome is GROWS; DECAYS, UNDECIDED and
+    a * (unit disturbance of ``options.shape``: 'roll' or 'cycle', see the module docstring), with
+    the ``outcome`` rule: a disturbance "grows" when its outcome is GROWS; DECAYS, UNDECIDED and
     FAILED count as not growing (UNDECIDED and FAILED are counted in the result).
 
     Args:
         params: ``RotorParams``, optionally with leading batch axes on its leaves (broadcast with
-            omega, lower and upper); every column is bisected in the same batched solve.
-        omega: rotor speed(s) [Hz].
-        lower, upper: the range of disturbance sizes [rad], 0 < lower < upper.
-        n_bisect: bisection steps (a traced loop count: changing it does not recompile).
-        options: ``IntegrationOptions`` (static); the default ``THRESHOLD_OPTIONS``.
-        shape: 'roll' or 'cycle'.
-        decay_fraction, grow_factor: the outcome rule's thresholds.
+            Omega, options.lower and options.upper; ``gr_jax.batching``); every column is
+            bisected in the same batched solve.
+        Omega: rotor speed(s) [Hz].
+        options: ``ThresholdOptions`` (range, steps, shape, outcome rule, edge, integration).
         hb_result: the ``hb_threshold`` of these columns, if already computed (it sets the
             outcome scale and, for shape='cycle', the disturbance shape).
-        edge: also measure the amplitude of the unstable cycle that the bracket's trajectories
-            shadow (``edge_amplitude``; two more solves with histories; static). It needs a
-            narrow bracket: n_bisect >~ 20 for a range ratio upper / lower ~ 5.
 
     Returns:
-        ``DisturbanceThreshold`` with fields of the batch shape. status ALWAYS_GROWS / ALWAYS_DECAYS
-        when the range holds no change of outcome, NO_CYCLE for shape='cycle' without an HB
-        threshold cycle, FAILED when an end's simulation failed.
+        ``DisturbanceThreshold`` with fields of the batch shape; ``status`` a ``results.THRESHOLD``
+        code: always_grows / always_decays when the range holds no change of outcome, no_cycle
+        for shape='cycle' without an HB threshold cycle, failed when an end's simulation failed.
     """
-    _check(params, shape, options, n_bisect)
-    omega, lower, upper = _float(omega), _float(lower), _float(upper)
+    _check(params, options)
+    shape = options.shape
+    Omega, lower, upper = _float(Omega), _float(options.lower), _float(options.upper)
     if hb_result is None:
-        hb_result = hb_threshold(params, omega)
-    bshape = hb.batch_shape(params, omega, lower, upper, hb_result.theta_x0)
+        hb_result = hb_threshold(params, Omega)
+    bshape = batch_shape(params, Omega=Omega, lower=lower, upper=upper, hb_result=hb_result.theta_x0)
     size = int(np.prod(bshape, dtype=int))
-    flat = hb.flatten_params(params, bshape)
+    flat = flatten_params(params, bshape)
     b = lambda x: jnp.broadcast_to(x, bshape).reshape((size,))
     hb_flat = jax.tree_util.tree_map(b, hb_result)
-    omega_flat = b(omega)
-    y_unit, scale, below = _column_inputs(flat, omega_flat, hb_flat, shape)
-    out = _threshold_core(flat, omega_flat, y_unit, scale, below, b(lower), b(upper), _float(decay_fraction),
-                          _float(grow_factor), jnp.asarray(int(n_bisect), jnp.int32), options=options,
-                          edge=bool(edge))
-    out = hb.unflatten(out, bshape)
+    Omega_flat = b(Omega)
+    y_unit, scale, below = _column_inputs(flat, Omega_flat, hb_flat, shape)
+    out = _threshold_core(flat, Omega_flat, y_unit, scale, below, b(lower), b(upper), _float(options.decay_fraction),
+                          _float(options.grow_factor), jnp.asarray(int(options.n_bisect), jnp.int32),
+                          options=options.integration, edge=bool(options.edge))
+    out = unflatten(out, bshape)
     return DisturbanceThreshold(**{f: getattr(out, f) for f in DisturbanceThreshold.__dataclass_fields__
                                    if f != "shape"}, shape=shape)
 
@@ -524,67 +555,63 @@ def disturbance_threshold(
 
 
 @functools.partial(jax.jit, static_argnames=("options",))
-def _grid_core(params, omega, y_unit, scale, below, disturbances, decay_fraction, grow_factor, *, options):
+def _grid_core(params, Omega, y_unit, scale, below, disturbances, decay_fraction, grow_factor, *, options):
     def point(p, w, y, sc, bl, a):
         s = ti.simulate(p, w, 0.0, y0=a * y, options=options)
         return _classify(s, a, sc, bl, decay_fraction, grow_factor), fuselage_amplitude(s), s.status
 
     # vmap over columns of a vmap over disturbances: one batched solve of the whole grid.
     column = lambda p, w, y, sc, bl: jax.vmap(lambda a: point(p, w, y, sc, bl, a))(disturbances)
-    code, amplitude, status = jax.vmap(column)(params, omega, y_unit, scale, below)
+    code, amplitude, status = jax.vmap(column)(params, Omega, y_unit, scale, below)
     return code.T, amplitude.T, status.T
 
 
-def _columns(params: RotorParams, omega, m_db):
-    """Column batch: params with leading axis n_c (m_db replaced when given), omega (n_c,)."""
+def _columns(params: RotorParams, Omega, m_db):
+    """Column batch: params with leading axis n_c (m_db replaced when given), Omega (n_c,)."""
     if jnp.ndim(params.nu0) != 0:
-        raise ValueError("params: basin_map takes one rotor (scalar coefficients); give the columns through omega / m_db")
-    omega = jnp.atleast_1d(_float(omega))
-    if omega.ndim != 1:
-        raise ValueError(f"omega: expected a scalar or a 1-D array of column values, got shape {tuple(omega.shape)}")
+        raise ValueError("params: basin_map takes one rotor (scalar coefficients); give the columns through Omega / m_db")
+    Omega = jnp.atleast_1d(_float(Omega))
+    if Omega.ndim != 1:
+        raise ValueError(f"Omega: expected a scalar or a 1-D array of column values, got shape {tuple(Omega.shape)}")
     if m_db is None:
-        n = omega.shape[0]
+        n = Omega.shape[0]
         batch = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), params)
-        return batch, omega, jnp.broadcast_to(params.m_db[0], (n,))
+        return batch, Omega, jnp.broadcast_to(params.m_db[0], (n,))
     if not params.uses("m_db"):
-        raise ValueError(f"m_db: blade_damper={params.blade_damper!r} does not use m_db; map over omega instead")
+        raise ValueError(f"m_db: blade_damper={params.blade_damper!r} does not use m_db; map over Omega instead")
     m_db = jnp.atleast_1d(_float(m_db))
     if m_db.ndim != 1:
         raise ValueError(f"m_db: expected a scalar or a 1-D array of column values, got shape {tuple(m_db.shape)}")
-    n = int(np.broadcast_shapes(m_db.shape, omega.shape)[0])
-    omega, m_db = jnp.broadcast_to(omega, (n,)), jnp.broadcast_to(m_db, (n,))
+    try:
+        n = int(np.broadcast_shapes(m_db.shape, Omega.shape)[0])
+    except ValueError:
+        raise ValueError(f"m_db: shape {tuple(m_db.shape)} does not broadcast with Omega's {tuple(Omega.shape)}") from None
+    Omega, m_db = jnp.broadcast_to(Omega, (n,)), jnp.broadcast_to(m_db, (n,))
     batch = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), params)
     batch = eqx.tree_at(lambda p: p.m_db, batch, jnp.broadcast_to(m_db[:, None], (n, params.N)))
-    return batch, omega, m_db
+    return batch, Omega, m_db
 
 
 def basin_map(
     params: RotorParams,
     disturbances,
     *,
-    omega,
+    Omega,
     m_db=None,
-    shape: str = "roll",
-    lower=0.05,
-    upper=2.0,
-    n_bisect: int = 26,
-    options: ti.IntegrationOptions = THRESHOLD_OPTIONS,
-    decay_fraction=0.5,
-    grow_factor=2.0,
+    options: ThresholdOptions = BASIN_OPTIONS,
 ) -> BasinMap:
     """Outcome of time integration over (disturbance size, rotor speed) or (size, m_db).
 
     Args:
         params: one rotor (``RotorParams`` without batch axes).
         disturbances: disturbance sizes theta_x(0) [rad], 1-D.
-        omega: rotor speed [Hz], a scalar or one per column (1-D).
+        Omega: rotor speed [Hz], a scalar or one per column (1-D).
         m_db: blade dry-friction coefficient m_db~ [Hz^2], None (keep params') or one per column
-            (1-D; broadcast with omega). Needs a damper law that uses m_db.
-        shape: disturbance shape of the map, 'roll' or 'cycle'.
-        lower, upper, n_bisect: range and steps of the per-column threshold bisection
-            (``disturbance_threshold``, with ``edge=True``); the default 26 steps narrow a range
-            ratio of 40 to ~6e-8, which the edge amplitude needs.
-        options, decay_fraction, grow_factor: as in ``disturbance_threshold``.
+            (1-D; broadcast with Omega). Needs a damper law that uses m_db.
+        options: ``ThresholdOptions`` of the map (its shape, integration and outcome rule) and of
+            the per-column threshold bisection (``disturbance_threshold``, always with
+            ``edge=True``); the default ``BASIN_OPTIONS`` takes 26 steps, which narrow a range
+            ratio of 40 to ~6e-8, as the edge amplitude needs.
 
     Returns a ``BasinMap``: the grid outcome is one batched solve of every point; each bisection
     step is one batched solve of every column. Harmonic balance "applies" in a column when the
@@ -592,22 +619,23 @@ def basin_map(
     shape) is within ``HB_AGREEMENT`` (10 %) of the HB threshold cycle. The disturbance threshold
     itself is not the criterion: it depends on the shape of the disturbance (docs/thresholds.md).
     """
-    _check(params, shape, options, n_bisect)
+    _check(params, options)
+    shape = options.shape
     disturbances = _float(disturbances)
     if disturbances.ndim != 1:
         raise ValueError(f"disturbances: expected a 1-D array of sizes [rad], got shape {tuple(disturbances.shape)}")
-    batch, omega_c, m_db_c = _columns(params, omega, m_db)
-    hb_result = hb_threshold(batch, omega_c)
-    y_unit, scale, below = _column_inputs(batch, omega_c, hb_result, shape)
-    code, amplitude, status = _grid_core(batch, omega_c, y_unit, scale, below, disturbances, _float(decay_fraction),
-                                         _float(grow_factor), options=options)
-    threshold = disturbance_threshold(batch, omega_c, shape=shape, lower=lower, upper=upper, n_bisect=n_bisect,
-                                      options=options, decay_fraction=decay_fraction, grow_factor=grow_factor,
-                                      hb_result=hb_result, edge=True)
+    batch, Omega_c, m_db_c = _columns(params, Omega, m_db)
+    hb_result = hb_threshold(batch, Omega_c)
+    y_unit, scale, below = _column_inputs(batch, Omega_c, hb_result, shape)
+    code, amplitude, status = _grid_core(batch, Omega_c, y_unit, scale, below, disturbances,
+                                         _float(options.decay_fraction), _float(options.grow_factor),
+                                         options=options.integration)
+    threshold = disturbance_threshold(batch, Omega_c, options=dataclasses.replace(options, edge=True),
+                                      hb_result=hb_result)
     rel_threshold = threshold.threshold / hb_result.theta_x0 - 1.0
     rel = threshold.edge_amplitude / hb_result.theta_x0 - 1.0
     applies = jnp.isfinite(rel) & (jnp.abs(rel) <= HB_AGREEMENT)
-    return BasinMap(disturbances=disturbances, omega=omega_c, m_db=m_db_c, outcome=code,
+    return BasinMap(disturbances=disturbances, Omega=Omega_c, m_db=m_db_c, outcome=code,
                     final_amplitude=amplitude, status=status, threshold=threshold, hb=hb_result,
                     threshold_relative_difference=rel_threshold, hb_relative_difference=rel,
                     hb_applies=applies, shape=shape)

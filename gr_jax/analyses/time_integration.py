@@ -13,7 +13,7 @@ Units: rotor speed in Hz as everywhere in gr_jax; the equations are integrated i
 (``parameters.in_seconds``), so times, the step dt and the sign-smoothing width (rad/s of the
 state's rates; the blade rate is the scaled xi~') are in seconds. Frequencies come back in Hz.
 
-Status codes (``SimulationSummary.status``; ``analyses.status.STATUS_NAMES[code]``):
+Status codes (``SimulationSummary.status``; ``results.INTEGRATION``):
 
     0 SETTLED         integrated to t_end; the amplitude of the second half of the window is
                       within growth_tolerance of the first half (a limit cycle, or at rest:
@@ -55,17 +55,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..batching import map_batch
 from ..models.equations_of_motion import initial_state, rotating_frame_rhs, state_size
 from ..parameters import PARAMETER_NAMES, RotorParams, in_seconds
 from . import rk4 as _rk4
-from .status import (
-    STATUS_DECAYING,
-    STATUS_GROWING,
-    STATUS_NAN,
-    STATUS_SETTLED,
-    STATUS_SOLVER_FAILURE,
-    STATUS_UNBOUNDED,
-)
+from ..results import INTEGRATION
+
+# The outcome codes of ``results.INTEGRATION`` (the module docstring gives their meaning here).
+STATUS_SETTLED, STATUS_GROWING, STATUS_DECAYING = INTEGRATION.settled, INTEGRATION.growing, INTEGRATION.decaying
+STATUS_UNBOUNDED, STATUS_SOLVER_FAILURE, STATUS_NAN = INTEGRATION.unbounded, INTEGRATION.solver_failure, INTEGRATION.nan
 
 TWO_PI = 2.0 * math.pi
 
@@ -221,7 +219,7 @@ class IntegrationOptions(eqx.Module):
 class SimulationSummary(NamedTuple):
     """Summary of one trajectory's final window (leading batch axes under vmap).
 
-    status: int32 status code (module docstring, ``analyses.status.STATUS_NAMES``).
+    status: int32 status code (module docstring, ``results.INTEGRATION``).
     theta_x_amplitude: max |theta_x| over the window [rad], peak refined by a parabola.
     theta_z_amplitude: the same for pitch [rad]; 0 for the roll-only fuselage.
     lag_amplitude: (N,) max |xi~_k| per blade (scaled lag angle, kappa xi) [rad].
@@ -253,8 +251,9 @@ class SimulationSummary(NamedTuple):
     sign_smoothing: jax.Array
 
 
-class History(NamedTuple):
-    """State at the requested times (``simulate_history``).
+class TimeHistory(NamedTuple):
+    """State at the requested times (``simulate_history``); for a batch every field has the batch
+    shape in front.
 
     ts: (n,) times [s]. ys: (n, state_size) states, layout of ``equations_of_motion``.
     theta_x, theta_z: (n,) fuselage angles [rad] (theta_z = 0 for the roll-only fuselage).
@@ -371,9 +370,6 @@ def _check_inputs(params: RotorParams, options: IntegrationOptions) -> None:
         raise TypeError(f"params: expected RotorParams, got {type(params).__name__}")
     if not isinstance(options, IntegrationOptions):
         raise TypeError(f"options: expected IntegrationOptions, got {type(options).__name__}")
-    if jnp.ndim(params.nu0) != 0 or jnp.ndim(params.sigma) != 1:
-        raise ValueError(f"params: expected one rotor (scalar coefficients, per-blade ones of shape (N,)), got nu0 of "
-                         f"shape {jnp.shape(params.nu0)}; map a batch of RotorParams with jax.vmap")
     if params.N < 2:
         raise ValueError(f"N: time integration needs N >= 2 blades, got N={params.N} (a single blade leaves "
                          f"an unbalanced rotor force on the hub that this model omits)")
@@ -479,37 +475,72 @@ def _history_core(params, omega_hz, y0, ts, numbers, static):
     return ys, status, t_final, num_steps
 
 
-def simulate(params: RotorParams, omega_hz, theta_x0, theta_z0=0.0, *, xi0=None, y0=None,
+def _point_arguments(params: RotorParams, Omega, theta_x0, theta_z0, xi0, y0):
+    """The per-point arrays of ``simulate`` / ``simulate_history`` for ``map_batch``: (arrays,
+    names, trailing dims per point, which of xi0 / y0 are given)."""
+    f = lambda x: jnp.asarray(x, dtype=jnp.result_type(float))  # noqa: E731
+    arrays, names, core = [f(Omega), f(theta_x0), f(theta_z0)], ["Omega", "theta_x0", "theta_z0"], [0, 0, 0]
+    if xi0 is not None:
+        xi0 = f(xi0)
+        arrays.append(xi0), names.append("xi0"), core.append(min(xi0.ndim, 1))
+        if xi0.ndim and xi0.shape[-1] != params.N:
+            raise ValueError(f"xi0: per-blade values need a trailing dimension of {params.N} (N), got shape "
+                             f"{tuple(xi0.shape)}")
+    if y0 is not None:
+        y0 = f(y0)
+        if y0.ndim < 1 or y0.shape[-1] != state_size(params):
+            raise ValueError(f"y0: expected states of shape (..., {state_size(params)}), got {tuple(y0.shape)}")
+        arrays.append(y0), names.append("y0"), core.append(1)
+    return arrays, tuple(names), tuple(core), (xi0 is not None, y0 is not None)
+
+
+def _unpack(rest, given):
+    rest = list(rest)
+    xi0 = rest.pop(0) if given[0] else None
+    y0 = rest.pop(0) if given[1] else None
+    return xi0, y0
+
+
+def simulate(params: RotorParams, Omega, theta_x0, theta_z0=0.0, *, xi0=None, y0=None,
              options: IntegrationOptions = IntegrationOptions()) -> SimulationSummary:
     """Integrate the rotating-frame equations from a disturbance and summarise the final window.
 
     Args:
         params: the rotor (rates in Hz, as everywhere; converted to seconds here). Any N >= 2,
             damper law, geometry and fuselage; per-blade damper coefficients allowed.
-        omega_hz: rotor speed Omega [Hz].
+        Omega: rotor speed [Hz].
         theta_x0, theta_z0: initial roll and pitch angles [rad] (the rest of the state at rest;
             theta_z0 is ignored for the roll-only fuselage).
-        xi0: optional initial scaled lag angles xi~_k [rad], scalar or (N,).
-        y0: optional full initial state (layout of ``equations_of_motion``; rates in rad/s);
-            replaces theta_x0, theta_z0 and xi0.
+        xi0: optional initial scaled lag angles xi~_k [rad], scalar or with a trailing (N,).
+        y0: optional full initial state (layout of ``equations_of_motion``; rates in rad/s), with
+            a trailing (state_size,); replaces theta_x0, theta_z0 and xi0.
         options: ``IntegrationOptions``.
 
-    Returns a ``SimulationSummary``; failures are status codes, never exceptions. jit- and
-    vmap-able over params, omega_hz, theta_x0, theta_z0, xi0 and y0.
+    Batches (``gr_jax.batching``): params with leading batch dimensions, broadcast against the
+    leading dimensions of Omega, theta_x0, theta_z0, xi0 and y0; every field gets the batch shape
+    in front (one vmapped solve). Returns a ``SimulationSummary``; failures are status codes
+    (``results.INTEGRATION``), never exceptions. jit- and vmap-able.
     """
     _check_inputs(params, options)
-    omega_hz, y0 = _prepare(params, omega_hz, theta_x0, theta_z0, xi0, y0)
-    return _simulate_core(params, omega_hz, y0, options._numbers(), options._static())
+    arrays, names, core, given = _point_arguments(params, Omega, theta_x0, theta_z0, xi0, y0)
+    numbers, static = options._numbers(), options._static()
+
+    def point(p, w, tx, tz, *rest):
+        w, y = _prepare(p, w, tx, tz, *_unpack(rest, given))
+        return _simulate_core(p, w, y, numbers, static)
+
+    return map_batch(point, params, *arrays, names=names, core_ndims=core)
 
 
-def simulate_history(params: RotorParams, omega_hz, ts, theta_x0=0.0, theta_z0=0.0, *, xi0=None, y0=None,
-                     options: IntegrationOptions = IntegrationOptions()) -> History:
+def simulate_history(params: RotorParams, Omega, ts, theta_x0=0.0, theta_z0=0.0, *, xi0=None, y0=None,
+                     options: IntegrationOptions = IntegrationOptions()) -> TimeHistory:
     """The trajectory of ``simulate`` at the requested times ``ts`` [s] (integrated from 0 to ts[-1]).
 
-    ts: increasing times >= 0 (its length is static). The options' method, tolerances, dt,
-    max_steps, sign_smoothing and bound apply; t_end, window, n_samples, growth_tolerance and
-    rest_amplitude do not (the integration ends at ts[-1]; no growth judgement is made).
-    Returns a ``History``.
+    ts: increasing times >= 0 (its length is static), shared by a batch. The options' method,
+    tolerances, dt, max_steps, sign_smoothing and bound apply; t_end, window, n_samples,
+    growth_tolerance and rest_amplitude do not (the integration ends at ts[-1]; no growth
+    judgement is made). Omega [Hz] and the initial state as in ``simulate``, batched the same way.
+    Returns a ``TimeHistory``.
     """
     _check_inputs(params, options)
     ts = jnp.asarray(ts, dtype=jnp.result_type(float))
@@ -522,9 +553,15 @@ def simulate_history(params: RotorParams, omega_hz, ts, theta_x0=0.0, theta_z0=0
     if options.dt is not None and not isinstance(ts, jax.core.Tracer) and float(ts[-1]) / options.dt > options.max_steps:
         raise ValueError(f"max_steps: dt={options.dt!r} needs {math.ceil(float(ts[-1]) / options.dt)} steps to reach "
                          f"ts[-1]={float(ts[-1])!r}, more than max_steps={options.max_steps}")
-    omega_hz, y0 = _prepare(params, omega_hz, theta_x0, theta_z0, xi0, y0)
-    ys, status, t_final, num_steps = _history_core(params, omega_hz, y0, ts, options._numbers(), options._static())
-    N = params.N
-    th_z = ys[:, N + 1] if params.pitch else jnp.zeros_like(ys[:, N])
-    return History(ts=ts, ys=ys, theta_x=ys[:, N], theta_z=th_z, xi=ys[:, :N], status=status,
-                   t_final=t_final, num_steps=num_steps)
+    arrays, names, core, given = _point_arguments(params, Omega, theta_x0, theta_z0, xi0, y0)
+    numbers, static = options._numbers(), options._static()
+
+    def point(p, w, tx, tz, *rest):
+        w, y = _prepare(p, w, tx, tz, *_unpack(rest, given))
+        ys, status, t_final, num_steps = _history_core(p, w, y, ts, numbers, static)
+        N = p.N
+        th_z = ys[:, N + 1] if p.pitch else jnp.zeros_like(ys[:, N])
+        return TimeHistory(ts=ts, ys=ys, theta_x=ys[:, N], theta_z=th_z, xi=ys[:, :N], status=status,
+                           t_final=t_final, num_steps=num_steps)
+
+    return map_batch(point, params, *arrays, names=names, core_ndims=core)

@@ -11,6 +11,7 @@ import numpy as np
 from matplotlib import colormaps
 from matplotlib.figure import Figure
 
+from ..results import INTEGRATION
 from .data import SweepData
 
 #: More values than this on the curve axis: an evenly spaced subset is drawn, and the legend says so.
@@ -41,8 +42,8 @@ NAMES = {
 SETTLED_STATUS = ("settled", "decaying")
 #: Time-integration outcomes that mean the motion was still growing or left the bound.
 GROWING_STATUS = ("growing", "unbounded")
-DEFAULT_ODE_STATUS = {0: "settled", 1: "growing", 2: "decaying", 3: "unbounded",
-                      4: "solver_failure", 5: "nan"}
+#: Names of the ode/status codes for a file without flag attributes (``results.INTEGRATION``).
+DEFAULT_ODE_STATUS = dict(INTEGRATION)
 
 
 def unit_suffix(unit: str) -> str:

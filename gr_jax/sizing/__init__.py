@@ -23,7 +23,7 @@ from .objectives import smooth_max_pnorm as smooth_max_pnorm
 from .objectives import smooth_min_pnorm as smooth_min_pnorm
 from .objectives import SMOOTHED as SMOOTHED
 from .optimizer import DEFAULT_OPTIMIZER as DEFAULT_OPTIMIZER
-from .optimizer import History as History
+from .optimizer import SizingHistory as SizingHistory
 from .optimizer import Sharpness as Sharpness
 from .optimizer import smoothing_gaps as smoothing_gaps
 from .optimizer import SizingProblem as SizingProblem

@@ -30,7 +30,7 @@ import yaml
 
 from ..analyses import thresholds as th
 from ..analyses import time_integration as ti
-from ..analyses.harmonic_balance import limit_cycles
+from ..analyses.harmonic_balance import HBOptions, limit_cycles
 from .objectives import HB_QUANTITIES, apply_design, growth_rates
 
 #: Relative tolerance of the time-integration confirmation of a constraint: one harmonic
@@ -53,7 +53,7 @@ def design_curves(params, speeds, design, hb_options=None) -> dict[str, np.ndarr
     speeds = jnp.asarray(speeds)
     out: dict[str, np.ndarray] = {}
     if rotor.N >= 3 and rotor.geometry == "linear":
-        cycles = limit_cycles(rotor, speeds, **(hb_options or {}))
+        cycles = limit_cycles(rotor, speeds, options=HBOptions(**(hb_options or {})))
         b = cycles.branches
         found = np.asarray(b.converged)
         out["theta_x0"] = np.where(found, np.asarray(b.theta_x0), np.nan)
@@ -111,7 +111,7 @@ def time_integration_check(params, speeds, design, constraints, *, curves=None, 
         out["Omega"] = np.asarray(speeds)[idx]
         if idx.size:
             # The largest cycle per chosen speed, as the initial state (theta_x(0) = theta_x0).
-            cycles = limit_cycles(rotor, jnp.asarray(out["Omega"]), **(hb_options or {}))
+            cycles = limit_cycles(rotor, jnp.asarray(out["Omega"]), options=HBOptions(**(hb_options or {})))
             last = jnp.clip(cycles.n_branches - 1, 0, None)
             rows = jnp.arange(last.shape[0])
             pick = lambda v: v[rows, last]  # noqa: E731  (the largest branch; v may have trailing dims)
@@ -136,7 +136,7 @@ def time_integration_check(params, speeds, design, constraints, *, curves=None, 
     if "disturbance_threshold" in constraints:
         sense, limit = constraints["disturbance_threshold"]
         settings = {k: v for k, v in (disturbance or {}).items() if k in ("lower", "upper")}
-        found = th.disturbance_threshold(rotor, jnp.asarray(points), shape="roll", n_bisect=24, **settings)
+        found = th.disturbance_threshold(rotor, jnp.asarray(points), options=th.ThresholdOptions(n_bisect=24, **settings))
         status = np.asarray(found.status)
         value = np.where(status == th.THRESHOLD_FOUND, np.asarray(found.threshold),
                          np.where(status == th.THRESHOLD_ALWAYS_DECAYS, np.asarray(found.upper), np.nan))

@@ -86,8 +86,8 @@ No bracket: if even ``lower`` grows, status ALWAYS_GROWS and threshold = lower; 
 gradient with respect to params and omega is exactly 0 (the value is the range end: its
 derivative with respect to that end is 1). Gradients are never NaN.
 
-Status codes are those of ``analyses.thresholds`` (FOUND 0, ALWAYS_DECAYS 1, ALWAYS_GROWS 2,
-FAILED 4; names in ``STATUS_NAMES``).
+Status codes are those of ``results.THRESHOLD`` (found 0, always_decays 1, always_grows 2,
+failed 4).
 
 Fine structure in omega: a_T(omega) is smooth but wiggles on a scale of ~1e-3 Hz (the rotor's
 phase at T moves by 2 pi T = 250 rad per Hz): at 1.78 Hz a central difference of step h in omega
@@ -111,6 +111,7 @@ import numpy as np
 from ..analyses import thresholds as th
 from ..analyses import time_integration as ti
 from ..parameters import RotorParams
+from ..results import THRESHOLD
 
 TWO_PI = 2.0 * math.pi
 
@@ -120,12 +121,10 @@ TWO_PI = 2.0 * math.pi
 DISTURBANCE_OPTIONS = ti.IntegrationOptions(t_end=40.0, window=4.0, method="tsit5", dt=0.01, sign_smoothing=0.01,
                                             bound=10.0, n_samples=65, max_steps=4_100)
 
-STATUS_FOUND = th.THRESHOLD_FOUND
-STATUS_ALWAYS_DECAYS = th.THRESHOLD_ALWAYS_DECAYS
-STATUS_ALWAYS_GROWS = th.THRESHOLD_ALWAYS_GROWS
-STATUS_FAILED = th.THRESHOLD_FAILED
-#: Name of each status code (those of ``analyses.thresholds``), indexed by the code.
-STATUS_NAMES = th.THRESHOLD_STATUS_NAMES
+STATUS_FOUND = THRESHOLD.found
+STATUS_ALWAYS_DECAYS = THRESHOLD.always_decays
+STATUS_ALWAYS_GROWS = THRESHOLD.always_grows
+STATUS_FAILED = THRESHOLD.failed
 _SEARCHING = -1
 
 #: Largest dt * lambda of a stuck friction damper accepted (Tsit5's real stability limit is 3.51).
@@ -144,7 +143,7 @@ class RollThreshold(NamedTuple):
 
     threshold: the finite-horizon threshold a_T [rad of theta_x(0)] (FOUND); ``lower`` for
         ALWAYS_GROWS, ``upper`` for ALWAYS_DECAYS, NaN for FAILED. Differentiable (custom VJP).
-    status: int32 code (``STATUS_NAMES``).
+    status: int32 code (``results.THRESHOLD``).
     bracket_lower, bracket_upper: the final bracket [rad] (diagnostic; no derivative).
     n_solves: trajectories integrated by the forward search (diagnostic).
     """
@@ -184,7 +183,7 @@ def _trapezoid_weights(n: int) -> np.ndarray:
 def roll_response(params: RotorParams, omega, a, ts, options: ti.IntegrationOptions):
     """A_T = sqrt(2) * RMS of theta_x over the window ``ts`` (trapezoid) from theta_x(0) = a.
 
-    Returns (A_T [rad], ``History.status``). A_T is inf when the trajectory passed the bound
+    Returns (A_T [rad], ``TimeHistory.status``). A_T is inf when the trajectory passed the bound
     (the samples after the stop are inf). Smooth in (a, params, omega) with a constant step.
     Jitted so that ``ts`` is always traced inside (``simulate_history`` checks concrete times
     with ``float(ts[-1])``, which fails on a concrete array under someone else's trace).

@@ -17,8 +17,7 @@ from typing import TextIO
 
 import numpy as np
 
-from ..analyses import thresholds as th
-from ..analyses.status import STATUS_NAMES
+from ..results import INTEGRATION, OUTCOME, THRESHOLD
 from ..storage.sizing_file import Dataset, check_output, write_sizing_file
 from . import checks
 from .config import SizingSpec
@@ -110,9 +109,9 @@ def run_sizing(spec: SizingSpec, *, output: str | None = None, overwrite: bool =
     return SizingReport(path=path, result=result, check=check, seconds=time.perf_counter() - t0)
 
 
-def _codes(names) -> str:
-    """'0 settled, 1 growing, ...' from a tuple of status names indexed by code."""
-    return ", ".join(f"{code} {name}" for code, name in enumerate(names))
+def _codes(codes) -> str:
+    """'0 settled, 1 growing, ...' from a ``results.ResultCodes``."""
+    return codes.describe()
 
 
 def _design_datasets(spec: SizingSpec, values: dict[str, float]) -> dict:
@@ -193,14 +192,14 @@ def _record(spec, problem, result: SizingResult, gaps, curves, check) -> dict:
             "Omega": ("Hz", "rotor speeds integrated (from the largest harmonic-balance cycle)"),
             "roll_amplitude": ("rad", "settled roll amplitude by time integration"),
             "lag_deg": ("deg", "settled physical lag amplitude by time integration (largest blade)"),
-            "status": ("1", f"time-integration status ({_codes(STATUS_NAMES)})"),
+            "status": ("1", f"time-integration status ({_codes(INTEGRATION)})"),
             "hb_roll_amplitude": ("rad", "harmonic-balance roll amplitude at the same speeds"),
             "hb_lag_deg": ("deg", "harmonic-balance lag amplitude at the same speeds"),
             "points": ("Hz", "operating points"),
             "threshold": ("rad", "roll disturbance threshold by bisection on the outcome of time integration"),
-            "threshold_status": ("1", f"threshold status ({_codes(th.THRESHOLD_STATUS_NAMES)}; always_decays: "
+            "threshold_status": ("1", f"threshold status ({_codes(THRESHOLD)}; always_decays: "
                                       "the threshold is above the range)"),
-            "limit_outcome": ("1", f"outcome of the limit disturbance itself ({_codes(th.OUTCOME_NAMES)})"),
+            "limit_outcome": ("1", f"outcome of the limit disturbance itself ({_codes(OUTCOME)})"),
         }
         for key, (units, what) in descriptions.items():
             if key in c:

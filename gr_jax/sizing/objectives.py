@@ -34,7 +34,7 @@ from collections.abc import Mapping
 import jax
 import jax.numpy as jnp
 
-from ..analyses.harmonic_balance import limit_cycles
+from ..analyses.harmonic_balance import HBOptions, limit_cycles
 from ..models.multiblade import coupled_state_matrix
 from ..parameters import PARAMETER_NAMES, RotorParams, require_cyclic_rotor
 from .disturbance import roll_disturbance_threshold
@@ -116,7 +116,7 @@ def limit_cycle_amplitudes(params: RotorParams, omega, **hb_options):
     Over every branch ``limit_cycles`` finds at each speed, the largest theta_x0 and the largest
     xi0 / kappa (in degrees); 0 where there is no limit cycle. Shapes ``omega.shape``.
     """
-    cycles = limit_cycles(params, omega, **hb_options)
+    cycles = limit_cycles(params, omega, options=HBOptions(**hb_options))
     found = cycles.branches.converged
     # NaN-safe: the padded entries are replaced before any arithmetic, so their cotangent is 0.
     roll = jnp.where(found, cycles.branches.theta_x0, 0.0)

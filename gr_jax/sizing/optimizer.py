@@ -203,7 +203,7 @@ def sizing_problem(
 # Results
 
 
-class History(NamedTuple):
+class SizingHistory(NamedTuple):
     """Per iteration (rows): scaled objective f, scaled constraints g (n_iter, m), design values
     (n_iter, n), scaled variables z, KKT residual, penalty mu, multipliers lam (n_iter, m),
     whether a multiplier update happened after that iteration, the problem's scalar outputs
@@ -224,15 +224,15 @@ class History(NamedTuple):
     beta: np.ndarray
 
 
-def _concatenate(histories: list[History]) -> History:
+def _concatenate(histories: list[SizingHistory]) -> SizingHistory:
     fields = {}
-    for k in History._fields:
+    for k in SizingHistory._fields:
         if k == "quantities":
             names = histories[0].quantities.keys()
             fields[k] = {n: np.concatenate([h.quantities[n] for h in histories]) for n in names}
         else:
             fields[k] = np.concatenate([getattr(h, k) for h in histories])
-    return History(**fields)
+    return SizingHistory(**fields)
 
 
 class SizingResult(NamedTuple):
@@ -244,7 +244,7 @@ class SizingResult(NamedTuple):
         quantities: the problem's auxiliary output at z (for sizing: every ``QUANTITIES`` value).
         multipliers: Lagrange multipliers of g (scaled problem).
         residual: first-order residual at z; converged: residual < tol; iterations: count.
-        history: ``History``.
+        history: ``SizingHistory``.
     """
 
     z: np.ndarray
@@ -256,7 +256,7 @@ class SizingResult(NamedTuple):
     residual: float
     converged: bool
     iterations: int
-    history: History
+    history: SizingHistory
 
 
 # --------------------------------------------------------------------------------------------
@@ -350,7 +350,7 @@ def minimize_augmented_lagrangian(
     lam = jnp.zeros(g_shape, dtype=f64) if multipliers is None else jnp.asarray(multipliers, f64).reshape(g_shape)
     mu = float(penalty)
     state = optimizer.init(z)
-    rows: dict[str, list] = {k: [] for k in History._fields}
+    rows: dict[str, list] = {k: [] for k in SizingHistory._fields}
     scalars: dict[str, list] = {}
     inner, previous_violation = 0, math.inf
     converged = False
@@ -369,7 +369,7 @@ def minimize_augmented_lagrangian(
         record = {"objective": float(f), "constraints": np.asarray(g), "design": design_row, "z": np.asarray(z),
                   "residual": residual, "penalty": mu, "multipliers": np.asarray(lam_hat), "multiplier_update": update,
                   "quantities": quantities}
-        for k in History._fields[:8]:
+        for k in SizingHistory._fields[:8]:
             rows[k].append(record[k])
         for name, number in quantities.items():
             scalars.setdefault(name, []).append(number)
@@ -390,7 +390,7 @@ def minimize_augmented_lagrangian(
         z, state = _step(fun, optimizer, z, state, args, lam, jnp.asarray(mu, f64), value, grad, lower, upper)
         inner += 1
     n_rows = len(rows["residual"])
-    history = History(**{k: np.asarray(rows[k]) for k in History._fields[:8]},
+    history = SizingHistory(**{k: np.asarray(rows[k]) for k in SizingHistory._fields[:8]},
                       quantities={k: np.asarray(v) for k, v in scalars.items()},
                       stage=np.zeros(n_rows, np.int32), p=np.full(n_rows, np.nan), beta=np.full(n_rows, np.nan))
     last = n_rows - 1

@@ -17,9 +17,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..analyses.continuation import END_REASONS, ContinuationOptions, limit_cycle_branch
-from ..analyses.harmonic_balance import limit_cycles
+from ..analyses.continuation import ContinuationOptions, limit_cycle_branch
+from ..analyses.harmonic_balance import HBOptions, limit_cycles
 from ..parameters import PARAMETER_NAMES
+from ..results import CONTINUATION
 from .spec import SweepSpec
 
 #: Blade dampers whose limit cycles grow from zero amplitude at an onset.
@@ -55,16 +56,17 @@ def branch_columns(spec: SweepSpec) -> dict:
                 p, "Omega", interval=(lo, hi), onset=i, options=options))(batch))
     else:
         omega0 = float(settings.get("start", 0.5 * (lo + hi)))
-        seeds = limit_cycles(batch, jnp.full(values.shape, omega0), max_branches=MAX_SEEDS)
+        seeds = limit_cycles(batch, jnp.full(values.shape, omega0), options=HBOptions(max_branches=MAX_SEEDS))
         for b in range(MAX_SEEDS):
             y = seeds.branches.y[:, b]
             for direction in (-1.0, 1.0):
                 runs.append(jax.vmap(lambda p, yy, d=direction: limit_cycle_branch(
-                    p, "Omega", interval=(lo, hi), omega=omega0, start=yy, direction=d, options=options))(batch, y))
+                    p, "Omega", interval=(lo, hi), Omega=omega0, start=yy, direction=d, options=options))(batch, y))
     stack = lambda name: np.stack([np.asarray(getattr(r, name)) for r in runs], axis=1)  # noqa: E731
     out = {name: stack(name) for name in FIELDS}
-    for name in ("fold_parameter", "fold_theta_x0", "fold_lam", "fold_converged", "n_points", "n_folds", "end_reason"):
+    for name in ("fold_parameter", "fold_theta_x0", "fold_lam", "fold_converged", "n_points", "n_folds"):
         out[name] = stack(name)
+    out["end_reason"] = stack("status")
     # An empty start (no onset in range, no seed solution) leaves NaN rows: keep them, flagged
     # by n_points = 0, so the branch axis has a fixed size.
     valid = out["converged"].astype(bool)
@@ -111,8 +113,7 @@ def write_branches(spec: SweepSpec, sweep_file) -> None:
         "fold_converged": ("1", "1 where the fold was located"),
         "n_points": ("1", "points on each branch"),
         "n_folds": ("1", "folds found on each branch"),
-        "end_reason": ("1", "why the branch ended (bound: at an onset, amplitude 0): " + ", ".join(
-            f"{i} {n}" for i, n in enumerate(END_REASONS))),
+        "end_reason": ("1", "why the branch ended (bound: at an onset, amplitude 0): " + CONTINUATION.describe()),
     }
     for name, value in curves.items():
         array = np.asarray(value)

@@ -36,13 +36,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..analyses.harmonic_balance import limit_cycles
+from ..analyses.harmonic_balance import HBOptions, limit_cycles
 from ..analyses.linear import linear_stability
-from ..analyses.lyapunov import LYAPUNOV_STATUS, largest_lyapunov
+from ..analyses.lyapunov import largest_lyapunov
 from ..analyses.spectrum import FIG7_LINE_NAMES, response_lines
-from ..analyses.status import STATUS_NAMES
 from ..analyses.time_integration import simulate, simulate_history
 from ..parameters import PARAMETER_NAMES
+from ..results import INTEGRATION, LYAPUNOV
 from ..storage import ResultField, flag_attrs
 from . import regimes
 from .spec import LYAPUNOV_DEFAULTS, SweepSpec, integration_options
@@ -122,7 +122,7 @@ def result_fields(spec: SweepSpec) -> list[Field]:
             Field("ode/inter_blade_phase", "f8", blade, "rad", "phase of blade k+1 minus blade k", np.nan),
             Field("ode/growth_ratio", "f8", (), "1", "amplitude of the window's second half over its first half", np.nan),
             Field("ode/status", "i1", (), "1", "outcome of the time integration", -1,
-                  tuple(enumerate(STATUS_NAMES))),
+                  tuple(INTEGRATION)),
         ]
         if pitch:
             fields.append(Field("ode/theta_z_amp", "f8", (), "rad", "max |theta_z| over the final window", np.nan))
@@ -147,7 +147,7 @@ def result_fields(spec: SweepSpec) -> list[Field]:
                   "Fig. 7 lines found in the roll spectrum: " + ", ".join(FIG7_LINE_NAMES), 255),
             Field("lyapunov/max_angle", "f8", (), "rad", "largest |angle| (scaled lag or fuselage) over the record", np.nan),
             Field("lyapunov/status", "i1", (), "1", "outcome of the tangent integration", -1,
-                  LYAPUNOV_STATUS),
+                  tuple(LYAPUNOV)),
         ]
     fields.append(Field("map/regime", "i1", (), "1", regimes.DESCRIPTION, -1, regimes.FLAGS))
     return fields
@@ -260,6 +260,7 @@ def _point_function(spec: SweepSpec) -> Callable:
     lyapunov = analyses.get("lyapunov")
     if "hb" in analyses:
         hb.setdefault("max_branches", DEFAULT_MAX_BRANCHES)
+    hb_options = HBOptions(**hb) if "hb" in analyses else None
     times = history_times(spec) if ode is not None and "history" in ode else None
 
     def point(base, values: dict[str, jax.Array]) -> dict[str, jax.Array]:
@@ -273,7 +274,7 @@ def _point_function(spec: SweepSpec) -> Callable:
             out["linear/stable"] = linear.stable.astype(jnp.uint8)
             out["linear/critical_frequency"] = linear.critical_frequency
         if "hb" in analyses:
-            hb_result = limit_cycles(params, omega, **hb)
+            hb_result = limit_cycles(params, omega, options=hb_options)
             b = hb_result.branches
             out["hb/theta_x0"] = b.theta_x0
             out["hb/xi0"] = b.xi0

@@ -28,14 +28,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from ..analyses.status import (
-    STATUS_DECAYING,
-    STATUS_GROWING,
-    STATUS_NAN,
-    STATUS_SETTLED,
-    STATUS_SOLVER_FAILURE,
-    STATUS_UNBOUNDED,
-)
+from ..results import INTEGRATION
 
 STABLE, LIMIT_CYCLE, UNBOUNDED, DISTURBANCE_DEPENDENT, FAILED = 0, 1, 2, 3, 4
 NAMES = ("stable", "limit_cycle", "unbounded", "disturbance_dependent", "failed")
@@ -57,11 +50,11 @@ def classify(linear=None, hb=None, ode=None):
     if ode is not None:
         status = ode.status
         at_rest = ode.theta_x_amplitude < REST_AMPLITUDE
-        code = jnp.where((status == STATUS_SETTLED) & at_rest, STABLE, code)
-        code = jnp.where(status == STATUS_DECAYING, STABLE, code)
-        code = jnp.where((status == STATUS_SETTLED) & ~at_rest, LIMIT_CYCLE, code)
-        code = jnp.where((status == STATUS_UNBOUNDED) | (status == STATUS_GROWING), UNBOUNDED, code)
-        code = jnp.where((status == STATUS_SOLVER_FAILURE) | (status == STATUS_NAN), FAILED, code)
+        code = jnp.where((status == INTEGRATION.settled) & at_rest, STABLE, code)
+        code = jnp.where(status == INTEGRATION.decaying, STABLE, code)
+        code = jnp.where((status == INTEGRATION.settled) & ~at_rest, LIMIT_CYCLE, code)
+        code = jnp.where((status == INTEGRATION.unbounded) | (status == INTEGRATION.growing), UNBOUNDED, code)
+        code = jnp.where((status == INTEGRATION.solver_failure) | (status == INTEGRATION.nan), FAILED, code)
     elif hb is not None:
         has_cycle = hb.n_branches > 0
         code = jnp.where(has_cycle, LIMIT_CYCLE, STABLE if linear is None else code)

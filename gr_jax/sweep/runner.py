@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import __version__
+from ..results import THRESHOLD
 from ..analyses.linear import unstable_bands
 from ..parameters import PARAMETER_NAMES, TANG_DOWELL_1986_ASSUMED
 from ..storage import ConfigMismatch, OutputLock, SweepFile, plural
@@ -375,7 +376,8 @@ def threshold_columns(spec: SweepSpec) -> dict[str, np.ndarray]:
     # 26 halvings narrow the bracket to ~1e-8 of the range: the trajectories from its two ends
     # then shadow the unstable cycle long enough to measure its amplitude (edge=True).
     settings.setdefault("n_bisect", 26)
-    found = th.disturbance_threshold(batch, omega, options=options, hb_result=hb, edge=True, **settings)
+    found = th.disturbance_threshold(batch, omega, options=th.ThresholdOptions(integration=options, edge=True, **settings),
+                                     hb_result=hb)
     shape = tuple(len(a.values) for a in columns)
     hb_amp = np.where(np.asarray(hb.exists), np.asarray(hb.theta_x0), np.nan)
     edge = np.asarray(found.edge_amplitude)
@@ -394,8 +396,6 @@ def threshold_columns(spec: SweepSpec) -> dict[str, np.ndarray]:
 
 def write_thresholds(spec: SweepSpec, sweep_file: SweepFile) -> None:
     """Store ``threshold_columns`` under /threshold (dims: the grid axes but theta_x0)."""
-    from ..analyses.thresholds import THRESHOLD_STATUS_NAMES
-
     curves = threshold_columns(spec)
     dims = tuple(curves.pop("axes"))
     shape_name = spec.analyses["threshold"].get("shape", "roll")
@@ -404,7 +404,7 @@ def write_thresholds(spec: SweepSpec, sweep_file: SweepFile) -> None:
         "lower": {"units": "rad", "description": "largest disturbance tried that did not reach the large cycle"},
         "upper": {"units": "rad", "description": "smallest disturbance tried that did"},
         "status": {"units": "1", "description": "outcome of the bisection",
-                   "flag_values": np.arange(len(THRESHOLD_STATUS_NAMES)), "flag_meanings": " ".join(THRESHOLD_STATUS_NAMES)},
+                   "flag_values": np.asarray(THRESHOLD.flag_values, dtype=np.int64), "flag_meanings": THRESHOLD.flag_meanings},
         "cycle_amplitude": {"units": "rad", "description": "roll amplitude of the unstable cycle the trajectories at the bracket shadow (time integration)"},
         "hb_threshold": {"units": "rad", "description": "roll amplitude of the harmonic-balance threshold (unstable) limit cycle"},
         "hb_applies": {"units": "1", "description": "1 where the time-domain unstable cycle is within 10 % of the harmonic-balance one"},
