@@ -85,7 +85,11 @@ def test_cycle_state_is_the_hb_ansatz_at_t0(rotor, hb_result):
 
 def test_bad_shape_is_an_error(rotor):
     with pytest.raises(ValueError, match="shape: unknown disturbance shape"):
-        th.disturbance_threshold(rotor, OMEGA, shape="pitch")
+        th.ThresholdOptions(shape="pitch")
+    with pytest.raises(ValueError, match="n_bisect: must be an integer"):
+        th.ThresholdOptions(n_bisect=-1)
+    with pytest.raises(ValueError, match="upper: the range needs lower < upper"):
+        th.ThresholdOptions(lower=0.5, upper=0.2)
 
 
 # --------------------------------------------------------------------------------------------

@@ -37,11 +37,12 @@ TWO_PI = 2.0 * math.pi
 FIG7_LINE_NAMES = ("lambda", "Omega", "2 Omega - lambda", "2 Omega", "2 Omega + lambda")
 
 
-def fig7_lines(lam, omega_hz):
-    """Frequencies [Hz] of the paper's Fig. 7 lines, shape (5,), order of FIG7_LINE_NAMES."""
+def fig7_lines(lam, Omega):
+    """Frequencies [Hz] of the paper's Fig. 7 lines for whirl lam and rotor speed Omega [Hz],
+    shape (5,), order of FIG7_LINE_NAMES."""
     lam = jnp.asarray(lam, dtype=jnp.result_type(float))
-    omega = jnp.asarray(omega_hz, dtype=lam.dtype)
-    return jnp.stack([lam, omega, 2.0 * omega - lam, 2.0 * omega, 2.0 * omega + lam])
+    Omega = jnp.asarray(Omega, dtype=lam.dtype)
+    return jnp.stack([lam, Omega, 2.0 * Omega - lam, 2.0 * Omega, 2.0 * Omega + lam])
 
 
 def _hann(n: int):
@@ -116,11 +117,11 @@ def identify_lines(freqs, amplitude, line_frequency, tolerance=0.02, threshold=1
     return jax.vmap(one)(jnp.asarray(line_frequency, dtype=a.dtype))
 
 
-def combination_frequencies(lam, omega_hz, order: int = 6):
+def combination_frequencies(lam, Omega, order: int = 6):
     """|m lambda + n Omega| for |m|, |n| <= order (with repeats), shape ((2 order + 1)^2,)."""
     m = jnp.arange(-order, order + 1)
     mm, nn = jnp.meshgrid(m, m, indexing="ij")
-    return jnp.abs(mm.ravel() * lam + nn.ravel() * omega_hz)
+    return jnp.abs(mm.ravel() * lam + nn.ravel() * Omega)
 
 
 def broadband_fraction(freqs, amplitude, lines, halfwidth):
@@ -137,13 +138,13 @@ def broadband_fraction(freqs, amplitude, lines, halfwidth):
 
 
 @eqx.filter_jit
-def response_lines(spacing, signal, omega_hz, *, lam=None, pad: int = 4, tolerance=None, threshold=1e-3,
+def response_lines(spacing, signal, Omega, *, lam=None, pad: int = 4, tolerance=None, threshold=1e-3,
                    order: int = 6, halfwidth_bins: float = 3.0) -> LineReport:
     """Fig. 7 lines and the broadband fraction of a steady roll response.
 
     Args:
         spacing: sample spacing [s]; signal: (n,) steady samples (e.g. theta_x after the
-            transient); omega_hz: rotor speed [Hz].
+            transient); Omega: rotor speed [Hz].
         lam: whirl frequency [Hz]; None: the dominant peak of the signal.
         pad: zero padding factor. tolerance: line-matching tolerance [Hz] (None: 3 resolution
             bins, 3 / T). threshold: relative amplitude for ``present``.
@@ -159,9 +160,9 @@ def response_lines(spacing, signal, omega_hz, *, lam=None, pad: int = 4, toleran
     if tolerance is None:
         tolerance = 3.0 / record
     freqs, amp = amplitude_spectrum(spacing, signal, pad=pad)
-    expected = fig7_lines(lam, omega_hz)
+    expected = fig7_lines(lam, Omega)
     f_peak, a_peak, present = identify_lines(freqs, amp, expected, tolerance, threshold)
-    frac, total = broadband_fraction(freqs, amp, combination_frequencies(lam, omega_hz, order),
+    frac, total = broadband_fraction(freqs, amp, combination_frequencies(lam, Omega, order),
                                      halfwidth_bins / record)
     return LineReport(lam=jnp.asarray(lam), line_frequency=expected, peak_frequency=f_peak, peak_amplitude=a_peak,
                       present=present, broadband_fraction=frac, total_power=total)
