@@ -25,7 +25,7 @@ _EXPORTS = {
     ".analyses.continuation": ("ContinuationOptions", "LimitCycleBranch", "continue_curve", "limit_cycle_branch"),
     ".analyses.floquet": ("FloquetOptions", "FloquetResult", "floquet_analysis", "floquet_growth_rate", "floquet_growth_rates"),
     ".analyses.harmonic_balance": ("HBOnset", "HBOnsetOptions", "HBOptions", "LimitCycle", "LimitCycles", "hb_onset", "limit_cycles", "linear_seed", "solve_limit_cycle"),
-    ".analyses.linear": ("LinearStability", "UnstableBands", "critical_mode", "growth_rate", "linear_stability", "multiblade_eigenvalues", "unstable_bands"),
+    ".analyses.linear": ("BandsOptions", "LinearStability", "UnstableBands", "critical_mode", "growth_rate", "linear_stability", "multiblade_eigenvalues", "unstable_bands"),
     ".analyses.lyapunov": ("LyapunovResult", "largest_lyapunov", "lyapunov_exponent"),
     ".analyses.thresholds": ("ThresholdOptions", "basin_map", "disturbance_threshold", "hb_threshold"),
     ".analyses.time_integration": ("IntegrationOptions", "SimulationSummary", "TimeHistory", "simulate", "simulate_history"),
@@ -84,6 +84,7 @@ if TYPE_CHECKING:
         solve_limit_cycle as solve_limit_cycle,
     )
     from .analyses.linear import (
+        BandsOptions as BandsOptions,
         LinearStability as LinearStability,
         UnstableBands as UnstableBands,
         critical_mode as critical_mode,

@@ -122,8 +122,8 @@ def test_linear_analyses(rotors):
 
 def test_unstable_bands(rotors):
     batch, singles = rotors
-    _assert_tree_close(linear.unstable_bands(batch, 0.5, 4.0, num=41),
-                       [linear.unstable_bands(p, 0.5, 4.0, num=41) for p in singles], RTOL_DIRECT, 1e-15)
+    _assert_tree_close(linear.unstable_bands(batch, 0.5, 4.0, options=linear.BandsOptions(num=41)),
+                       [linear.unstable_bands(p, 0.5, 4.0, options=linear.BandsOptions(num=41)) for p in singles], RTOL_DIRECT, 1e-15)
 
 
 def test_floquet(rotors):

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from gr_jax.analyses.harmonic_balance import hb_onset, limit_cycles
-from gr_jax.analyses.linear import unstable_bands
+from gr_jax.analyses.linear import BandsOptions, unstable_bands
 from gr_jax.analyses.time_integration import STATUS_SETTLED, IntegrationOptions, simulate
 from gr_jax.parameters import tang_dowell_1986
 
@@ -51,7 +51,7 @@ def test_harmonic_balance_against_time_integration(preset):
 
 
 def test_harmonic_balance_onset_against_multiblade_boundary(preset):
-    bands = unstable_bands(preset, 0.8, 3.2, xtol=1e-9)
+    bands = unstable_bands(preset, 0.8, 3.2, options=BandsOptions(xtol=1e-9))
     assert int(bands.count) == 1
     lower, upper = (float(x) for x in np.asarray(bands.edges[0]))
     # The preset's linear band (docs/model.md section 7).

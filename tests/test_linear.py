@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from gr_jax.analyses.linear import (
+    BandsOptions,
     LinearStability,
     UnstableBands,
     critical_mode,
@@ -78,7 +79,7 @@ def test_linear_stability_fields_and_critical_mode(fuselage):
 
 def test_preset_unstable_band():
     params = tang_dowell_1986()
-    bands = unstable_bands(params, 0.5, 4.0, num=201, xtol=1e-6, max_bands=4)
+    bands = unstable_bands(params, 0.5, 4.0, options=BandsOptions(num=201, xtol=1e-6, max_bands=4))
     assert isinstance(bands, UnstableBands)
     assert int(bands.count) == 1 and not bool(bands.truncated)
     assert bands.edges.shape == (4, 2) and np.all(np.isnan(bands.edges[1:]))
@@ -96,15 +97,15 @@ def test_preset_unstable_band():
 
 def test_band_touching_the_scan_limits_is_flagged_open():
     params = tang_dowell_1986()
-    inside = unstable_bands(params, 1.5, 2.0, num=11)
+    inside = unstable_bands(params, 1.5, 2.0, options=BandsOptions(num=11))
     assert int(inside.count) == 1
     np.testing.assert_allclose(inside.edges[0], [1.5, 2.0], rtol=0, atol=1e-15)
     assert bool(inside.open_lower[0]) and bool(inside.open_upper[0])
     np.testing.assert_array_equal(inside.edge_error[0], [0.0, 0.0])
-    upper_only = unstable_bands(params, 1.5, 3.0, num=11)
+    upper_only = unstable_bands(params, 1.5, 3.0, options=BandsOptions(num=11))
     assert bool(upper_only.open_lower[0]) and not bool(upper_only.open_upper[0])
     assert float(upper_only.edges[0, 1]) == pytest.approx(2.627, abs=1e-3)
-    stable = unstable_bands(params, 3.0, 4.0, num=11)
+    stable = unstable_bands(params, 3.0, 4.0, options=BandsOptions(num=11))
     assert int(stable.count) == 0 and np.all(np.isnan(stable.edges))
 
 
@@ -112,11 +113,11 @@ def test_more_bands_than_max_bands_sets_truncated():
     # A stiff pitch mode (P_z = 2.5 Hz) has its own Coleman speed P_z / (1 - nu0) = 4.3 Hz, well
     # above the roll band: two separate bands (about 1.07-2.60 and 3.39-6.69 Hz).
     params = tang_dowell_1986(fuselage="roll_pitch", P_z=2.5, eps3=1.0)
-    bands = unstable_bands(params, 0.5, 8.0, num=301, max_bands=4)
+    bands = unstable_bands(params, 0.5, 8.0, options=BandsOptions(num=301, max_bands=4))
     assert int(bands.count) == 2 and not bool(bands.truncated)
     assert bands.edges[0, 0] < TANG_DOWELL_1986_GIVEN["P_x"] / (1 - 0.4213) < bands.edges[0, 1]
     assert bands.edges[0, 1] < bands.edges[1, 0] < 2.5 / (1 - 0.4213) < bands.edges[1, 1]
-    one = unstable_bands(params, 0.5, 8.0, num=301, max_bands=1)
+    one = unstable_bands(params, 0.5, 8.0, options=BandsOptions(num=301, max_bands=1))
     assert int(one.count) == 1 and bool(one.truncated)
     np.testing.assert_allclose(one.edges[0], bands.edges[0], atol=1e-12)
 
@@ -160,11 +161,11 @@ def test_vmap_equals_loop_and_compiles_once():
     @jax.jit
     @eqx.debug.assert_max_traces(max_traces=1)
     def batched_bands(P_x):
-        return jax.vmap(lambda px: unstable_bands(base.replace(P_x=px), 0.5, 4.0, num=101, max_bands=2))(P_x)
+        return jax.vmap(lambda px: unstable_bands(base.replace(P_x=px), 0.5, 4.0, options=BandsOptions(num=101, max_bands=2)))(P_x)
 
     bands = batched_bands(P_xs)
     for i, px in enumerate(P_xs):
-        single = unstable_bands(base.replace(P_x=float(px)), 0.5, 4.0, num=101, max_bands=2)
+        single = unstable_bands(base.replace(P_x=float(px)), 0.5, 4.0, options=BandsOptions(num=101, max_bands=2))
         for name in UnstableBands._fields:
             np.testing.assert_allclose(np.asarray(getattr(bands, name))[i], np.asarray(getattr(single, name)),
                                        atol=1e-12, err_msg=name)
@@ -188,7 +189,7 @@ def test_undamped_system_is_marginal_outside_the_band():
         mirrored = -eigenvalues.conj()
         assert np.max(np.min(np.abs(eigenvalues[:, None] - mirrored[None, :]), axis=1)) < ROUND_OFF
     # Marginal round-off (+/-1e-16) needs a threshold, else it shows as noise bands.
-    undamped = unstable_bands(params, 0.5, 4.0, threshold=1e-12)
+    undamped = unstable_bands(params, 0.5, 4.0, options=BandsOptions(threshold=1e-12))
     assert int(undamped.count) == 1
     assert undamped.edges[0, 0] < COLEMAN_SPEED < undamped.edges[0, 1]
 

@@ -22,7 +22,7 @@ import yaml
 
 from gr_jax import cli
 from gr_jax.analyses.harmonic_balance import HBOptions, limit_cycles
-from gr_jax.analyses.linear import linear_stability, unstable_bands
+from gr_jax.analyses.linear import BandsOptions, linear_stability, unstable_bands
 from gr_jax.analyses.time_integration import simulate
 from gr_jax.storage import SweepFile
 from gr_jax.sweep import regimes, runner
@@ -422,7 +422,7 @@ def test_boundaries_equal_unstable_bands_and_growth_changes_sign(tmp_path):
     assert lower.shape == (3, runner.MAX_BANDS)
     for i, n_b in enumerate(BOUNDARY["grid"]["n_b"]):
         params = spec.base_params.replace(n_b=n_b)
-        bands = unstable_bands(params, 0.8, 3.0, max_bands=runner.MAX_BANDS)
+        bands = unstable_bands(params, 0.8, 3.0, options=BandsOptions(max_bands=runner.MAX_BANDS))
         assert count[i] == int(bands.count) == 1
         np.testing.assert_allclose(lower[i], bands.edges[:, 0], atol=1e-6, equal_nan=True)
         np.testing.assert_allclose(upper[i], bands.edges[:, 1], atol=1e-6, equal_nan=True)

@@ -12,7 +12,7 @@ Im s = modal frequency [Hz] and Re s = growth rate [Hz] (amplitude ~ exp(2 pi Re
 The rotor speed ``Omega`` is in Hz throughout this module.
 
 Everything here is pure and jit-able; only Python structure (N, fuselage, and the static options
-``num``, ``max_bands``, ``max_iter`` of ``unstable_bands``) is static. Batches follow
+``num``, ``max_bands``, ``max_iter`` of ``BandsOptions``) is static. Batches follow
 ``gr_jax.batching``: a RotorParams with leading batch dimensions on its leaves, broadcast against
 those of ``Omega`` (or of ``Omega_min`` / ``Omega_max``); every result field carries the batch
 shape in front. The eigenvalue solver (``jnp.linalg.eig``) runs on CPU only.
@@ -203,6 +203,32 @@ class UnstableBands(NamedTuple):
     truncated: jax.Array
 
 
+class BandsOptions(eqx.Module):
+    """Options of ``unstable_bands`` (immutable; concrete values checked on construction).
+
+    Attributes:
+        num: equally spaced speeds of the scan, >= 2 (static).
+        xtol: bracket width [Hz] that ends the bisection of an edge (dynamic).
+        threshold: growth rate [Hz] above which a speed counts as unstable (dynamic; default 0).
+        max_bands: bands reported (static, >= 1).
+        max_iter: most bisection halvings (static, >= 0; 64 reach float64 resolution).
+    """
+
+    num: int = eqx.field(static=True, default=201)
+    xtol: float = 1e-6
+    threshold: float = 0.0
+    max_bands: int = eqx.field(static=True, default=4)
+    max_iter: int = eqx.field(static=True, default=64)
+
+    def __check_init__(self):
+        for name, least in (("num", 2), ("max_bands", 1), ("max_iter", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+                raise ValueError(f"{name}: must be an integer >= {least}, got {value!r}")
+        if isinstance(self.xtol, (int, float)) and not self.xtol > 0:
+            raise ValueError(f"xtol: must be > 0, got {self.xtol!r}")
+
+
 def _growth_rate_core(params, Omega):
     eigenvalues, _ = _coupled_eig(params, Omega)
     # The N - 2 >= 1 reactionless pairs are all equal: one of them is enough for the maximum.
@@ -264,10 +290,11 @@ def _unstable_bands(params, Omega_min, Omega_max, xtol, threshold, num: int, max
     )
 
 
-def unstable_bands(params: RotorParams, Omega_min, Omega_max, *, num: int = 201, xtol=1e-6,
-                   threshold=0.0, max_bands: int = 4, max_iter: int = 64) -> UnstableBands:
+def unstable_bands(params: RotorParams, Omega_min, Omega_max, *,
+                   options: BandsOptions = BandsOptions()) -> UnstableBands:
     """Rotor-speed bands [Hz] in [Omega_min, Omega_max] where the linear growth rate is > 0.
 
+    The options (``BandsOptions``): num, xtol, threshold, max_bands, max_iter below.
     (More exactly, > ``threshold`` [Hz], default 0. An undamped system is marginal outside its
     band, growth rate +/-1e-16 of round-off, which would show as spurious bands: give it a small
     threshold such as 1e-12. Near an undamped band edge the growth rate rises like a square root,
@@ -285,16 +312,17 @@ def unstable_bands(params: RotorParams, Omega_min, Omega_max, *, num: int = 201,
     Static (recompile when changed): num, max_bands, max_iter and the structure of params.
     Dynamic: the parameter values, Omega_min, Omega_max, xtol and threshold. Batches
     (``gr_jax.batching``): params with leading batch dimensions, broadcast against those of
-    Omega_min and Omega_max. Raises ValueError for N < 3, num < 2, max_bands < 1, (concrete)
+    Omega_min and Omega_max. Raises ValueError for N < 3, (concrete)
     Omega_min >= Omega_max, or shapes that do not broadcast.
     """
     require_cyclic_rotor(params, "the multiblade analysis")
-    if num < 2 or max_bands < 1 or max_iter < 0:
-        raise ValueError(f"num: need num >= 2, max_bands >= 1, max_iter >= 0, got {num}, {max_bands}, {max_iter}")
+    if not isinstance(options, BandsOptions):
+        raise TypeError(f"options: expected BandsOptions, got {type(options).__name__}")
+    num, max_bands, max_iter = options.num, options.max_bands, options.max_iter
     concrete = not any(isinstance(x, jax.core.Tracer) for x in (Omega_min, Omega_max))
     if concrete and not np.all(np.asarray(Omega_min) < np.asarray(Omega_max)):
         raise ValueError(f"Omega_min: the scan needs Omega_min < Omega_max, got {Omega_min} and {Omega_max}")
-    xtol, threshold = _as_float(xtol), _as_float(threshold)
+    xtol, threshold = _as_float(options.xtol), _as_float(options.threshold)
 
     def point(p, lo, hi):
         return _unstable_bands(p, lo, hi, xtol, threshold, int(num), int(max_bands), int(max_iter))

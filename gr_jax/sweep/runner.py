@@ -32,7 +32,7 @@ import numpy as np
 
 from .. import __version__
 from ..results import THRESHOLD
-from ..analyses.linear import unstable_bands
+from ..analyses.linear import BandsOptions, unstable_bands
 from ..parameters import PARAMETER_NAMES, TANG_DOWELL_1986_ASSUMED
 from ..storage import ConfigMismatch, OutputLock, SweepFile, plural
 from . import regimes
@@ -298,11 +298,12 @@ def boundary_curves(spec: SweepSpec) -> dict[str, np.ndarray] | None:
     if others and others[0].name in PARAMETER_NAMES:
         other = others[0]
         batch = jax.vmap(lambda v: base.replace(**{other.name: v}))(jnp.asarray(other.values))
-        bands = jax.vmap(lambda p: unstable_bands(p, omega.min(), omega.max(), num=max(len(omega), 201),
-                                                  max_bands=MAX_BANDS))(batch)
+        bands = jax.vmap(lambda p: unstable_bands(p, omega.min(), omega.max(), options=BandsOptions(
+            num=max(len(omega), 201), max_bands=MAX_BANDS)))(batch)
         values = other.values
     else:
-        one = unstable_bands(base, omega.min(), omega.max(), num=max(len(omega), 201), max_bands=MAX_BANDS)
+        one = unstable_bands(base, omega.min(), omega.max(), options=BandsOptions(num=max(len(omega), 201),
+                                                                                 max_bands=MAX_BANDS))
         n = len(others[0].values) if others else 1
         bands = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), one)
         values = others[0].values if others else np.array([np.nan])
