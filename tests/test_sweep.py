@@ -21,8 +21,8 @@ import pytest
 import yaml
 
 from gr_jax import cli
-from gr_jax.analyses.harmonic_balance import limit_cycles
-from gr_jax.analyses.linear import linear_stability, unstable_bands
+from gr_jax.analyses.harmonic_balance import HBOptions, limit_cycles
+from gr_jax.analyses.linear import BandsOptions, linear_stability, unstable_bands
 from gr_jax.analyses.time_integration import simulate
 from gr_jax.parameters import tang_dowell_1986
 from gr_jax.storage import SweepFile
@@ -233,7 +233,7 @@ def test_chunk_equals_single_point_analyses(main_run, omega_index, sigma_index):
     lin = linear_stability(params, omega)
     np.testing.assert_allclose(stored["linear/growth_rate"], lin.growth_rate, rtol=1e-9, atol=1e-12)
     assert stored["linear/stable"] == int(lin.stable)
-    hb = limit_cycles(params, omega, max_branches=3)
+    hb = limit_cycles(params, omega, options=HBOptions(max_branches=3))
     np.testing.assert_allclose(stored["hb/theta_x0"], hb.branches.theta_x0, rtol=1e-7, atol=1e-10)
     np.testing.assert_allclose(stored["hb/lam"], hb.branches.lam, rtol=1e-7, atol=1e-10)
     assert stored["hb/n_branches"] == int(hb.n_branches)
@@ -407,7 +407,7 @@ def test_boundaries_equal_unstable_bands_and_growth_changes_sign(tmp_path):
     assert lower.shape == (3, runner.MAX_BANDS)
     for i, n_b in enumerate(BOUNDARY["grid"]["n_b"]):
         params = spec.base_params.replace(n_b=n_b)
-        bands = unstable_bands(params, 0.8, 3.0, max_bands=runner.MAX_BANDS)
+        bands = unstable_bands(params, 0.8, 3.0, options=BandsOptions(max_bands=runner.MAX_BANDS))
         assert count[i] == int(bands.count) == 1
         np.testing.assert_allclose(lower[i], bands.edges[:, 0], atol=1e-6, equal_nan=True)
         np.testing.assert_allclose(upper[i], bands.edges[:, 1], atol=1e-6, equal_nan=True)

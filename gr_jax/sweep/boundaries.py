@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..analyses.linear import unstable_bands
+from ..analyses.linear import BandsOptions, unstable_bands
 from ..parameters import PARAMETER_NAMES
 from ..storage import StageField
 from . import regimes
@@ -48,9 +48,9 @@ def boundary_chunk(spec: SweepSpec, values: dict[str, np.ndarray]) -> dict[str, 
     num = max(len(omega), 201)
     if name in PARAMETER_NAMES:
         batch = jax.vmap(lambda v: base.replace(**{name: v}))(jnp.asarray(chunk))
-        bands = jax.vmap(lambda p: unstable_bands(p, omega.min(), omega.max(), num=num, max_bands=MAX_BANDS))(batch)
+        bands = jax.vmap(lambda p: unstable_bands(p, omega.min(), omega.max(), options=BandsOptions(num=num, max_bands=MAX_BANDS)))(batch)
     else:  # a disturbance axis, or none: the same band at every item
-        one = unstable_bands(base, omega.min(), omega.max(), num=num, max_bands=MAX_BANDS)
+        one = unstable_bands(base, omega.min(), omega.max(), options=BandsOptions(num=num, max_bands=MAX_BANDS))
         bands = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (len(chunk),) + x.shape), one)
     edges = np.asarray(bands.edges)
     return {"lower": edges[..., 0], "upper": edges[..., 1], "open_lower": np.asarray(bands.open_lower),

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..analyses import thresholds as th
 from ..parameters import PARAMETER_NAMES
+from ..results import THRESHOLD
 from ..storage import StageField
 from .spec import SweepSpec
 from .stages import Stage, stage_chunk_size
@@ -59,7 +60,8 @@ def threshold_chunk(spec: SweepSpec, values: dict[str, np.ndarray]) -> dict[str,
     # 26 halvings narrow the bracket to ~1e-8 of the range: the trajectories from its two ends
     # then shadow the unstable cycle long enough to measure its amplitude (edge=True).
     settings.setdefault("n_bisect", 26)
-    found = th.disturbance_threshold(batch, omega, options=options, hb_result=hb, edge=True, **settings)
+    found = th.disturbance_threshold(batch, omega, options=th.ThresholdOptions(integration=options, edge=True, **settings),
+                                     hb_result=hb)
     hb_amp = np.where(np.asarray(hb.exists), np.asarray(hb.theta_x0), np.nan)
     edge = np.asarray(found.edge_amplitude)
     applies = np.isfinite(edge) & np.isfinite(hb_amp) & (np.abs(edge / hb_amp - 1.0) <= th.HB_AGREEMENT)
@@ -85,8 +87,8 @@ def threshold_stage(spec: SweepSpec) -> Stage:
         "lower": ("f8", {"units": "rad", "description": "largest disturbance tried that did not reach the large cycle"}),
         "upper": ("f8", {"units": "rad", "description": "smallest disturbance tried that did"}),
         "status": ("i1", {"units": "1", "description": "outcome of the bisection",
-                          "flag_values": np.arange(len(th.THRESHOLD_STATUS_NAMES)),
-                          "flag_meanings": " ".join(th.THRESHOLD_STATUS_NAMES)}),
+                          "flag_values": np.asarray(THRESHOLD.flag_values, dtype=np.int64),
+                          "flag_meanings": THRESHOLD.flag_meanings}),
         "cycle_amplitude": ("f8", {"units": "rad", "description": "roll amplitude of the unstable cycle the trajectories at the bracket shadow (time integration)"}),
         "hb_threshold": ("f8", {"units": "rad", "description": "roll amplitude of the harmonic-balance threshold (unstable) limit cycle"}),
         "hb_applies": ("u1", {"units": "1", "description": "1 where the time-domain unstable cycle is within 10 % of the harmonic-balance one"}),
