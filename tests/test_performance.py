@@ -1,5 +1,5 @@
 """The fast constant-step RK4 of ``analyses.rk4`` against diffrax's RK4 of the same
-equations (``time_integration.RK4``, ``ConstantStepSize``): the same scheme on the same time grid
+equations (``rk4_reference.RK4``, ``ConstantStepSize``): the same scheme on the same time grid
 with the same Hermite interpolation, so the samples agree to rounding; float32 against float64;
 the compiled sweep kernel split across devices against one device.
 
@@ -22,6 +22,7 @@ from gr_jax.analyses import rk4
 from gr_jax.analyses import time_integration as ti
 from gr_jax.models.equations_of_motion import initial_state, rotating_frame_rhs
 from gr_jax.parameters import in_seconds, tang_dowell_1986
+from rk4_reference import RK4
 
 TWO_PI = 2.0 * np.pi
 T_END, DT = 12.0, 0.0061  # 1968 steps; t_end / dt not an integer: diffrax's uneven first step
@@ -31,7 +32,7 @@ TS = np.linspace(8.0, T_END, 97)
 def _diffrax_rk4(params, omega_hz, y0, smoothing):
     p, w = in_seconds(params), TWO_PI * omega_hz
     term = diffrax.ODETerm(lambda t, y, args: rotating_frame_rhs(t, y, p, w, smoothing))
-    sol = diffrax.diffeqsolve(term, ti.RK4(), t0=0.0, t1=T_END, dt0=DT, y0=y0, saveat=diffrax.SaveAt(ts=TS),
+    sol = diffrax.diffeqsolve(term, RK4(), t0=0.0, t1=T_END, dt0=DT, y0=y0, saveat=diffrax.SaveAt(ts=TS),
                               stepsize_controller=diffrax.ConstantStepSize(), max_steps=4096)
     return sol.ys
 

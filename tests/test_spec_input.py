@@ -518,6 +518,8 @@ def test_stability_bound_is_where_the_scheme_starts_to_grow(method):
     import diffrax
     import jax.numpy as jnp
 
+    from rk4_reference import RK4
+
     from gr_jax.analyses.time_integration import _solver
 
     bound = stability_bound(method)
@@ -526,7 +528,8 @@ def test_stability_bound_is_where_the_scheme_starts_to_grow(method):
     def amplitude_after(y_step: float, radians: float = 200.0) -> float:
         # y' = i y as a real pair (x, v): x' = -v, v' = x, a rotation of unit angular rate.
         steps = int(radians / y_step)
-        sol = diffrax.diffeqsolve(diffrax.ODETerm(lambda t, y, args: jnp.stack([-y[1], y[0]])), _solver(method),
+        solver = RK4() if method == "rk4" else _solver(method)
+        sol = diffrax.diffeqsolve(diffrax.ODETerm(lambda t, y, args: jnp.stack([-y[1], y[0]])), solver,
                                   t0=0.0, t1=steps * y_step, dt0=y_step, y0=jnp.array([1.0, 0.0]),
                                   stepsize_controller=diffrax.ConstantStepSize(), max_steps=steps + 2)
         return float(jnp.linalg.norm(sol.ys[-1])) ** (1.0 / (steps * y_step))  # growth per radian

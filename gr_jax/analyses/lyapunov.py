@@ -26,9 +26,13 @@ mean of K block estimates (valid when the blocks are longer than the correlation
 local growth rate; for a bounded non-chaotic response the block estimates also carry the
 O(1 / block length) bias of a finite record, which the bound then over-states).
 
-Integrator. Classical fixed-step RK4 on the augmented system (y, v), in ``lax.scan``: the
-step count is static (a Python int from the times), every other number is traced, and the
-whole computation vmaps over parameter batches, rotor speeds and disturbances. Step size: RK4's
+Integrator. Classical fixed-step RK4 (``analyses.rk4``, the stepper of the time integration)
+on the augmented system (y, v), in ``lax.scan``: ``lyapunov_exponent`` steps a generic rhs with
+``rk4.rk4_step``; ``largest_lyapunov`` steps the rotor with ``rk4.rotor_tangent_step``, the
+component-form stage function of ``simulate``'s rk4 (azimuth by rotations, closed-form
+mass-matrix solve) with the tangent by ``jax.jvp`` through it. The step counts are static
+(``LyapunovOptions``: durations and step), every other number is traced, and the whole
+computation vmaps over parameter batches, rotor speeds and disturbances. Step size: RK4's
 phase error per step is about (h w)^5 / 120 for an oscillation of angular frequency w; the
 ground-resonance responses have lines up to 2 Omega + lambda (about 5 Hz at the preset), and
 dt = 0.005 s gives h w = 0.16 there (error ~1e-6 per step). Halving dt changed the exponent of
@@ -47,9 +51,11 @@ from typing import NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from ..models.equations_of_motion import initial_state, rotating_frame_rhs
+from ..models.equations_of_motion import initial_state, state_size
 from ..parameters import RotorParams, in_seconds
+from .rk4 import RotorStages, rk4_step, rotor_tangent_step
 from .status import STATUS_NAN, STATUS_SETTLED, STATUS_UNBOUNDED
 
 TWO_PI = 2.0 * math.pi
@@ -89,114 +95,177 @@ class LyapunovResult(NamedTuple):
     status: jax.Array
 
 
-def _steps(name: str, interval: float, dt: float) -> int:
-    n = interval / dt
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
+
+
+def _steps(name: str, interval: float, unit_name: str, unit: float) -> int:
+    n = interval / unit
     k = round(n)
     if k < 1 or abs(n - k) > 1e-6 * max(1.0, n):
-        raise ValueError(f"{name}: must be a positive whole multiple of dt={dt!r}, got {interval!r}")
+        raise ValueError(f"{name}: must be a positive whole multiple of {unit_name}={unit!r}, got {interval!r}")
     return k
 
 
-def _rk4_tangent_step(rhs, args, t, y, v, h):
-    """One classical RK4 step of y' = f, v' = J v (J v by jax.jvp)."""
+class LyapunovOptions(eqx.Module):
+    """How to integrate a largest Lyapunov exponent (immutable; validated on construction).
 
-    def f(tt, yy, vv):
-        return jax.jvp(lambda z: rhs(tt, z, args), (yy,), (vv,))
+    Attributes:
+        t_transient: length of the discarded transient [time unit of the rhs; s for the rotor]
+            (state and tangent integrated, the tangent renormalised, the growth discarded); a
+            whole multiple of renorm_interval, 0 for none.
+        t_record: length of the record the exponent is taken over; a whole multiple of
+            renorm_interval.
+        dt: the RK4 step (module docstring for the choice).
+        renorm_interval: T_r, the interval between renormalisations of the tangent; a whole
+            multiple of dt.
+        n_blocks: K, the blocks of the record for the standard error (the record's intervals
+            must divide into K).
+        save_samples: also return the state at each renormalisation of the record.
+        sign_smoothing: None for an exact sign() in the rotor's dry-friction laws, else the width
+            v_s [rad/s] of tanh(v / v_s) (the rotor only: ``lyapunov_exponent`` refuses it).
+        bound: largest |position| (for the rotor: any scaled lag xi~_k or fuselage angle, rad)
+            before the result is UNBOUNDED; inf for none.
 
-    k1y, k1v = f(t, y, v)
-    k2y, k2v = f(t + 0.5 * h, y + 0.5 * h * k1y, v + 0.5 * h * k1v)
-    k3y, k3v = f(t + 0.5 * h, y + 0.5 * h * k2y, v + 0.5 * h * k2v)
-    k4y, k4v = f(t + h, y + h * k3y, v + h * k3v)
-    y1 = y + (h / 6.0) * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
-    v1 = v + (h / 6.0) * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
-    return y1, v1
+    The durations, the step, n_blocks and save_samples fix the number of steps and the shapes:
+    static (changing them recompiles). bound and sign_smoothing are dynamic leaves (traced: a
+    new value does not recompile; whether sign_smoothing is None does).
+    """
+
+    t_transient: float = eqx.field(static=True, default=100.0)
+    t_record: float = eqx.field(static=True, default=200.0)
+    dt: float = eqx.field(static=True, default=0.005)
+    renorm_interval: float = eqx.field(static=True, default=0.05)
+    n_blocks: int = eqx.field(static=True, default=10)
+    save_samples: bool = eqx.field(static=True, default=False)
+    sign_smoothing: float | None = None
+    bound: float = 100.0
+
+    def __check_init__(self):
+        for name in ("t_transient", "t_record", "dt", "renorm_interval"):
+            value = getattr(self, name)
+            if not _is_number(value):
+                raise ValueError(f"{name}: must be a Python number (it fixes the number of steps), got {value!r}")
+            if not math.isfinite(value) or value < 0 or (value == 0 and name != "t_transient"):
+                raise ValueError(f"{name}: must be finite and > 0 (t_transient >= 0), got {value!r}")
+        if isinstance(self.n_blocks, bool) or not isinstance(self.n_blocks, (int, np.integer)) or self.n_blocks < 2:
+            raise ValueError(f"n_blocks: must be an integer >= 2, got {self.n_blocks!r}")
+        if not isinstance(self.save_samples, bool):
+            raise ValueError(f"save_samples: must be True or False, got {self.save_samples!r}")
+        _, _, n_record = self._counts()
+        if n_record % self.n_blocks:
+            raise ValueError(f"n_blocks: the record's {n_record} renormalisation intervals do not divide into "
+                             f"{self.n_blocks} equal blocks; change t_record, renorm_interval or n_blocks")
+        if _is_number(self.bound) and not self.bound > 0:
+            raise ValueError(f"bound: must be a number > 0 (inf for none), got {self.bound!r}")
+        if _is_number(self.sign_smoothing) and not (math.isfinite(self.sign_smoothing) and self.sign_smoothing > 0):
+            raise ValueError(f"sign_smoothing: must be None or a finite number > 0, got {self.sign_smoothing!r}")
+        for name in ("bound", "sign_smoothing"):
+            value = getattr(self, name)
+            if value is not None and not _is_number(value) and not isinstance(value, jax.Array):
+                raise ValueError(f"{name}: must be a number, got {value!r}")
+
+    def _counts(self) -> tuple[int, int, int]:
+        """(steps per renormalisation, renormalisations of the transient, of the record)."""
+        per_renorm = _steps("renorm_interval", self.renorm_interval, "dt", self.dt)
+        n_record = _steps("t_record", self.t_record, "renorm_interval", self.renorm_interval)
+        n_transient = (0 if self.t_transient == 0 else
+                       _steps("t_transient", self.t_transient, "renorm_interval", self.renorm_interval))
+        return per_renorm, n_transient, n_record
 
 
-def lyapunov_exponent(rhs: Callable, y0, args=None, *, t_transient: float, t_record: float, dt: float,
-                      renorm_interval: float, t0=0.0, v0=None, n_blocks: int = 10,
-                      save_samples: bool = False, position_size: int | None = None,
-                      bound: float = math.inf) -> LyapunovResult:
+def lyapunov_exponent(rhs: Callable, y0, args=None, *, t0=0.0, v0=None, position_size: int | None = None,
+                      options: LyapunovOptions = LyapunovOptions()) -> LyapunovResult:
     """Largest Lyapunov exponent of y' = rhs(t, y, args) from y(t0) = y0 (module docstring).
 
     Args:
         rhs: right-hand side ``rhs(t, y, args)`` (pure jnp; differentiated by jax.jvp).
         y0: initial state, shape (n,). args: pytree passed to rhs (may be traced / batched).
-        t_transient, t_record: lengths of the discarded transient and of the record (Python
-            floats: they fix the number of steps; whole multiples of renorm_interval).
-        dt: RK4 step (Python float). renorm_interval: T_r, a whole multiple of dt.
         t0: start time (traced). v0: initial tangent (default (1, ..., 1) / sqrt(n)).
-        n_blocks: K blocks for the standard error (the record's intervals must divide into K).
-        save_samples: also return the state at each renormalisation of the record.
-        position_size: how many leading components count as positions for ``bound``
+        position_size: how many leading components count as positions for ``options.bound``
             (None: all).
-        bound: largest |position| before the result is called unbounded.
+        options: ``LyapunovOptions`` (times in the time unit of rhs; sign_smoothing must be None).
 
     Returns a ``LyapunovResult``. Jit- and vmap-able over y0, args, t0 and v0.
     """
-    for name, value in (("t_transient", t_transient), ("t_record", t_record), ("dt", dt),
-                        ("renorm_interval", renorm_interval)):
-        if isinstance(value, jax.core.Tracer) or not isinstance(value, (int, float)) or isinstance(value, bool):
-            raise ValueError(f"{name}: must be a Python number (it fixes the number of steps), got {value!r}")  # noqa: TRY004
-        if not math.isfinite(value) or value < 0 or (value == 0 and name != "t_transient"):
-            raise ValueError(f"{name}: must be finite and > 0 (t_transient >= 0), got {value!r}")
-    per_renorm = _steps("renorm_interval", renorm_interval, dt)
-    n_record = _steps("t_record", t_record, renorm_interval)
-    n_transient = 0 if t_transient == 0 else _steps("t_transient", t_transient, renorm_interval)
-    if isinstance(n_blocks, bool) or not isinstance(n_blocks, int) or n_blocks < 2:
-        raise ValueError(f"n_blocks: must be an integer >= 2, got {n_blocks!r}")
-    if n_record % n_blocks:
-        raise ValueError(f"n_blocks: the record's {n_record} renormalisation intervals do not divide into "
-                         f"{n_blocks} equal blocks; change t_record, renorm_interval or n_blocks")
+    if not isinstance(options, LyapunovOptions):
+        raise TypeError(f"options: expected LyapunovOptions, got {type(options).__name__}")
+    if options.sign_smoothing is not None:
+        raise ValueError("sign_smoothing: smooths the rotor's dry-friction laws (largest_lyapunov); a generic rhs "
+                         "smooths its own")
     y0 = jnp.asarray(y0, dtype=jnp.result_type(float))
     if y0.ndim != 1:
         raise ValueError(f"y0: expected one state of shape (n,), got {tuple(y0.shape)}; map batches with jax.vmap")
-    if not isinstance(bound, (int, float)) or isinstance(bound, bool) or not bound > 0:
-        raise ValueError(f"bound: must be a number > 0 (inf for none), got {bound!r}")
-    # Step counts are static; dt, bound and t0 are traced (changing them does not recompile).
-    return _lyapunov_core(rhs, y0, args, jnp.asarray(t0, dtype=y0.dtype), v0, jnp.asarray(dt, dtype=y0.dtype),
-                          per_renorm, n_transient, n_record, n_blocks, bool(save_samples), position_size,
-                          jnp.asarray(bound, dtype=y0.dtype))
+    dtype = y0.dtype
+    v0 = _initial_tangent(v0, y0.shape[0], dtype)
+    return _generic_core(rhs, y0, args, jnp.asarray(t0, dtype), v0, jnp.asarray(options.dt, dtype),
+                         jnp.asarray(options.bound, dtype), options._counts(), options.n_blocks, options.save_samples,
+                         position_size)
+
+
+def _initial_tangent(v0, n: int, dtype):
+    v0 = jnp.full((n,), 1.0 / math.sqrt(n), dtype=dtype) if v0 is None else jnp.asarray(v0, dtype=dtype)
+    if v0.shape != (n,):
+        raise ValueError(f"v0: expected a tangent of shape ({n},), got {tuple(v0.shape)}")
+    return v0 / jnp.linalg.norm(v0)
 
 
 @eqx.filter_jit
-def _lyapunov_core(rhs, y0, args, t0, v0, dt, per_renorm, n_transient, n_record, n_blocks, save_samples,
-                   position_size, bound):
-    n = y0.shape[0]
-    dtype = y0.dtype
-    if v0 is None:
-        v0 = jnp.full((n,), 1.0 / math.sqrt(n), dtype=dtype)
-    v0 = jnp.asarray(v0, dtype=dtype)
-    v0 = v0 / jnp.linalg.norm(v0)
-    h = dt
-    npos = n if position_size is None else position_size
+def _generic_core(rhs, y0, args, t0, v0, h, bound, counts, n_blocks, save_samples, position_size):
+    def step(m, y, v, extra):
+        t = t0 + m.astype(h.dtype) * h
+        times = (t, t + 0.5 * h, t + h)
+
+        def derivative(i, state):
+            z, w = state
+            return jax.jvp(lambda x: rhs(times[i], x, args), (z,), (w,))
+
+        (y, v), _, _ = rk4_step(derivative, (y, v), h)
+        return y, v, extra
+
+    npos = y0.shape[0] if position_size is None else position_size
+    return _benettin(step, y0, v0, (), lambda y: y, npos, h, bound, counts, n_blocks, save_samples)
+
+
+def _benettin(step, y, v, extra, flat, npos, h, bound, counts, n_blocks, save_samples) -> LyapunovResult:
+    """Integrate, renormalise the tangent every interval and take the exponent (module docstring).
+
+    step(m, y, v, extra) -> (y, v, extra): one RK4 step m of the state y and tangent v (pytrees;
+    extra: whatever the step carries); flat(y): the state as a vector; npos: its leading
+    position components (for ``bound``); h: the step; counts: ``LyapunovOptions._counts``.
+    """
+    per_renorm, n_transient, n_record = counts
+    first = flat(y)
+    n, dtype = first.shape[0], first.dtype
 
     def interval(carry, _):
-        t, y, v, size = carry
+        m, y, v, extra, size = carry
 
-        def step(c, _):
-            tt, yy, vv = c
-            yy, vv = _rk4_tangent_step(rhs, args, tt, yy, vv, h)
-            return (tt + h, yy, vv), None
+        def one(c, _):
+            m, y, v, extra = c
+            y, v, extra = step(m, y, v, extra)
+            return (m + 1, y, v, extra), None
 
-        (t, y, v), _ = jax.lax.scan(step, (t, y, v), None, length=per_renorm)
-        norm = jnp.linalg.norm(v)
+        (m, y, v, extra), _ = jax.lax.scan(one, (m, y, v, extra), None, length=per_renorm)
+        norm = jnp.linalg.norm(flat(v))
         # A zero or non-finite norm leaves NaN in the log: reported as STATUS_NAN.
-        v = v / norm
+        v = jax.tree.map(lambda x: x / norm, v)
+        state = flat(y)
         # fmax ignores NaN: a trajectory that passed the bound and then overflowed is UNBOUNDED.
-        size = jnp.fmax(size, jnp.max(jnp.abs(y[:npos])))
-        out = (jnp.log(norm), y if save_samples else jnp.zeros((0,), dtype))
-        return (t, y, v, size), out
+        size = jnp.fmax(size, jnp.max(jnp.abs(state[:npos])))
+        out = (jnp.log(norm), state if save_samples else jnp.zeros((0,), dtype))
+        return (m, y, v, extra, size), out
 
-    carry = (t0, y0, v0, jnp.max(jnp.abs(y0[:npos])))
+    carry = (jnp.zeros((), jnp.int32), y, v, extra, jnp.max(jnp.abs(first[:npos])))
     if n_transient:
         carry, _ = jax.lax.scan(interval, carry, None, length=n_transient)
     carry, (logs, samples) = jax.lax.scan(interval, carry, None, length=n_record)
-    _, y_end, _, size = carry
+    _, y_end, _, _, size = carry
     t_r = h * per_renorm
     exponent = jnp.sum(logs) / (n_record * t_r)
     blocks = jnp.sum(logs.reshape(n_blocks, -1), axis=1) / ((n_record // n_blocks) * t_r)
     stderr = jnp.std(blocks, ddof=1) / math.sqrt(n_blocks)
-    finite = jnp.all(jnp.isfinite(logs)) & jnp.all(jnp.isfinite(y_end))
+    finite = jnp.all(jnp.isfinite(logs)) & jnp.all(jnp.isfinite(flat(y_end)))
     status = jnp.where(size > bound, STATUS_UNBOUNDED, jnp.where(finite, STATUS_OK, STATUS_NAN)).astype(jnp.int32)
     good = status == STATUS_OK
     nan = jnp.asarray(jnp.nan, dtype)
@@ -207,48 +276,56 @@ def _lyapunov_core(rhs, y0, args, t0, v0, dt, per_renorm, n_transient, n_record,
         sample_spacing=t_r, max_position=size, status=status)
 
 
-def _rotor_rhs(t, y, args):
-    params_s, omega_rad_s, smoothing = args
-    return rotating_frame_rhs(t, y, params_s, omega_rad_s, smoothing)
+@eqx.filter_jit
+def _rotor_core(params_s, Omega_rad, y0, v0, h, bound, smoothing, total, counts, n_blocks, save_samples):
+    dtype = y0.dtype
+    stages = RotorStages(params_s, Omega_rad, lambda m: m.astype(dtype) * h, h, dtype, smoothing)
+
+    def step(m, y, v, sin_cos):
+        # pred: true at every step, unknown to the compiler (RotorStages)
+        return rotor_tangent_step(stages, m, m < total, y, v, sin_cos, h)
+
+    n = y0.shape[0]
+    y = tuple(y0[i] for i in range(n))
+    v = tuple(v0[i] for i in range(n))
+    sin_cos = (jnp.zeros((), dtype), jnp.ones((), dtype))  # replaced at step 0 (fresh azimuth)
+    return _benettin(step, y, v, sin_cos, jnp.stack, n // 2, h, bound, counts, n_blocks, save_samples)
 
 
-def _rotor_rhs_exact_sign(t, y, args):
-    params_s, omega_rad_s = args
-    return rotating_frame_rhs(t, y, params_s, omega_rad_s, None)
-
-
-def largest_lyapunov(params: RotorParams, omega_hz, theta_x0, theta_z0=0.0, *, t_transient: float = 100.0,
-                     t_record: float = 200.0, dt: float = 0.005, renorm_interval: float = 0.05,
-                     xi0=None, y0=None, v0=None, n_blocks: int = 10, sign_smoothing: float | None = None,
-                     save_samples: bool = False, bound: float = 100.0) -> LyapunovResult:
+def largest_lyapunov(params: RotorParams, Omega, theta_x0, theta_z0=0.0, *, xi0=None, y0=None, v0=None,
+                     options: LyapunovOptions = LyapunovOptions()) -> LyapunovResult:
     """Largest Lyapunov exponent [1/s] of the rotating-frame equations (docs/model.md sections 2-3).
 
     Args:
         params: the rotor (rates in Hz; converted to seconds here); any geometry and damper.
-        omega_hz: rotor speed Omega [Hz]. theta_x0, theta_z0: initial roll / pitch [rad] (rest
+        Omega: rotor speed [Hz]. theta_x0, theta_z0: initial roll / pitch [rad] (rest
             otherwise), or xi0 (initial scaled lags xi~_k) or a full state y0 (rates in rad/s).
-        t_transient, t_record [s], dt [s] (RK4 step; see the module docstring for the choice),
-        renorm_interval [s]: as in ``lyapunov_exponent`` (Python floats: they set the number of
-            steps; changing them recompiles).
-        v0: initial tangent (default: all components equal). n_blocks: K for the bound.
-        sign_smoothing: width v_s [rad/s] of tanh(v / v_s) in the dry-friction laws, or None.
-        save_samples: keep the state every renorm_interval of the record (``samples``; the
-            spectrum of ``spectrum.response_lines`` can be taken from it).
-        bound: largest |angle| (scaled lag xi~ or fuselage, rad) before status UNBOUNDED.
+        v0: initial tangent (default: all components equal).
+        options: ``LyapunovOptions`` (times in s; the defaults: 100 s of transient, a 200 s
+            record, dt = 0.005 s, renormalisation every 0.05 s, 10 blocks, bound 100 rad).
+            With ``save_samples`` the state every renorm_interval of the record is kept
+            (``samples``; the spectrum of ``spectrum.response_lines`` can be taken from it).
 
     Returns a ``LyapunovResult`` (time from 0: samples[j] is at t_transient + (j + 1) T_r).
-    Jit- and vmap-able over params, omega_hz, theta_x0, theta_z0, xi0, y0 and v0.
+    Jit- and vmap-able over params, Omega, theta_x0, theta_z0, xi0, y0 and v0.
     """
     if not isinstance(params, RotorParams):
         raise TypeError(f"params: expected RotorParams, got {type(params).__name__}")
+    if not isinstance(options, LyapunovOptions):
+        raise TypeError(f"options: expected LyapunovOptions, got {type(options).__name__}")
+    dtype = jnp.result_type(float)
     if y0 is None:
-        dtype = jnp.result_type(float)
         y0 = initial_state(params, jnp.asarray(theta_x0, dtype), jnp.asarray(theta_z0, dtype), xi0)
-    omega = TWO_PI * jnp.asarray(omega_hz, dtype=jnp.result_type(float))
-    if sign_smoothing is None:
-        rhs, args = _rotor_rhs_exact_sign, (in_seconds(params), omega)
     else:
-        rhs, args = _rotor_rhs, (in_seconds(params), omega, jnp.asarray(sign_smoothing, jnp.result_type(float)))
-    return lyapunov_exponent(rhs, y0, args, t_transient=t_transient, t_record=t_record, dt=dt,
-                             renorm_interval=renorm_interval, v0=v0, n_blocks=n_blocks,
-                             save_samples=save_samples, position_size=len(y0) // 2, bound=bound)
+        y0 = jnp.asarray(y0, dtype)
+        if y0.shape != (state_size(params),):
+            raise ValueError(f"y0: expected a state of shape ({state_size(params)},), got {tuple(y0.shape)}")
+    v0 = _initial_tangent(v0, y0.shape[0], dtype)
+    Omega_rad = TWO_PI * jnp.asarray(Omega, dtype=dtype)
+    smoothing = None if options.sign_smoothing is None else jnp.asarray(options.sign_smoothing, dtype)
+    counts = options._counts()
+    per_renorm, n_transient, n_record = counts
+    total = jnp.asarray(per_renorm * (n_transient + n_record), jnp.int32)
+    return _rotor_core(in_seconds(params), Omega_rad, y0, v0, jnp.asarray(options.dt, dtype),
+                       jnp.asarray(options.bound, dtype), smoothing, total, counts, options.n_blocks,
+                       options.save_samples)

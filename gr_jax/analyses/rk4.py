@@ -1,12 +1,19 @@
-"""Constant-step classical RK4 of the rotating-frame equations, written for vectorised sweeps.
+"""Classical RK4 with a constant step: the one stepper of gr_jax's constant-step integrations.
 
-``time_integration.simulate`` and ``simulate_history`` integrate with this for ``method="rk4"``.
-It computes what the diffrax solve with ``ConstantStepSize`` and the RK4 tableau computes -- the
-same time grid (the first step dt, then t_m = t_end m / M with M = ceil(t_end / dt), as diffrax
-lays it), the same four stages, samples from the third-order Hermite interpolant on the first and
-last stage (diffrax's ``ThirdOrderHermitePolynomialInterpolation.from_k``), the bound checked at
-the end of every step and inf for samples after it -- and agrees with it to rounding
-(tests/test_performance.py). What makes it faster, on a CPU, than a general solver:
+``rk4_step`` is the scheme on any pytree state. The rotor's equations are stepped by it in
+component form, with the stage function ``RotorStages``: ``solve`` / ``solve_batch`` integrate
+the trajectories of ``time_integration.simulate`` and ``simulate_history`` for ``method="rk4"``,
+and ``lyapunov.largest_lyapunov`` steps the state and its tangent (``rotor_tangent_step``: the
+tangent by ``jax.jvp`` through the same stage function); ``lyapunov.lyapunov_exponent`` steps a
+generic right-hand side with ``rk4_step`` too.
+
+``solve`` computes what a diffrax solve with ``ConstantStepSize`` and the RK4 tableau computes --
+the same time grid (the first step dt, then t_m = t_end m / M with M = ceil(t_end / dt), as
+diffrax lays it), the same four stages, samples from the third-order Hermite interpolant on the
+first and last stage (diffrax's ``ThirdOrderHermitePolynomialInterpolation.from_k``), the bound
+checked at the end of every step and inf for samples after it -- and agrees with it to rounding
+(tests/test_performance.py holds that diffrax solver as the independent reference). What makes
+it faster, on a CPU, than a general solver:
 
 - Structure of arrays. The state is a tuple of 2 (N + 1) (+2 with pitch) scalars per trajectory,
   so under ``jax.vmap`` every state component is one contiguous vector over the batch and every
@@ -36,6 +43,7 @@ discarded (status UNBOUNDED or NAN), as its window is in ``simulate``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -47,6 +55,7 @@ from ..models.equations_of_motion import (
     blade_azimuth_terms,
     blade_terms,
     fuselage_accelerations,
+    split_state,
 )
 from ..parameters import RotorParams
 from .status import STATUS_NAN, STATUS_SETTLED, STATUS_UNBOUNDED
@@ -54,6 +63,35 @@ from .status import STATUS_NAN, STATUS_SETTLED, STATUS_UNBOUNDED
 #: Steps between fresh sin / cos evaluations of the azimuth (rotations in between).
 ANCHOR_INTERVAL = 32
 
+
+class Tableau(NamedTuple):
+    """Butcher tableau of an explicit Runge-Kutta scheme: nodes c, the strictly lower rows of A,
+    weights b (the form ``step_stability`` evaluates the stability function from)."""
+
+    c: tuple
+    a_lower: tuple
+    b_sol: tuple
+
+
+#: The coefficients ``rk4_step`` implements.
+RK4_TABLEAU = Tableau(c=(0.5, 0.5, 1.0), a_lower=((0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)),
+                      b_sol=(1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0))
+
+
+def rk4_step(derivative: Callable, y, h):
+    """One classical RK4 step of y' = f(t, y) on a pytree y.
+
+    derivative(stage, z): f at the stage's time and the pytree z, for stage 0 (the step's start),
+    1 (its middle: the second and third stages) or 2 (its end). h: the step [time unit of f].
+    Returns (y_next, k1, k4), k1 and k4 the first and last stages times h (the Hermite data).
+    """
+    tmap = jax.tree.map
+    k1 = tmap(lambda f: h * f, derivative(0, y))
+    k2 = tmap(lambda f: h * f, derivative(1, tmap(lambda a, k: a + 0.5 * k, y, k1)))
+    k3 = tmap(lambda f: h * f, derivative(1, tmap(lambda a, k: a + 0.5 * k, y, k2)))
+    k4 = tmap(lambda f: h * f, derivative(2, tmap(lambda a, k: a + k, y, k3)))
+    y_next = tmap(lambda a, b, c, d, e: a + (b / 6.0 + c / 3.0 + d / 3.0 + e / 6.0), y, k1, k2, k3, k4)
+    return y_next, k1, k4
 
 
 class _Escape(NamedTuple):
@@ -77,13 +115,107 @@ def num_steps(t_end, dt):
     return jnp.ceil(t_end / jnp.nextafter(dt, jnp.inf)).astype(jnp.int32)
 
 
-def solve(params: RotorParams, omega, y0, ts, t_end, dt, bound, sign_smoothing=None, save_rates: bool = True):
+class RotorStages:
+    """The rotor's right-hand side at the stages of an RK4 step, in component form.
+
+    Args:
+        params: the rotor in seconds (``in_seconds``); leaves of the state's dtype that broadcast
+            against the state components (per-blade ones (..., N)).
+        Omega_rad: rotor speed [rad/s] in the time precision (float64 under x64).
+        time: time(m) [s] of step m's start (a traced int32 m), in the time precision.
+        h_nominal: the step length [s] the azimuth is rotated by between fresh evaluations.
+        dtype: the state's dtype.
+        sign_smoothing: None (exact sign) or the tanh width [rad/s] (a traced scalar).
+
+    ``azimuths(m, pred, sin_cos)`` gives sin, cos of Omega t at the start, middle and end of step
+    m from those at its start (rotations; afresh on the first two and every ANCHOR_INTERVAL-th
+    step); ``derivative(pred, sin_cos, z)`` gives dz/dt of the state tuple z. ``pred`` must be
+    True at run time and unknown to the compiler (the step count's test ``m < M``): the stage's
+    shared values are computed once (module docstring).
+    """
+
+    def __init__(self, params: RotorParams, Omega_rad, time: Callable, h_nominal, dtype, sign_smoothing=None):
+        self.params = params
+        self.dtype = dtype
+        self.time = time
+        self.Omega_rad = Omega_rad
+        self.Omega_state = Omega_rad.astype(dtype)
+        self.smoothing = sign_smoothing
+        half_turn = Omega_rad * (0.5 * h_nominal)
+        self.half = (jnp.cos(half_turn).astype(dtype), jnp.sin(half_turn).astype(dtype))
+        self.full = (jnp.cos(2.0 * half_turn).astype(dtype), jnp.sin(2.0 * half_turn).astype(dtype))
+
+    def azimuths(self, m, pred, sin_cos):
+        """((sin, cos) at the start, middle and end of step m) from (sin, cos) at its start."""
+        dtype, Omega_rad = self.dtype, self.Omega_rad
+        (cos_half, sin_half), (cos_full, sin_full) = self.half, self.full
+
+        def afresh(sin_a, cos_a):
+            t0, t1 = self.time(m), self.time(m + 1)
+            angles = (Omega_rad * t0, Omega_rad * (t0 + 0.5 * (t1 - t0)), Omega_rad * t1)
+            return tuple(f(a).astype(dtype) for a in angles for f in (jnp.sin, jnp.cos))
+
+        def rotated(sin_a, cos_a):
+            return (sin_a, cos_a, sin_a * cos_half + cos_a * sin_half, cos_a * cos_half - sin_a * sin_half,
+                    sin_a * cos_full + cos_a * sin_full, cos_a * cos_full - sin_a * sin_full)
+
+        fresh = (m < 2) | (m % ANCHOR_INTERVAL == 0)
+        s0, c0, s1, c1, s2, c2 = lax.cond(fresh & pred, afresh, rotated, *sin_cos)
+        return (s0, c0), (s1, c1), (s2, c2)
+
+    def _terms(self, sin_a, cos_a, z):
+        sin_psi, cos_psi = blade_azimuth_terms(sin_a, cos_a, self.params.N)
+        xi, xid, _ = split_state(self.params, z)
+        return blade_terms(self.params, sin_psi, cos_psi, xi, xid, self.Omega_state, self.smoothing)
+
+    def _fuselage_part(self, sin_a, cos_a, z):
+        _, _, fuselage = split_state(self.params, z)
+        thdd_x, thdd_z = fuselage_accelerations(self.params, self._terms(sin_a, cos_a, z), *fuselage,
+                                                sign_smoothing=self.smoothing)
+        return (thdd_x,) if thdd_z is None else (thdd_x, thdd_z)
+
+    def _blade_part(self, sin_a, cos_a, z, thdd):
+        return tuple(blade_accelerations(self.params, self._terms(sin_a, cos_a, z), *thdd))
+
+    def derivative(self, pred, sin_cos, z):
+        """dz/dt (a tuple of the state's components) at the azimuth (sin, cos) = sin_cos."""
+        nq = len(z) // 2
+        thdd = _stored(pred, self._fuselage_part, *sin_cos, z)
+        xidd = _stored(pred, self._blade_part, *sin_cos, z, thdd)
+        return tuple(z[nq:]) + xidd + thdd
+
+
+def rotor_step(stages: RotorStages, m, pred, y, sin_cos, h):
+    """One RK4 step of the rotor from the start of step m: (y_next, k1, k4, sin_cos_next).
+
+    y: the state as a tuple of components; sin_cos: (sin, cos) of Omega t at the step's start;
+    h: the step [s] in the state's dtype; pred as in ``RotorStages``.
+    """
+    at = stages.azimuths(m, pred, sin_cos)
+    y_next, k1, k4 = rk4_step(lambda i, z: stages.derivative(pred, at[i], z), y, h)
+    return y_next, k1, k4, at[2]
+
+
+def rotor_tangent_step(stages: RotorStages, m, pred, y, v, sin_cos, h):
+    """One RK4 step of the rotor's state y and a tangent v (v' = J v, J v by ``jax.jvp`` of the
+    same stage function): (y_next, v_next, sin_cos_next); arguments as in ``rotor_step``."""
+    at = stages.azimuths(m, pred, sin_cos)
+
+    def derivative(i, state):
+        z, w = state
+        return jax.jvp(lambda x: stages.derivative(pred, at[i], x), (z,), (w,))
+
+    (y_next, v_next), _, _ = rk4_step(derivative, (y, v), h)
+    return y_next, v_next, at[2]
+
+
+def solve(params: RotorParams, Omega_rad, y0, ts, t_end, dt, bound, sign_smoothing=None, save_rates: bool = True):
     """Integrate one trajectory with constant-step RK4 and sample it at ``ts``.
 
     Args:
         params: the rotor in seconds (``in_seconds``); its dtype (and y0's) is the working
             precision of the state.
-        omega: rotor speed [rad/s] in the time precision (float64 under x64).
+        Omega_rad: rotor speed [rad/s] in the time precision (float64 under x64).
         y0: initial state (layout of ``equations_of_motion``).
         ts: (n,) non-decreasing sample times in [0, t_end] [s]; t_end: end time [s];
             dt: the step [s]; bound: largest |angle| before the trajectory is unbounded [rad].
@@ -98,20 +230,20 @@ def solve(params: RotorParams, omega, y0, ts, t_end, dt, bound, sign_smoothing=N
     smoothed = sign_smoothing is not None
     smoothing = jnp.asarray(sign_smoothing if smoothed else 0.0, y0.dtype)
 
-    def batch_of(params, omega, y0, ts, t_end, dt, bound, smoothing):
-        return solve_batch(params, omega, y0, ts, t_end, dt, bound, smoothing if smoothed else None, save_rates)
+    def batch_of(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing):
+        return solve_batch(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing if smoothed else None, save_rates)
 
-    def single(params, omega, y0, ts, t_end, dt, bound, smoothing):
-        one = jax.tree.map(lambda x: x[None], (params, omega, y0))
+    def single(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing):
+        one = jax.tree.map(lambda x: x[None], (params, Omega_rad, y0))
         return jax.tree.map(lambda x: x[0], batch_of(*one, ts, t_end, dt, bound, smoothing))
 
     @jax.custom_batching.custom_vmap
-    def solve_one(params, omega, y0, ts, t_end, dt, bound, smoothing):
-        return single(params, omega, y0, ts, t_end, dt, bound, smoothing)
+    def solve_one(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing):
+        return single(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing)
 
     @solve_one.def_vmap
-    def _batched(axis_size, in_batched, params, omega, y0, ts, t_end, dt, bound, smoothing):
-        args = (params, omega, y0, ts, t_end, dt, bound, smoothing)
+    def _batched(axis_size, in_batched, params, Omega_rad, y0, ts, t_end, dt, bound, smoothing):
+        args = (params, Omega_rad, y0, ts, t_end, dt, bound, smoothing)
         shared = in_batched[3:]
         if any(jax.tree.leaves(shared)):
             # Times or options that differ across the batch: the generic batching of one solve.
@@ -119,31 +251,29 @@ def solve(params: RotorParams, omega, y0, ts, t_end, dt, bound, sign_smoothing=N
             out = jax.vmap(single, in_axes=tuple(in_axes), axis_size=axis_size)(*args)
         else:
             rotor_batched, omega_batched, y0_batched = in_batched[:3]
-            omega = omega if omega_batched else jnp.broadcast_to(omega, (axis_size,) + jnp.shape(omega))
+            Omega_rad = Omega_rad if omega_batched else jnp.broadcast_to(Omega_rad, (axis_size,) + jnp.shape(Omega_rad))
             y0 = y0 if y0_batched else jnp.broadcast_to(y0, (axis_size,) + jnp.shape(y0))
             # Unbatched coefficients stay scalars (per-blade ones (N,)): they broadcast.
             params = jax.tree.map(lambda x, b: x if b else x[None], params, rotor_batched)
-            out = batch_of(params, omega, y0, ts, t_end, dt, bound, smoothing)
+            out = batch_of(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing)
         return out, jax.tree.map(lambda _: True, out)
 
-    return solve_one(params, omega, y0, ts, t_end, dt, bound, smoothing)
+    return solve_one(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing)
 
 
-def solve_batch(params: RotorParams, omega, y0, ts, t_end, dt, bound, sign_smoothing=None, save_rates: bool = True):
-    """``solve`` for a batch: params leaves (B,) or (1,) (per-blade (B, N) or (1, N)), omega (B,),
+def solve_batch(params: RotorParams, Omega_rad, y0, ts, t_end, dt, bound, sign_smoothing=None, save_rates: bool = True):
+    """``solve`` for a batch: params leaves (B,) or (1,) (per-blade (B, N) or (1, N)), Omega_rad (B,),
     y0 (B, 2 nq); ts, t_end, dt, bound and sign_smoothing shared. Returns samples (B, n, saved),
     status, t_final, num_steps (B,)."""
     dtype = y0.dtype
-    time_dtype = jnp.result_type(omega, t_end)
+    time_dtype = jnp.result_type(Omega_rad, t_end)
     nq = y0.shape[-1] // 2
     batch = y0.shape[:-1]
-    N, pitch = params.N, params.pitch
     t_end = jnp.asarray(t_end, time_dtype)
     dt = jnp.asarray(dt, time_dtype)
     M = num_steps(t_end, dt)
     Mf = M.astype(time_dtype)
-    omega = jnp.asarray(omega, time_dtype)
-    omega_state = omega.astype(dtype)
+    Omega_rad = jnp.asarray(Omega_rad, time_dtype)
     bound = jnp.asarray(bound, dtype)
     smoothing = None if sign_smoothing is None else jnp.asarray(sign_smoothing, dtype)
     # A scalar coefficient of shape (1,) broadcasts like a scalar; per-blade (1, N) likewise.
@@ -154,61 +284,13 @@ def solve_batch(params: RotorParams, omega, y0, ts, t_end, dt, bound, sign_smoot
         t = jnp.where(m == 1, jnp.minimum(dt, t_end), t)
         return jnp.where(m >= M, t_end, t)
 
-    h_nominal = t_end / Mf
-    half_turn = omega * (0.5 * h_nominal)
-    cos_half, sin_half = jnp.cos(half_turn).astype(dtype), jnp.sin(half_turn).astype(dtype)
-    cos_full, sin_full = jnp.cos(2.0 * half_turn).astype(dtype), jnp.sin(2.0 * half_turn).astype(dtype)
-
-    def azimuths(m, pred, sin_a, cos_a):
-        """sin, cos of Omega t at the step's start, middle and end."""
-
-        def afresh(sin_a, cos_a):
-            t0, t1 = time(m), time(m + 1)
-            angles = (omega * t0, omega * (t0 + 0.5 * (t1 - t0)), omega * t1)
-            return tuple(f(a).astype(dtype) for a in angles for f in (jnp.sin, jnp.cos))
-
-        def rotated(sin_a, cos_a):
-            return (sin_a, cos_a, sin_a * cos_half + cos_a * sin_half, cos_a * cos_half - sin_a * sin_half,
-                    sin_a * cos_full + cos_a * sin_full, cos_a * cos_full - sin_a * sin_full)
-
-        fresh = (m < 2) | (m % ANCHOR_INTERVAL == 0)
-        return lax.cond(fresh & pred, afresh, rotated, sin_a, cos_a)
-
-    def split(z):
-        q, r = z[:nq], z[nq:]
-        fuselage = (q[N], r[N], q[N + 1], r[N + 1]) if pitch else (q[N], r[N])
-        return q[:N], r[:N], fuselage
-
-    def terms_of(sin_a, cos_a, z):
-        sin_psi, cos_psi = blade_azimuth_terms(sin_a, cos_a, N)
-        xi, xid, _ = split(z)
-        return blade_terms(params, sin_psi, cos_psi, xi, xid, omega_state, smoothing)
-
-    def fuselage_part(sin_a, cos_a, z):
-        _, _, fuselage = split(z)
-        thdd_x, thdd_z = fuselage_accelerations(params, terms_of(sin_a, cos_a, z), *fuselage,
-                                                sign_smoothing=smoothing)
-        return (thdd_x,) if thdd_z is None else (thdd_x, thdd_z)
-
-    def blade_part(sin_a, cos_a, z, thdd):
-        return tuple(blade_accelerations(params, terms_of(sin_a, cos_a, z), *thdd))
-
-    def derivative(pred, sin_a, cos_a, z):
-        thdd = _stored(pred, fuselage_part, sin_a, cos_a, z)
-        xidd = _stored(pred, blade_part, sin_a, cos_a, z, thdd)
-        return tuple(z[nq:]) + xidd + thdd
+    stages = RotorStages(params, Omega_rad, time, t_end / Mf, dtype, smoothing)
 
     def step(m, y, sin_cos):
         """One RK4 step from t_m: (y_{m+1}, k1, k4 (h f of the first and last stage), sin_cos_{m+1})."""
         pred = m < M  # true wherever a step is taken; not known to the compiler
-        s0, c0, s1, c1, s2, c2 = azimuths(m, pred, *sin_cos)
         h = (time(m + 1) - time(m)).astype(dtype)
-        k1 = tuple(h * f for f in derivative(pred, s0, c0, y))
-        k2 = tuple(h * f for f in derivative(pred, s1, c1, tuple(a + 0.5 * k for a, k in zip(y, k1))))
-        k3 = tuple(h * f for f in derivative(pred, s1, c1, tuple(a + 0.5 * k for a, k in zip(y, k2))))
-        k4 = tuple(h * f for f in derivative(pred, s2, c2, tuple(a + k for a, k in zip(y, k3))))
-        y_next = tuple(a + (b / 6.0 + c / 3.0 + d / 3.0 + e / 6.0) for a, b, c, d, e in zip(y, k1, k2, k3, k4))
-        return y_next, k1, k4, (s2, c2)
+        return rotor_step(stages, m, pred, y, sin_cos, h)
 
     def check(m, y_next, escape: _Escape) -> _Escape:
         inside = jnp.abs(y_next[0]) <= bound

@@ -32,11 +32,11 @@ LINEAR_NAMES = ("nu0", "eps1", "eps2", "eps3", "P_x", "P_z", "n_b", "n_x", "n_z"
 STEP_CHECK_COMBINATIONS = 4096
 
 
-def fastest_linear_mode(base: RotorParams, omega, axes: dict[str, np.ndarray]) -> tuple[float, dict[str, float]]:
+def fastest_linear_mode(base: RotorParams, Omega, axes: dict[str, np.ndarray]) -> tuple[float, dict[str, float]]:
     """The largest |eigenvalue| [rad/s] of the linearised rotating-frame equations over a grid,
     and the grid point (Omega [Hz] and the parameter axes that enter) where it lies.
 
-    base: the rotor; omega: the grid's rotor speeds [Hz]; axes: the grid's parameter axes
+    base: the rotor; Omega: the grid's rotor speeds [Hz]; axes: the grid's parameter axes
     (name -> values; those that do not enter the linear equations are ignored).
 
     The multiblade eigenvalues s [Hz] (``models.multiblade``) are those of the non-rotating
@@ -55,31 +55,31 @@ def fastest_linear_mode(base: RotorParams, omega, axes: dict[str, np.ndarray]) -
     from a lag mode need not grow); the parameter axes that enter are taken in every
     combination when there are at most 4096, else each at its two ends.
     """
-    omega_axis = np.asarray(omega, dtype=float)
+    Omega_axis = np.asarray(Omega, dtype=float)
     lin_axes = [(name, np.asarray(v, dtype=float)) for name, v in axes.items() if name in LINEAR_NAMES and base.uses(name)]
-    columns = [np.unique([omega_axis.min(), omega_axis.max()])] + [v for _, v in lin_axes]
+    columns = [np.unique([Omega_axis.min(), Omega_axis.max()])] + [v for _, v in lin_axes]
     if math.prod(c.size for c in columns) > STEP_CHECK_COMBINATIONS:
         columns = [np.unique([c.min(), c.max()]) for c in columns]
     mesh = [m.reshape(-1) for m in np.meshgrid(*columns, indexing="ij")]
-    omega = mesh[0]
-    values = {name: np.full(omega.shape, float(getattr(base, name))) for name in LINEAR_NAMES}
+    Omega = mesh[0]
+    values = {name: np.full(Omega.shape, float(getattr(base, name))) for name in LINEAR_NAMES}
     for (name, _), column in zip(lin_axes, mesh[1:]):
         values[name] = column
     coupling = 2.0 if base.N == 2 else 1.0
     rotor = SimpleNamespace(**{**values, "eps1": coupling * values["eps1"]}, pitch=base.pitch)
     # (n, n, points) from the model's matrices, evaluated on numpy arrays; the first-order form
     # x' = A x, x = (q, q'), assembled here in numpy (batched over the points, no compilation).
-    M, C, K = (np.moveaxis(np.asarray(m, dtype=float), -1, 0) for m in coupled_matrices(rotor, omega))
+    M, C, K = (np.moveaxis(np.asarray(m, dtype=float), -1, 0) for m in coupled_matrices(rotor, Omega))
     n = M.shape[-1]
-    A = np.zeros((omega.size, 2 * n, 2 * n))
+    A = np.zeros((Omega.size, 2 * n, 2 * n))
     A[:, :n, n:] = np.eye(n)
     A[:, n:, :n] = -np.linalg.solve(M, K)
     A[:, n:, n:] = -np.linalg.solve(M, C)
     coupled = np.abs(np.linalg.eigvals(A)).max(axis=-1)
-    reactionless = np.abs(np.asarray(reactionless_eigenvalues(rotor, omega))).max(axis=0)
-    fastest = np.maximum(coupled + omega, reactionless)
+    reactionless = np.abs(np.asarray(reactionless_eigenvalues(rotor, Omega))).max(axis=0)
+    fastest = np.maximum(coupled + Omega, reactionless)
     i = int(np.argmax(fastest))
-    point = {"Omega": float(omega[i]), **{name: float(values[name][i]) for name, _ in lin_axes}}
+    point = {"Omega": float(Omega[i]), **{name: float(values[name][i]) for name, _ in lin_axes}}
     return 2.0 * math.pi * float(fastest[i]), point
 
 
@@ -94,7 +94,7 @@ def stability_bound(method: str) -> float:
     if method not in _STABILITY_BOUNDS:
         import diffrax
 
-        from .time_integration import RK4_TABLEAU
+        from .rk4 import RK4_TABLEAU
 
         tableau = {"rk4": RK4_TABLEAU, "tsit5": diffrax.Tsit5.tableau, "dopri5": diffrax.Dopri5.tableau,
                    "dopri8": diffrax.Dopri8.tableau}[method]

@@ -47,7 +47,7 @@ adjoint (``sizing.disturbance`` does).
 from __future__ import annotations
 
 import math
-from typing import ClassVar, NamedTuple
+from typing import NamedTuple
 
 import diffrax
 import equinox as eqx
@@ -81,33 +81,9 @@ _DEFAULT_RTOL = 1e-8
 _DEFAULT_ATOL = 1e-10
 
 
-# --------------------------------------------------------------------------------------------
-# Classical RK4 (diffrax has no constant-step-only 4th-order scheme)
-
-RK4_TABLEAU = diffrax.ButcherTableau(
-    c=np.array([0.5, 0.5, 1.0]),
-    b_sol=np.array([1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0]),
-    b_error=np.zeros(4),  # no embedded estimate: constant step only
-    a_lower=(np.array([0.5]), np.array([0.0, 0.5]), np.array([0.0, 0.0, 1.0])),
-)
-
-
-class RK4(diffrax.AbstractERK):
-    """Classical 4th-order Runge-Kutta as a diffrax solver (no error estimate: constant step only).
-
-    ``simulate`` integrates ``method="rk4"`` with ``analyses.rk4`` instead (the same results,
-    faster); this is the diffrax form it is checked against.
-    """
-
-    tableau: ClassVar[diffrax.ButcherTableau] = RK4_TABLEAU
-    interpolation_cls: ClassVar = diffrax.ThirdOrderHermitePolynomialInterpolation.from_k
-
-    def order(self, terms):
-        return 4
-
-
 def _solver(method: str):
-    return {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8, "rk4": RK4}[method]()
+    """The diffrax solver of an adaptive or constant-step method other than rk4 (``analyses.rk4``)."""
+    return {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}[method]()
 
 
 # --------------------------------------------------------------------------------------------
@@ -395,19 +371,19 @@ def _prepare(params: RotorParams, omega_hz, theta_x0, theta_z0, xi0, y0):
     return omega_hz, y0
 
 
-def _sanitise(params: RotorParams, omega_hz, y0):
+def _sanitise(params: RotorParams, Omega, y0):
     """Replace every input by a harmless value when any is non-finite (reported as NAN)."""
     leaves = [getattr(params, n) for n in PARAMETER_NAMES]
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in leaves]))
-    finite = finite & jnp.isfinite(omega_hz) & jnp.all(jnp.isfinite(y0))
+    finite = finite & jnp.isfinite(Omega) & jnp.all(jnp.isfinite(y0))
     # 0.5 everywhere keeps the mass matrix regular (eps1 eps2 = 0.25, kappa = 0.5); from rest the
     # solution stays at rest, which the adaptive controller crosses in a few growing steps.
     safe = eqx.tree_at(lambda p: tuple(getattr(p, n) for n in PARAMETER_NAMES), params,
                        tuple(jnp.where(finite, v, 0.5) for v in leaves))
-    return safe, jnp.where(finite, omega_hz, 1.0), jnp.where(finite, y0, 0.0), finite
+    return safe, jnp.where(finite, Omega, 1.0), jnp.where(finite, y0, 0.0), finite
 
 
-def _solve(params: RotorParams, omega_hz, y0, ts, t_end, numbers, static, save_rates=True):
+def _solve(params: RotorParams, Omega, y0, ts, t_end, numbers, static, save_rates=True):
     """(samples at ts, status, t_final, num_steps); samples of the angles only unless save_rates."""
     method, max_steps, _, adaptive, smoothed, precision = static
     nq = y0.shape[0] // 2
@@ -416,12 +392,12 @@ def _solve(params: RotorParams, omega_hz, y0, ts, t_end, numbers, static, save_r
         dtype = jnp.dtype(precision)
         # The state's precision; rotor speed and times stay in the time precision (float64).
         state_params = jax.tree.map(lambda x: x.astype(dtype), in_seconds(params))
-        return _rk4.solve(state_params, TWO_PI * omega_hz, y0.astype(dtype), ts, t_end, numbers["dt"],
+        return _rk4.solve(state_params, TWO_PI * Omega, y0.astype(dtype), ts, t_end, numbers["dt"],
                           numbers["bound"], smoothing, save_rates=save_rates)
 
     def vector_field(t, y, args):
-        p, omega = args
-        return rotating_frame_rhs(t, y, p, omega, smoothing)
+        p, Omega_rad = args
+        return rotating_frame_rhs(t, y, p, Omega_rad, smoothing)
 
     def escaped(t, y, args, **kwargs):
         # ~(x <= bound) is also True for NaN: a non-finite accepted state stops the solve too.
@@ -437,7 +413,7 @@ def _solve(params: RotorParams, omega_hz, y0, ts, t_end, numbers, static, save_r
     saveat = diffrax.SaveAt(subs=[window, diffrax.SubSaveAt(t1=True)])
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(vector_field), _solver(method), t0=0.0, t1=t_end, dt0=dt0, y0=y0,
-        args=(in_seconds(params), TWO_PI * omega_hz), saveat=saveat, stepsize_controller=controller,
+        args=(in_seconds(params), TWO_PI * Omega), saveat=saveat, stepsize_controller=controller,
         event=diffrax.Event(escaped), max_steps=max_steps, throw=False,
     )
     event = sol.result == diffrax.RESULTS.event_occurred
@@ -455,10 +431,10 @@ def _window_times(numbers, n_samples):
 
 @eqx.filter_jit
 @eqx.debug.assert_max_traces(max_traces=None)  # counts compilations (eqx.debug.get_num_traces)
-def _simulate_core(params, omega_hz, y0, numbers, static):
-    params, omega_hz, y0, finite = _sanitise(params, omega_hz, y0)
+def _simulate_core(params, Omega, y0, numbers, static):
+    params, Omega, y0, finite = _sanitise(params, Omega, y0)
     ts = _window_times(numbers, static[2])
-    ys, status, t_final, num_steps = _solve(params, omega_hz, y0, ts, numbers["t_end"], numbers, static,
+    ys, status, t_final, num_steps = _solve(params, Omega, y0, ts, numbers["t_end"], numbers, static,
                                             save_rates=False)
     summary, trend = _window_summary(ts, ys, params, numbers["rest_amplitude"], numbers["growth_tolerance"])
     window_finite = jnp.all(jnp.isfinite(ys))
@@ -472,9 +448,9 @@ def _simulate_core(params, omega_hz, y0, numbers, static):
 
 @eqx.filter_jit
 @eqx.debug.assert_max_traces(max_traces=None)
-def _history_core(params, omega_hz, y0, ts, numbers, static):
-    params, omega_hz, y0, finite = _sanitise(params, omega_hz, y0)
-    ys, status, t_final, num_steps = _solve(params, omega_hz, y0, ts, ts[-1], numbers, static)
+def _history_core(params, Omega, y0, ts, numbers, static):
+    params, Omega, y0, finite = _sanitise(params, Omega, y0)
+    ys, status, t_final, num_steps = _solve(params, Omega, y0, ts, ts[-1], numbers, static)
     status = jnp.where(finite, status, STATUS_NAN).astype(jnp.int32)
     return ys, status, t_final, num_steps
 

@@ -19,14 +19,15 @@ construction for the hub motion along the other axis (the paper writes A1-A2 for
 Substituting the blade rows into the fuselage rows leaves a 2 x 2 (1 x 1 for roll) system for
 the fuselage accelerations, solved in closed form: no matrix factorisation in the step.
 
-Time is in seconds: pass ``in_seconds(params)`` and Omega in rad/s.
+Time is in seconds: pass ``in_seconds(params)`` and the rotor speed ``Omega_rad`` in rad/s.
 
-Two forms of the same equations: ``accelerations`` / ``rotating_frame_rhs`` on a state vector
-(diffrax, Floquet, Lyapunov), and a component form (``blade_azimuth_terms``, ``blade_terms``,
-``fuselage_accelerations``, ``blade_accelerations``) on sequences of same-shape arrays, one per
-state component, from the sine and cosine of one azimuth: elementwise operations only, so that a
-batch of trajectories is a structure of arrays that vectorises (the constant-step integrator of
-``analyses.rk4``).
+One implementation, in component form (``blade_azimuth_terms``, ``blade_terms``,
+``fuselage_accelerations``, ``blade_accelerations``, or all four at once in
+``component_accelerations``): sequences of same-shape arrays, one per state component, from the
+sine and cosine of one azimuth, elementwise operations only, so that a batch of trajectories is
+a structure of arrays that vectorises (the RK4 core of ``analyses.rk4``). ``accelerations`` and
+``rotating_frame_rhs`` are the same equations on a state vector (for diffrax and the Floquet
+analysis): they split the vector into its components, call the component form and stack.
 """
 
 from __future__ import annotations
@@ -45,11 +46,6 @@ def state_size(params: RotorParams) -> int:
     return 2 * (params.N + 1 + int(params.pitch))
 
 
-def blade_azimuths(t, omega, N: int):
-    """psi_k = Omega t + 2 pi k / N for k = 0..N-1 (Omega in rad/s, t in s)."""
-    return omega * t + 2.0 * jnp.pi * jnp.arange(N) / N
-
-
 def initial_state(params: RotorParams, theta_x0=0.0, theta_z0=0.0, xi0=None):
     """State at rest but for a roll (and pitch) disturbance and optional scaled lag angles xi~."""
     N = params.N
@@ -63,95 +59,37 @@ def initial_state(params: RotorParams, theta_x0=0.0, theta_z0=0.0, xi0=None):
     return y0
 
 
-def geometry_terms(geometry: str, psi, xi, xid, omega, kappa):
-    """(R, Q, Bx, Bz) per blade for the chosen geometry (see the module docstring)."""
-    if geometry == "exact":
-        a = psi + xi / kappa
-        R, Q = jnp.sin(a), jnp.cos(a)
-        w = omega + xid / kappa
-        return R, Q, kappa * w * w * Q, -kappa * w * w * R
-    return geometry_terms_sc(geometry, jnp.sin(psi), jnp.cos(psi), xi, xid, omega, kappa)
+def geometry_terms(geometry: str, s, c, xi, xid, Omega_rad, kappa):
+    """(R, Q, Bx, Bz) of one blade for the chosen geometry (see the module docstring).
 
-
-def geometry_terms_sc(geometry: str, s, c, xi, xid, omega, kappa):
-    """``geometry_terms`` from s = sin psi, c = cos psi instead of the azimuth psi.
-
-    Exact geometry takes sin / cos (psi + xi) by the angle-addition formulas (one sin / cos pair
-    of xi / kappa); the other geometries need no further trigonometry.
+    s, c: sine and cosine of the blade's azimuth psi; xi, xid: scaled lag xi~ [rad] and its rate
+    [rad/s]; Omega_rad: rotor speed [rad/s]; kappa: the lag scaling. Exact geometry takes
+    sin / cos (psi + xi) by the angle-addition formulas (one sin / cos pair of xi~ / kappa); the
+    other geometries need no further trigonometry.
     """
-    w2 = omega * omega
+    w2 = Omega_rad * Omega_rad
     if geometry == "linear":
         R, Q = s, c
-        Bx = -w2 * s * xi + 2.0 * omega * c * xid
-        Bz = -w2 * c * xi - 2.0 * omega * s * xid
+        Bx = -w2 * s * xi + 2.0 * Omega_rad * c * xid
+        Bz = -w2 * c * xi - 2.0 * Omega_rad * s * xid
     elif geometry == "quadratic":
         g = xi / kappa
         R = s + c * g
         Q = c - s * g
-        Bx = (-w2 * s * xi + 2.0 * omega * c * xid
-              + (-2.0 * omega * s * xid * xi + c * (-0.5 * w2 * xi * xi + xid * xid)) / kappa)
-        Bz = (-w2 * c * xi - 2.0 * omega * s * xid
-              + (0.5 * w2 * s * xi * xi - 2.0 * omega * c * xi * xid - s * xid * xid) / kappa)
+        Bx = (-w2 * s * xi + 2.0 * Omega_rad * c * xid
+              + (-2.0 * Omega_rad * s * xid * xi + c * (-0.5 * w2 * xi * xi + xid * xid)) / kappa)
+        Bz = (-w2 * c * xi - 2.0 * Omega_rad * s * xid
+              + (0.5 * w2 * s * xi * xi - 2.0 * Omega_rad * c * xi * xid - s * xid * xid) / kappa)
     elif geometry == "exact":
         g = xi / kappa
         sg, cg = jnp.sin(g), jnp.cos(g)
         R, Q = s * cg + c * sg, c * cg - s * sg
-        w = omega + xid / kappa
+        w = Omega_rad + xid / kappa
         Bx = kappa * w * w * Q
         Bz = -kappa * w * w * R
     else:
         raise ValueError(f"geometry: unknown geometry {geometry!r}")
     return R, Q, Bx, Bz
-
-
-def accelerations(t, y, params: RotorParams, omega, sign_smoothing=None):
-    """Second derivatives (xi~_k'', theta_x'', theta_z'') of the state ``y`` at time ``t``.
-
-    params: in seconds (``in_seconds``); omega: rotor speed [rad/s]; sign_smoothing: None for an
-    exact sign() in the dry-friction laws, else the width v_s [rad/s] of tanh(v / v_s).
-    Returns an array of length N + 1 (+1 with pitch).
-    """
-    N = params.N
-    pitch = params.pitch
-    nq = N + 1 + int(pitch)
-    xi, xid = y[:N], y[nq:nq + N]
-    th_x, thd_x = y[N], y[nq + N]
-    psi = blade_azimuths(t, omega, N)
-    R, Q, Bx, Bz = geometry_terms(params.geometry, psi, xi, xid, omega, params.kappa)
-
-    blade_moment = blade_damper_moment(params.blade_damper, xid, params.sigma, params.m_db,
-                                       params.m0, params.d, sign_smoothing)
-    F = -(2.0 * params.n_b * xid + blade_moment + (params.nu0 * omega) ** 2 * xi)
-    G_x = -(2.0 * params.n_x * thd_x + gear_damper_moment(thd_x, params.m_hx, params.m_dx, sign_smoothing)
-            + params.P_x**2 * th_x)
-    c_x = 2.0 * params.eps2 / N
-    a11 = 1.0 - c_x * params.eps1 * jnp.sum(R * R)
-    b1 = G_x + c_x * (jnp.sum(R * F) + jnp.sum(Bx))
-    if not pitch:
-        thdd_x = b1 / a11
-        xidd = F + params.eps1 * R * thdd_x
-        return jnp.concatenate([xidd, thdd_x[None]])
-
-    th_z, thd_z = y[N + 1], y[nq + N + 1]
-    G_z = -(2.0 * params.n_z * thd_z + gear_damper_moment(thd_z, params.m_hz, params.m_dz, sign_smoothing)
-            + params.P_z**2 * th_z)
-    c_z = 2.0 * params.eps3 / N
-    rq = jnp.sum(R * Q)
-    a12 = c_x * params.eps1 * rq
-    a21 = c_z * params.eps1 * rq
-    a22 = 1.0 - c_z * params.eps1 * jnp.sum(Q * Q)
-    b2 = G_z - c_z * (jnp.sum(Q * F) + jnp.sum(Bz))
-    det = a11 * a22 - a12 * a21
-    thdd_x = (b1 * a22 - a12 * b2) / det
-    thdd_z = (a11 * b2 - a21 * b1) / det
-    xidd = F + params.eps1 * (R * thdd_x - Q * thdd_z)
-    return jnp.concatenate([xidd, thdd_x[None], thdd_z[None]])
-
-
-def rotating_frame_rhs(t, y, params: RotorParams, omega, sign_smoothing=None):
-    """dy/dt of the first-order system (seconds, rad/s; see ``accelerations``)."""
-    nq = y.shape[0] // 2
-    return jnp.concatenate([y[nq:], accelerations(t, y, params, omega, sign_smoothing)])
 
 
 # --------------------------------------------------------------------------------------------
@@ -185,17 +123,20 @@ class BladeTerms(NamedTuple):
     Bz: list
 
 
-def blade_terms(params: RotorParams, sin_psi: Sequence, cos_psi: Sequence, xi: Sequence, xid: Sequence, omega,
+def blade_terms(params: RotorParams, sin_psi: Sequence, cos_psi: Sequence, xi: Sequence, xid: Sequence, Omega_rad,
                 sign_smoothing=None) -> BladeTerms:
     """F_k, R_k, Q_k, Bx_k, Bz_k of each blade from its azimuth's sine and cosine, lag xi~_k and rate.
 
     params: in seconds (``in_seconds``), leaves that broadcast against the state components
-    (per-blade coefficients (..., N)); omega [rad/s]; sequences of N arrays of one shape.
+    (per-blade coefficients (..., N)); sin_psi, cos_psi, xi (scaled lags xi~_k [rad]), xid
+    (their rates [rad/s]): sequences of N arrays of one shape; Omega_rad: rotor speed [rad/s];
+    sign_smoothing: None for an exact sign() in the dry-friction law, else the width v_s [rad/s]
+    of tanh(v / v_s). Returns ``BladeTerms``.
     """
     F, R, Q, Bx, Bz = [], [], [], [], []
-    spring = (params.nu0 * omega) ** 2
+    spring = (params.nu0 * Omega_rad) ** 2
     for k in range(params.N):
-        r, q, bx, bz = geometry_terms_sc(params.geometry, sin_psi[k], cos_psi[k], xi[k], xid[k], omega, params.kappa)
+        r, q, bx, bz = geometry_terms(params.geometry, sin_psi[k], cos_psi[k], xi[k], xid[k], Omega_rad, params.kappa)
         moment = blade_damper_moment(params.blade_damper, xid[k], params.sigma[..., k], params.m_db[..., k],
                                      params.m0[..., k], params.d[..., k], sign_smoothing)
         F.append(-(2.0 * params.n_b * xid[k] + moment + spring * xi[k]))
@@ -208,9 +149,12 @@ def blade_terms(params: RotorParams, sin_psi: Sequence, cos_psi: Sequence, xi: S
 
 def fuselage_accelerations(params: RotorParams, terms: BladeTerms, th_x, thd_x, th_z=None, thd_z=None,
                            sign_smoothing=None):
-    """(theta_x'', theta_z'') from the blade terms: the closed-form 1 x 1 (roll) or 2 x 2 solve.
+    """(theta_x'', theta_z'') [rad/s^2] from the blade terms: the closed-form 1 x 1 (roll) or 2 x 2 solve.
 
-    theta_z'' is None for the roll-only fuselage. Same equations as ``accelerations``.
+    params: in seconds; terms: ``blade_terms`` of the same state; th_x, thd_x (th_z, thd_z):
+    fuselage roll (pitch) angle [rad] and rate [rad/s], arrays of the components' shape;
+    sign_smoothing: as in ``blade_terms`` (the gear dampers). theta_z'' is None for the
+    roll-only fuselage.
     """
     N = params.N
     G_x = -(2.0 * params.n_x * thd_x + gear_damper_moment(thd_x, params.m_hx, params.m_dx, sign_smoothing)
@@ -237,3 +181,51 @@ def blade_accelerations(params: RotorParams, terms: BladeTerms, thdd_x, thdd_z=N
     if thdd_z is None:
         return [f + params.eps1 * r * thdd_x for f, r in zip(terms.F, terms.R)]
     return [f + params.eps1 * (r * thdd_x - q * thdd_z) for f, r, q in zip(terms.F, terms.R, terms.Q)]
+
+
+def component_accelerations(params: RotorParams, sin_a, cos_a, xi: Sequence, xid: Sequence, fuselage: Sequence,
+                            Omega_rad, sign_smoothing=None):
+    """The second derivatives of every component: (xi~_k'' list of N arrays, fuselage tuple).
+
+    sin_a, cos_a: sine and cosine of Omega t (blade 0's azimuth); xi, xid: the N scaled lags
+    [rad] and rates [rad/s]; fuselage: (theta_x, theta_x') or, with pitch, (theta_x, theta_x',
+    theta_z, theta_z') [rad, rad/s]; the rest as in ``blade_terms``. The fuselage tuple is
+    (theta_x'',) or (theta_x'', theta_z'') [rad/s^2].
+    """
+    sin_psi, cos_psi = blade_azimuth_terms(sin_a, cos_a, params.N)
+    terms = blade_terms(params, sin_psi, cos_psi, xi, xid, Omega_rad, sign_smoothing)
+    thdd_x, thdd_z = fuselage_accelerations(params, terms, *fuselage, sign_smoothing=sign_smoothing)
+    fuselage_dd = (thdd_x,) if thdd_z is None else (thdd_x, thdd_z)
+    return blade_accelerations(params, terms, *fuselage_dd), fuselage_dd
+
+
+def split_state(params: RotorParams, y: Sequence):
+    """(xi, xid, fuselage) of a state given as a sequence of its 2 nq components (a vector or a
+    tuple of arrays): the N lags, their N rates and the fuselage (angle, rate) pairs, as
+    ``component_accelerations`` takes them."""
+    N, pitch = params.N, params.pitch
+    nq = N + 1 + int(pitch)
+    q, r = [y[i] for i in range(nq)], [y[nq + i] for i in range(nq)]
+    fuselage = (q[N], r[N], q[N + 1], r[N + 1]) if pitch else (q[N], r[N])
+    return q[:N], r[:N], fuselage
+
+
+def accelerations(t, y, params: RotorParams, Omega_rad, sign_smoothing=None):
+    """Second derivatives (xi~_k'', theta_x'', theta_z'') of the state vector ``y`` at time ``t``.
+
+    t [s]; y: the state vector (module docstring); params: in seconds (``in_seconds``);
+    Omega_rad: rotor speed [rad/s]; sign_smoothing: None for an exact sign() in the dry-friction
+    laws, else the width v_s [rad/s] of tanh(v / v_s). Returns an array of length N + 1 (+1 with
+    pitch): ``component_accelerations`` on the components of y, stacked.
+    """
+    angle = Omega_rad * t
+    xi, xid, fuselage = split_state(params, y)
+    xidd, fuselage_dd = component_accelerations(params, jnp.sin(angle), jnp.cos(angle), xi, xid, fuselage,
+                                                Omega_rad, sign_smoothing)
+    return jnp.stack([*xidd, *fuselage_dd])
+
+
+def rotating_frame_rhs(t, y, params: RotorParams, Omega_rad, sign_smoothing=None):
+    """dy/dt of the first-order system: (y's rates, ``accelerations``) [s, rad/s]."""
+    nq = y.shape[0] // 2
+    return jnp.concatenate([y[nq:], accelerations(t, y, params, Omega_rad, sign_smoothing)])

@@ -38,7 +38,7 @@ import numpy as np
 
 from ..analyses.harmonic_balance import limit_cycles
 from ..analyses.linear import linear_stability
-from ..analyses.lyapunov import LYAPUNOV_STATUS, largest_lyapunov
+from ..analyses.lyapunov import LYAPUNOV_STATUS, LyapunovOptions, largest_lyapunov
 from ..analyses.spectrum import FIG7_LINE_NAMES, response_lines
 from ..analyses.status import STATUS_NAMES
 from ..analyses.time_integration import simulate, simulate_history
@@ -305,7 +305,8 @@ def _point_function(spec: SweepSpec) -> Callable:
             theta_x0 = values.get("theta_x0", lyapunov.get("theta_x0", 0.1))
             theta_z0 = values.get("theta_z0", lyapunov.get("theta_z0", 0.0))
             settings = {**LYAPUNOV_DEFAULTS, **{k: v for k, v in lyapunov.items() if k not in ("theta_x0", "theta_z0")}}
-            result = largest_lyapunov(params, omega, theta_x0, theta_z0, save_samples=True, **settings)
+            result = largest_lyapunov(params, omega, theta_x0, theta_z0,
+                                      options=LyapunovOptions(save_samples=True, **settings))
             lines = response_lines(result.sample_spacing, result.samples[:, params.N], omega)
             out["lyapunov/exponent"] = result.exponent
             out["lyapunov/stderr"] = result.stderr
