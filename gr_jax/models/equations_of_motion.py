@@ -21,19 +21,21 @@ the fuselage accelerations, solved in closed form: no matrix factorisation in th
 
 Time is in seconds: pass ``in_seconds(params)`` and the rotor speed ``Omega_rad`` in rad/s.
 
-One implementation, in component form (``blade_azimuth_terms``, ``blade_terms``,
-``fuselage_accelerations``, ``blade_accelerations``, or all four at once in
-``component_accelerations``): sequences of same-shape arrays, one per state component, from the
-sine and cosine of one azimuth, elementwise operations only, so that a batch of trajectories is
-a structure of arrays that vectorises (the RK4 core of ``analyses.rk4``). ``accelerations`` and
-``rotating_frame_rhs`` are the same equations on a state vector (for diffrax and the Floquet
-analysis): they split the vector into its components, call the component form and stack.
+One implementation, in component form (``blade_terms``, ``fuselage_accelerations``,
+``blade_accelerations``, or the three at once in ``component_accelerations``): one array per
+state component, elementwise operations only. The blades' values come either as sequences of N
+same-shape arrays, so that a batch of trajectories is a structure of arrays that vectorises (the
+RK4 core of ``analyses.rk4``, which takes the blades' sines and cosines from one azimuth by
+rotations: ``blade_azimuth_terms``), or as one array with a trailing blade axis. ``accelerations``
+and ``rotating_frame_rhs`` are the same equations on a state vector (for diffrax and the Floquet
+analysis): they slice the vector into the blades' and the fuselage's components, take each
+blade's sin / cos psi_k, call the component form and stack.
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Sequence
+from typing import Any, NamedTuple, Sequence
 
 import jax.numpy as jnp
 
@@ -110,89 +112,108 @@ def blade_azimuth_terms(sin_a, cos_a, N: int):
 
 
 class BladeTerms(NamedTuple):
-    """Per-blade terms of the equations (lists of N arrays; module docstring).
+    """Per-blade terms of the equations (module docstring), in the blade container of the state
+    they came from (``blade_terms``): lists of N arrays, or arrays with a trailing blade axis.
 
     F: blade restoring and damping acceleration F_k; R, Q: sin / cos of the blade's
     lag-displaced azimuth; Bx, Bz: the blade's inertia terms in the fuselage rows.
     """
 
-    F: list
-    R: list
-    Q: list
-    Bx: list
-    Bz: list
+    F: Any
+    R: Any
+    Q: Any
+    Bx: Any
+    Bz: Any
 
 
-def blade_terms(params: RotorParams, sin_psi: Sequence, cos_psi: Sequence, xi: Sequence, xid: Sequence, Omega_rad,
-                sign_smoothing=None) -> BladeTerms:
+def _is_sequence(blades) -> bool:
+    """Whether a per-blade quantity is a sequence of N arrays (else an array with a blade axis)."""
+    return isinstance(blades, (list, tuple))
+
+
+def _blade_sum(fn, *blades):
+    """sum over the blades of fn(per-blade values...), for either blade container."""
+    if _is_sequence(blades[0]):
+        return sum(fn(*values) for values in zip(*blades))
+    return jnp.sum(fn(*blades), axis=-1)
+
+
+def blade_terms(params: RotorParams, sin_psi, cos_psi, xi, xid, Omega_rad, sign_smoothing=None) -> BladeTerms:
     """F_k, R_k, Q_k, Bx_k, Bz_k of each blade from its azimuth's sine and cosine, lag xi~_k and rate.
 
     params: in seconds (``in_seconds``), leaves that broadcast against the state components
-    (per-blade coefficients (..., N)); sin_psi, cos_psi, xi (scaled lags xi~_k [rad]), xid
-    (their rates [rad/s]): sequences of N arrays of one shape; Omega_rad: rotor speed [rad/s];
-    sign_smoothing: None for an exact sign() in the dry-friction law, else the width v_s [rad/s]
-    of tanh(v / v_s). Returns ``BladeTerms``.
+    (per-blade coefficients (..., N)). sin_psi, cos_psi (of each blade's azimuth psi_k), xi (the
+    scaled lags xi~_k [rad]) and xid (their rates [rad/s]) are given per blade in one of two
+    containers: sequences of N arrays of one shape (the structure of arrays of the RK4 core), or
+    arrays with a trailing blade axis (..., N) (the state-vector form, ``accelerations``).
+    Omega_rad: rotor speed [rad/s]; sign_smoothing: None for an exact sign() in the dry-friction
+    law, else the width v_s [rad/s] of tanh(v / v_s). Returns ``BladeTerms`` in the same container.
     """
-    F, R, Q, Bx, Bz = [], [], [], [], []
     spring = (params.nu0 * Omega_rad) ** 2
-    for k in range(params.N):
-        r, q, bx, bz = geometry_terms(params.geometry, sin_psi[k], cos_psi[k], xi[k], xid[k], Omega_rad, params.kappa)
-        moment = blade_damper_moment(params.blade_damper, xid[k], params.sigma[..., k], params.m_db[..., k],
-                                     params.m0[..., k], params.d[..., k], sign_smoothing)
-        F.append(-(2.0 * params.n_b * xid[k] + moment + spring * xi[k]))
-        R.append(r)
-        Q.append(q)
-        Bx.append(bx)
-        Bz.append(bz)
-    return BladeTerms(F, R, Q, Bx, Bz)
+
+    def blade(s, c, x, xd, coefficient):
+        r, q, bx, bz = geometry_terms(params.geometry, s, c, x, xd, Omega_rad, params.kappa)
+        moment = blade_damper_moment(params.blade_damper, xd, coefficient(params.sigma), coefficient(params.m_db),
+                                     coefficient(params.m0), coefficient(params.d), sign_smoothing)
+        return -(2.0 * params.n_b * xd + moment + spring * x), r, q, bx, bz
+
+    if not _is_sequence(xi):
+        return BladeTerms(*blade(sin_psi, cos_psi, xi, xid, lambda leaf: leaf))
+    per_blade = [blade(sin_psi[k], cos_psi[k], xi[k], xid[k], lambda leaf, k=k: leaf[..., k]) for k in range(params.N)]
+    return BladeTerms(*(list(column) for column in zip(*per_blade)))
 
 
 def fuselage_accelerations(params: RotorParams, terms: BladeTerms, th_x, thd_x, th_z=None, thd_z=None,
                            sign_smoothing=None):
     """(theta_x'', theta_z'') [rad/s^2] from the blade terms: the closed-form 1 x 1 (roll) or 2 x 2 solve.
 
-    params: in seconds; terms: ``blade_terms`` of the same state; th_x, thd_x (th_z, thd_z):
-    fuselage roll (pitch) angle [rad] and rate [rad/s], arrays of the components' shape;
-    sign_smoothing: as in ``blade_terms`` (the gear dampers). theta_z'' is None for the
-    roll-only fuselage.
+    params: in seconds; terms: ``blade_terms`` of the same state (either container); th_x, thd_x
+    (th_z, thd_z): fuselage roll (pitch) angle [rad] and rate [rad/s]; sign_smoothing: as in
+    ``blade_terms`` (the gear dampers). theta_z'' is None for the roll-only fuselage.
     """
     N = params.N
     G_x = -(2.0 * params.n_x * thd_x + gear_damper_moment(thd_x, params.m_hx, params.m_dx, sign_smoothing)
             + params.P_x**2 * th_x)
     c_x = 2.0 * params.eps2 / N
-    a11 = 1.0 - c_x * params.eps1 * sum(r * r for r in terms.R)
-    b1 = G_x + c_x * (sum(r * f for r, f in zip(terms.R, terms.F)) + sum(terms.Bx))
+    a11 = 1.0 - c_x * params.eps1 * _blade_sum(lambda r: r * r, terms.R)
+    b1 = G_x + c_x * (_blade_sum(lambda r, f: r * f, terms.R, terms.F) + _blade_sum(lambda b: b, terms.Bx))
     if not params.pitch:
         return b1 / a11, None
     G_z = -(2.0 * params.n_z * thd_z + gear_damper_moment(thd_z, params.m_hz, params.m_dz, sign_smoothing)
             + params.P_z**2 * th_z)
     c_z = 2.0 * params.eps3 / N
-    rq = sum(r * q for r, q in zip(terms.R, terms.Q))
+    rq = _blade_sum(lambda r, q: r * q, terms.R, terms.Q)
     a12 = c_x * params.eps1 * rq
     a21 = c_z * params.eps1 * rq
-    a22 = 1.0 - c_z * params.eps1 * sum(q * q for q in terms.Q)
-    b2 = G_z - c_z * (sum(q * f for q, f in zip(terms.Q, terms.F)) + sum(terms.Bz))
+    a22 = 1.0 - c_z * params.eps1 * _blade_sum(lambda q: q * q, terms.Q)
+    b2 = G_z - c_z * (_blade_sum(lambda q, f: q * f, terms.Q, terms.F) + _blade_sum(lambda b: b, terms.Bz))
     det = a11 * a22 - a12 * a21
     return (b1 * a22 - a12 * b2) / det, (a11 * b2 - a21 * b1) / det
 
 
-def blade_accelerations(params: RotorParams, terms: BladeTerms, thdd_x, thdd_z=None) -> list:
-    """xi~_k'' = F_k + eps1 (R_k theta_x'' - Q_k theta_z'') for each blade (a list of N arrays)."""
+def blade_accelerations(params: RotorParams, terms: BladeTerms, thdd_x, thdd_z=None):
+    """xi~_k'' = F_k + eps1 (R_k theta_x'' - Q_k theta_z'') for each blade, in the container of
+    ``terms`` (a list of N arrays, or an array with a trailing blade axis)."""
     if thdd_z is None:
-        return [f + params.eps1 * r * thdd_x for f, r in zip(terms.F, terms.R)]
-    return [f + params.eps1 * (r * thdd_x - q * thdd_z) for f, r, q in zip(terms.F, terms.R, terms.Q)]
+        row = lambda f, r: f + params.eps1 * r * thdd_x  # noqa: E731
+        args = (terms.F, terms.R)
+    else:
+        row = lambda f, r, q: f + params.eps1 * (r * thdd_x - q * thdd_z)  # noqa: E731
+        args = (terms.F, terms.R, terms.Q)
+    if _is_sequence(terms.F):
+        return [row(*values) for values in zip(*args)]
+    return row(*args)
 
 
-def component_accelerations(params: RotorParams, sin_a, cos_a, xi: Sequence, xid: Sequence, fuselage: Sequence,
-                            Omega_rad, sign_smoothing=None):
-    """The second derivatives of every component: (xi~_k'' list of N arrays, fuselage tuple).
+def component_accelerations(params: RotorParams, sin_psi, cos_psi, xi, xid, fuselage: Sequence, Omega_rad,
+                            sign_smoothing=None):
+    """The second derivatives of every component: (xi~_k'' per blade, fuselage tuple).
 
-    sin_a, cos_a: sine and cosine of Omega t (blade 0's azimuth); xi, xid: the N scaled lags
-    [rad] and rates [rad/s]; fuselage: (theta_x, theta_x') or, with pitch, (theta_x, theta_x',
-    theta_z, theta_z') [rad, rad/s]; the rest as in ``blade_terms``. The fuselage tuple is
-    (theta_x'',) or (theta_x'', theta_z'') [rad/s^2].
+    sin_psi, cos_psi, xi, xid: per blade, in either container of ``blade_terms``; fuselage:
+    (theta_x, theta_x') or, with pitch, (theta_x, theta_x', theta_z, theta_z') [rad, rad/s]; the
+    rest as in ``blade_terms``. The blade accelerations come in the blades' container; the
+    fuselage tuple is (theta_x'',) or (theta_x'', theta_z'') [rad/s^2].
     """
-    sin_psi, cos_psi = blade_azimuth_terms(sin_a, cos_a, params.N)
     terms = blade_terms(params, sin_psi, cos_psi, xi, xid, Omega_rad, sign_smoothing)
     thdd_x, thdd_z = fuselage_accelerations(params, terms, *fuselage, sign_smoothing=sign_smoothing)
     fuselage_dd = (thdd_x,) if thdd_z is None else (thdd_x, thdd_z)
@@ -200,9 +221,9 @@ def component_accelerations(params: RotorParams, sin_a, cos_a, xi: Sequence, xid
 
 
 def split_state(params: RotorParams, y: Sequence):
-    """(xi, xid, fuselage) of a state given as a sequence of its 2 nq components (a vector or a
-    tuple of arrays): the N lags, their N rates and the fuselage (angle, rate) pairs, as
-    ``component_accelerations`` takes them."""
+    """(xi, xid, fuselage) of a state given as a sequence of its 2 nq components (a tuple of
+    arrays, the RK4 core's state): the lists of the N lags and of their N rates, and the fuselage
+    (angle, rate) pairs, as ``component_accelerations`` takes them."""
     N, pitch = params.N, params.pitch
     nq = N + 1 + int(pitch)
     q, r = [y[i] for i in range(nq)], [y[nq + i] for i in range(nq)]
@@ -216,13 +237,15 @@ def accelerations(t, y, params: RotorParams, Omega_rad, sign_smoothing=None):
     t [s]; y: the state vector (module docstring); params: in seconds (``in_seconds``);
     Omega_rad: rotor speed [rad/s]; sign_smoothing: None for an exact sign() in the dry-friction
     laws, else the width v_s [rad/s] of tanh(v / v_s). Returns an array of length N + 1 (+1 with
-    pitch): ``component_accelerations`` on the components of y, stacked.
+    pitch): ``component_accelerations`` with a blade axis (each blade's sin / cos psi_k), stacked.
     """
-    angle = Omega_rad * t
-    xi, xid, fuselage = split_state(params, y)
-    xidd, fuselage_dd = component_accelerations(params, jnp.sin(angle), jnp.cos(angle), xi, xid, fuselage,
+    N = params.N
+    nq = N + 1 + int(params.pitch)
+    psi = Omega_rad * t + 2.0 * jnp.pi * jnp.arange(N) / N
+    fuselage = (y[N], y[nq + N], y[N + 1], y[nq + N + 1]) if params.pitch else (y[N], y[nq + N])
+    xidd, fuselage_dd = component_accelerations(params, jnp.sin(psi), jnp.cos(psi), y[:N], y[nq:nq + N], fuselage,
                                                 Omega_rad, sign_smoothing)
-    return jnp.stack([*xidd, *fuselage_dd])
+    return jnp.concatenate([xidd] + [a[None] for a in fuselage_dd])
 
 
 def rotating_frame_rhs(t, y, params: RotorParams, Omega_rad, sign_smoothing=None):
