@@ -26,7 +26,7 @@ _EXPORTS = {
     ".analyses.floquet": ("FloquetResult", "floquet_analysis", "floquet_growth_rate", "floquet_growth_rates"),
     ".analyses.harmonic_balance": ("HBOnset", "LimitCycle", "LimitCycles", "hb_onset", "limit_cycles", "linear_seed", "solve_limit_cycle"),
     ".analyses.linear": ("LinearStability", "UnstableBands", "critical_mode", "growth_rate", "linear_stability", "multiblade_eigenvalues", "unstable_bands"),
-    ".analyses.lyapunov": ("LyapunovResult", "largest_lyapunov", "lyapunov_exponent"),
+    ".analyses.lyapunov": ("LyapunovOptions", "LyapunovResult", "largest_lyapunov", "lyapunov_exponent"),
     ".analyses.thresholds": ("basin_map", "disturbance_threshold", "hb_threshold"),
     ".analyses.status": ("STATUS_NAMES",),
     ".analyses.time_integration": ("History", "IntegrationOptions", "SimulationSummary", "simulate", "simulate_history"),
@@ -89,6 +89,7 @@ if TYPE_CHECKING:
         unstable_bands as unstable_bands,
     )
     from .analyses.lyapunov import (
+        LyapunovOptions as LyapunovOptions,
         LyapunovResult as LyapunovResult,
         largest_lyapunov as largest_lyapunov,
         lyapunov_exponent as lyapunov_exponent,

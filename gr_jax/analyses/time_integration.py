@@ -34,9 +34,10 @@ Runtime failures never raise (diffrax ``throw=False``): under vmap, one bad elem
 stop a sweep.
 
 Integrators: the adaptive methods and constant-step tsit5 / dopri5 / dopri8 are diffrax's;
-constant-step ``rk4`` is ``analyses.rk4``, the same scheme, time grid and interpolation as
-diffrax's written to vectorise across a batch (structure of arrays, one sin / cos pair per 32
-steps, no dense output), several times faster on a CPU and equal to rounding. With ``rk4`` the
+constant-step ``rk4`` is ``analyses.rk4`` (gr_jax's one RK4 core, which the Lyapunov exponents
+step with too), the same scheme, time grid and interpolation as a diffrax RK4 solve, written to
+vectorise across a batch (structure of arrays, one sin / cos pair per 32 steps, no dense
+output), several times faster on a CPU and equal to it to rounding (tests/test_performance.py). With ``rk4`` the
 state may also be float32 (``precision="float32"``): about three times the throughput, with the
 amplitude error that benchmarks/RESULTS.md reports. ``rk4`` is differentiable in forward mode
 (``jax.jvp``, ``jacfwd``) only: its loops are while loops. For reverse-mode gradients through a
