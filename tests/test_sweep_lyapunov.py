@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from gr_jax.analyses.lyapunov import largest_lyapunov
+from gr_jax.analyses.lyapunov import LyapunovOptions, largest_lyapunov
 from gr_jax.cli import main
 from gr_jax.parameters import tang_dowell_1986
 from gr_jax.plots.from_file import load_sweep_data
@@ -21,7 +21,7 @@ output: OUT
 plots: [{kind: lyapunov, x: kappa, curves: Omega}]
 run: {chunk_size: 3}
 """
-SETTINGS = dict(t_transient=10.0, t_record=20.0, dt=0.01, renorm_interval=0.1, n_blocks=4)
+SETTINGS = LyapunovOptions(t_transient=10.0, t_record=20.0, dt=0.01, renorm_interval=0.1, n_blocks=4)
 
 
 def test_sweep_stores_the_direct_exponent(tmp_path):
@@ -35,7 +35,7 @@ def test_sweep_stores_the_direct_exponent(tmp_path):
     base = tang_dowell_1986(geometry="exact", m_hx=0.5, sigma=0.4)
     # The padded last chunk (chunk size 3 on 4 points) holds the point (kappa 3, 2.2 Hz).
     for (i, kappa), (j, omega) in [((0, 0.1), (0, 1.78)), ((1, 3.0), (1, 2.2))]:
-        direct = largest_lyapunov(base.replace(kappa=kappa), omega, 0.1, **SETTINGS)
+        direct = largest_lyapunov(base.replace(kappa=kappa), omega, 0.1, options=SETTINGS)
         # The same fixed-step scan in a vmapped batch: equal up to XLA's batched rounding.
         np.testing.assert_allclose(exponent[i, j], float(direct.exponent), rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(data.fields["lyapunov/stderr"][i, j], float(direct.stderr), rtol=1e-9, atol=1e-12)
