@@ -164,8 +164,9 @@ def test_rotor_state_and_tangent_equal_the_reference_rk4():
     # The rotor's state and tangent, stepped by the RK4 core in component form (the tangent by
     # jvp through its stage function), against diffrax's RK4 (rk4_reference) on the augmented
     # state vector (y, J y) of rotating_frame_rhs: the same scheme, so equal to rounding over two
-    # renormalisation intervals (400 steps), in the hardest structure: four blades, roll and
-    # pitch, exact geometry, smoothed dry friction. A wrong tangent shows at O(1) in log_growth.
+    # renormalisation intervals (400 steps; measured 4e-15 in log |v|, 4e-15 of the state's
+    # scale), in the hardest structure: four blades, roll and pitch, exact geometry, smoothed
+    # dry friction. A wrong tangent shows at O(1) in log_growth, a wrong stage at ~dt^4 ~ 1e-9.
     import diffrax
     from rk4_reference import RK4
 
@@ -198,7 +199,7 @@ def test_rotor_state_and_tangent_equal_the_reference_rk4():
         states.append(np.asarray(y))
     assert int(r.status) == STATUS_OK
     assert abs(logs[0]) > 0.1  # the tangent does grow or shrink: the comparison is not of zeros
-    np.testing.assert_allclose(np.asarray(r.log_growth), logs, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(r.log_growth), logs, rtol=0, atol=1e-12)
     states = np.stack(states)
     np.testing.assert_allclose(np.asarray(r.samples) / np.abs(states).max(), states / np.abs(states).max(),
-                               rtol=0, atol=1e-10)
+                               rtol=0, atol=1e-12)
