@@ -27,7 +27,7 @@ _EXPORTS = {
     ".analyses.floquet": ("FloquetOptions", "FloquetResult", "floquet_analysis", "floquet_growth_rate", "floquet_growth_rates"),
     ".analyses.harmonic_balance": ("HBOnset", "HBOnsetOptions", "HBOptions", "LimitCycle", "LimitCycles", "hb_onset", "limit_cycles", "linear_seed", "solve_limit_cycle"),
     ".analyses.linear": ("BandsOptions", "LinearStability", "UnstableBands", "critical_mode", "growth_rate", "linear_stability", "multiblade_eigenvalues", "unstable_bands"),
-    ".analyses.lyapunov": ("LyapunovResult", "largest_lyapunov", "lyapunov_exponent"),
+    ".analyses.lyapunov": ("LyapunovOptions", "LyapunovResult", "largest_lyapunov", "lyapunov_exponent"),
     ".analyses.thresholds": ("ThresholdOptions", "basin_map", "disturbance_threshold", "hb_threshold"),
     ".analyses.time_integration": ("IntegrationOptions", "SimulationSummary", "TimeHistory", "simulate", "simulate_history"),
     ".batching": ("batch_rotor",),
@@ -98,6 +98,7 @@ if TYPE_CHECKING:
         unstable_bands as unstable_bands,
     )
     from .analyses.lyapunov import (
+        LyapunovOptions as LyapunovOptions,
         LyapunovResult as LyapunovResult,
         largest_lyapunov as largest_lyapunov,
         lyapunov_exponent as lyapunov_exponent,
