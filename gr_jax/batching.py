@@ -32,7 +32,7 @@ import numpy as np
 
 from .parameters import BLADE_COEFFICIENTS, PARAMETER_NAMES, SCALAR_COEFFICIENTS, RotorParams
 
-__all__ = ["batch_rotor", "batch_shape", "flatten_params", "map_batch", "unflatten"]
+__all__ = ["batch_rotor", "batch_shape", "flatten_params", "given_arguments", "map_batch", "start_arguments", "unflatten"]
 
 
 def _leaf_batch_shape(params: RotorParams, name: str) -> tuple[int, ...]:
@@ -157,3 +157,49 @@ def map_batch(point: Callable, params: RotorParams, *arrays, names: Sequence[str
     flat_arrays = [jnp.broadcast_to(a, shape + a.shape[a.ndim - k:]).reshape((size,) + a.shape[a.ndim - k:])
                    for a, k in zip(arrays, core)]
     return unflatten(jax.vmap(point)(flat, *flat_arrays), shape)
+
+
+def start_arguments(params: RotorParams, Omega, theta_x0, theta_z0, xi0, y0, *, n_state: int, **per_point):
+    """The per-point arguments of an analysis that starts a trajectory (``simulate``,
+    ``simulate_history``, ``largest_lyapunov``), ready for ``map_batch``.
+
+    Args:
+        params: the ``RotorParams`` (only N is read here).
+        Omega [Hz], theta_x0, theta_z0 [rad]: batched scalars per point.
+        xi0: None, or initial scaled lags per point: a scalar for every blade, or a trailing (N,).
+        y0: None, or full start states with a trailing (n_state,).
+        n_state: the state size of the model (``equations_of_motion.state_size``).
+        per_point: further optional vectors with a trailing (n_state,) (e.g. a start tangent
+            ``v0``), None when not given.
+
+    Returns (arrays, names, core_ndims, given): the arrays in the order Omega, theta_x0,
+    theta_z0, then those given among xi0, y0 and ``per_point``; their names and trailing
+    dimensions for ``map_batch``; and which optional ones were given, for ``given_arguments``.
+    Raises ValueError naming xi0, y0 or the ``per_point`` argument whose trailing size is wrong.
+    """
+    f = lambda x: jnp.asarray(x, dtype=jnp.result_type(float))  # noqa: E731
+    arrays, names, core = [f(Omega), f(theta_x0), f(theta_z0)], ["Omega", "theta_x0", "theta_z0"], [0, 0, 0]
+    if xi0 is not None:
+        xi0 = f(xi0)
+        if xi0.ndim and xi0.shape[-1] != params.N:
+            raise ValueError(f"xi0: per-blade values need a trailing dimension of {params.N} (N), got shape "
+                             f"{tuple(xi0.shape)}")
+        arrays.append(xi0), names.append("xi0"), core.append(min(xi0.ndim, 1))
+    optional = {"y0": y0, **per_point}
+    for name, value in optional.items():
+        if value is None:
+            continue
+        value = f(value)
+        if value.ndim < 1 or value.shape[-1] != n_state:
+            raise ValueError(f"{name}: expected vectors of shape (..., {n_state}), got {tuple(value.shape)}")
+        arrays.append(value), names.append(name), core.append(1)
+    given = (xi0 is not None,) + tuple(v is not None for v in optional.values())
+    return arrays, tuple(names), tuple(core), given
+
+
+def given_arguments(rest, given) -> list:
+    """The optional arguments of ``start_arguments`` inside the mapped point function: ``rest``
+    (the arrays after Omega, theta_x0, theta_z0) spread back over the optional slots, None where
+    ``given`` says an argument was not given."""
+    rest = list(rest)
+    return [rest.pop(0) if g else None for g in given]

@@ -23,6 +23,7 @@ import gr_jax as g
 from gr_jax import batching
 from gr_jax.analyses import continuation as cont
 from gr_jax.analyses import floquet, harmonic_balance as hb, linear, thresholds as th, time_integration as ti
+from gr_jax.analyses import lyapunov as lyap
 from gr_jax.parameters import tang_dowell_1986
 
 RTOL_DIRECT = 1e-12
@@ -169,6 +170,23 @@ def test_simulate_and_simulate_history(rotors):
     _assert_tree_close(steps(ti.simulate_history(batch, W, ts, x0, options=options)),
                        [steps(ti.simulate_history(p, w, ts, a, options=options)) for p, w, a in zip(singles, OMEGA, x0)],
                        RTOL_INTEGRATED, 1e-9)
+
+
+def test_largest_lyapunov(rotors):
+    batch, singles = rotors
+    W = jnp.asarray(OMEGA)
+    options = lyap.LyapunovOptions(t_transient=2.0, t_record=4.0, n_blocks=4, save_samples=True)
+    x0 = jnp.asarray([0.1, 0.2, 0.05])
+    # Constant-step RK4: the batch runs the single trajectory's operations; a last-bit
+    # difference of a vectorised norm grows at most with the (here negative or small) exponent
+    # over 6 s, far below RTOL_ITERATED.
+    _assert_tree_close(lyap.largest_lyapunov(batch, W, x0, options=options),
+                       [lyap.largest_lyapunov(p, w, a, options=options) for p, w, a in zip(singles, OMEGA, x0)],
+                       RTOL_ITERATED, 1e-12)
+    with pytest.raises(ValueError, match="^theta_x0: batch shape \\(2,\\)"):
+        lyap.largest_lyapunov(batch, 1.78, jnp.asarray([0.1, 0.2]), options=options)
+    with pytest.raises(ValueError, match="^v0: expected vectors of shape"):
+        lyap.largest_lyapunov(batch, 1.78, 0.1, v0=jnp.ones(3), options=options)
 
 
 @pytest.mark.slow

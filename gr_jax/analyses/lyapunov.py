@@ -54,6 +54,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..models.equations_of_motion import initial_state, state_size
+from ..batching import given_arguments, map_batch, start_arguments
 from ..parameters import RotorParams, in_seconds
 from ..results import LYAPUNOV
 from .rk4 import RotorStages, rk4_step, rotor_tangent_step
@@ -304,26 +305,30 @@ def largest_lyapunov(params: RotorParams, Omega, theta_x0, theta_z0=0.0, *, xi0=
             With ``save_samples`` the state every renorm_interval of the record is kept
             (``samples``; the spectrum of ``spectrum.response_lines`` can be taken from it).
 
-    Returns a ``LyapunovResult`` (time from 0: samples[j] is at t_transient + (j + 1) T_r).
-    Jit- and vmap-able over params, Omega, theta_x0, theta_z0, xi0, y0 and v0.
+    Batches (``gr_jax.batching``): params with leading batch dimensions, broadcast against the
+    leading dimensions of Omega, theta_x0, theta_z0 and of xi0, y0, v0 (before their trailing
+    (N,) / (state size,)); every field gets the batch shape in front (one vmapped integration).
+    Returns a ``LyapunovResult`` (time from 0: samples[j] is at t_transient + (j + 1) T_r);
+    failures are status codes (``results.LYAPUNOV``), never exceptions. Jit- and vmap-able.
     """
     if not isinstance(params, RotorParams):
         raise TypeError(f"params: expected RotorParams, got {type(params).__name__}")
     if not isinstance(options, LyapunovOptions):
         raise TypeError(f"options: expected LyapunovOptions, got {type(options).__name__}")
     dtype = jnp.result_type(float)
-    if y0 is None:
-        y0 = initial_state(params, jnp.asarray(theta_x0, dtype), jnp.asarray(theta_z0, dtype), xi0)
-    else:
-        y0 = jnp.asarray(y0, dtype)
-        if y0.shape != (state_size(params),):
-            raise ValueError(f"y0: expected a state of shape ({state_size(params)},), got {tuple(y0.shape)}")
-    v0 = _initial_tangent(v0, y0.shape[0], dtype)
-    Omega_rad = TWO_PI * jnp.asarray(Omega, dtype=dtype)
+    n_state = state_size(params)
+    arrays, names, core, given = start_arguments(params, Omega, theta_x0, theta_z0, xi0, y0, n_state=n_state, v0=v0)
     smoothing = None if options.sign_smoothing is None else jnp.asarray(options.sign_smoothing, dtype)
     counts = options._counts()
     per_renorm, n_transient, n_record = counts
     total = jnp.asarray(per_renorm * (n_transient + n_record), jnp.int32)
-    return _rotor_core(in_seconds(params), Omega_rad, y0, v0, jnp.asarray(options.dt, dtype),
-                       jnp.asarray(options.bound, dtype), smoothing, total, counts, options.n_blocks,
-                       options.save_samples)
+    dt, bound = jnp.asarray(options.dt, dtype), jnp.asarray(options.bound, dtype)
+
+    def point(p, w, tx, tz, *rest):
+        xi, y, v = given_arguments(rest, given)
+        y = initial_state(p, tx, tz, xi) if y is None else y
+        v = _initial_tangent(v, n_state, dtype)
+        return _rotor_core(in_seconds(p), TWO_PI * w, y, v, dt, bound, smoothing, total, counts, options.n_blocks,
+                           options.save_samples)
+
+    return map_batch(point, params, *arrays, names=names, core_ndims=core)

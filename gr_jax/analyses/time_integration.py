@@ -56,7 +56,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..batching import map_batch
+from ..batching import given_arguments, map_batch, start_arguments
 from ..models.equations_of_motion import initial_state, rotating_frame_rhs, state_size
 from ..parameters import PARAMETER_NAMES, RotorParams, in_seconds
 from . import rk4 as _rk4
@@ -452,32 +452,6 @@ def _history_core(params, Omega, y0, ts, numbers, static):
     return ys, status, t_final, num_steps
 
 
-def _point_arguments(params: RotorParams, Omega, theta_x0, theta_z0, xi0, y0):
-    """The per-point arrays of ``simulate`` / ``simulate_history`` for ``map_batch``: (arrays,
-    names, trailing dims per point, which of xi0 / y0 are given)."""
-    f = lambda x: jnp.asarray(x, dtype=jnp.result_type(float))  # noqa: E731
-    arrays, names, core = [f(Omega), f(theta_x0), f(theta_z0)], ["Omega", "theta_x0", "theta_z0"], [0, 0, 0]
-    if xi0 is not None:
-        xi0 = f(xi0)
-        arrays.append(xi0), names.append("xi0"), core.append(min(xi0.ndim, 1))
-        if xi0.ndim and xi0.shape[-1] != params.N:
-            raise ValueError(f"xi0: per-blade values need a trailing dimension of {params.N} (N), got shape "
-                             f"{tuple(xi0.shape)}")
-    if y0 is not None:
-        y0 = f(y0)
-        if y0.ndim < 1 or y0.shape[-1] != state_size(params):
-            raise ValueError(f"y0: expected states of shape (..., {state_size(params)}), got {tuple(y0.shape)}")
-        arrays.append(y0), names.append("y0"), core.append(1)
-    return arrays, tuple(names), tuple(core), (xi0 is not None, y0 is not None)
-
-
-def _unpack(rest, given):
-    rest = list(rest)
-    xi0 = rest.pop(0) if given[0] else None
-    y0 = rest.pop(0) if given[1] else None
-    return xi0, y0
-
-
 def simulate(params: RotorParams, Omega, theta_x0, theta_z0=0.0, *, xi0=None, y0=None,
              options: IntegrationOptions = IntegrationOptions()) -> SimulationSummary:
     """Integrate the rotating-frame equations from a disturbance and summarise the final window.
@@ -499,11 +473,12 @@ def simulate(params: RotorParams, Omega, theta_x0, theta_z0=0.0, *, xi0=None, y0
     (``results.INTEGRATION``), never exceptions. jit- and vmap-able.
     """
     _check_inputs(params, options)
-    arrays, names, core, given = _point_arguments(params, Omega, theta_x0, theta_z0, xi0, y0)
+    arrays, names, core, given = start_arguments(params, Omega, theta_x0, theta_z0, xi0, y0,
+                                                 n_state=state_size(params))
     numbers, static = options._numbers(), options._static()
 
     def point(p, w, tx, tz, *rest):
-        w, y = _prepare(p, w, tx, tz, *_unpack(rest, given))
+        w, y = _prepare(p, w, tx, tz, *given_arguments(rest, given))
         return _simulate_core(p, w, y, numbers, static)
 
     return map_batch(point, params, *arrays, names=names, core_ndims=core)
@@ -530,11 +505,12 @@ def simulate_history(params: RotorParams, Omega, ts, theta_x0=0.0, theta_z0=0.0,
     if options.dt is not None and not isinstance(ts, jax.core.Tracer) and float(ts[-1]) / options.dt > options.max_steps:
         raise ValueError(f"max_steps: dt={options.dt!r} needs {math.ceil(float(ts[-1]) / options.dt)} steps to reach "
                          f"ts[-1]={float(ts[-1])!r}, more than max_steps={options.max_steps}")
-    arrays, names, core, given = _point_arguments(params, Omega, theta_x0, theta_z0, xi0, y0)
+    arrays, names, core, given = start_arguments(params, Omega, theta_x0, theta_z0, xi0, y0,
+                                                 n_state=state_size(params))
     numbers, static = options._numbers(), options._static()
 
     def point(p, w, tx, tz, *rest):
-        w, y = _prepare(p, w, tx, tz, *_unpack(rest, given))
+        w, y = _prepare(p, w, tx, tz, *given_arguments(rest, given))
         ys, status, t_final, num_steps = _history_core(p, w, y, ts, numbers, static)
         N = p.N
         th_z = ys[:, N + 1] if p.pitch else jnp.zeros_like(ys[:, N])
