@@ -297,6 +297,19 @@ def _points_done(chunk_done: np.ndarray, chunk_size: int, n_points: int) -> int:
     return int(lengths[np.asarray(chunk_done, bool)].sum())
 
 
+def _write_flat_range(dset, array: np.ndarray, start: int, stop: int, shape: tuple[int, ...]) -> None:
+    """Write ``array`` (stop - start, *trailing) to the flat C-order items [start, stop) of a
+    dataset whose leading dimensions are ``shape`` (its trailing dimensions follow), one
+    hyperslab per block of ``_flat_range_blocks``."""
+    trailing = dset.shape[len(shape):]
+    offset = 0
+    for starts, counts in _flat_range_blocks(start, stop, shape):
+        size = math.prod(counts)
+        region = tuple(slice(s, s + c) for s, c in zip(starts, counts))
+        dset[region] = array[offset:offset + size].reshape(*counts, *trailing)
+        offset += size
+
+
 def _flat_range_blocks(start: int, stop: int, shape: tuple[int, ...]):
     """Hyperslabs (starts, counts) covering the flat C-order indices [start, stop) of `shape`,
     in order: at most 2 * len(shape) - 1 blocks (a partial head row, full rows, a partial tail)."""
@@ -676,16 +689,8 @@ class SweepFile:
             if array.shape != (n, *extra):
                 raise ValueError(f"write_chunk({index}): {path} has shape {array.shape}, expected {(n, *extra)}")
             prepared[path] = np.ascontiguousarray(array, dtype=dset.dtype)
-        blocks = _flat_range_blocks(start, stop, self.grid_shape)
         for path, array in prepared.items():
-            dset = self._dsets[path]
-            extra = dset.shape[len(self.grid_shape) :]
-            offset = 0
-            for starts, counts in blocks:
-                size = math.prod(counts)
-                region = tuple(slice(s, s + c) for s, c in zip(starts, counts))
-                dset[region] = array[offset : offset + size].reshape(*counts, *extra)
-                offset += size
+            _write_flat_range(self._dsets[path], array, start, stop, self.grid_shape)
         self._file.flush()  # data reaches the OS before the mask says it is there
         self._mask_dset[index] = 1
         self._file.flush()
@@ -802,16 +807,8 @@ class SweepFile:
                 raise ValueError(f"write_stage_chunk({name!r}, {index}): {key} has shape {array.shape}, "
                                  f"expected {(n, *trailing)}")
             prepared[key] = np.ascontiguousarray(array, dtype=dset.dtype)
-        blocks = _flat_range_blocks(start, stop, stage.item_shape)
         for key, array in prepared.items():
-            dset = grp[key]
-            trailing = dset.shape[len(stage.item_shape):]
-            offset = 0
-            for starts, counts in blocks:
-                size = math.prod(counts)
-                region = tuple(slice(s, s + c) for s, c in zip(starts, counts))
-                dset[region] = array[offset:offset + size].reshape(*counts, *trailing)
-                offset += size
+            _write_flat_range(grp[key], array, start, stop, stage.item_shape)
         self._file.flush()
         stage.mask[index] = 1
         self._file.flush()
