@@ -48,7 +48,12 @@ Comparison (``compare(reference, new)``), per kind of value:
   those records (``stderr``, ``broadband_fraction``, ``lam``, ``max_angle``,
   ``lines_present``) come from a different chaotic record and are not compared there (they are
   counted in the report); ``status`` and ``map/regime`` stay exact.
-  Elsewhere (non-chaotic points) the exponent is a float like any other.
+  Elsewhere (non-chaotic points) the Lyapunov record is compared as floats, with
+  ``LYAPUNOV_RTOL = 1e-8`` instead of RTOL: it is one constant-step integration of 6e4 and more
+  RK4 steps of the state and its tangent, so an implementation that rounds each step differently
+  (the same scheme written another way) accumulates ~n ulp ~ 1e-11 of the value on a torus or a
+  locked orbit (measured 1e-10 when the Lyapunov integration moved onto the rotor's RK4 core),
+  while a change of dt, of the record or of the scheme moves the exponents by 1e-6 and more.
   Measured on the two Lyapunov example sweeps with the initial roll angle changed by 1e-13 of
   itself (a thousand times a rounding error): the 7 chaotic exponents (2.9 to 17.5 standard
   errors above 0) moved by up to 2.3 combined standard errors and their ``max_angle`` by up to
@@ -109,6 +114,8 @@ def is_format_addition(name: str) -> bool:
 
 
 RTOL = 1e-12
+#: Relative tolerance of the Lyapunov records away from chaos (see the module docstring).
+LYAPUNOV_RTOL = 1e-8
 CHAOS_Z = 2.0
 K_STDERR = 5.0
 #: Datasets of a Lyapunov group not compared at chaotic points (see the module docstring).
@@ -305,6 +312,7 @@ def compare(reference: dict[str, np.ndarray], new: dict[str, np.ndarray], rtol: 
         result.problems.append(f"not in the reference: {', '.join(extra)}")
     for name in sorted(set(reference) & set(new)):
         ref, now = reference[name], new[name]
+        rtol_here = max(rtol, LYAPUNOV_RTOL) if name.startswith("data:lyapunov/") else rtol
         if name == FORMAT_VERSION_ATTR:
             if int(np.asarray(now).item()) < int(np.asarray(ref).item()):
                 result.problems.append(f"{name}: format {now} is older than the reference's {ref}")
@@ -317,13 +325,13 @@ def compare(reference: dict[str, np.ndarray], new: dict[str, np.ndarray], rtol: 
         if chaotic is not None and chaotic.any():
             chaotic = np.broadcast_to(chaotic.reshape(chaotic.shape + (1,) * (ref.ndim - chaotic.ndim)), ref.shape)
             if name.endswith("/exponent"):
-                _compare_chaotic_exponent(result, name, reference, new, chaotic, rtol)
+                _compare_chaotic_exponent(result, name, reference, new, chaotic, rtol_here)
                 continue
             if name.rsplit("/", 1)[-1] in CHAOTIC_STATISTICS:
                 result.not_compared += int(chaotic.sum())
-                _compare_values(result, name, ref, now, rtol, skip=chaotic)
+                _compare_values(result, name, ref, now, rtol_here, skip=chaotic)
                 continue
-        _compare_values(result, name, ref, now, rtol)
+        _compare_values(result, name, ref, now, rtol_here)
     return result
 
 

@@ -24,6 +24,7 @@ from reference_outputs import (
     CHAOS_Z,
     FORMAT_VERSION_ATTR,
     K_STDERR,
+    LYAPUNOV_RTOL,
     RTOL,
     compare,
     compare_files,
@@ -178,9 +179,14 @@ def test_lyapunov_exponents_at_chaotic_points_within_k_standard_errors():
     assert result.verdict == "equal" and abs(result.chaotic_max_z - 0.9 * K_STDERR) < 1e-9
     beyond = compare(ref, dict(new, **{"data:lyapunov/exponent": exponent + [1.1 * bound, 0.0]}))
     assert "1 of 1 chaotic point(s) beyond" in beyond.problems[0]
-    # Elsewhere the exponent and the statistics are floats and flags like any other.
-    off = compare(ref, dict(new, **{"data:lyapunov/exponent": exponent + [0.0, 1e-9]}))
+    # Elsewhere the exponent and the statistics are floats and flags, compared to the rounding
+    # of a long integration (LYAPUNOV_RTOL of the dataset's largest value, 0.33) ...
+    near = compare(ref, dict(new, **{"data:lyapunov/exponent": exponent + [0.0, 0.5 * LYAPUNOV_RTOL * 0.33]}))
+    assert near.ok, near.problems
+    off = compare(ref, dict(new, **{"data:lyapunov/exponent": exponent + [0.0, 3 * LYAPUNOV_RTOL * 0.33]}))
     assert not off.ok and off.problems[0].startswith("data:lyapunov/exponent: 1 of 1 value(s) beyond")
+    # ... which is not the rule of other groups.
+    assert LYAPUNOV_RTOL > RTOL
     flag = compare(ref, dict(new, **{"data:lyapunov/lines_present": np.array([[0, 1], [1, 0]], np.uint8)}))
     assert flag.problems == ["data:lyapunov/lines_present: differs at 1 of 2 position(s)"]
     status = compare(ref, dict(new, **{"data:lyapunov/status": np.array([3, 0], np.int8)}))
