@@ -53,14 +53,22 @@ class SweepResult:
     def grid_shape(self) -> tuple[int, ...]:
         return tuple(len(v) for v in self.axes.values())
 
+    def keys(self):
+        """The dataset paths, as a mapping's."""
+        return self.fields.keys()
+
+    def __repr__(self) -> str:
+        grid = " x ".join(f"{name} ({len(v)})" for name, v in self.axes.items()) or "one point"
+        return f"SweepResult({grid}; {len(self.fields)} datasets: {', '.join(self.fields)})"
+
 
 def compute_sweep(spec: SweepSpec, *, chunk_size: int | None = None, devices: int | None = None) -> SweepResult:
     """Compute every result of ``spec`` in memory.
 
     chunk_size: points (and work items of each stage) per chunk (default: the spec's
     run.chunk_size; at most the grid's points, or a stage's items, as ``run_sweep`` chunks them);
-    devices: how many local JAX devices the grid's chunks are dealt out to (default: all). The results equal those of ``run_sweep`` with the same chunk size,
-    read back with ``read_sweep``. Memory: every result of the grid at once (``estimate.file_size``
+    devices: how many local JAX devices the grid's chunks are dealt out to (default: all). The
+    results equal those of ``run_sweep`` with the same chunk size, read back with ``read_sweep``. Memory: every result of the grid at once (``estimate.file_size``
     says how much); use ``run_sweep`` for grids that do not fit.
     """
     size = min(int(chunk_size or spec.chunk_size), spec.n_points)
