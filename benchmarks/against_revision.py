@@ -8,10 +8,13 @@ Each case is a sweep file run through ``gr_jax.cli.main(["run", ...])``, the cod
 runs (HDF5 writes included, plots off), in a fresh process per (tree, case) whose ``gr_jax`` is
 imported from that tree (``PYTHONPATH``). In each process the first run pays the compilation; the
 file is deleted and the sweep run again ``--repeats`` times, and the median of those is the
-figure (the in-process kernel cache makes them compilation-free). The two trees take turns case
+figure (the in-process kernel cache makes them compilation-free). The process is set up as the
+``gr-jax`` command sets itself up (``gr_jax.runtime.configure_for_sweeps``). The two trees take turns case
 by case, so both see the same machine load; the persistent compilation cache is off so that
 neither tree reads executables the other wrote. The report is a Markdown table (and ``--json``
-the raw times); the ratio is this tree's median over the baseline's: > 1 is a slowdown.
+the raw times); the ratio is this tree's median over the baseline's: > 1 is a slowdown. The
+ratio of the fastest runs is beside it: on a shared machine a run is slowed, never sped up, by
+the others, so the fastest is the least disturbed.
 
 The cases cover every kernel family: constant-step RK4 and adaptive Tsit5 time integration,
 harmonic balance on an Omega x sigma grid, Lyapunov exponents, disturbance thresholds and
@@ -38,6 +41,8 @@ ROOT = os.path.dirname(HERE)
 PROBE = r"""
 import json, os, sys, time
 config, repeats = sys.argv[1], int(sys.argv[2])
+from gr_jax.runtime import configure_for_sweeps
+configure_for_sweeps()  # as the gr-jax command: XLA's CPU pool of one thread (without, HB chunks can hang)
 from gr_jax.cli import main
 import yaml
 with open(config) as f:
@@ -82,8 +87,8 @@ def cases(quick: bool) -> dict[str, dict]:
         "threshold, 8 rotor speeds": {
             "model": DRY, "grid": {"Omega": {"start": 1.5, "stop": 2.3, "num": 8 // n}},
             "analyses": {"threshold": {"n_bisect": 12, "t_end": 60.0}}},
-        "branches, hydraulic": {
-            "model": PRESET, "grid": {"Omega": [1.0, 3.0]},
+        "branches, hydraulic, 32 damper values": {
+            "model": PRESET, "grid": {"Omega": [1.0, 3.0], "sigma": {"start": 0.2, "stop": 1.0, "num": 32 // n}},
             "analyses": {"branches": {"max_points": 200}}},
     }
 
@@ -131,17 +136,19 @@ def main(argv=None) -> int:
                 yaml.safe_dump({**sweep, "output": f"case{i}.h5"}, f, sort_keys=False)
             raw[name] = {k: run_case(t, config, args.repeats) for k, t in trees.items()}
             medians = {k: statistics.median(v["warm"]) for k, v in raw[name].items()}
-            rows.append((name, medians["baseline"], medians["this"], medians["this"] / medians["baseline"]))
+            fastest = {k: min(v["warm"]) for k, v in raw[name].items()}
+            rows.append((name, medians["baseline"], medians["this"], medians["this"] / medians["baseline"],
+                         fastest["this"] / fastest["baseline"]))
             print(f"{name}: baseline {medians['baseline']:.3f} s, this {medians['this']:.3f} s, "
-                  f"ratio {rows[-1][3]:.3f}", flush=True)
+                  f"ratio {rows[-1][3]:.3f} (fastest runs: {rows[-1][4]:.3f})", flush=True)
     print()
     print(f"Machine: {cpu_model()}, {len(os.sched_getaffinity(0))} cores available; "
           f"baseline {revision['baseline']}, this {revision['this']}; median of {args.repeats} warm runs each.")
     print()
-    print("| sweep (`gr-jax run`, plots off) | baseline [s] | this [s] | this / baseline |")
-    print("|---|---|---|---|")
-    for name, before, after, ratio in rows:
-        print(f"| {name} | {before:.3f} | {after:.3f} | {ratio:.3f} |")
+    print("| sweep (`gr-jax run`, plots off) | baseline [s] | this [s] | this / baseline | fastest / fastest |")
+    print("|---|---|---|---|---|")
+    for name, before, after, ratio, fastest_ratio in rows:
+        print(f"| {name} | {before:.3f} | {after:.3f} | {ratio:.3f} | {fastest_ratio:.3f} |")
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"revisions": revision, "repeats": args.repeats, "cases": raw}, f, indent=1)

@@ -109,6 +109,36 @@ def configure_for_sweeps(*, on_late: str = "warn") -> dict[str, str]:
     return wanted
 
 
+class UnconfiguredProcess(RuntimeWarning):
+    """A sweep with batched linear algebra runs in a process whose XLA CPU thread pool has its
+    default size (``configure_for_sweeps`` was not called): its chunks can hang."""
+
+
+#: Analyses whose chunks run jaxlib's batched LAPACK kernels (eigenvalues, LU and triangular
+#: solves): the multiblade eigenvalues, harmonic balance, and the thresholds and branches built
+#: on them.
+LAPACK_ANALYSES = ("linear", "hb", "threshold", "branches")
+
+
+def warn_if_unconfigured(analyses, context: str) -> bool:
+    """Warn (``UnconfiguredProcess``) when ``analyses`` (names) include batched linear algebra
+    and this process runs JAX on its CPU with XLA's default thread pool (``NPROC`` unset: neither
+    ``configure_for_sweeps`` nor the user sized it), where such chunks can hang (module
+    docstring). ``context`` names the caller in the message. Returns whether it warned."""
+    if "NPROC" in os.environ or not any(name in analyses for name in LAPACK_ANALYSES):
+        return False
+    import jax
+
+    if jax.default_backend() != "cpu":
+        return False
+    warnings.warn(f"{context}: XLA's CPU thread pool has its default size in this process, and jaxlib's "
+                  "batched linear algebra (multiblade eigenvalues, harmonic balance) can hang on large "
+                  "chunks there; call gr_jax.runtime.configure_for_sweeps() first thing, before any JAX "
+                  "computation, as the gr-jax command does (or set NPROC=1 in the environment)",
+                  UnconfiguredProcess, stacklevel=3)
+    return True
+
+
 def dask_setup(worker) -> None:
     """The hook of ``dask worker --preload gr_jax.runtime``: ``configure_for_sweeps`` before the
     worker runs any task."""
@@ -118,5 +148,5 @@ def dask_setup(worker) -> None:
     configure_for_sweeps()
 
 
-__all__ = ["configure_for_sweeps", "cpu_devices_requested", "jax_backends_started", "ConfiguredTooLate",
-           "dask_setup"]
+__all__ = ["configure_for_sweeps", "cpu_devices_requested", "jax_backends_started", "warn_if_unconfigured",
+           "ConfiguredTooLate", "UnconfiguredProcess", "LAPACK_ANALYSES", "dask_setup"]

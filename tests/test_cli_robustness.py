@@ -415,6 +415,40 @@ def test_configure_for_sweeps_too_late_says_so(tmp_path):
     assert "called too late" in result["raised"] and result["set after raise"] == []
 
 
+PYTHON_SWEEP = """
+import json, sys, warnings
+{setup}
+import gr_jax
+spec = gr_jax.sweep_spec(model={{"preset": "tang_dowell_1986"}}, grid={{"Omega": [1.2, 1.8]}},
+                         analyses={analyses})
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    gr_jax.compute_sweep(spec)
+print(json.dumps([f"{{w.category.__name__}}: {{w.message}}" for w in caught]))
+"""
+
+
+@pytest.mark.parametrize("setup, analyses, warned", [
+    ("", {"linear": {}}, True),
+    ("from gr_jax.runtime import configure_for_sweeps; configure_for_sweeps()", {"linear": {}}, False),
+    ("", {"ode": {"t_end": 2.0, "window": 1.0}}, False),   # no batched linear algebra: nothing to hang
+])
+def test_a_python_sweep_in_a_process_not_set_up_for_sweeps_warns(tmp_path, setup, analyses, warned):
+    # A library user's process keeps XLA's default CPU pool unless configure_for_sweeps sizes
+    # it; harmonic-balance and eigenvalue chunks can hang there, so compute_sweep says so.
+    env = _env(EQX_ON_ERROR=None, NPROC=None, XLA_FLAGS=None, JAX_NUM_CPU_DEVICES=None)
+    code = PYTHON_SWEEP.format(setup=setup, analyses=analyses)
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=TIMEOUT)
+    assert proc.returncode == 0, proc.stderr
+    caught = json.loads(proc.stdout)
+    if warned:
+        assert len(caught) == 1 and caught[0].startswith("UnconfiguredProcess: compute_sweep: XLA's CPU thread pool")
+        assert "gr_jax.runtime.configure_for_sweeps()" in caught[0]
+    else:
+        assert caught == []
+
+
 PROGRAM = """
 import os, sys
 sys.argv = ["gr-jax", "examples"]

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ..runtime import warn_if_unconfigured
 from .chunks import LocalChunks, chunk_values
 from .groups import whole_groups
 from .kernel import has_point_analyses, make_chunk_kernel, placeholder_chunk, result_fields, sweep_devices
@@ -68,9 +69,13 @@ def compute_sweep(spec: SweepSpec, *, chunk_size: int | None = None, devices: in
     chunk_size: points (and work items of each stage) per chunk (default: the spec's
     run.chunk_size; at most the grid's points, or a stage's items, as ``run_sweep`` chunks them);
     devices: how many local JAX devices the grid's chunks are dealt out to (default: all). The
-    results equal those of ``run_sweep`` with the same chunk size, read back with ``read_sweep``. Memory: every result of the grid at once (``estimate.file_size``
-    says how much); use ``run_sweep`` for grids that do not fit.
+    results equal those of ``run_sweep`` with the same chunk size, read back with ``read_sweep``.
+    Memory: every result of the grid at once (``estimate.file_size`` says how much); use
+    ``run_sweep`` for grids that do not fit. In a process not set up for sweeps
+    (``gr_jax.runtime.configure_for_sweeps``) a sweep with batched linear algebra warns
+    (``runtime.UnconfiguredProcess``).
     """
+    warn_if_unconfigured(spec.analyses, "compute_sweep")
     size = min(int(chunk_size or spec.chunk_size), spec.n_points)
     if size < 1:
         raise ValueError(f"chunk_size: must be a positive integer, got {chunk_size!r}")

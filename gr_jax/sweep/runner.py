@@ -33,6 +33,7 @@ from typing import TextIO
 
 import numpy as np
 
+from ..runtime import warn_if_unconfigured
 from ..storage import ConfigMismatch, OutputLock, SweepFile, plural
 from .boundaries import MAX_BANDS, boundary_curves
 from .chunks import LocalChunks, chunk_values
@@ -126,6 +127,8 @@ def run_sweep(spec: SweepSpec, *, output: str | None = None, overwrite: bool = F
         raise ValueError("devices: not with a scheduler (each Dask worker computes on its first device; "
                          "start one worker per device)")
     plan_run(spec, output, overwrite=overwrite, chunk_size=chunk_size).check(force)
+    if scheduler is None:
+        warn_if_unconfigured(spec.analyses, "run_sweep")
     device_list = sweep_devices(devices) if scheduler is None else None
     client, owned = cluster.connect(scheduler) if scheduler is not None else (None, False)
     try:
