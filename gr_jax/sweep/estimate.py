@@ -48,10 +48,13 @@ METADATA_PER_DATASET_BYTES = 6 * 2**10
 #: fixed costs over few points: ADAPTIVE_SMALL_CHUNK). The plain diffrax figure of RESULTS.md
 #: (24 us per simulated second, smooth viscous-like dynamics at rtol 1e-7) is 14x too optimistic
 #: for the engine's sweeps.
+#: lyapunov: 184 ns per RK4 step of the state and its tangent (one 64-point chunk at the defaults,
+#: 60000 steps: 11 ms per point).
 LINEAR_SECONDS = 33e-6
 HB_SECONDS = 546e-6
 HB_SOLVES = 20
 RK4_STEP_SECONDS = 81e-9
+LYAPUNOV_STEP_SECONDS = 184e-9
 ADAPTIVE_SECONDS_PER_SIMULATED_SECOND = 0.33e-3
 ADAPTIVE_RTOL = 1e-8
 #: An adaptive ODE chunk of n points costs about (1 + ADAPTIVE_SMALL_CHUNK / n) times n points.
@@ -86,9 +89,8 @@ def seconds_per_point(spec: SweepSpec, chunk_size: int | None = None) -> dict[st
 
     hb scales with its Newton solves per point (seed amplitudes x modes, 20 at the defaults);
     ode with its simulated time (and step for rk4, tolerance for adaptive methods), twice with
-    ``history`` (a second integration); lyapunov is taken as an rk4 integration of its
-    t_transient + t_record with the tangent equations (about twice a trajectory's work per step:
-    not measured). threshold and branches run after the chunks (post-processing, not counted).
+    ``history`` (a second integration); lyapunov with its steps, (t_transient + t_record) / dt.
+    The stages after the grid (boundary, thresholds, branches) are not counted.
     """
     costs: dict[str, float] = {}
     analyses = spec.analyses
@@ -104,7 +106,7 @@ def seconds_per_point(spec: SweepSpec, chunk_size: int | None = None) -> dict[st
     if "lyapunov" in analyses:
         settings = {**LYAPUNOV_DEFAULTS, **analyses["lyapunov"]}
         steps = (settings["t_transient"] + settings["t_record"]) / settings["dt"]
-        costs["lyapunov"] = 2 * RK4_STEP_SECONDS * steps
+        costs["lyapunov"] = LYAPUNOV_STEP_SECONDS * steps
     return costs
 
 
