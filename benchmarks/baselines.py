@@ -40,7 +40,7 @@ REFERENCE = os.path.join(os.path.dirname(__file__), "numba_rk4_reference.py")
 
 
 def plain_diffrax_sweep(params, t_end, dt, window_times, *, adaptive=False, rtol=1e-7, atol=1e-9, theta_x0=0.1):
-    """A jitted f(omega_hz (B,)) -> (amplitude (B,), steps (B,)) as a user would write it."""
+    """A jitted f(Omega (B,)) -> (amplitude (B,), steps (B,)) as a user would write it."""
     p = in_seconds(params)
     y0 = initial_state(params, theta_x0)
     ts = jnp.asarray(window_times)
@@ -48,10 +48,10 @@ def plain_diffrax_sweep(params, t_end, dt, window_times, *, adaptive=False, rtol
     def vector_field(t, y, args):
         return rotating_frame_rhs(t, y, p, args)
 
-    def one(omega_hz):
+    def one(Omega):
         controller = diffrax.PIDController(rtol=rtol, atol=atol) if adaptive else diffrax.ConstantStepSize()
         sol = diffrax.diffeqsolve(diffrax.ODETerm(vector_field), diffrax.Tsit5(), t0=0.0, t1=t_end, dt0=dt, y0=y0,
-                                  args=TWO_PI * omega_hz, saveat=diffrax.SaveAt(ts=ts),
+                                  args=TWO_PI * Omega, saveat=diffrax.SaveAt(ts=ts),
                                   stepsize_controller=controller, max_steps=int(10 * t_end / dt) + 16, throw=False)
         return jnp.max(jnp.abs(sol.ys[:, params.N]), axis=0), sol.stats["num_steps"]
 
@@ -62,10 +62,10 @@ def plain_diffrax_sweep(params, t_end, dt, window_times, *, adaptive=False, rtol
 # (c) scipy solve_ivp
 
 
-def roll_rhs(params, omega_hz):
+def roll_rhs(params, Omega):
     """Plain-Python dy/dt [1/s] of the N = 3 roll model with hydraulic blade and gear dampers."""
     p = in_seconds(params)
-    Om = TWO_PI * omega_hz
+    Om = TWO_PI * Omega
     nu0, n_b, n_x, P_x = (float(p.nu0), float(p.n_b), float(p.n_x), float(p.P_x))
     e1, e2 = float(p.eps1), float(p.eps2)
     sig, mhx = float(np.ravel(p.sigma)[0]), float(p.m_hx)
@@ -87,13 +87,13 @@ def roll_rhs(params, omega_hz):
     return f
 
 
-def scipy_trajectory(params, omega_hz, t_end, window_times, *, method="DOP853", rtol=1e-7, atol=1e-9, theta_x0=0.1):
+def scipy_trajectory(params, Omega, t_end, window_times, *, method="DOP853", rtol=1e-7, atol=1e-9, theta_x0=0.1):
     """(max |theta_x| over the window samples, f evaluations, theta_x samples) of one run."""
     from scipy.integrate import solve_ivp
 
     y0 = np.zeros(8)
     y0[3] = theta_x0
-    sol = solve_ivp(roll_rhs(params, omega_hz), (0.0, t_end), y0, method=method, rtol=rtol, atol=atol,
+    sol = solve_ivp(roll_rhs(params, Omega), (0.0, t_end), y0, method=method, rtol=rtol, atol=atol,
                     t_eval=np.asarray(window_times))
     return float(np.max(np.abs(sol.y[3]))), int(sol.nfev), sol.y[3]
 

@@ -51,7 +51,9 @@ TINY = {
 SLOW = {
     "model": {"preset": "tang_dowell_1986", "blade_damper": "hydraulic", "params": {"m_hx": 0.5}},
     "grid": {"Omega": {"start": 1.0, "stop": 2.6, "num": 12}, "sigma": [0.2, 1.0]},
-    "analyses": {"linear": {}, "ode": {"t_end": 60.0, "window": 10.0, "theta_x0": 0.1, "samples": 256}},
+    # Slow enough that the 11 chunks after the first take seconds, not the ~1 s that 60 s
+    # trajectories took: the interrupt must land while chunks remain (it raced the run's end).
+    "analyses": {"linear": {}, "ode": {"t_end": 240.0, "window": 10.0, "theta_x0": 0.1, "samples": 256}},
     "output": "slow.h5",
     "run": {"chunk_size": 2},
 }

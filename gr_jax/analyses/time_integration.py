@@ -353,19 +353,19 @@ def _check_inputs(params: RotorParams, options: IntegrationOptions) -> None:
     # N = 2 needs 2 eps1 max(eps2, eps3) < 1 for a regular mass matrix: parameters.validate checks it.
 
 
-def _prepare(params: RotorParams, omega_hz, theta_x0, theta_z0, xi0, y0):
+def _prepare(params: RotorParams, Omega, theta_x0, theta_z0, xi0, y0):
     dtype = jnp.result_type(float)
-    for name, value in (("omega_hz", omega_hz), ("theta_x0", theta_x0), ("theta_z0", theta_z0)):
+    for name, value in (("Omega", Omega), ("theta_x0", theta_x0), ("theta_z0", theta_z0)):
         if jnp.ndim(value) != 0:
             raise ValueError(f"{name}: expected a scalar, got shape {jnp.shape(value)}; map batches with jax.vmap")
-    omega_hz = jnp.asarray(omega_hz, dtype=dtype)
+    Omega = jnp.asarray(Omega, dtype=dtype)
     if y0 is None:
         y0 = initial_state(params, jnp.asarray(theta_x0, dtype=dtype), jnp.asarray(theta_z0, dtype=dtype), xi0)
     else:
         y0 = jnp.asarray(y0, dtype=dtype)
         if y0.shape != (state_size(params),):
             raise ValueError(f"y0: expected a state of shape ({state_size(params)},), got {tuple(y0.shape)}")
-    return omega_hz, y0
+    return Omega, y0
 
 
 def _sanitise(params: RotorParams, Omega, y0):

@@ -111,14 +111,14 @@ def gear_equivalent_damping(m_h, m_d, amplitude, lam):
     return hydraulic + dry
 
 
-def _balance(params: RotorParams, omega, xi_c, xi_s, theta_x0, theta_zc, theta_zs, lam, *, scale):
+def _balance(params: RotorParams, Omega, xi_c, xi_s, theta_x0, theta_zc, theta_zs, lam, *, scale):
     """The harmonic-balance equations with every term divided by ``scale`` (> 0).
 
     The homogeneous terms are linear in the amplitudes, so passing amplitudes already divided by
     ``scale`` gives them directly; only the damper terms need the true amplitudes (``scale`` x).
     """
-    P = omega - lam
-    K = (params.nu0 * omega) ** 2 - P * P
+    P = Omega - lam
+    K = (params.nu0 * Omega) ** 2 - P * P
     lam2 = lam * lam
     xi0 = jnp.sqrt(xi_c * xi_c + xi_s * xi_s)
     D = 2.0 * params.n_b * P + blade_equivalent_damping(params, scale * xi0, P)
@@ -141,10 +141,10 @@ def _balance(params: RotorParams, omega, xi_c, xi_s, theta_x0, theta_zc, theta_z
     return jnp.stack(rows)
 
 
-def residual(params: RotorParams, omega, x):
+def residual(params: RotorParams, Omega, x):
     """The harmonic-balance residual in the physical unknowns (docs/model.md section 5).
 
-    params: one (unbatched) ``RotorParams``; omega: rotor speed [Hz];
+    params: one (unbatched) ``RotorParams``; Omega: rotor speed [Hz];
     x: ``(xi_c, xi_s, theta_x0, lam)`` (roll) or ``(xi_c, xi_s, theta_x0, theta_zc, theta_zs, lam)``
     (roll_pitch), lam in Hz. Returns the 4 or 6 equation residuals (units Hz^2 x amplitude).
     """
@@ -157,20 +157,20 @@ def residual(params: RotorParams, omega, x):
     # Every damper term is written as (N(V) / amplitude) x amplitude, which is N(V) exactly for
     # amplitude > 0 (for gear dry friction, (4/pi) m_dx sign(lam)).
     one = jnp.ones_like(theta_x0)
-    return _balance(params, omega, xi_c, xi_s, theta_x0, theta_zc, theta_zs, lam, scale=one)
+    return _balance(params, Omega, xi_c, xi_s, theta_x0, theta_zc, theta_zs, lam, scale=one)
 
 
-def normalized_residual(params: RotorParams, omega, y):
+def normalized_residual(params: RotorParams, Omega, y):
     """The harmonic-balance residual divided by theta_x0, in the normalised unknowns.
 
     y: ``(u, w, log_theta_x0, lam)`` (roll) or ``(u, w, z_c, z_s, log_theta_x0, lam)``
-    (roll_pitch); see the module docstring. Equals ``residual(params, omega, to_physical(y)) /
+    (roll_pitch); see the module docstring. Equals ``residual(params, Omega, to_physical(y)) /
     theta_x0`` exactly (up to rounding), and is never zero at theta_x0 -> 0 away from the onset.
     """
     y = jnp.asarray(y)
     u, w, z_c, z_s, log_a, lam = _split_normalized(params, y)
     a = jnp.exp(log_a)
-    return _balance(params, omega, u, w, jnp.ones_like(a), z_c, z_s, lam, scale=a)
+    return _balance(params, Omega, u, w, jnp.ones_like(a), z_c, z_s, lam, scale=a)
 
 
 def _split_normalized(params: RotorParams, y):
@@ -204,7 +204,7 @@ def to_normalized(params: RotorParams, x):
 def onset_residual(params: RotorParams, z):
     """The a -> 0 limit of ``normalized_residual``, with the rotor speed as an unknown.
 
-    z: ``(u, w, lam, omega)`` (roll) or ``(u, w, z_c, z_s, lam, omega)`` (roll_pitch), rates in Hz.
+    z: ``(u, w, lam, Omega)`` (roll) or ``(u, w, z_c, z_s, lam, Omega)`` (roll_pitch), rates in Hz.
     Every damper term with zero slope at rest (hydraulic, the combined damper's quadratic part)
     vanishes in the limit, leaving the viscous n_b, n_x, n_z: the equations of
     ``parameters.linearized(params)``. Dry friction (blade or gear) has no small-amplitude limit
@@ -214,14 +214,14 @@ def onset_residual(params: RotorParams, z):
     z = jnp.asarray(z)
     lin = linearized(params)
     n = num_unknowns(params)
-    omega = z[..., n - 1]
+    Omega = z[..., n - 1]
     if params.pitch:
         u, w, z_c, z_s, lam = (z[..., i] for i in range(5))
     else:
         u, w, lam = (z[..., i] for i in range(3))
         z_c = z_s = jnp.zeros_like(u)
     one = jnp.ones_like(u)
-    return _balance(lin, omega, u, w, one, z_c, z_s, lam, scale=one)
+    return _balance(lin, Omega, u, w, one, z_c, z_s, lam, scale=one)
 
 
 def linear_mode_to_normalized(params: RotorParams, eigenvalue, eigenvector):

@@ -22,13 +22,13 @@ def coupled_dofs(params: RotorParams) -> tuple[str, ...]:
     return ("xi_s", "xi_c", "theta_x", "theta_z") if params.pitch else ("xi_s", "xi_c", "theta_x")
 
 
-def coupled_matrices(params: RotorParams, omega):
+def coupled_matrices(params: RotorParams, Omega):
     """Mass, damping and stiffness matrices (M, C, K) of the coupled cyclic-fuselage system.
 
-    M q'' + C q' + K q = 0 with q = (xi_s, xi_c, theta_x[, theta_z]); omega in Hz.
+    M q'' + C q' + K q = 0 with q = (xi_s, xi_c, theta_x[, theta_z]); Omega in Hz.
     """
     e1, e2, e3 = params.eps1, params.eps2, params.eps3
-    nb, W = params.n_b, omega
+    nb, W = params.n_b, Omega
     k_lag = (params.nu0**2 - 1.0) * W**2
     zero = jnp.zeros_like(W * e1)
     one = zero + 1.0
@@ -45,9 +45,9 @@ def coupled_matrices(params: RotorParams, omega):
     return M, C, K
 
 
-def coupled_state_matrix(params: RotorParams, omega):
-    """First-order state matrix A (x' = A x, x = (q, q')) of the coupled system; omega in Hz."""
-    M, C, K = coupled_matrices(params, omega)
+def coupled_state_matrix(params: RotorParams, Omega):
+    """First-order state matrix A (x' = A x, x = (q, q')) of the coupled system; Omega in Hz."""
+    M, C, K = coupled_matrices(params, Omega)
     n = M.shape[0]
     Minv_K = jnp.linalg.solve(M, K)
     Minv_C = jnp.linalg.solve(M, C)
@@ -56,11 +56,11 @@ def coupled_state_matrix(params: RotorParams, omega):
     return jnp.concatenate([top, bottom], axis=0)
 
 
-def reactionless_eigenvalues(params: RotorParams, omega):
+def reactionless_eigenvalues(params: RotorParams, Omega):
     """Eigenvalues of one uncoupled (collective / differential / higher cyclic) blade mode [Hz].
 
     Roots of s^2 + 2 n_b s + nu0^2 Omega^2 = 0, complex even when overdamped.
     """
     nb = params.n_b + 0j
-    disc = jnp.sqrt(nb**2 - (params.nu0 * omega) ** 2 + 0j)
+    disc = jnp.sqrt(nb**2 - (params.nu0 * Omega) ** 2 + 0j)
     return jnp.stack([-nb + disc, -nb - disc])

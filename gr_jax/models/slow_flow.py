@@ -140,10 +140,10 @@ def _blade_c(params: RotorParams, speed):
     return blade_equivalent_damping(params, speed, jnp.ones_like(speed))
 
 
-def complex_equations(params: RotorParams, omega, lam, S, X, Z, dS, dX, dZ, *, scale=1.0):
+def complex_equations(params: RotorParams, Omega, lam, S, X, Z, dS, dX, dZ, *, scale=1.0):
     """The first-order averaged equations E(q, q') = B(q) q' + F(q) [Hz^2 x amplitude].
 
-    omega, lam [Hz]; (S, X, Z): complex amplitudes (module docstring), (dS, dX, dZ) their
+    Omega, lam [Hz]; (S, X, Z): complex amplitudes (module docstring), (dS, dX, dZ) their
     rates (per unit tau; Z, dZ ignored for the roll fuselage). Each nonlinear damper acts on its
     complex velocity amplitude (P S + i S' for the blades, i lam X + X' for the roll gear), so
     that E is exact to first order in the rates. The damper describing functions see amplitudes
@@ -151,8 +151,8 @@ def complex_equations(params: RotorParams, omega, lam, S, X, Z, dS, dX, dZ, *, s
     E(physical) / scale, the amplitude-normalised form. Returns (E_b, E_x, E_z) (E_z = 0 for
     roll).
     """
-    P = omega - lam
-    K = (params.nu0 * omega) ** 2 - P * P
+    P = Omega - lam
+    K = (params.nu0 * Omega) ** 2 - P * P
     lam2 = lam * lam
     e1 = 0.5 * params.eps1
     W_b = P * S + 1j * dS
@@ -173,23 +173,23 @@ def complex_equations(params: RotorParams, omega, lam, S, X, Z, dS, dX, dZ, *, s
     return E_b, E_x, E_z
 
 
-def complex_residual(params: RotorParams, omega, lam, S, X, Z, *, scale=1.0):
+def complex_residual(params: RotorParams, Omega, lam, S, X, Z, *, scale=1.0):
     """(F_b, F_x, F_z) of the module docstring: the equations at constant amplitudes.
 
     F_b = (K - i D) S + (eps1/2) lam^2 (X + i Z), F_x = (P_x^2 - lam^2 + i C_x) X + eps2 lam^2 S,
     F_z = (P_z^2 - lam^2 + i C_z) Z - i eps3 lam^2 S; ``scale`` as in ``complex_equations``.
     """
     zero = jnp.zeros_like(S)
-    return complex_equations(params, omega, lam, S, X, Z, zero, zero, zero, scale=scale)
+    return complex_equations(params, Omega, lam, S, X, Z, zero, zero, zero, scale=scale)
 
 
-def complex_rate_matrix(params: RotorParams, omega, lam):
+def complex_rate_matrix(params: RotorParams, Omega, lam):
     """The linear (viscous) part of B: L'(i lam) of the module docstring, 2 x 2 or 3 x 3 complex.
 
     This is the whole B at the trivial state for damper laws with zero slope at rest; the
     nonlinear dampers add their N'(V) terms (``rate_matrix``).
     """
-    P = omega - lam
+    P = Omega - lam
     e1 = params.eps1 * lam
     zero = jnp.zeros_like(P * e1) + 0j
     rows = [
@@ -208,41 +208,41 @@ def _real_rows(params: RotorParams, F_b, F_x, F_z):
     return jnp.stack(rows, axis=-1)
 
 
-def equations(params: RotorParams, omega, lam, Y, dY, *, scale=1.0):
+def equations(params: RotorParams, Omega, lam, Y, dY, *, scale=1.0):
     """Real form of ``complex_equations``: B_r(Y) dY + R(Y) (to first order in dY)."""
     S, X, Z = to_complex(params, Y)
     dS, dX, dZ = to_complex(params, dY)
-    return _real_rows(params, *complex_equations(params, omega, lam, S, X, Z, dS, dX, dZ, scale=scale))
+    return _real_rows(params, *complex_equations(params, Omega, lam, S, X, Z, dS, dX, dZ, scale=scale))
 
 
-def residual(params: RotorParams, omega, lam, Y, *, scale=1.0):
+def residual(params: RotorParams, Omega, lam, Y, *, scale=1.0):
     """Real slow-flow residual R(Y) (rows as ``models.harmonic_balance.residual``).
 
-    params: one RotorParams; omega, lam [Hz]; Y: real state (``state_names``). At
+    params: one RotorParams; Omega, lam [Hz]; Y: real state (``state_names``). At
     theta_xs = 0 this equals the HB residual at (xi_c, xi_s, theta_x0 = theta_xc[, theta_zc,
     theta_zs], lam). ``scale``: see ``complex_equations``.
     """
     Y = jnp.asarray(Y)
-    return equations(params, omega, lam, Y, jnp.zeros_like(Y), scale=scale)
+    return equations(params, Omega, lam, Y, jnp.zeros_like(Y), scale=scale)
 
 
-def rate_matrix(params: RotorParams, omega, lam, Y, *, scale=1.0):
+def rate_matrix(params: RotorParams, Omega, lam, Y, *, scale=1.0):
     """Real B_r(Y) with B_r Y' = -R(Y): dE/dY' at Y' = 0 (n x n, n = 4 roll, 6 roll_pitch)."""
     Y = jnp.asarray(Y)
-    return jax.jacfwd(lambda dY: equations(params, omega, lam, Y, dY, scale=scale))(jnp.zeros_like(Y))
+    return jax.jacfwd(lambda dY: equations(params, Omega, lam, Y, dY, scale=scale))(jnp.zeros_like(Y))
 
 
 @jax.jit
-def vector_field(params: RotorParams, omega, lam, Y, *, scale=1.0):
+def vector_field(params: RotorParams, Omega, lam, Y, *, scale=1.0):
     """Y' = -B_r(Y)^{-1} R(Y): the slow flow in the frame rotating at lam [state per unit tau]."""
-    return -jnp.linalg.solve(rate_matrix(params, omega, lam, Y, scale=scale),
-                             residual(params, omega, lam, Y, scale=scale))
+    return -jnp.linalg.solve(rate_matrix(params, Omega, lam, Y, scale=scale),
+                             residual(params, Omega, lam, Y, scale=scale))
 
 
 @jax.jit
-def jacobian(params: RotorParams, omega, lam, Y, *, scale=1.0):
+def jacobian(params: RotorParams, Omega, lam, Y, *, scale=1.0):
     """dY'/dY of the slow flow at Y (autodiff)."""
-    return jax.jacfwd(lambda y: vector_field(params, omega, lam, y, scale=scale))(jnp.asarray(Y))
+    return jax.jacfwd(lambda y: vector_field(params, Omega, lam, y, scale=scale))(jnp.asarray(Y))
 
 
 def phase_direction(params: RotorParams, Y):
@@ -275,8 +275,8 @@ def _deflated_eigenvalues(J, v0):
     return eig[order]
 
 
-def _stability(params, omega, lam, Y_hat, scale):
-    J = jacobian(params, omega, lam, Y_hat, scale=scale)
+def _stability(params, Omega, lam, Y_hat, scale):
+    J = jacobian(params, Omega, lam, Y_hat, scale=scale)
     eig = _deflated_eigenvalues(J, phase_direction(params, Y_hat))
     rate = jnp.real(eig[0])
     return SlowFlowStability(eigenvalues=eig, growth_rate=rate, stable=rate < 0)
@@ -304,19 +304,19 @@ def normalized_state(params: RotorParams, v):
 
 
 @jax.jit
-def stability(params: RotorParams, omega, x) -> SlowFlowStability:
+def stability(params: RotorParams, Omega, x) -> SlowFlowStability:
     """Slow-flow stability of the HB solution x = (xi_c, xi_s, theta_x0[, theta_zc, theta_zs], lam).
 
-    params: one RotorParams (N >= 3, linear geometry, identical blades); omega [Hz]; x in the
+    params: one RotorParams (N >= 3, linear geometry, identical blades); Omega [Hz]; x in the
     physical unknowns of ``models.harmonic_balance`` (theta_x0 > 0). The flow is linearised in
     the frame of the solution's lam and the phase-shift eigenvalue is removed (module docstring).
     """
     Y, lam = _hb_state(params, x)
-    return _stability(params, omega, lam, Y, 1.0)
+    return _stability(params, Omega, lam, Y, 1.0)
 
 
 @jax.jit
-def normalized_stability(params: RotorParams, omega, v) -> SlowFlowStability:
+def normalized_stability(params: RotorParams, Omega, v) -> SlowFlowStability:
     """As ``stability``, for v = (u, w[, z_c, z_s], theta_x0, lam): lag and pitch divided by theta_x0.
 
     Well defined at theta_x0 = 0 (the onset), where the phase direction is taken from the
@@ -325,11 +325,11 @@ def normalized_stability(params: RotorParams, omega, v) -> SlowFlowStability:
     Y_hat, a, lam = normalized_state(params, v)
     # The flow at Y = a * Y_hat: jacobian in Y_hat coordinates with scale a equals the one in Y
     # (F is homogeneous of degree one apart from the damper amplitudes).
-    return _stability(params, omega, lam, Y_hat, a)
+    return _stability(params, Omega, lam, Y_hat, a)
 
 
 @jax.jit
-def trivial_eigenvalues(params: RotorParams, omega, lam):
+def trivial_eigenvalues(params: RotorParams, Omega, lam):
     """Eigenvalues [Hz] of the slow flow linearised at the trivial state, in the frame lam.
 
     With the nonlinear dampers' zero slope at rest (hydraulic laws), these are the first-order
@@ -337,7 +337,7 @@ def trivial_eigenvalues(params: RotorParams, omega, lam):
     appears twice (with its conjugate) in the real form; sorted by real part descending.
     """
     n = 6 if params.pitch else 4
-    J = jacobian(params, omega, lam, jnp.zeros((n,)))
+    J = jacobian(params, Omega, lam, jnp.zeros((n,)))
     eig = jnp.linalg.eigvals(J)
     order = jnp.lexsort((-jnp.imag(eig), -jnp.real(eig)))
     return eig[order]

@@ -253,12 +253,12 @@ def spectrum(data: SweepData, *, window: float | None = None, points=None,
         lam_from = "ode/lam"
         if not np.isfinite(lam) and amp.size > 1:
             lam, lam_from = float(f[1 + np.argmax(amp[1:])]), "peak"
-        omega = data.point(idx).get("Omega", data.attrs.get("Omega"))
+        Omega = data.point(idx).get("Omega", data.attrs.get("Omega"))
         lines = [(r"$\lambda$", lam)]
-        if omega is not None:
-            omega = float(omega)
-            lines += [(r"$\Omega$", omega), (r"$2\Omega-\lambda$", 2 * omega - lam),
-                      (r"$2\Omega$", 2 * omega), (r"$2\Omega+\lambda$", 2 * omega + lam)]
+        if Omega is not None:
+            Omega = float(Omega)
+            lines += [(r"$\Omega$", Omega), (r"$2\Omega-\lambda$", 2 * Omega - lam),
+                      (r"$2\Omega$", 2 * Omega), (r"$2\Omega+\lambda$", 2 * Omega + lam)]
         trans = blended_transform_factory(ax.transData, ax.transAxes)
         for label, freq in lines:
             if np.isfinite(freq) and freq > 0:

@@ -47,7 +47,7 @@ def _title(fig: Figure, record, what: str) -> str:
     return figure_title(fig, title, what)
 
 
-def _branches(ax, omega, amp, **style):
+def _branches(ax, Omega, amp, **style):
     """Every branch as points joined along speed, largest first in the legend."""
     amp = np.asarray(amp, float)
     if amp.ndim == 1:
@@ -55,7 +55,7 @@ def _branches(ax, omega, amp, **style):
     for b in range(amp.shape[1]):
         y = amp[:, b]
         if np.isfinite(y).any():
-            ax.plot(omega, y, marker=".", ms=3, **style)
+            ax.plot(Omega, y, marker=".", ms=3, **style)
             style = {k: v for k, v in style.items() if k != "label"}
 
 
@@ -69,7 +69,7 @@ def amplitude(record) -> Figure:
     constraints = attrs.get("constraints", {}) or {}
     used = {attrs["objective"], *constraints}
     curves = s["curves"]
-    omega = np.asarray(curves["Omega"], float)
+    Omega = np.asarray(curves["Omega"], float)
     panels = []
     if "theta_x0" in curves["optimum"]:
         panels += ["roll", "lag"]
@@ -85,8 +85,8 @@ def amplitude(record) -> Figure:
     for ax, panel in zip(axs, panels):
         if panel in ("roll", "lag"):
             key, quantity = ("theta_x0", "peak_roll_amplitude") if panel == "roll" else ("lag_deg", "peak_lag_deg")
-            _branches(ax, omega, curves["initial"][key], **initial)
-            _branches(ax, omega, curves["optimum"][key], **optimum)
+            _branches(ax, Omega, curves["initial"][key], **initial)
+            _branches(ax, Omega, curves["optimum"][key], **optimum)
             ode_key = "roll_amplitude" if panel == "roll" else "lag_deg"
             if ode_key in check and np.size(check[ode_key]):
                 ax.plot(check["Omega"], check[ode_key], "o", mfc="none", mec="C3", ms=6,
@@ -99,8 +99,8 @@ def amplitude(record) -> Figure:
             drawn = [np.asarray(ln.get_ydata(), float) for ln in ax.get_lines()]
             scale_axis(ax, "y", *drawn, bottom_zero=True, headroom=1.08)
         elif panel == "growth":
-            ax.plot(omega, curves["initial"]["growth_rate"], **initial)
-            ax.plot(omega, curves["optimum"]["growth_rate"], **optimum)
+            ax.plot(Omega, curves["initial"]["growth_rate"], **initial)
+            ax.plot(Omega, curves["optimum"]["growth_rate"], **optimum)
             ax.axhline(0.0, color="0.3", lw=0.6)
             if "peak_growth_rate" in constraints:
                 ax.axhline(constraints["peak_growth_rate"][1], color="k", lw=1.0, ls=":", label="limit")

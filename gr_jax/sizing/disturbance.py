@@ -1,10 +1,10 @@
 """A differentiable roll-disturbance threshold from time integration, for damper sizing.
 
-``roll_disturbance_threshold(params, omega)`` is the smallest roll disturbance theta_x(0) = a
+``roll_disturbance_threshold(params, Omega)`` is the smallest roll disturbance theta_x(0) = a
 [rad] (everything else at rest: ``analyses.thresholds.roll_state``, the paper's Figs. 11-13) that
 sends a rotor with friction in the blade dampers to the large limit cycle, judged by time
 integration, as a smooth function of every float leaf of ``RotorParams`` (m_db, m_hx, n_x, ...)
-and of the rotor speed omega [Hz]. It is meant as the sizing constraint "the rotor is safe
+and of the rotor speed Omega [Hz]. It is meant as the sizing constraint "the rotor is safe
 against a roll disturbance up to 0.3 rad at 1.78 Hz": threshold(params, 1.78) >= 0.3.
 
 Formulation
@@ -13,10 +13,10 @@ Response. Integrate the rotating-frame equations (``time_integration.simulate_hi
 CONSTANT step (Tsit5, dt) and a smoothed sign tanh(v / v_s) from y0 = a * roll_state to the
 horizon T, and measure the roll response over the final window [T - W, T]:
 
-    A_T(a, p, omega) = sqrt(2) * RMS(theta_x)   (trapezoid rule over the window's n samples)
+    A_T(a, p, Omega) = sqrt(2) * RMS(theta_x)   (trapezoid rule over the window's n samples)
 
 (the amplitude of a sinusoid). With a constant step every operation of the solve is a smooth
-function of (a, p, omega): no accepted/rejected steps, no exact sign. A trajectory that passes
+function of (a, p, Omega): no accepted/rejected steps, no exact sign. A trajectory that passes
 ``options.bound`` stops there (diffrax Event) and counts as growing.
 
 Decision function. G(a) = log A_T(a) - log a, negative when the disturbance has died out by T,
@@ -83,16 +83,16 @@ checkpointed adjoint is reverse-only).
 
 No bracket: if even ``lower`` grows, status ALWAYS_GROWS and threshold = lower; if not even
 ``upper`` grows, ALWAYS_DECAYS and threshold = upper; FAILED: threshold NaN. In all three the
-gradient with respect to params and omega is exactly 0 (the value is the range end: its
+gradient with respect to params and Omega is exactly 0 (the value is the range end: its
 derivative with respect to that end is 1). Gradients are never NaN.
 
 Status codes are those of ``results.THRESHOLD`` (found 0, always_decays 1, always_grows 2,
 failed 4).
 
-Fine structure in omega: a_T(omega) is smooth but wiggles on a scale of ~1e-3 Hz (the rotor's
-phase at T moves by 2 pi T = 250 rad per Hz): at 1.78 Hz a central difference of step h in omega
+Fine structure in Omega: a_T(Omega) is smooth but wiggles on a scale of ~1e-3 Hz (the rotor's
+phase at T moves by 2 pi T = 250 rad per Hz): at 1.78 Hz a central difference of step h in Omega
 is off by 2.4e4 h^2 relative (2.4e-6 at h = 1e-5 Hz). The implicit gradient is the exact one;
-the sizing examples hold omega fixed (operating points), where this does not enter.
+the sizing examples hold Omega fixed (operating points), where this does not enter.
 
 Cost (2 shared CPU cores; T = 40 s, K = 16, 1.78 Hz, m_db 0.025, [0.05, 2]; medians of 5):
 the value 0.69 s, value and gradient 0.84 s (compilation 2.8 s and 6.9 s).
@@ -139,7 +139,7 @@ SECANT_SWITCH = 0.5
 
 
 class RollThreshold(NamedTuple):
-    """Result of ``roll_disturbance_threshold`` (shape of omega).
+    """Result of ``roll_disturbance_threshold`` (shape of Omega).
 
     threshold: the finite-horizon threshold a_T [rad of theta_x(0)] (FOUND); ``lower`` for
         ALWAYS_GROWS, ``upper`` for ALWAYS_DECAYS, NaN for FAILED. Differentiable (custom VJP).
@@ -180,15 +180,15 @@ def _trapezoid_weights(n: int) -> np.ndarray:
 
 
 @functools.partial(jax.jit, static_argnames=("options",))
-def roll_response(params: RotorParams, omega, a, ts, options: ti.IntegrationOptions):
+def roll_response(params: RotorParams, Omega, a, ts, options: ti.IntegrationOptions):
     """A_T = sqrt(2) * RMS of theta_x over the window ``ts`` (trapezoid) from theta_x(0) = a.
 
     Returns (A_T [rad], ``TimeHistory.status``). A_T is inf when the trajectory passed the bound
-    (the samples after the stop are inf). Smooth in (a, params, omega) with a constant step.
+    (the samples after the stop are inf). Smooth in (a, params, Omega) with a constant step.
     Jitted so that ``ts`` is always traced inside (``simulate_history`` checks concrete times
     with ``float(ts[-1])``, which fails on a concrete array under someone else's trace).
     """
-    h = ti.simulate_history(params, omega, ts, y0=a * th.roll_state(params), options=options)
+    h = ti.simulate_history(params, Omega, ts, y0=a * th.roll_state(params), options=options)
     weights = _trapezoid_weights(ts.shape[0])
     return jnp.sqrt(2.0 * jnp.sum(weights * h.theta_x**2)), h.status
 
@@ -258,19 +258,19 @@ def _round_points(it, lo, hi, f_lo, f_hi, lower, upper, cfg: _Config, cluster_ok
     return jnp.where(it == 0, first, inner), use_cluster & (it > 0)
 
 
-def _search(params, omega, lower, upper, ts, cfg: _Config):
+def _search(params, Omega, lower, upper, ts, cfg: _Config):
     """Forward search: (threshold, status, bracket_lower, bracket_upper, n_solves)."""
     options = cfg.options
     K = cfg.K
     dtype = jnp.result_type(float)
     z = stiffness(params, options)
     valid = (jnp.isfinite(lower) & jnp.isfinite(upper) & (lower > 0) & (upper > lower)
-             & jnp.isfinite(omega) & (z <= STIFFNESS_LIMIT))
+             & jnp.isfinite(Omega) & (z <= STIFFNESS_LIMIT))
     safe_lower = jnp.where(valid, lower, 1.0)
     safe_upper = jnp.where(valid, upper, 2.0)
 
     def evaluate(points):
-        amp, status = jax.vmap(lambda a: roll_response(params, omega, a, ts, options))(points)
+        amp, status = jax.vmap(lambda a: roll_response(params, Omega, a, ts, options))(points)
         f = amp / points - 1.0
         failed = (status == ti.STATUS_SOLVER_FAILURE) | (status == ti.STATUS_NAN)
         grows = (status == ti.STATUS_UNBOUNDED) | ~(f < 0.0)
@@ -321,23 +321,23 @@ def _search(params, omega, lower, upper, ts, cfg: _Config):
 
 
 @functools.partial(jax.custom_vjp, nondiff_argnums=(5,))
-def _threshold(params, omega, lower, upper, ts, cfg):
-    return _search(params, omega, lower, upper, ts, cfg)
+def _threshold(params, Omega, lower, upper, ts, cfg):
+    return _search(params, Omega, lower, upper, ts, cfg)
 
 
-def _threshold_fwd(params, omega, lower, upper, ts, cfg):
-    out = _search(params, omega, lower, upper, ts, cfg)
-    return out, (params, omega, ts, out[0], out[1])
+def _threshold_fwd(params, Omega, lower, upper, ts, cfg):
+    out = _search(params, Omega, lower, upper, ts, cfg)
+    return out, (params, Omega, ts, out[0], out[1])
 
 
 def _threshold_bwd(cfg, residuals, cotangents):
-    params, omega, ts, value, status = residuals
+    params, Omega, ts, value, status = residuals
     ct = cotangents[0]
     found = status == STATUS_FOUND
     # Differentiate at a finite point whatever the status (the result is discarded unless found).
     a = jnp.where(found, value, 1.0)
     amp_of = lambda a_, p_, w_: roll_response(p_, w_, a_, ts, cfg.options)[0]  # noqa: E731
-    amp, vjp = jax.vjp(amp_of, a, params, omega)
+    amp, vjp = jax.vjp(amp_of, a, params, Omega)
     amp_a, amp_p, amp_w = vjp(jnp.ones_like(amp))
     # da/dx = A_x / (A / a - A_a) at the root (-G_x / G_a with G = log A - log a).
     denom = amp / a - amp_a
@@ -356,8 +356,8 @@ _threshold.defvjp(_threshold_fwd, _threshold_bwd)
 
 @functools.lru_cache(maxsize=None)
 def _compiled(cfg: _Config, batched: bool):
-    def one(params, omega, lower, upper, ts):
-        return _threshold(params, omega, lower, upper, ts, cfg)
+    def one(params, Omega, lower, upper, ts):
+        return _threshold(params, Omega, lower, upper, ts, cfg)
 
     if batched:
         one = jax.vmap(one, in_axes=(None, 0, 0, 0, None))
@@ -373,7 +373,7 @@ def _check(params, options, K, max_rounds, xtol):
         raise TypeError(f"params: expected RotorParams, got {type(params).__name__}")
     if jnp.ndim(params.nu0) != 0:
         raise ValueError(f"params: expected one rotor (scalar coefficients), got nu0 of shape {jnp.shape(params.nu0)}; "
-                         f"give several operating points through omega, or map batches of params with jax.vmap")
+                         f"give several operating points through Omega, or map batches of params with jax.vmap")
     if not isinstance(options, ti.IntegrationOptions):
         raise TypeError(f"options: expected IntegrationOptions, got {type(options).__name__}")
     if options.dt is None:
@@ -392,7 +392,7 @@ def _check(params, options, K, max_rounds, xtol):
 
 def roll_disturbance_threshold(
     params: RotorParams,
-    omega,
+    Omega,
     *,
     lower=0.05,
     upper=2.0,
@@ -407,9 +407,9 @@ def roll_disturbance_threshold(
         params: one rotor (``RotorParams`` without batch axes), any damper law; meant for
             friction in the blades (e.g. ``tang_dowell_1986(blade_damper='dry_friction', m_db=...)``,
             sigma = 0), where rest is stable and a threshold exists.
-        omega: rotor speed [Hz]: a scalar, or a 1-D array of operating points (one vmapped search).
+        Omega: rotor speed [Hz]: a scalar, or a 1-D array of operating points (one vmapped search).
         lower, upper: range of disturbance sizes searched [rad], 0 < lower < upper (scalars or
-            the shape of omega).
+            the shape of Omega).
         options: ``IntegrationOptions`` with a constant step ``dt`` and ``sign_smoothing`` (static);
             t_end is the horizon T, window / n_samples the response window. Default
             ``DISTURBANCE_OPTIONS``.
@@ -418,13 +418,13 @@ def roll_disturbance_threshold(
         xtol: relative width of the final bracket (static).
 
     Returns a ``RollThreshold``. ``threshold`` is differentiable with ``jax.grad`` / ``jax.vjp``
-    with respect to params, omega, lower and upper (implicit function theorem, see the module
+    with respect to params, Omega, lower and upper (implicit function theorem, see the module
     docstring), under ``jax.jit`` and ``jax.vmap``; reverse mode only.
     """
     _check(params, options, K, max_rounds, xtol)
-    omega = _float(omega)
-    if omega.ndim > 1:
-        raise ValueError(f"omega: expected a scalar or a 1-D array of operating points, got shape {tuple(omega.shape)}")
+    Omega = _float(Omega)
+    if Omega.ndim > 1:
+        raise ValueError(f"Omega: expected a scalar or a 1-D array of operating points, got shape {tuple(Omega.shape)}")
     for name, value in (("lower", lower), ("upper", upper)):
         if not isinstance(value, jax.core.Tracer) and np.ndim(value) == 0 and not (np.isfinite(value) and value > 0):
             raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
@@ -434,11 +434,11 @@ def roll_disturbance_threshold(
     lower, upper = _float(lower), _float(upper)
     cfg = _Config(options=options, K=int(K), max_rounds=int(max_rounds), xtol=float(xtol), switch=SECANT_SWITCH)
     ts = jnp.asarray(window_times(options))
-    if omega.ndim == 0:
+    if Omega.ndim == 0:
         if lower.ndim or upper.ndim:
-            raise ValueError("lower, upper: must be scalars for a scalar omega")
-        out = _compiled(cfg, False)(params, omega, lower, upper, ts)
+            raise ValueError("lower, upper: must be scalars for a scalar Omega")
+        out = _compiled(cfg, False)(params, Omega, lower, upper, ts)
     else:
-        lower, upper = jnp.broadcast_to(lower, omega.shape), jnp.broadcast_to(upper, omega.shape)
-        out = _compiled(cfg, True)(params, omega, lower, upper, ts)
+        lower, upper = jnp.broadcast_to(lower, Omega.shape), jnp.broadcast_to(upper, Omega.shape)
+        out = _compiled(cfg, True)(params, Omega, lower, upper, ts)
     return RollThreshold(*out)

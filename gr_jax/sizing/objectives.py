@@ -7,7 +7,7 @@ and through the multiblade eigenvalues for the growth rate.
 
 Design values are a mapping ``{name: scalar}`` of ``RotorParams`` coefficients (``sigma``,
 ``m_db``, ``m0``, ``d``, ``m_hx``, ``m_dx``, ``n_b``, ``n_x``, ...); blade coefficients are set
-equal on every blade. Rotor speeds ``omega`` are a 1-D grid in Hz.
+equal on every blade. Rotor speeds ``Omega`` are a 1-D grid in Hz.
 
 Smooth maxima over the speed grid (n points):
 
@@ -110,13 +110,13 @@ def smooth_max_gap_bound(n: int, *, p=None, beta=None) -> float:
     return math.log(n) / beta
 
 
-def limit_cycle_amplitudes(params: RotorParams, omega, **hb_options):
+def limit_cycle_amplitudes(params: RotorParams, Omega, **hb_options):
     """Largest harmonic-balance roll amplitude [rad] and physical lag amplitude [deg] per speed.
 
     Over every branch ``limit_cycles`` finds at each speed, the largest theta_x0 and the largest
-    xi0 / kappa (in degrees); 0 where there is no limit cycle. Shapes ``omega.shape``.
+    xi0 / kappa (in degrees); 0 where there is no limit cycle. Shapes ``Omega.shape``.
     """
-    cycles = limit_cycles(params, omega, options=HBOptions(**hb_options))
+    cycles = limit_cycles(params, Omega, options=HBOptions(**hb_options))
     found = cycles.branches.converged
     # NaN-safe: the padded entries are replaced before any arithmetic, so their cotangent is 0.
     roll = jnp.where(found, cycles.branches.theta_x0, 0.0)
@@ -125,7 +125,7 @@ def limit_cycle_amplitudes(params: RotorParams, omega, **hb_options):
     return jnp.max(roll, axis=-1), jnp.rad2deg(jnp.max(lag, axis=-1) / params.kappa)
 
 
-def growth_rates(params: RotorParams, omega) -> jax.Array:
+def growth_rates(params: RotorParams, Omega) -> jax.Array:
     """Multiblade growth rate [Hz] of the trivial solution at each speed (> 0: unstable).
 
     The largest real part of the coupled cyclic-fuselage eigenvalues and of the reactionless
@@ -145,35 +145,35 @@ def growth_rates(params: RotorParams, omega) -> jax.Array:
             rate = jnp.maximum(rate, -params.n_b + root)
         return rate
 
-    return jax.vmap(one)(_float(omega))
+    return jax.vmap(one)(_float(Omega))
 
 
-def peak_roll_amplitude(params, design, omega, *, p=DEFAULT_P, hb_options=None) -> jax.Array:
-    """p-norm smooth maximum over ``omega`` [Hz] of the largest HB roll amplitude [rad]."""
-    roll, _ = limit_cycle_amplitudes(apply_design(params, design), _float(omega), **(hb_options or {}))
+def peak_roll_amplitude(params, design, Omega, *, p=DEFAULT_P, hb_options=None) -> jax.Array:
+    """p-norm smooth maximum over ``Omega`` [Hz] of the largest HB roll amplitude [rad]."""
+    roll, _ = limit_cycle_amplitudes(apply_design(params, design), _float(Omega), **(hb_options or {}))
     return smooth_max_pnorm(roll, p)
 
 
-def peak_lag_deg(params, design, omega, *, p=DEFAULT_P, hb_options=None) -> jax.Array:
-    """p-norm smooth maximum over ``omega`` [Hz] of the largest physical lag amplitude [deg]
+def peak_lag_deg(params, design, Omega, *, p=DEFAULT_P, hb_options=None) -> jax.Array:
+    """p-norm smooth maximum over ``Omega`` [Hz] of the largest physical lag amplitude [deg]
     (xi~0 / kappa), to compare with the +/- ``LAG_STOP_DEG`` stop."""
-    _, lag = limit_cycle_amplitudes(apply_design(params, design), _float(omega), **(hb_options or {}))
+    _, lag = limit_cycle_amplitudes(apply_design(params, design), _float(Omega), **(hb_options or {}))
     return smooth_max_pnorm(lag, p)
 
 
-def peak_growth_rate(params, design, omega, *, beta=DEFAULT_BETA) -> jax.Array:
-    """Log-sum-exp smooth maximum over ``omega`` [Hz] of the linear growth rate [Hz].
+def peak_growth_rate(params, design, Omega, *, beta=DEFAULT_BETA) -> jax.Array:
+    """Log-sum-exp smooth maximum over ``Omega`` [Hz] of the linear growth rate [Hz].
 
     A margin requirement ``growth rate <= -margin`` is the constraint ``peak_growth_rate <=
     -margin``. Only viscous coefficients (n_b, n_x, n_z) move it: the linearisation drops the
     hydraulic and dry-friction laws (``parameters.linearized``).
     """
-    return smooth_max_lse(growth_rates(apply_design(params, design), omega), beta)
+    return smooth_max_lse(growth_rates(apply_design(params, design), Omega), beta)
 
 
-def growth_rate_margin(params, design, omega, *, beta=DEFAULT_BETA) -> jax.Array:
+def growth_rate_margin(params, design, Omega, *, beta=DEFAULT_BETA) -> jax.Array:
     """Stability margin [Hz]: minus ``peak_growth_rate`` (> 0: stable at every speed)."""
-    return -peak_growth_rate(params, design, omega, beta=beta)
+    return -peak_growth_rate(params, design, Omega, beta=beta)
 
 
 def damper_size(design: Mapping[str, jax.Array], weights: Mapping[str, float] | None = None) -> jax.Array:
@@ -182,10 +182,10 @@ def damper_size(design: Mapping[str, jax.Array], weights: Mapping[str, float] | 
     return sum(_float(weights.get(k, 1.0)) * _float(v) for k, v in sorted(design.items()))
 
 
-def sizing_quantities(params, design, omega, *, points=None, used=None, weights=None, p=DEFAULT_P,
+def sizing_quantities(params, design, Omega, *, points=None, used=None, weights=None, p=DEFAULT_P,
                       beta=DEFAULT_BETA, hb_options=None, threshold_options=None) -> dict[str, jax.Array]:
     """The sizing quantities of ``QUANTITIES`` at one design, from one harmonic-balance solve over
-    ``omega`` [Hz] and, for ``disturbance_threshold``, time integration at ``points`` [Hz].
+    ``Omega`` [Hz] and, for ``disturbance_threshold``, time integration at ``points`` [Hz].
 
     Args:
         used: the quantities wanted (default: every one but ``disturbance_threshold``, which
@@ -205,13 +205,13 @@ def sizing_quantities(params, design, omega, *, points=None, used=None, weights=
     rotor = apply_design(params, design)
     out = {"size": damper_size(design, weights)}
     if any(q in used for q in HB_QUANTITIES):
-        roll, lag = limit_cycle_amplitudes(rotor, _float(omega), **(hb_options or {}))
+        roll, lag = limit_cycle_amplitudes(rotor, _float(Omega), **(hb_options or {}))
         for name, values in (("peak_roll_amplitude", roll), ("peak_lag_deg", lag)):
             if name in used:
                 out[name] = smooth_max_pnorm(values, p)
                 out[name + "_exact"] = jnp.max(values)
     if "peak_growth_rate" in used:
-        rates = growth_rates(rotor, _float(omega))
+        rates = growth_rates(rotor, _float(Omega))
         out["peak_growth_rate"] = smooth_max_lse(rates, beta)
         out["peak_growth_rate_exact"] = jnp.max(rates)
     if "disturbance_threshold" in used:

@@ -468,7 +468,7 @@ def _gaps_closed(gaps: Mapping[str, float], sharpness: Sharpness) -> bool:
 
 def size_dampers(
     params: RotorParams,
-    omega,
+    Omega,
     problem: SizingProblem,
     init: Mapping[str, float],
     bounds: Mapping[str, tuple[float, float]],
@@ -478,11 +478,11 @@ def size_dampers(
     callback: Callable[[int, dict], None] | None = None,
     **options,
 ) -> SizingResult:
-    """Solve a damper-sizing problem over the rotor-speed grid ``omega`` [Hz].
+    """Solve a damper-sizing problem over the rotor-speed grid ``Omega`` [Hz].
 
     Args:
         params: the rotor (``RotorParams``; HB needs N >= 3, linear geometry, identical blades).
-        omega: 1-D rotor-speed grid [Hz] of the peak quantities.
+        Omega: 1-D rotor-speed grid [Hz] of the peak quantities.
         problem: from ``sizing_problem`` (its bounds must be ``bounds``).
         init: initial design {name: value}; bounds: {name: (lower, upper)}.
         points: operating points [Hz] of ``disturbance_threshold`` (1-D), if the problem uses it.
@@ -505,7 +505,7 @@ def size_dampers(
     if "disturbance_threshold" in problem.used and points is None:
         raise ValueError("disturbance_threshold: needs operating points (points=, rotor speeds in Hz)")
     f64 = jnp.result_type(float)
-    omega = jnp.asarray(omega, dtype=f64).reshape(-1)
+    Omega = jnp.asarray(Omega, dtype=f64).reshape(-1)
     points = jnp.zeros((0,), f64) if points is None else jnp.asarray(points, dtype=f64).reshape(-1)
     if sharpness is None:
         sharpness = Sharpness(p=float(problem.p), beta=float(problem.beta), max_stages=1)
@@ -516,7 +516,7 @@ def size_dampers(
                        for n, log in zip(problem.names, problem.log_scaled)])
     upper = jnp.stack([jnp.log(bounds[n][1]) if log else jnp.asarray(bounds[n][1], f64)
                        for n, log in zip(problem.names, problem.log_scaled)])
-    args = (params, omega, points)
+    args = (params, Omega, points)
     # Scale the objective by its initial magnitude (same compiled kernel: the scale is dynamic).
     _, _, f0, _, _ = _evaluate(problem, jnp.clip(z0, lower, upper), args,
                                jnp.zeros(len(problem.constraint_names), f64), jnp.asarray(1.0, f64))

@@ -42,15 +42,15 @@ def _defined(spec: SweepSpec) -> bool:
 def boundary_chunk(spec: SweepSpec, values: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """The band edges at a chunk of values of the other axis ({name: (chunk,) values}):
     lower, upper (chunk, band) [Hz], open_lower, open_upper (chunk, band), count (chunk,)."""
-    omega = next(a for a in spec.axes if a.name == "Omega").values
+    Omega = next(a for a in spec.axes if a.name == "Omega").values
     (name, chunk), = values.items()
     base = spec.base_params
-    num = max(len(omega), 201)
+    num = max(len(Omega), 201)
     if name in PARAMETER_NAMES:
         batch = jax.vmap(lambda v: base.replace(**{name: v}))(jnp.asarray(chunk))
-        bands = jax.vmap(lambda p: unstable_bands(p, omega.min(), omega.max(), options=BandsOptions(num=num, max_bands=MAX_BANDS)))(batch)
+        bands = jax.vmap(lambda p: unstable_bands(p, Omega.min(), Omega.max(), options=BandsOptions(num=num, max_bands=MAX_BANDS)))(batch)
     else:  # a disturbance axis, or none: the same band at every item
-        one = unstable_bands(base, omega.min(), omega.max(), options=BandsOptions(num=num, max_bands=MAX_BANDS))
+        one = unstable_bands(base, Omega.min(), Omega.max(), options=BandsOptions(num=num, max_bands=MAX_BANDS))
         bands = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (len(chunk),) + x.shape), one)
     edges = np.asarray(bands.edges)
     return {"lower": edges[..., 0], "upper": edges[..., 1], "open_lower": np.asarray(bands.open_lower),

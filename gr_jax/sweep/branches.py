@@ -39,8 +39,8 @@ FIELDS = ("parameter", "theta_x0", "xi0", "lam", "stable", "growth_rate", "conve
 
 def _interval(spec: SweepSpec) -> tuple[float, float]:
     settings = spec.analyses["branches"]
-    omega = next(a for a in spec.axes if a.name == "Omega").values
-    return float(settings.get("start_omega", omega.min())), float(settings.get("stop_omega", omega.max()))
+    Omega = next(a for a in spec.axes if a.name == "Omega").values
+    return float(settings.get("start_omega", Omega.min())), float(settings.get("stop_omega", Omega.max()))
 
 
 def _other(spec: SweepSpec):

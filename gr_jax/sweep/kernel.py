@@ -282,16 +282,16 @@ def _point_function(spec: SweepSpec) -> Callable:
 
     def point(base, values: dict[str, jax.Array]) -> dict[str, jax.Array]:
         params = base.replace(**{name: values[name] for name in param_axes}) if param_axes else base
-        omega = values["Omega"]
+        Omega = values["Omega"]
         out: dict[str, jax.Array] = {}
         linear = hb_result = ode_result = None
         if "linear" in analyses:
-            linear = linear_stability(params, omega)
+            linear = linear_stability(params, Omega)
             out["linear/growth_rate"] = linear.growth_rate
             out["linear/stable"] = linear.stable.astype(jnp.uint8)
             out["linear/critical_frequency"] = linear.critical_frequency
         if "hb" in analyses:
-            hb_result = limit_cycles(params, omega, options=hb_options)
+            hb_result = limit_cycles(params, Omega, options=hb_options)
             b = hb_result.branches
             out["hb/theta_x0"] = b.theta_x0
             out["hb/xi0"] = b.xi0
@@ -303,7 +303,7 @@ def _point_function(spec: SweepSpec) -> Callable:
         if ode is not None:
             theta_x0 = values.get("theta_x0", ode.get("theta_x0", 0.1))
             theta_z0 = values.get("theta_z0", ode.get("theta_z0", 0.0))
-            ode_result = simulate(params, omega, theta_x0, theta_z0, options=options)
+            ode_result = simulate(params, Omega, theta_x0, theta_z0, options=options)
             out["ode/theta_x_amp"] = ode_result.theta_x_amplitude
             out["ode/xi_amp"] = ode_result.lag_amplitude
             out["ode/xi_amp_deg"] = ode_result.lag_amplitude_deg
@@ -314,7 +314,7 @@ def _point_function(spec: SweepSpec) -> Callable:
             if params.pitch:
                 out["ode/theta_z_amp"] = ode_result.theta_z_amplitude
             if "history" in ode:
-                history = simulate_history(params, omega, times, theta_x0, theta_z0, options=options)
+                history = simulate_history(params, Omega, times, theta_x0, theta_z0, options=options)
                 out["ode/history/theta_x"] = history.theta_x
                 out["ode/history/xi"] = history.xi
                 if params.pitch:
@@ -323,9 +323,9 @@ def _point_function(spec: SweepSpec) -> Callable:
             theta_x0 = values.get("theta_x0", lyapunov.get("theta_x0", 0.1))
             theta_z0 = values.get("theta_z0", lyapunov.get("theta_z0", 0.0))
             settings = {**LYAPUNOV_DEFAULTS, **{k: v for k, v in lyapunov.items() if k not in ("theta_x0", "theta_z0")}}
-            result = largest_lyapunov(params, omega, theta_x0, theta_z0,
+            result = largest_lyapunov(params, Omega, theta_x0, theta_z0,
                                       options=LyapunovOptions(save_samples=True, **settings))
-            lines = response_lines(result.sample_spacing, result.samples[:, params.N], omega)
+            lines = response_lines(result.sample_spacing, result.samples[:, params.N], Omega)
             out["lyapunov/exponent"] = result.exponent
             out["lyapunov/stderr"] = result.stderr
             out["lyapunov/broadband_fraction"] = lines.broadband_fraction

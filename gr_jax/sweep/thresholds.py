@@ -54,13 +54,13 @@ def threshold_chunk(spec: SweepSpec, values: dict[str, np.ndarray]) -> dict[str,
             jnp.stack([jnp.asarray(values[k]) for k in params_names], axis=-1))
     else:
         batch = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), base)
-    omega = jnp.asarray(values["Omega"])
+    Omega = jnp.asarray(values["Omega"])
     options = _options(spec.analyses["threshold"])
-    hb = th.hb_threshold(batch, omega)
+    hb = th.hb_threshold(batch, Omega)
     # 26 halvings narrow the bracket to ~1e-8 of the range: the trajectories from its two ends
     # then shadow the unstable cycle long enough to measure its amplitude (edge=True).
     settings.setdefault("n_bisect", 26)
-    found = th.disturbance_threshold(batch, omega, options=th.ThresholdOptions(integration=options, edge=True, **settings),
+    found = th.disturbance_threshold(batch, Omega, options=th.ThresholdOptions(integration=options, edge=True, **settings),
                                      hb_result=hb)
     hb_amp = np.where(np.asarray(hb.exists), np.asarray(hb.theta_x0), np.nan)
     edge = np.asarray(found.edge_amplitude)
