@@ -51,9 +51,7 @@ TINY = {
 SLOW = {
     "model": {"preset": "tang_dowell_1986", "blade_damper": "hydraulic", "params": {"m_hx": 0.5}},
     "grid": {"Omega": {"start": 1.0, "stop": 2.6, "num": 12}, "sigma": [0.2, 1.0]},
-    # Slow enough that the 11 chunks after the first take seconds, not the ~1 s that 60 s
-    # trajectories took: the interrupt must land while chunks remain (it raced the run's end).
-    "analyses": {"linear": {}, "ode": {"t_end": 240.0, "window": 10.0, "theta_x0": 0.1, "samples": 256}},
+    "analyses": {"linear": {}, "ode": {"t_end": 60.0, "window": 10.0, "theta_x0": 0.1, "samples": 256}},
     "output": "slow.h5",
     "run": {"chunk_size": 2},
 }
@@ -260,8 +258,12 @@ def test_output_closed_early_still_draws_the_plots(tmp_path, merged):
 @pytest.mark.timeout(TIMEOUT)
 def test_ctrl_c_is_one_line_exit_130_and_the_file_resumes(tmp_path):
     config = write_yaml(tmp_path / "slow.yaml", SLOW)
+    # The program gets Ctrl-C's default disposition whatever this process inherited: a shell
+    # running the suite in the background (`cmd &` without job control) ignores SIGINT, and an
+    # ignored SIGINT is inherited, so the run would go on to the end.
     proc = subprocess.Popen(_gr_jax("run", config, "--no-plots"), cwd=tmp_path, env=_env(),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     err: list[str] = []
     reader = _read_stderr(proc, err)
     deadline = time.monotonic() + TIMEOUT / 2
