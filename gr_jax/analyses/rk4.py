@@ -57,6 +57,7 @@ from ..models.equations_of_motion import (
     fuselage_accelerations,
     split_state,
 )
+from ..models.stick_slip import StickSlip, element_rates, held_flags, held_rates, stick_slip_accelerations
 from ..parameters import RotorParams
 from ..results import INTEGRATION
 
@@ -128,6 +129,8 @@ class RotorStages:
         h_nominal: the step length [s] the azimuth is rotated by between fresh evaluations.
         dtype: the state's dtype.
         sign_smoothing: None (exact sign) or the tanh width [rad/s] (a traced scalar).
+        stick_slip: None, or the ``StickSlip`` model of the rotor's friction elements (then
+            sign_smoothing is None): the stages stick and slip (``models.stick_slip``).
 
     ``azimuths(m, pred, sin_cos)`` gives sin, cos of Omega t at the start, middle and end of step
     m from those at its start (rotations; afresh on the first two and every ANCHOR_INTERVAL-th
@@ -136,8 +139,10 @@ class RotorStages:
     shared values are computed once (module docstring).
     """
 
-    def __init__(self, params: RotorParams, Omega_rad, time: Callable, h_nominal, dtype, sign_smoothing=None):
+    def __init__(self, params: RotorParams, Omega_rad, time: Callable, h_nominal, dtype, sign_smoothing=None,
+                 stick_slip: StickSlip | None = None):
         self.params = params
+        self.stick_slip = stick_slip
         self.dtype = dtype
         self.time = time
         self.Omega_rad = Omega_rad
@@ -179,9 +184,25 @@ class RotorStages:
     def _blade_part(self, sin_a, cos_a, z, thdd):
         return tuple(blade_accelerations(self.params, self._terms(sin_a, cos_a, z), *thdd))
 
+    def _stick_slip_part(self, sin_a, cos_a, z):
+        """(dz/dt, held flags of the friction elements) with stick and slip."""
+        params = self.params
+        sin_psi, cos_psi = blade_azimuth_terms(sin_a, cos_a, params.N)
+        xi, xid, fuselage = split_state(params, z)
+        xidd, thdd, state = stick_slip_accelerations(params, sin_psi, cos_psi, xi, xid, fuselage, self.Omega_state,
+                                                     self.stick_slip)
+        blade_rates, fuselage_rates = held_rates(params, state, xid, fuselage[1::2])
+        return tuple(blade_rates) + fuselage_rates + tuple(xidd) + thdd, tuple(held_flags(state))
+
+    def held(self, pred, sin_cos, z):
+        """Whether each friction element (``stick_slip.element_rates`` order) is held in state z."""
+        return _stored(pred, self._stick_slip_part, *sin_cos, z)[1]
+
     def derivative(self, pred, sin_cos, z):
         """dz/dt (a tuple of the state's components) at the azimuth (sin, cos) = sin_cos."""
         nq = len(z) // 2
+        if self.stick_slip is not None:
+            return _stored(pred, self._stick_slip_part, *sin_cos, z)[0]
         thdd = _stored(pred, self._fuselage_part, *sin_cos, z)
         xidd = _stored(pred, self._blade_part, *sin_cos, z, thdd)
         return tuple(z[nq:]) + xidd + thdd
@@ -198,6 +219,23 @@ def rotor_step(stages: RotorStages, m, pred, y, sin_cos, h):
     return y_next, k1, k4, at[2]
 
 
+def capture_sticking(stages: RotorStages, pred, y, y_next, sin_cos_next):
+    """Stick the friction elements whose rate changed sign during a step and can be held there.
+
+    A constant step crosses the stick band in one step; each element whose rate changed sign
+    between y and y_next is set to rate zero where the stick-slip model holds it in that state
+    (its holding moment within the limit), and keeps its rate where it breaks away. Returns the
+    new y_next (a tuple of components).
+    """
+    index = element_rates(stages.params, stages.stick_slip.elements)
+    crossed = {i: y[i] * y_next[i] < 0 for i in index}
+    projected = tuple(jnp.where(crossed[i], jnp.zeros_like(v), v) if i in crossed else v
+                      for i, v in enumerate(y_next))
+    held = stages.held(pred, sin_cos_next, projected)
+    keep = {i: crossed[i] & h for i, h in zip(index, held)}
+    return tuple(jnp.where(keep[i], jnp.zeros_like(v), v) if i in keep else v for i, v in enumerate(y_next))
+
+
 def rotor_tangent_step(stages: RotorStages, m, pred, y, v, sin_cos, h):
     """One RK4 step of the rotor's state y and a tangent v (v' = J v, J v by ``jax.jvp`` of the
     same stage function): (y_next, v_next, sin_cos_next); arguments as in ``rotor_step``."""
@@ -211,7 +249,8 @@ def rotor_tangent_step(stages: RotorStages, m, pred, y, v, sin_cos, h):
     return y_next, v_next, at[2]
 
 
-def solve(params: RotorParams, Omega_rad, y0, ts, t_end, dt, bound, sign_smoothing=None, save_rates: bool = True):
+def solve(params: RotorParams, Omega_rad, y0, ts, t_end, dt, bound, sign_smoothing=None, save_rates: bool = True,
+          stick_slip: StickSlip | None = None):
     """Integrate one trajectory with constant-step RK4 and sample it at ``ts``.
 
     Args:
@@ -223,6 +262,9 @@ def solve(params: RotorParams, Omega_rad, y0, ts, t_end, dt, bound, sign_smoothi
             dt: the step [s]; bound: largest |angle| before the trajectory is unbounded [rad].
         sign_smoothing: None (exact sign) or the tanh width [rad/s] (a traced scalar).
         save_rates: sample the whole state (True) or the angles only (False).
+        stick_slip: None, or the ``StickSlip`` model (sign_smoothing None): the stages stick and
+            slip, and after each step ``capture_sticking`` holds the elements whose rate changed
+            sign where they can be held.
 
     Returns (samples (n, 2 nq or nq), status 0 / 3 (UNBOUNDED) / 5 (NAN), t_final, num_steps),
     as ``time_integration``'s diffrax solve returns them. Under ``jax.vmap`` over the rotor,
@@ -231,21 +273,25 @@ def solve(params: RotorParams, Omega_rad, y0, ts, t_end, dt, bound, sign_smoothi
     """
     smoothed = sign_smoothing is not None
     smoothing = jnp.asarray(sign_smoothing if smoothed else 0.0, y0.dtype)
+    elements = None if stick_slip is None else stick_slip.elements
+    band = jnp.asarray(0.0 if stick_slip is None else stick_slip.band, y0.dtype)
 
-    def batch_of(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing):
-        return solve_batch(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing if smoothed else None, save_rates)
+    def batch_of(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing, band):
+        model = None if elements is None else StickSlip(elements, band)
+        return solve_batch(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing if smoothed else None, save_rates,
+                           model)
 
-    def single(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing):
+    def single(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing, band):
         one = jax.tree.map(lambda x: x[None], (params, Omega_rad, y0))
-        return jax.tree.map(lambda x: x[0], batch_of(*one, ts, t_end, dt, bound, smoothing))
+        return jax.tree.map(lambda x: x[0], batch_of(*one, ts, t_end, dt, bound, smoothing, band))
 
     @jax.custom_batching.custom_vmap
-    def solve_one(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing):
-        return single(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing)
+    def solve_one(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing, band):
+        return single(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing, band)
 
     @solve_one.def_vmap
-    def _batched(axis_size, in_batched, params, Omega_rad, y0, ts, t_end, dt, bound, smoothing):
-        args = (params, Omega_rad, y0, ts, t_end, dt, bound, smoothing)
+    def _batched(axis_size, in_batched, params, Omega_rad, y0, ts, t_end, dt, bound, smoothing, band):
+        args = (params, Omega_rad, y0, ts, t_end, dt, bound, smoothing, band)
         shared = in_batched[3:]
         if any(jax.tree.leaves(shared)):
             # Times or options that differ across the batch: the generic batching of one solve.
@@ -257,15 +303,16 @@ def solve(params: RotorParams, Omega_rad, y0, ts, t_end, dt, bound, sign_smoothi
             y0 = y0 if y0_batched else jnp.broadcast_to(y0, (axis_size,) + jnp.shape(y0))
             # Unbatched coefficients stay scalars (per-blade ones (N,)): they broadcast.
             params = jax.tree.map(lambda x, b: x if b else x[None], params, rotor_batched)
-            out = batch_of(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing)
+            out = batch_of(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing, band)
         return out, jax.tree.map(lambda _: True, out)
 
-    return solve_one(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing)
+    return solve_one(params, Omega_rad, y0, ts, t_end, dt, bound, smoothing, band)
 
 
-def solve_batch(params: RotorParams, Omega_rad, y0, ts, t_end, dt, bound, sign_smoothing=None, save_rates: bool = True):
+def solve_batch(params: RotorParams, Omega_rad, y0, ts, t_end, dt, bound, sign_smoothing=None, save_rates: bool = True,
+                stick_slip: StickSlip | None = None):
     """``solve`` for a batch: params leaves (B,) or (1,) (per-blade (B, N) or (1, N)), Omega_rad (B,),
-    y0 (B, 2 nq); ts, t_end, dt, bound and sign_smoothing shared. Returns samples (B, n, saved),
+    y0 (B, 2 nq); ts, t_end, dt, bound, sign_smoothing and stick_slip shared. Returns samples (B, n, saved),
     status, t_final, num_steps (B,)."""
     dtype = y0.dtype
     time_dtype = jnp.result_type(Omega_rad, t_end)
@@ -286,13 +333,18 @@ def solve_batch(params: RotorParams, Omega_rad, y0, ts, t_end, dt, bound, sign_s
         t = jnp.where(m == 1, jnp.minimum(dt, t_end), t)
         return jnp.where(m >= M, t_end, t)
 
-    stages = RotorStages(params, Omega_rad, time, t_end / Mf, dtype, smoothing)
+    if stick_slip is not None:
+        stick_slip = StickSlip(stick_slip.elements, jnp.asarray(stick_slip.band, dtype))
+    stages = RotorStages(params, Omega_rad, time, t_end / Mf, dtype, smoothing, stick_slip)
 
     def step(m, y, sin_cos):
         """One RK4 step from t_m: (y_{m+1}, k1, k4 (h f of the first and last stage), sin_cos_{m+1})."""
         pred = m < M  # true wherever a step is taken; not known to the compiler
         h = (time(m + 1) - time(m)).astype(dtype)
-        return rotor_step(stages, m, pred, y, sin_cos, h)
+        y_next, k1, k4, sin_cos_next = rotor_step(stages, m, pred, y, sin_cos, h)
+        if stick_slip is not None:
+            y_next = capture_sticking(stages, pred, y, y_next, sin_cos_next)
+        return y_next, k1, k4, sin_cos_next
 
     def check(m, y_next, escape: _Escape) -> _Escape:
         inside = jnp.abs(y_next[0]) <= bound

@@ -58,6 +58,7 @@ import numpy as np
 
 from ..batching import given_arguments, map_batch, start_arguments
 from ..models.equations_of_motion import initial_state, rotating_frame_rhs, state_size
+from ..models.stick_slip import FrictionElements, StickSlip, friction_elements, stick_slip_rhs
 from ..parameters import PARAMETER_NAMES, RotorParams, in_seconds
 from . import rk4 as _rk4
 from ..results import INTEGRATION
@@ -78,6 +79,9 @@ PRECISIONS = ("float64", "float32")
 
 _DEFAULT_RTOL = 1e-8
 _DEFAULT_ATOL = 1e-10
+#: Half-width of the stick band of the exact friction model [rad/s] (``models.stick_slip``): a
+#: millionth of a rad/s, 1e-5 of the slowest lag rates of a friction limit cycle (~0.05 rad/s).
+DEFAULT_STICK_BAND = 1e-6
 
 
 def _solver(method: str):
@@ -104,8 +108,14 @@ class IntegrationOptions(eqx.Module):
         rtol, atol: tolerances of the adaptive controller (None: 1e-8 and 1e-10); adaptive only.
         dt: constant step [s]; None for adaptive stepping.
         max_steps: most solver steps (accepted and rejected) before SOLVER_FAILURE.
-        sign_smoothing: None for an exact sign() in the dry-friction laws, else the width v_s
-            [rad/s, the state's rate unit] of tanh(v / v_s).
+        sign_smoothing: None for exact dry friction (stick and slip, ``models.stick_slip``), else
+            the width v_s [rad/s, the state's rate unit] of tanh(v / v_s) in place of sign(v).
+        stick_band: half-width eta [rad/s] of the velocity band in which a friction element may
+            stick, with exact friction (None: ``DEFAULT_STICK_BAND``); only for a rotor with
+            friction elements, and not with sign_smoothing.
+        gear_friction: whether the gear's dry friction (m_dx, m_dz) takes part in stick and slip:
+            None decides from the rotor's values (a traced value counts as possibly non-zero);
+            False integrates a gear friction with a plain sign().
         n_samples: samples of the final window (uniform, both ends included).
         bound: largest |angle| (any scaled lag xi~_k or fuselage angle, rad) before the
             trajectory is called UNBOUNDED and the solve stops.
@@ -129,6 +139,8 @@ class IntegrationOptions(eqx.Module):
     dt: float | None = eqx.field(static=True, default=None)
     max_steps: int = eqx.field(static=True, default=100_000)
     sign_smoothing: float | None = eqx.field(static=True, default=None)
+    stick_band: float | None = eqx.field(static=True, default=None)
+    gear_friction: bool | None = eqx.field(static=True, default=None)
     n_samples: int = eqx.field(static=True, default=1024)
     bound: float = eqx.field(static=True, default=100.0)
     growth_tolerance: float = eqx.field(static=True, default=0.01)
@@ -140,10 +152,15 @@ class IntegrationOptions(eqx.Module):
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value <= 0:
                 raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
-        for name in ("rtol", "atol", "dt", "sign_smoothing"):
+        for name in ("rtol", "atol", "dt", "sign_smoothing", "stick_band"):
             value = getattr(self, name)
             if value is not None and (not _is_number(value) or not math.isfinite(value) or value <= 0):
                 raise ValueError(f"{name}: must be None or a finite number > 0, got {value!r}")
+        if self.stick_band is not None and self.sign_smoothing is not None:
+            raise ValueError(f"stick_band: the stick band of exact friction does not apply with sign_smoothing="
+                             f"{self.sign_smoothing!r} (tanh(v / v_s) has no stick); give one of the two")
+        if self.gear_friction is not None and not isinstance(self.gear_friction, bool):
+            raise ValueError(f"gear_friction: must be None, True or False, got {self.gear_friction!r}")
         if self.window > self.t_end:
             raise ValueError(f"window: the final window ({self.window!r} s) must not be longer than t_end ({self.t_end!r} s)")
         if self.method not in METHODS:
@@ -172,9 +189,29 @@ class IntegrationOptions(eqx.Module):
     def adaptive(self) -> bool:
         return self.dt is None
 
-    def _static(self) -> tuple:
+    def _static(self, params: RotorParams) -> tuple:
         return (self.method, int(self.max_steps), int(self.n_samples), self.dt is None,
-                self.sign_smoothing is not None, self.precision)
+                self.sign_smoothing is not None, self.precision, self.stick_slip_elements(params))
+
+    def stick_slip_elements(self, params: RotorParams) -> FrictionElements | None:
+        """The friction elements that stick and slip with these options, or None when the rotor
+        has none or the sign is smoothed."""
+        if self.sign_smoothing is not None:
+            return None
+        elements = friction_elements(params, self.gear_friction)
+        return elements if elements.any else None
+
+    def check_friction(self, params: RotorParams) -> None:
+        """ValueError naming the option when a friction option does not apply to the rotor, or a
+        constant step other than rk4 meets exact friction."""
+        elements = self.stick_slip_elements(params)
+        if self.stick_band is not None and elements is None:
+            raise ValueError(f"stick_band: applies to friction dampers (blade_damper dry_friction or hydraulic_dry, "
+                             f"gear m_dx / m_dz); blade_damper={params.blade_damper!r} has no friction element")
+        if elements is not None and self.dt is not None and self.method != "rk4":
+            raise ValueError(f"method: a constant step with {self.method!r} cannot hold a sticking friction damper "
+                             f"(it steps across the stick band); use method 'rk4' (which captures sticking at the "
+                             f"end of each step), adaptive stepping (dt None) or sign_smoothing")
 
     def _numbers(self) -> dict:
         f = lambda x: jnp.asarray(x, dtype=jnp.result_type(float))  # noqa: E731
@@ -184,6 +221,7 @@ class IntegrationOptions(eqx.Module):
             atol=f(_DEFAULT_ATOL if self.atol is None else self.atol),
             dt=f(0.0 if self.dt is None else self.dt),
             sign_smoothing=f(0.0 if self.sign_smoothing is None else self.sign_smoothing),
+            stick_band=f(DEFAULT_STICK_BAND if self.stick_band is None else self.stick_band),
             bound=f(self.bound), growth_tolerance=f(self.growth_tolerance),
             rest_amplitude=f(self.rest_amplitude),
         )
@@ -211,7 +249,9 @@ class SimulationSummary(NamedTuple):
     growth_ratio: amplitude of the window's second half / its first half.
     t_final: time reached [s] (< t_end when terminated as UNBOUNDED).
     num_steps: solver steps taken (accepted and rejected).
-    sign_smoothing: the width v_s of tanh(v / v_s) used [rad/s]; 0 for the exact sign().
+    sign_smoothing: the width v_s of tanh(v / v_s) used [rad/s]; 0 for exact friction.
+    stick_band: the stick band eta of exact friction [rad/s]; 0 where no element sticks and slips
+        (a smoothed sign, or a rotor without friction elements).
     """
 
     status: jax.Array
@@ -226,6 +266,7 @@ class SimulationSummary(NamedTuple):
     t_final: jax.Array
     num_steps: jax.Array
     sign_smoothing: jax.Array
+    stick_band: jax.Array
 
 
 class TimeHistory(NamedTuple):
@@ -382,18 +423,21 @@ def _sanitise(params: RotorParams, Omega, y0):
 
 def _solve(params: RotorParams, Omega, y0, ts, t_end, numbers, static, save_rates=True):
     """(samples at ts, status, t_final, num_steps); samples of the angles only unless save_rates."""
-    method, max_steps, _, adaptive, smoothed, precision = static
+    method, max_steps, _, adaptive, smoothed, precision, elements = static
     nq = y0.shape[0] // 2
     smoothing = numbers["sign_smoothing"] if smoothed else None
+    model = None if elements is None else StickSlip(elements, numbers["stick_band"])
     if method == "rk4":
         dtype = jnp.dtype(precision)
         # The state's precision; rotor speed and times stay in the time precision (float64).
         state_params = jax.tree.map(lambda x: x.astype(dtype), in_seconds(params))
         return _rk4.solve(state_params, TWO_PI * Omega, y0.astype(dtype), ts, t_end, numbers["dt"],
-                          numbers["bound"], smoothing, save_rates=save_rates)
+                          numbers["bound"], smoothing, save_rates=save_rates, stick_slip=model)
 
     def vector_field(t, y, args):
         p, Omega_rad = args
+        if model is not None:
+            return stick_slip_rhs(t, y, p, Omega_rad, model)
         return rotating_frame_rhs(t, y, p, Omega_rad, smoothing)
 
     def escaped(t, y, args, **kwargs):
@@ -439,8 +483,9 @@ def _simulate_core(params, Omega, y0, numbers, static):
     status = jnp.where(finite, status, STATUS_NAN).astype(jnp.int32)
     good = status <= STATUS_DECAYING
     summary = {k: jnp.where(good, v, jnp.nan) for k, v in summary.items()}
+    stick_band = numbers["stick_band"] if static[6] is not None else jnp.zeros_like(numbers["stick_band"])
     return SimulationSummary(status=status, t_final=t_final, num_steps=num_steps,
-                             sign_smoothing=numbers["sign_smoothing"], **summary)
+                             sign_smoothing=numbers["sign_smoothing"], stick_band=stick_band, **summary)
 
 
 @eqx.filter_jit
@@ -475,7 +520,8 @@ def simulate(params: RotorParams, Omega, theta_x0, theta_z0=0.0, *, xi0=None, y0
     _check_inputs(params, options)
     arrays, names, core, given = start_arguments(params, Omega, theta_x0, theta_z0, xi0, y0,
                                                  n_state=state_size(params))
-    numbers, static = options._numbers(), options._static()
+    options.check_friction(params)
+    numbers, static = options._numbers(), options._static(params)
 
     def point(p, w, tx, tz, *rest):
         w, y = _prepare(p, w, tx, tz, *given_arguments(rest, given))
@@ -507,7 +553,8 @@ def simulate_history(params: RotorParams, Omega, ts, theta_x0=0.0, theta_z0=0.0,
                          f"ts[-1]={float(ts[-1])!r}, more than max_steps={options.max_steps}")
     arrays, names, core, given = start_arguments(params, Omega, theta_x0, theta_z0, xi0, y0,
                                                  n_state=state_size(params))
-    numbers, static = options._numbers(), options._static()
+    options.check_friction(params)
+    numbers, static = options._numbers(), options._static(params)
 
     def point(p, w, tx, tz, *rest):
         w, y = _prepare(p, w, tx, tz, *given_arguments(rest, given))

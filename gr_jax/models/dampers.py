@@ -15,6 +15,9 @@ import jax.numpy as jnp
 HYDRAULIC_DF = 8.0 / (3.0 * math.pi)  #: v|v| -> (8 / 3 pi) V^2
 DRY_FRICTION_DF = 4.0 / math.pi        #: sign(v) -> 4 / pi
 
+#: Blade-damper laws with a dry-friction part m_db sign(v) (stick-slip elements, ``models.stick_slip``).
+FRICTION_DAMPERS = ("dry_friction", "hydraulic_dry")
+
 
 def signum(v, smoothing=None):
     """sign(v), exact (``smoothing=None``) or smoothed as tanh(v / smoothing)."""
@@ -29,12 +32,16 @@ def combined_knee(sigma, m0):
     return jnp.where(sigma > 0, jnp.sqrt(m0 / safe_sigma), jnp.inf)
 
 
-def blade_damper_moment(kind: str, v, sigma, m_db, m0, d, smoothing=None):
+def blade_damper_moment(kind: str, v, sigma, m_db, m0, d, smoothing=None, friction: bool = True):
     """Nonlinear blade-damper moment M_b(v) (excluding the viscous 2 n_b v term).
 
     kind: ``viscous | hydraulic | dry_friction | combined | hydraulic_dry``; v: lag rates; the
     coefficients broadcast against v (per blade). Units are those of v's time unit.
+    friction=False leaves out the dry-friction part m_db sign(v) of the ``FRICTION_DAMPERS``
+    (the stick-slip model supplies that moment itself).
     """
+    if kind in FRICTION_DAMPERS and not friction:
+        return jnp.zeros_like(v) if kind == "dry_friction" else sigma * v * jnp.abs(v)
     sgn = signum(v, smoothing)
     if kind == "viscous":
         return jnp.zeros_like(v)
@@ -53,8 +60,11 @@ def blade_damper_moment(kind: str, v, sigma, m_db, m0, d, smoothing=None):
     raise ValueError(f"blade_damper: unknown damper type {kind!r}")
 
 
-def gear_damper_moment(v, m_h, m_d, smoothing=None):
-    """Landing-gear nonlinear moment m_h v|v| + m_d sign(v) (excluding the viscous term)."""
+def gear_damper_moment(v, m_h, m_d, smoothing=None, friction: bool = True):
+    """Landing-gear nonlinear moment m_h v|v| + m_d sign(v) (excluding the viscous term);
+    friction=False leaves out m_d sign(v)."""
+    if not friction:
+        return m_h * v * jnp.abs(v)
     return m_h * v * jnp.abs(v) + m_d * signum(v, smoothing)
 
 

@@ -138,7 +138,8 @@ def _blade_sum(fn, *blades):
     return jnp.sum(fn(*blades), axis=-1)
 
 
-def blade_terms(params: RotorParams, sin_psi, cos_psi, xi, xid, Omega_rad, sign_smoothing=None) -> BladeTerms:
+def blade_terms(params: RotorParams, sin_psi, cos_psi, xi, xid, Omega_rad, sign_smoothing=None,
+                friction: bool = True) -> BladeTerms:
     """F_k, R_k, Q_k, Bx_k, Bz_k of each blade from its azimuth's sine and cosine, lag xi~_k and rate.
 
     params: in seconds (``in_seconds``), leaves that broadcast against the state components
@@ -147,20 +148,80 @@ def blade_terms(params: RotorParams, sin_psi, cos_psi, xi, xid, Omega_rad, sign_
     containers: sequences of N arrays of one shape (the structure of arrays of the RK4 core), or
     arrays with a trailing blade axis (..., N) (the state-vector form, ``accelerations``).
     Omega_rad: rotor speed [rad/s]; sign_smoothing: None for an exact sign() in the dry-friction
-    law, else the width v_s [rad/s] of tanh(v / v_s). Returns ``BladeTerms`` in the same container.
+    law, else the width v_s [rad/s] of tanh(v / v_s); friction=False leaves the dry-friction
+    moment out of F_k (``models.stick_slip`` adds it). Returns ``BladeTerms`` in the same container.
     """
     spring = (params.nu0 * Omega_rad) ** 2
 
     def blade(s, c, x, xd, coefficient):
         r, q, bx, bz = geometry_terms(params.geometry, s, c, x, xd, Omega_rad, params.kappa)
         moment = blade_damper_moment(params.blade_damper, xd, coefficient(params.sigma), coefficient(params.m_db),
-                                     coefficient(params.m0), coefficient(params.d), sign_smoothing)
+                                     coefficient(params.m0), coefficient(params.d), sign_smoothing, friction)
         return -(2.0 * params.n_b * xd + moment + spring * x), r, q, bx, bz
 
     if not _is_sequence(xi):
         return BladeTerms(*blade(sin_psi, cos_psi, xi, xid, lambda leaf: leaf))
     per_blade = [blade(sin_psi[k], cos_psi[k], xi[k], xid[k], lambda leaf, k=k: leaf[..., k]) for k in range(params.N)]
     return BladeTerms(*(list(column) for column in zip(*per_blade)))
+
+
+def gear_terms(params: RotorParams, th_x, thd_x, th_z=None, thd_z=None, sign_smoothing=None, friction: bool = True):
+    """(G_x, G_z): the fuselage's own restoring and damping accelerations [rad/s^2] (G_z None for
+    roll only); friction=False leaves the gear friction m_dx, m_dz out (``models.stick_slip``)."""
+    G_x = -(2.0 * params.n_x * thd_x + gear_damper_moment(thd_x, params.m_hx, params.m_dx, sign_smoothing, friction)
+            + params.P_x**2 * th_x)
+    if not params.pitch:
+        return G_x, None
+    G_z = -(2.0 * params.n_z * thd_z + gear_damper_moment(thd_z, params.m_hz, params.m_dz, sign_smoothing, friction)
+            + params.P_z**2 * th_z)
+    return G_x, G_z
+
+
+class FuselageSystem(NamedTuple):
+    """The fuselage rows once the blade rows are substituted: [a11 a12; a21 a22] (theta_x'',
+    theta_z'') = (b1, b2); a12, a21, a22, b2 are None for the roll-only fuselage."""
+
+    a11: Any
+    a12: Any
+    a21: Any
+    a22: Any
+    b1: Any
+    b2: Any
+
+
+def fuselage_system(params: RotorParams, terms: BladeTerms, G_x, G_z=None, free=None) -> FuselageSystem:
+    """The fuselage rows (``FuselageSystem``) from the blade terms and the fuselage's own G_x, G_z.
+
+    free: None (every blade lags freely), or per blade (the container of ``terms``) 1 where the
+    lag is free and 0 where it is held (a stuck friction damper: xi~_k'' = 0, so its row drops out
+    of the substitution; its inertia terms Bx_k, Bz_k stay).
+    """
+    N = params.N
+    if free is None:
+        weighted = lambda fn: _blade_sum(fn, terms.R, terms.Q, terms.F)  # noqa: E731
+    else:
+        weighted = lambda fn: _blade_sum(lambda r, q, f, w: w * fn(r, q, f), terms.R, terms.Q, terms.F, free)  # noqa: E731
+    c_x = 2.0 * params.eps2 / N
+    a11 = 1.0 - c_x * params.eps1 * weighted(lambda r, q, f: r * r)
+    b1 = G_x + c_x * (weighted(lambda r, q, f: r * f) + _blade_sum(lambda b: b, terms.Bx))
+    if not params.pitch:
+        return FuselageSystem(a11, None, None, None, b1, None)
+    c_z = 2.0 * params.eps3 / N
+    rq = weighted(lambda r, q, f: r * q)
+    a12 = c_x * params.eps1 * rq
+    a21 = c_z * params.eps1 * rq
+    a22 = 1.0 - c_z * params.eps1 * weighted(lambda r, q, f: q * q)
+    b2 = G_z - c_z * (weighted(lambda r, q, f: q * f) + _blade_sum(lambda b: b, terms.Bz))
+    return FuselageSystem(a11, a12, a21, a22, b1, b2)
+
+
+def solve_fuselage(system: FuselageSystem):
+    """(theta_x'', theta_z'') of a ``FuselageSystem`` in closed form (theta_z'' None for roll)."""
+    a11, a12, a21, a22, b1, b2 = system
+    if a12 is None:
+        return b1 / a11, None
+    det = a11 * a22 - a12 * a21
+    return (b1 * a22 - a12 * b2) / det, (a11 * b2 - a21 * b1) / det
 
 
 def fuselage_accelerations(params: RotorParams, terms: BladeTerms, th_x, thd_x, th_z=None, thd_z=None,
@@ -171,24 +232,8 @@ def fuselage_accelerations(params: RotorParams, terms: BladeTerms, th_x, thd_x, 
     (th_z, thd_z): fuselage roll (pitch) angle [rad] and rate [rad/s]; sign_smoothing: as in
     ``blade_terms`` (the gear dampers). theta_z'' is None for the roll-only fuselage.
     """
-    N = params.N
-    G_x = -(2.0 * params.n_x * thd_x + gear_damper_moment(thd_x, params.m_hx, params.m_dx, sign_smoothing)
-            + params.P_x**2 * th_x)
-    c_x = 2.0 * params.eps2 / N
-    a11 = 1.0 - c_x * params.eps1 * _blade_sum(lambda r: r * r, terms.R)
-    b1 = G_x + c_x * (_blade_sum(lambda r, f: r * f, terms.R, terms.F) + _blade_sum(lambda b: b, terms.Bx))
-    if not params.pitch:
-        return b1 / a11, None
-    G_z = -(2.0 * params.n_z * thd_z + gear_damper_moment(thd_z, params.m_hz, params.m_dz, sign_smoothing)
-            + params.P_z**2 * th_z)
-    c_z = 2.0 * params.eps3 / N
-    rq = _blade_sum(lambda r, q: r * q, terms.R, terms.Q)
-    a12 = c_x * params.eps1 * rq
-    a21 = c_z * params.eps1 * rq
-    a22 = 1.0 - c_z * params.eps1 * _blade_sum(lambda q: q * q, terms.Q)
-    b2 = G_z - c_z * (_blade_sum(lambda q, f: q * f, terms.Q, terms.F) + _blade_sum(lambda b: b, terms.Bz))
-    det = a11 * a22 - a12 * a21
-    return (b1 * a22 - a12 * b2) / det, (a11 * b2 - a21 * b1) / det
+    G_x, G_z = gear_terms(params, th_x, thd_x, th_z, thd_z, sign_smoothing)
+    return solve_fuselage(fuselage_system(params, terms, G_x, G_z))
 
 
 def blade_accelerations(params: RotorParams, terms: BladeTerms, thdd_x, thdd_z=None):

@@ -1,0 +1,265 @@
+"""Dry friction as it is: stick and slip of every friction element (Leine's switch model).
+
+A friction element is a coordinate whose damper has a dry-friction part of limit L: the blade
+lags with ``blade_damper`` ``dry_friction`` or ``hydraulic_dry`` (L = m_db of that blade) and the
+fuselage roll and pitch with gear friction (L = m_dx, m_dz). The element's friction moment
+lambda enters its row of the equations of motion as -lambda (as m_db sign(v) does). It
+
+- slips while its rate v is outside the stick band |v| < eta: lambda = L sign(v);
+- sticks inside the band while the moment that holds it, lambda_h, is within the limit
+  (|lambda_h| <= L): its acceleration is zero and the rest of the system moves with that
+  coordinate held (the holding moments are the constraint's reactions);
+- breaks away inside the band when |lambda_h| > L: lambda = L sign(lambda_h), the limit in the
+  direction that resists the excess, so the coordinate accelerates out of the band in the
+  direction of the net moment and slips on with the same lambda.
+
+This is the switch model of Leine, van Campen, de Kraker and van den Steen (1998), "Stick-slip
+vibrations induced by alternate friction models", Nonlinear Dynamics 16, 41-54, extended to
+several coupled elements: the elements in the band form a small linear complementarity problem
+(which of them can be held together), solved here by releasing, one at a time, the held
+element whose holding moment exceeds its limit by the most, and solving again (at most one
+round per element, unrolled). The right-hand side is discontinuous only where a slipping
+element enters the band (its moment jumps from kinetic to holding, as the physical one does at
+v = 0); break-away is continuous (the holding moment equals the limit there).
+
+Everything is elementwise on the state's components (``equations_of_motion``'s component form,
+with the blade values as lists of N arrays): under ``jax.vmap`` each trajectory of a batch is in
+its own stick / slip state. The held coordinates change the fuselage solve only through which
+blades take part in it (``fuselage_system``'s ``free`` weights) and which fuselage rows are held.
+
+Units: params in seconds (``in_seconds``), rates in rad/s, the band eta in rad/s.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..parameters import RotorParams
+from .dampers import FRICTION_DAMPERS
+from .equations_of_motion import (
+    FuselageSystem,
+    blade_terms,
+    fuselage_system,
+    gear_terms,
+    solve_fuselage,
+)
+
+
+class FrictionElements(NamedTuple):
+    """Which coordinates are friction elements (static): the blades' lags, the fuselage roll
+    (gear friction m_dx) and pitch (m_dz)."""
+
+    blades: bool
+    gear_x: bool
+    gear_z: bool
+
+    @property
+    def any(self) -> bool:
+        return self.blades or self.gear_x or self.gear_z
+
+
+def _may_be_nonzero(leaf) -> bool:
+    if isinstance(leaf, jax.core.Tracer):
+        return True
+    return bool(np.any(np.asarray(leaf) != 0))
+
+
+def friction_elements(params: RotorParams, gear: bool | None = None) -> FrictionElements:
+    """The friction elements of a rotor: its blades when the damper law has dry friction, the
+    gear when m_dx (m_dz with pitch) is non-zero. gear: True / False to say so, None to decide
+    from the values (a traced value counts as possibly non-zero)."""
+    blades = params.blade_damper in FRICTION_DAMPERS
+    if gear is None:
+        gear_x = _may_be_nonzero(params.m_dx)
+        gear_z = params.pitch and _may_be_nonzero(params.m_dz)
+    else:
+        gear_x, gear_z = bool(gear), bool(gear) and params.pitch
+    return FrictionElements(blades, gear_x, gear_z)
+
+
+class StickSlip(NamedTuple):
+    """The stick-slip model of a rotor: its friction elements (static) and the half-width eta of
+    the stick band [rad/s] (a number or a traced scalar)."""
+
+    elements: FrictionElements
+    band: jax.Array
+
+
+class ElementState(NamedTuple):
+    """The friction elements after an evaluation: held (stuck) and their friction moments
+    lambda [rad/s^2], for the blades (in the blades' container; None without blade friction) and
+    the gear in roll and pitch (None where not an element)."""
+
+    blades_held: object
+    blades_moment: object
+    x_held: object
+    x_moment: object
+    z_held: object
+    z_moment: object
+
+
+def _per_blade(fn, *blades):
+    """fn of each blade's values: a list for lists of N arrays, one call for trailing-axis arrays."""
+    if isinstance(blades[0], (list, tuple)):
+        return [fn(*values) for values in zip(*blades)]
+    return fn(*blades)
+
+
+def _held_solve(params: RotorParams, terms, G0_x, G0_z, state: ElementState):
+    """Accelerations with the held elements held and the others under their moments.
+
+    Returns (blade accelerations, fuselage accelerations (tuple), holding moments as an
+    ``ElementState`` (blades, roll, pitch; meaningful where held)).
+    """
+    if state.blades_held is not None:
+        free = _per_blade(lambda h, f: jnp.where(h, 0.0, 1.0).astype(f.dtype), state.blades_held, terms.F)
+        F = _per_blade(lambda f, h, m: f - jnp.where(h, 0.0, m), terms.F, state.blades_held, state.blades_moment)
+    else:
+        free, F = None, terms.F
+    G_x = G0_x if state.x_held is None else G0_x - jnp.where(state.x_held, 0.0, state.x_moment)
+    G_z = G0_z if state.z_held is None else G0_z - jnp.where(state.z_held, 0.0, state.z_moment)
+    a11, a12, a21, a22, b1, b2 = fuselage_system(params, terms._replace(F=F), G_x, G_z, free)
+    holding_z = None
+    if not params.pitch:
+        thdd_x = b1 / a11
+        if state.x_held is not None:
+            thdd_x = jnp.where(state.x_held, 0.0, thdd_x)
+        thdd_z = None
+        holding_x = b1
+    else:
+        # A held fuselage row is the identity row theta'' = 0; the other row is solved alone.
+        one, zero = jnp.ones_like(a11), jnp.zeros_like(a11)
+        hx = False if state.x_held is None else state.x_held
+        hz = False if state.z_held is None else state.z_held
+        thdd_x, thdd_z = solve_fuselage(FuselageSystem(
+            jnp.where(hx, one, a11), jnp.where(hx, zero, a12), jnp.where(hz, zero, a21), jnp.where(hz, one, a22),
+            jnp.where(hx, zero, b1), jnp.where(hz, zero, b2)))
+        holding_x = b1 - a12 * thdd_z
+        holding_z = b2 - a21 * thdd_x
+    eps1 = params.eps1
+    if params.pitch:
+        coupling = _per_blade(lambda r, q: eps1 * (r * thdd_x - q * thdd_z), terms.R, terms.Q)
+    else:
+        coupling = _per_blade(lambda r: eps1 * r * thdd_x, terms.R)
+    if state.blades_held is not None:
+        holding_b = _per_blade(lambda f, c: f + c, terms.F, coupling)
+        xidd = _per_blade(lambda h, f, c: jnp.where(h, 0.0, f + c), state.blades_held, F, coupling)
+    else:
+        holding_b = None
+        xidd = _per_blade(lambda f, c: f + c, F, coupling)
+    fuselage_dd = (thdd_x,) if thdd_z is None else (thdd_x, thdd_z)
+    return xidd, fuselage_dd, ElementState(None, holding_b, None, holding_x, None, holding_z)
+
+
+#: Rounds in which every held element whose holding moment exceeds its limit is released.
+RELEASE_ROUNDS = 1
+
+
+def stick_slip_accelerations(params: RotorParams, sin_psi, cos_psi, xi, xid, fuselage: Sequence, Omega_rad,
+                             model: StickSlip):
+    """The second derivatives of every component with stick and slip (module docstring).
+
+    As ``equations_of_motion.component_accelerations`` (either blade container); model:
+    ``StickSlip``. Returns (blade accelerations, fuselage tuple, ``ElementState``).
+    """
+    elements, band = model.elements, model.band
+    terms = blade_terms(params, sin_psi, cos_psi, xi, xid, Omega_rad, friction=False)
+    th_x, thd_x = fuselage[0], fuselage[1]
+    th_z, thd_z = (fuselage[2], fuselage[3]) if params.pitch else (None, None)
+    G0_x, G0_z = gear_terms(params, th_x, thd_x, th_z, thd_z, friction=False)
+    in_band = lambda v: jnp.abs(v) < band  # noqa: E731
+    state = ElementState(None, None, None, None, None, None)
+    limits = ElementState(None, None, None, None, None, None)
+    if elements.blades:
+        m_db = params.m_db if not isinstance(xid, (list, tuple)) else [params.m_db[..., k] for k in range(params.N)]
+        state = state._replace(blades_held=_per_blade(in_band, xid),
+                               blades_moment=_per_blade(lambda L, v: L * jnp.sign(v), m_db, xid))
+        limits = limits._replace(blades_moment=m_db)
+    if elements.gear_x:
+        state = state._replace(x_held=in_band(thd_x), x_moment=params.m_dx * jnp.sign(thd_x))
+        limits = limits._replace(x_moment=params.m_dx)
+    if elements.gear_z:
+        state = state._replace(z_held=in_band(thd_z), z_moment=params.m_dz * jnp.sign(thd_z))
+        limits = limits._replace(z_moment=params.m_dz)
+    groups = (("blades_held", "blades_moment"), ("x_held", "x_moment"), ("z_held", "z_moment"))
+    solution = _held_solve(params, terms, G0_x, G0_z, state)
+    for _ in range(RELEASE_ROUNDS):
+        holding = solution[2]
+        update = {}
+        for held_name, moment_name in groups:
+            held = getattr(state, held_name)
+            if held is None:
+                continue
+            h, L, m = getattr(holding, moment_name), getattr(limits, moment_name), getattr(state, moment_name)
+            release = _per_blade(lambda held, h, L: held & (jnp.abs(h) > L), held, h, L) if held_name == "blades_held" \
+                else held & (jnp.abs(h) > L)
+            fn = lambda g, L, h, m: jnp.where(g, L * jnp.sign(h), m)  # noqa: E731
+            update[moment_name] = _per_blade(fn, release, L, h, m) if held_name == "blades_held" else fn(release, L, h, m)
+            update[held_name] = _per_blade(lambda a, g: a & ~g, held, release) if held_name == "blades_held" \
+                else held & ~release
+        state = state._replace(**update)
+        solution = _held_solve(params, terms, G0_x, G0_z, state)
+    xidd, fuselage_dd, holding = solution
+    final = {}
+    for held_name, moment_name in groups:
+        held = getattr(state, held_name)
+        if held is not None:
+            fn = lambda a, h, m: jnp.where(a, h, m)  # noqa: E731
+            args = (held, getattr(holding, moment_name), getattr(state, moment_name))
+            final[moment_name] = _per_blade(fn, *args) if held_name == "blades_held" else fn(*args)
+    return xidd, fuselage_dd, state._replace(**final)
+
+
+def held_rates(params: RotorParams, state: ElementState, xid, fuselage_rates: Sequence):
+    """The angles' time derivatives with the held elements held: zero where an element sticks
+    (its rate, inside the band, does not move it), the rate elsewhere. xid: the blades' rates
+    (either container); fuselage_rates: (theta_x',) or (theta_x', theta_z'). Returns (blade
+    rates, fuselage tuple)."""
+    hold = lambda held, v: v if held is None else jnp.where(held, jnp.zeros_like(v), v)  # noqa: E731
+    blades = xid if state.blades_held is None else _per_blade(hold, state.blades_held, xid)
+    out = [hold(state.x_held, fuselage_rates[0])]
+    if len(fuselage_rates) > 1:
+        out.append(hold(state.z_held, fuselage_rates[1]))
+    return blades, tuple(out)
+
+
+def held_flags(state: ElementState) -> list:
+    """Whether each friction element is held, in element order (blades 0..N-1, roll, pitch;
+    those present); the blades as given in a list container."""
+    flags = list(state.blades_held) if state.blades_held is not None else []
+    flags += [h for h in (state.x_held, state.z_held) if h is not None]
+    return flags
+
+
+def element_rates(params: RotorParams, elements: FrictionElements) -> list[int]:
+    """Indices, in a state (vector or tuple of components), of the friction elements' rates, in
+    element order."""
+    N, pitch = params.N, params.pitch
+    nq = N + 1 + int(pitch)
+    index = list(range(nq, nq + N)) if elements.blades else []
+    if elements.gear_x:
+        index.append(nq + N)
+    if elements.gear_z:
+        index.append(nq + N + 1)
+    return index
+
+
+def stick_slip_rhs(t, y, params: RotorParams, Omega_rad, model: StickSlip):
+    """dy/dt of the state vector ``y`` with stick and slip (``rotating_frame_rhs``'s layout)."""
+    N = params.N
+    nq = N + 1 + int(params.pitch)
+    psi = Omega_rad * t + 2.0 * jnp.pi * jnp.arange(N) / N
+    sin_psi, cos_psi = jnp.sin(psi), jnp.cos(psi)
+    fuselage = (y[N], y[nq + N], y[N + 1], y[nq + N + 1]) if params.pitch else (y[N], y[nq + N])
+    xidd, fuselage_dd, state = stick_slip_accelerations(params, sin_psi, cos_psi, y[:N], y[nq:nq + N], fuselage,
+                                                         Omega_rad, model)
+    rates = held_rates(params, state, y[nq:nq + N], (y[nq + N],) + ((y[nq + N + 1],) if params.pitch else ()))
+    return jnp.concatenate([rates[0]] + [r[None] for r in rates[1]] + [xidd] + [a[None] for a in fuselage_dd])
+
+
+__all__ = ["FrictionElements", "StickSlip", "ElementState", "friction_elements", "stick_slip_accelerations",
+           "stick_slip_rhs", "element_rates"]
