@@ -54,7 +54,7 @@ def test_outcome_rule_on_synthetic_summaries():
         return ti.SimulationSummary(status=jnp.asarray(status, jnp.int32), theta_x_amplitude=a,
                                     theta_z_amplitude=jnp.zeros_like(a), lag_amplitude=nan, lag_amplitude_deg=nan,
                                     lam=nan, blade_frequency=nan, inter_blade_phase=nan, growth_ratio=nan,
-                                    t_final=nan, num_steps=nan, sign_smoothing=nan)
+                                    t_final=nan, num_steps=nan, sign_smoothing=nan, stick_band=nan)
 
     s = summary([0, 0, 0, 0, 3, 4, 5], [1e-9, 0.12, 0.2, 0.6, np.nan, np.nan, np.nan])
     code = np.asarray(th.outcome(s, 0.25))

@@ -150,7 +150,11 @@ def test_vmap_equals_a_loop_and_values_never_recompile(preset):
     # call traces it again: not vmapped, nor at other rotor speeds, disturbances or numeric options.
     singles = [ti.simulate(preset.replace(sigma=s), OMEGA, th) for s, th in zip(sigmas, thetas)]
     before = eqx.debug.get_num_traces(ti._simulate_core)
-    batched = jax.vmap(lambda p, th: ti.simulate(p, OMEGA, th))(batch, jnp.asarray(thetas))
+    # Under the user's own vmap the gear friction m_dx is a tracer, which counts as possibly
+    # non-zero (its stick-slip elements would be integrated: another structure); this rotor has
+    # none, and gear_friction=False says so.
+    no_gear_friction = ti.IntegrationOptions(gear_friction=False)
+    batched = jax.vmap(lambda p, th: ti.simulate(p, OMEGA, th, options=no_gear_friction))(batch, jnp.asarray(thetas))
     for i, single in enumerate(singles):
         # Batched XLA code rounds differently; the adaptive controller may then take a different
         # step here and there, which moves a stable limit cycle by ~rtol, not more.

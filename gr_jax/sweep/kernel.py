@@ -45,7 +45,7 @@ from ..parameters import PARAMETER_NAMES
 from ..results import INTEGRATION, LYAPUNOV
 from ..storage import ResultField, flag_attrs
 from . import regimes
-from .spec import LYAPUNOV_DEFAULTS, SweepSpec, integration_options
+from .spec import LYAPUNOV_DEFAULTS, SweepSpec, gear_friction, integration_options
 
 DEFAULT_MAX_BRANCHES = 4
 
@@ -249,8 +249,10 @@ _KERNELS: dict[str, _Compiled] = {}
 
 
 def kernel_key(spec: SweepSpec) -> str:
-    """What a compiled kernel depends on: the model structure, the analyses and the axis names."""
-    return json.dumps([spec.structure, spec.analyses, list(spec.axis_names)], sort_keys=True, default=str)
+    """What a compiled kernel depends on: the model structure, the analyses, the axis names and
+    whether the gear's friction sticks and slips (``spec.gear_friction``)."""
+    return json.dumps([spec.structure, spec.analyses, list(spec.axis_names), gear_friction(spec.base_params, spec.axes)],
+                      sort_keys=True, default=str)
 
 
 def make_chunk_kernel(spec: SweepSpec, devices: Sequence[jax.Device] | None = None) -> ChunkKernel:
@@ -272,7 +274,7 @@ def _point_function(spec: SweepSpec) -> Callable:
     analyses = spec.analyses
     param_axes = [a.name for a in spec.axes if a.name in PARAMETER_NAMES]
     ode = analyses.get("ode")
-    options = integration_options(ode) if ode is not None else None
+    options = integration_options(ode, gear_friction(spec.base_params, spec.axes)) if ode is not None else None
     hb = dict(analyses.get("hb", {}))
     lyapunov = analyses.get("lyapunov")
     if "hb" in analyses:

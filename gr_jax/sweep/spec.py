@@ -15,7 +15,7 @@ import hashlib
 import json
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -573,11 +573,23 @@ def _option_error(err: ValueError, path: str) -> ConfigError:
     return ConfigError(path, str(err))
 
 
-def integration_options(ode: dict):
-    """The time-integration options of an ``analyses.ode`` section."""
+def gear_friction(base: RotorParams, axes: Sequence[Axis]) -> bool:
+    """Whether a sweep's rotors have dry friction in the gear somewhere on the grid (m_dx, or m_dz
+    with pitch, non-zero in the model or on an axis): its stick-slip elements are then integrated."""
+    names = ("m_dx", "m_dz") if base.pitch else ("m_dx",)
+    values = [np.asarray(getattr(base, n)) for n in names]
+    values += [np.asarray(a.values) for a in axes if a.name in names]
+    return any(bool(np.any(v != 0)) for v in values)
+
+
+def integration_options(ode: dict, gear: bool | None = None):
+    """The time-integration options of an ``analyses.ode`` section; gear: whether the gear's dry
+    friction sticks and slips (``gear_friction``; None leaves it to the rotor's values)."""
     from ..analyses.time_integration import IntegrationOptions
 
     kwargs = {k: v for k, v in ode.items() if k not in ("theta_x0", "theta_z0", "samples", "history")}
+    if gear is not None:
+        kwargs["gear_friction"] = gear
     if "samples" in ode:
         kwargs["n_samples"] = ode["samples"]
     if "max_steps" in kwargs:
