@@ -155,8 +155,28 @@ def _held_solve(params: RotorParams, terms, G0_x, G0_z, state: ElementState):
     return xidd, fuselage_dd, ElementState(None, holding_b, None, holding_x, None, holding_z)
 
 
-#: Rounds in which every held element whose holding moment exceeds its limit is released.
-RELEASE_ROUNDS = 1
+#: Most pivots of the stick / slip state in one evaluation (``stick_slip_accelerations``); a
+#: few are needed at most in practice (measured: tests/test_stick_slip.py), this only bounds
+#: a pathological case.
+MAX_PIVOTS = 16
+
+_GROUPS = (("blades_held", "blades_moment"), ("x_held", "x_moment"), ("z_held", "z_moment"))
+
+
+def _first(flags, before, blades: bool):
+    """The first True of ``flags`` after those ``before``: (that one, in the container of
+    ``flags``, and before | any). blades: flags is the blades' container (a list of N arrays or
+    an array with a trailing blade axis), else one element's array."""
+    if not blades:
+        return flags & ~before, before | flags
+    if isinstance(flags, (list, tuple)):
+        out = []
+        for f in flags:
+            out.append(f & ~before)
+            before = before | f
+        return out, before
+    first = flags & (jnp.cumsum(flags, axis=-1) == 1) & ~before[..., None]
+    return first, before | jnp.any(flags, axis=-1)
 
 
 def stick_slip_accelerations(params: RotorParams, sin_psi, cos_psi, xi, xid, fuselage: Sequence, Omega_rad,
@@ -165,6 +185,15 @@ def stick_slip_accelerations(params: RotorParams, sin_psi, cos_psi, xi, xid, fus
 
     As ``equations_of_motion.component_accelerations`` (either blade container); model:
     ``StickSlip``. Returns (blade accelerations, fuselage tuple, ``ElementState``).
+
+    The stick / slip state of the elements in the band is a linear complementarity problem
+    (the held accelerations are zero with the holding moments within their limits; a released
+    element accelerates in the direction of its friction moment). It is solved by principal
+    pivoting with Murty's least-index rule (Murty 1974, "Note on a Bard-type scheme for solving
+    the complementarity problem", Opsearch 11; finite for the P-matrix of a positive definite
+    mass matrix): start with every element of the band held; while an element is infeasible --
+    held beyond its limit, or released against its moment -- switch the first such one and
+    solve again. Usually no switch is needed, so the loop runs only while some trajectory needs one.
     """
     elements, band = model.elements, model.band
     terms = blade_terms(params, sin_psi, cos_psi, xi, xid, Omega_rad, friction=False)
@@ -173,44 +202,82 @@ def stick_slip_accelerations(params: RotorParams, sin_psi, cos_psi, xi, xid, fus
     G0_x, G0_z = gear_terms(params, th_x, thd_x, th_z, thd_z, friction=False)
     in_band = lambda v: jnp.abs(v) < band  # noqa: E731
     state = ElementState(None, None, None, None, None, None)
-    limits = ElementState(None, None, None, None, None, None)
+    limits = dict(blades_moment=None, x_moment=None, z_moment=None)
+    bands = dict(blades_held=None, x_held=None, z_held=None)
     if elements.blades:
         m_db = params.m_db if not isinstance(xid, (list, tuple)) else [params.m_db[..., k] for k in range(params.N)]
-        state = state._replace(blades_held=_per_blade(in_band, xid),
+        bands["blades_held"] = _per_blade(in_band, xid)
+        state = state._replace(blades_held=bands["blades_held"],
                                blades_moment=_per_blade(lambda L, v: L * jnp.sign(v), m_db, xid))
-        limits = limits._replace(blades_moment=m_db)
+        limits["blades_moment"] = m_db
     if elements.gear_x:
-        state = state._replace(x_held=in_band(thd_x), x_moment=params.m_dx * jnp.sign(thd_x))
-        limits = limits._replace(x_moment=params.m_dx)
+        bands["x_held"] = in_band(thd_x)
+        state = state._replace(x_held=bands["x_held"], x_moment=params.m_dx * jnp.sign(thd_x))
+        limits["x_moment"] = params.m_dx
     if elements.gear_z:
-        state = state._replace(z_held=in_band(thd_z), z_moment=params.m_dz * jnp.sign(thd_z))
-        limits = limits._replace(z_moment=params.m_dz)
-    groups = (("blades_held", "blades_moment"), ("x_held", "x_moment"), ("z_held", "z_moment"))
-    solution = _held_solve(params, terms, G0_x, G0_z, state)
-    for _ in range(RELEASE_ROUNDS):
+        bands["z_held"] = in_band(thd_z)
+        state = state._replace(z_held=bands["z_held"], z_moment=params.m_dz * jnp.sign(thd_z))
+        limits["z_moment"] = params.m_dz
+    present = [(h, m) for h, m in _GROUPS if getattr(state, h) is not None]
+
+    def infeasible(state, solution):
+        """Per group: held beyond the limit, or released in the band against its moment."""
+        xidd, fuselage_dd, holding = solution
+        accelerations = dict(blades_moment=xidd, x_moment=fuselage_dd[0],
+                             z_moment=fuselage_dd[-1] if params.pitch else None)
+        out = {}
+        for held_name, moment_name in present:
+            L = limits[moment_name]
+
+            def flag(held, band_, h, m, a, L):
+                tol = 1e-12 * L
+                beyond = held & (jnp.abs(h) - L > tol)
+                against = band_ & ~held & (-jnp.sign(m) * a > tol)
+                return beyond | against
+
+            out[held_name] = _per_blade(flag, getattr(state, held_name), bands[held_name],
+                                        getattr(holding, moment_name), getattr(state, moment_name),
+                                        accelerations[moment_name], L)
+        return out
+
+    def pivot(state, solution, flags):
+        """Switch the first infeasible element of each trajectory."""
         holding = solution[2]
+        before = jnp.zeros(jnp.shape(fuselage_dd_shape), bool)
         update = {}
-        for held_name, moment_name in groups:
-            held = getattr(state, held_name)
-            if held is None:
-                continue
-            h, L, m = getattr(holding, moment_name), getattr(limits, moment_name), getattr(state, moment_name)
-            release = _per_blade(lambda held, h, L: held & (jnp.abs(h) > L), held, h, L) if held_name == "blades_held" \
-                else held & (jnp.abs(h) > L)
-            fn = lambda g, L, h, m: jnp.where(g, L * jnp.sign(h), m)  # noqa: E731
-            update[moment_name] = _per_blade(fn, release, L, h, m) if held_name == "blades_held" else fn(release, L, h, m)
-            update[held_name] = _per_blade(lambda a, g: a & ~g, held, release) if held_name == "blades_held" \
-                else held & ~release
-        state = state._replace(**update)
+        for held_name, moment_name in present:
+            first, before = _first(flags[held_name], before, held_name == "blades_held")
+            switch = lambda f, held, m, h, L: (held ^ f, jnp.where(f & held, L * jnp.sign(h), m))  # noqa: E731
+            pairs = _per_blade(switch, first, getattr(state, held_name), getattr(state, moment_name),
+                               getattr(holding, moment_name), limits[moment_name])
+            if isinstance(pairs, list):
+                update[held_name], update[moment_name] = [p[0] for p in pairs], [p[1] for p in pairs]
+            else:
+                update[held_name], update[moment_name] = pairs
+        return state._replace(**update)
+
+    def pending(flags):
+        out = jnp.zeros((), bool)
+        for value in flags.values():
+            for v in (value if isinstance(value, (list, tuple)) else [value]):
+                out = out | jnp.any(v)
+        return out
+
+    def body(carry):
+        i, state, solution, flags = carry
+        state = pivot(state, solution, flags)
         solution = _held_solve(params, terms, G0_x, G0_z, state)
+        return i + 1, state, solution, infeasible(state, solution)
+
+    solution = _held_solve(params, terms, G0_x, G0_z, state)
+    fuselage_dd_shape = solution[1][0]  # one trajectory's (or the batch's) shape
+    carry = (jnp.zeros((), jnp.int32), state, solution, infeasible(state, solution))
+    _, state, solution, _ = jax.lax.while_loop(lambda c: (c[0] < MAX_PIVOTS) & pending(c[3]), body, carry)
     xidd, fuselage_dd, holding = solution
     final = {}
-    for held_name, moment_name in groups:
-        held = getattr(state, held_name)
-        if held is not None:
-            fn = lambda a, h, m: jnp.where(a, h, m)  # noqa: E731
-            args = (held, getattr(holding, moment_name), getattr(state, moment_name))
-            final[moment_name] = _per_blade(fn, *args) if held_name == "blades_held" else fn(*args)
+    for held_name, moment_name in present:
+        args = (getattr(state, held_name), getattr(holding, moment_name), getattr(state, moment_name))
+        final[moment_name] = _per_blade(lambda a, h, m: jnp.where(a, h, m), *args)
     return xidd, fuselage_dd, state._replace(**final)
 
 
