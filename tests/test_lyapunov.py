@@ -85,6 +85,11 @@ def test_argument_checks():
         largest_lyapunov(tang_dowell_1986(), 1.78, 0.1, options={"dt": 0.005})
     with pytest.raises(ValueError, match="^y0"):
         largest_lyapunov(tang_dowell_1986(), 1.78, 0.1, y0=jnp.zeros(3))
+    # Dry friction (blade or gear) without a smoothed sign: the tangent of stick and slip is not
+    # linearised, so the exponent would be wrong; refused before any work.
+    for rotor in (tang_dowell_1986(blade_damper="dry_friction", m_db=0.02), tang_dowell_1986(m_dx=0.02)):
+        with pytest.raises(ValueError, match="^sign_smoothing: the Lyapunov exponent of a rotor with dry friction"):
+            largest_lyapunov(rotor, 1.78, 0.1)
 
 
 def test_options_are_immutable_and_the_sweep_defaults_are_theirs():

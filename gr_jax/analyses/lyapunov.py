@@ -37,9 +37,10 @@ phase error per step is about (h w)^5 / 120 for an oscillation of angular freque
 ground-resonance responses have lines up to 2 Omega + lambda (about 5 Hz at the preset), and
 dt = 0.005 s gives h w = 0.16 there (error ~1e-6 per step). Halving dt changed the exponent of
 the preset's sigma~ = 0 response (quadratic and exact geometry, 1.78 Hz) by < 1e-4 1/s, and
-that of chaotic responses by less than their bound (docs/chaos.md). Non-smooth damper laws: jvp differentiates sign() as
-0, so dry friction without ``sign_smoothing`` misses the friction jump; use a smoothed sign for
-Lyapunov exponents of dry-friction rotors.
+that of chaotic responses by less than their bound (docs/chaos.md). Non-smooth damper laws: the
+tangent of stick and slip needs the jumps' saltation matrices, which are not computed here, and
+jvp differentiates sign() as 0, so a rotor with dry friction (blade or gear) needs
+``sign_smoothing``: ``largest_lyapunov`` refuses it without.
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ import numpy as np
 
 from ..models.equations_of_motion import initial_state, state_size
 from ..batching import given_arguments, map_batch, start_arguments
+from ..models.stick_slip import has_dry_friction
 from ..parameters import RotorParams, in_seconds
 from ..results import LYAPUNOV
 from .rk4 import RotorStages, rk4_step, rotor_tangent_step
@@ -315,6 +317,9 @@ def largest_lyapunov(params: RotorParams, Omega, theta_x0, theta_z0=0.0, *, xi0=
         raise TypeError(f"params: expected RotorParams, got {type(params).__name__}")
     if not isinstance(options, LyapunovOptions):
         raise TypeError(f"options: expected LyapunovOptions, got {type(options).__name__}")
+    if options.sign_smoothing is None and has_dry_friction(params):
+        raise ValueError("sign_smoothing: the Lyapunov exponent of a rotor with dry friction needs a smoothed sign "
+                         "(the tangent of stick and slip is not linearised here); give sign_smoothing, e.g. 0.01 rad/s")
     dtype = jnp.result_type(float)
     n_state = state_size(params)
     arrays, names, core, given = start_arguments(params, Omega, theta_x0, theta_z0, xi0, y0, n_state=n_state, v0=v0)

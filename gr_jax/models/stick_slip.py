@@ -81,6 +81,16 @@ def friction_elements(params: RotorParams, gear: bool | None = None) -> Friction
     return FrictionElements(blades, gear_x, gear_z)
 
 
+def has_dry_friction(params: RotorParams) -> bool:
+    """Whether the rotor certainly has a friction element: its blade damper law has dry friction,
+    or a concrete (not traced) gear coefficient m_dx (m_dz with pitch) is non-zero."""
+    if params.blade_damper in FRICTION_DAMPERS:
+        return True
+    names = ("m_dx", "m_dz") if params.pitch else ("m_dx",)
+    return any(not isinstance(getattr(params, n), jax.core.Tracer) and _may_be_nonzero(getattr(params, n))
+               for n in names)
+
+
 class StickSlip(NamedTuple):
     """The stick-slip model of a rotor: its friction elements (static) and the half-width eta of
     the stick band [rad/s] (a number or a traced scalar)."""
