@@ -576,3 +576,63 @@ def test_bad_max_file_size(written, message):
     assert err.path == "run.max_file_size" and message in str(err), str(err)
 
 
+
+
+# --------------------------------------------------------------------------------------------
+# Friction options: stick_band, sign_smoothing, and constant steps that cannot hold a stick
+
+DRY = "{preset: tang_dowell_1986, blade_damper: dry_friction, params: {m_db: 0.02}}"
+HYDRAULIC = "{preset: tang_dowell_1986, blade_damper: hydraulic}"
+GEAR_DRY = "{preset: tang_dowell_1986, blade_damper: viscous, params: {m_dx: 0.02}}"
+
+
+@pytest.mark.parametrize("model, grid, analyses, path, words", [
+    (HYDRAULIC, "{Omega: [1.78]}", "{ode: {stick_band: 1.0e-5}}", "analyses.ode.stick_band",
+     ["applies to friction dampers", "blade_damper='hydraulic' has no friction element",
+      "m_dx is 0 in model.params and on the grid"]),
+    ("{blade_damper: viscous, fuselage: roll_pitch}", "{Omega: [1.78]}", "{ode: {stick_band: 1.0e-5}}",
+     "analyses.ode.stick_band", ["blade_damper='viscous' has no friction element", "m_dx and m_dz are 0"]),
+    (HYDRAULIC, "{Omega: [1.78]}", "{threshold: {stick_band: 1.0e-5}}", "analyses.threshold.stick_band",
+     ["applies to friction dampers", "blade_damper='hydraulic' has no friction element"]),
+    (DRY, "{Omega: [1.78]}", "{ode: {stick_band: 1.0e-5, sign_smoothing: 0.01}}", "analyses.ode.stick_band",
+     ["does not apply with sign_smoothing=0.01", "give one of the two"]),
+    (DRY, "{Omega: [1.78]}", "{threshold: {stick_band: 1.0e-5, sign_smoothing: 0.01}}",
+     "analyses.threshold.stick_band", ["does not apply with sign_smoothing=0.01", "give one of the two"]),
+    (DRY, "{Omega: [1.78]}", "{ode: {method: tsit5, dt: 0.005}}", "analyses.ode.method",
+     ["a constant step with 'tsit5' cannot hold a sticking friction damper", "use method 'rk4'",
+      "adaptive stepping", "sign_smoothing"]),
+    (GEAR_DRY, "{Omega: [1.78]}", "{ode: {method: dopri8, dt: 0.005}}", "analyses.ode.method",
+     ["'dopri8' cannot hold a sticking friction damper"]),
+    ("{blade_damper: viscous}", "{Omega: [1.78], m_dx: [0.0, 0.02]}", "{ode: {method: dopri5, dt: 0.005}}",
+     "analyses.ode.method", ["'dopri5' cannot hold"]),
+    (DRY, "{Omega: [1.78]}", "{ode: {stick_band: -1.0e-6}}", "analyses.ode.stick_band", ["must be > 0"]),
+], ids=["no-friction", "no-friction-pitch", "threshold-no-friction", "with-smoothing", "threshold-with-smoothing",
+        "tsit5-step", "dopri8-step-gear", "dopri5-step-gear-axis", "negative"])
+def test_friction_options_that_do_not_apply_are_refused_at_validation(tmp_path, model, grid, analyses, path, words):
+    text = _sweep(model=model, grid=grid, analyses=analyses)
+    err = _error(text)
+    assert err.path == path, str(err)
+    for word in words:
+        assert word in str(err), str(err)
+    config = tmp_path / "config.yaml"
+    config.write_text(text)
+    code, _, stderr = _cli("validate", str(config))
+    assert code == 2 and _one_line(stderr) == f"gr-jax: {config}: {err}"
+
+
+@pytest.mark.parametrize("model, grid, analyses", [
+    (DRY, "{Omega: [1.78]}", "{ode: {stick_band: 1.0e-5}, threshold: {stick_band: 1.0e-5}}"),
+    (GEAR_DRY, "{Omega: [1.78]}", "{ode: {stick_band: 1.0e-5}}"),
+    ("{blade_damper: viscous}", "{Omega: [1.78], m_dx: [0.0, 0.02]}", "{ode: {stick_band: 1.0e-5}}"),
+    ("{blade_damper: viscous, fuselage: roll_pitch}", "{Omega: [1.78], m_dz: [0.0, 0.02]}",
+     "{ode: {stick_band: 1.0e-5}}"),
+    (DRY, "{Omega: [1.78]}", "{ode: {method: rk4, dt: 0.005}}"),
+    (DRY, "{Omega: [1.78]}", "{ode: {method: tsit5, dt: 0.005, sign_smoothing: 0.01}}"),
+    (HYDRAULIC, "{Omega: [1.78]}", "{ode: {method: tsit5, dt: 0.005}}"),
+    (DRY, "{Omega: [1.78]}", "{threshold: {sign_smoothing: 0.01}, ode: {sign_smoothing: 0.01}}"),
+], ids=["dry", "gear", "gear-axis", "gear-pitch-axis", "rk4-step", "smoothed-step", "frictionless-step",
+        "smoothed"])
+def test_friction_options_that_apply_pass(model, grid, analyses):
+    spec = parse_spec(_sweep(model=model, grid=grid, analyses=analyses))
+    for name, settings in yaml.safe_load(analyses).items():
+        assert spec.analyses[name] == settings

@@ -714,3 +714,55 @@ def test_format_2_files_read_and_describe_as_before(tmp_path):
     assert describe(path).endswith("(100.0%), complete")
     with SweepFile.open_for_resume(path, "hash-A") as sf:
         assert sf.is_complete and not sf.has_stage("threshold")
+
+
+# --------------------------------------------------------------------------------------------
+# Group attributes: the friction model of /ode
+
+
+def test_group_attrs_are_written_at_creation_read_back_and_described(tmp_path):
+    path = tmp_path / "s.h5"
+    friction = {"friction": "stick_slip", "stick_band": 1e-6}
+    with _create(path, group_attrs={"ode": friction}) as sf:
+        _finish(sf)
+        sf.mark_post_processed()
+    with h5py.File(path, "r") as f:
+        assert dict(f["ode"].attrs) == friction
+        assert f.attrs["gr_jax_format_version"] == 3  # attributes only: no new format
+    stored = read_sweep(path)
+    assert stored.group_attrs == {"ode": friction}
+    lines = describe(path).splitlines()
+    at = lines.index("  ode:")
+    assert lines[at + 1] == "    friction: stick_slip (exact stick and slip, stick band 1e-06 rad/s)"
+    assert sum("friction" in line for line in lines) == 1
+
+
+@pytest.mark.parametrize("attrs, line", [
+    ({"friction": "smoothed", "sign_smoothing": 0.01},
+     "friction: smoothed (tanh(v/v_s) in place of sign(v), v_s = 0.01 rad/s)"),
+    ({"friction": "none"}, "friction: none (no friction element)"),
+])
+def test_the_friction_line_of_each_model(tmp_path, attrs, line):
+    path = tmp_path / "s.h5"
+    with _create(path, group_attrs={"ode": attrs}) as sf:
+        _finish(sf)
+    assert f"    {line}" in describe(path).splitlines()
+    assert read_sweep(path).group_attrs["ode"] == attrs
+
+
+def test_files_without_group_attrs_read_and_describe_as_before(tmp_path):
+    """A file written before /ode said its friction model: no group attribute, no friction line."""
+    path = tmp_path / "old.h5"
+    with _create(path) as sf:
+        _finish(sf)
+        sf.mark_post_processed()
+    stored = read_sweep(path)
+    assert stored.group_attrs == {}
+    text = describe(path)
+    assert "friction" not in text and text.endswith("(100.0%), complete")
+
+
+def test_group_attrs_need_a_result_group(tmp_path):
+    with pytest.raises(ValueError, match="group_attrs: 'lyapunov' holds no result field"):
+        _create(tmp_path / "s.h5", group_attrs={"lyapunov": {"friction": "none"}})
+    assert not (tmp_path / "s.h5").exists()

@@ -17,7 +17,10 @@ Layout (the names are a contract with users):
     attributes ``units``, ``description``, ``long_name`` and ``fill_value``. Booleans are stored
     as ``uint8``. Each result group also holds soft links ``/<analysis>/<axis> -> /axes/<axis>``
     (see ``_link_scales`` for why). Integer codes carry CF ``flag_values`` and ``flag_meanings``
-    (see ``flag_attrs``).
+    (see ``flag_attrs``). A result group may carry attributes of its own, given at creation
+    (``group_attrs``): a sweep's ``/ode`` says which friction model its time integration used,
+    ``friction`` = ``stick_slip`` (with ``stick_band`` [rad/s]), ``smoothed`` (with
+    ``sign_smoothing`` [rad/s]) or ``none``; files written before these attributes have none.
 ``/map/boundary``, ``/threshold``, ``/branches``
     Stage datasets (``SweepFile.begin_stage``): over the work items of a stage after the grid
     (values of an axis, columns of several), allocated when the stage begins and written chunk
@@ -463,6 +466,7 @@ class SweepFile:
         config_text: str,
         config_hash: str,
         attrs: Mapping[str, Any] | None = None,
+        group_attrs: Mapping[str, Mapping[str, Any]] | None = None,
         overwrite: bool = False,
     ) -> SweepFile:
         """Write a new sweep file with every result allocated (not written: see the module
@@ -478,6 +482,8 @@ class SweepFile:
             config_hash: identifies the config; resuming requires the same hash.
             attrs: further root attributes (e.g. the preset's assumed values); a
                 ``gr_jax_version`` here overrides the installed version.
+            group_attrs: result group path ("ode") -> its attributes (each group must hold a
+                field).
             overwrite: replace an existing file (atomically) instead of raising SweepFileExists.
 
         Returns:
@@ -522,6 +528,12 @@ class SweepFile:
                         f"field {field.path!r}: extra dim {dim!r} has size {size}, "
                         f"expected a positive size the same in every field ({extra_dims.get(dim)})"
                     )
+        group_attrs = {str(k).strip("/"): dict(v) for k, v in (group_attrs or {}).items()}
+        field_groups = {field.path.rsplit("/", 1)[0] for field in fields}
+        field_groups |= {g.split("/")[0] for g in field_groups}
+        for group_path in group_attrs:
+            if group_path not in field_groups:
+                raise ValueError(f"group_attrs: {group_path!r} holds no result field")
         n_points = math.prod(len(v) for v in axes.values())
         n_chunks = -(-n_points // int(chunk_size))
         grid_shape = tuple(len(v) for v in axes.values())
@@ -575,6 +587,9 @@ class SweepFile:
                 _link_scales(group, [scales[d] for d in dims])
                 for key, value in field.dataset_attrs().items():
                     dset.attrs[key] = value
+            for group_path, values in group_attrs.items():
+                for key, value in values.items():
+                    f[group_path].attrs[key] = value
 
             progress = f.create_group("progress")
             chunk_dim = _not_a_variable_dim(progress, "chunk", n_chunks)
@@ -1111,6 +1126,8 @@ class StoredSweep:
         post_processed: /progress/post_done (True for format version 1 files).
         stage_done: stage name -> its completion mask, one bool per chunk (/progress/stage_<name>;
             none in files before format version 3).
+        group_attrs: group path ("ode", "threshold", "map/boundary") -> its attributes, for the
+            groups (but /axes and /progress) that have any.
     """
 
     path: str
@@ -1127,6 +1144,7 @@ class StoredSweep:
     attrs: dict[str, Any]
     post_processed: bool = True
     stage_done: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    group_attrs: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
 
     def __getitem__(self, path: str) -> np.ndarray:
         """Values of a dataset, e.g. data["linear/growth_rate"]."""
@@ -1197,8 +1215,11 @@ def read_sweep(path: str | os.PathLike, *, values: bool = True) -> StoredSweep:
         progress = f["progress"]
         grid_fields = tuple(json.loads(_attr_str(progress.attrs["fields"])))
         paths = list(grid_fields)
+        group_attrs: dict[str, dict[str, Any]] = {}
 
         def visit(name, obj):
+            if isinstance(obj, h5py.Group) and name.split("/")[0] not in ("axes", "progress") and len(obj.attrs):
+                group_attrs[name] = _decode_attrs(obj.attrs)
             if (
                 isinstance(obj, h5py.Dataset)
                 and name.split("/")[0] not in ("axes", "progress")
@@ -1240,6 +1261,7 @@ def read_sweep(path: str | os.PathLike, *, values: bool = True) -> StoredSweep:
             attrs=_decode_attrs(f.attrs),
             post_processed=bool(post[0]) if post is not None else True,
             stage_done=stage_done,
+            group_attrs=group_attrs,
         )
 
 
@@ -1292,9 +1314,12 @@ def describe(path: str | os.PathLike) -> str:
         lines.append("extra dims: " + ", ".join(f"{k} ({v})" for k, v in data.extra_dims.items()))
     lines.append("analyses:")
     groups: dict[str, list[str]] = {}
+    friction: dict[str, Mapping[str, Any]] = {g: a for g, a in data.group_attrs.items() if "friction" in a}
     for p, values in data.fields.items():
         group, name = p.split("/", 1)
         attrs = data.field_attrs[p]
+        if "friction" in attrs:
+            friction.setdefault(group, attrs)  # a stage's datasets found by time integration
         units = attrs.get("units", "")
         desc = f"{name}({', '.join(data.field_dims[p])}) {values.dtype}"
         if units and units != "1":
@@ -1305,6 +1330,9 @@ def describe(path: str | os.PathLike) -> str:
         groups.setdefault(group, []).append(desc)
     for group, descs in groups.items():
         lines.append(f"  {group}:")
+        line = friction_line(friction.get(group, {}))
+        if line:
+            lines.append(f"    {line}")
         lines.extend(f"    {d}" for d in descs)
     pct = 100.0 * data.points_done / data.n_points
     lines.append(
@@ -1315,6 +1343,25 @@ def describe(path: str | os.PathLike) -> str:
         for name, done in data.stage_done.items():
             lines.append(f"  stage {name}: {int(done.sum())}/{plural(done.size, 'chunk')} written")
     return "\n".join(lines)
+
+
+def friction_line(attrs: Mapping[str, Any]) -> str | None:
+    """One line on the friction model of a group's time integration (its ``friction``
+    attribute and the stick band or sign smoothing with it), or None where it says none."""
+    model = attrs.get("friction")
+    if model is None:
+        return None
+    model = _attr_str(model)
+    if model == "stick_slip":
+        detail = f" (exact stick and slip, stick band {_fmt(float(attrs['stick_band']))} rad/s)" if "stick_band" in attrs else ""
+    elif model == "smoothed":
+        detail = (f" (tanh(v/v_s) in place of sign(v), v_s = {_fmt(float(attrs['sign_smoothing']))} rad/s)"
+                  if "sign_smoothing" in attrs else "")
+    elif model == "none":
+        detail = " (no friction element)"
+    else:
+        detail = ""
+    return f"friction: {model}{detail}"
 
 
 def completion_warning(path: str | os.PathLike) -> str | None:

@@ -17,7 +17,14 @@ import numpy as np
 from ..runtime import warn_if_unconfigured
 from .chunks import LocalChunks, chunk_values
 from .groups import whole_groups
-from .kernel import has_point_analyses, make_chunk_kernel, placeholder_chunk, result_fields, sweep_devices
+from .kernel import (
+    has_point_analyses,
+    make_chunk_kernel,
+    placeholder_chunk,
+    result_fields,
+    result_group_attrs,
+    sweep_devices,
+)
 from .spec import SweepSpec
 from .stages import compute_stage_chunk, sweep_stages
 
@@ -34,7 +41,9 @@ class SweepResult:
         grid_fields: the paths of ``fields`` laid out over the grid, in the file's order.
         field_attrs: dataset path -> attributes as the file's (units, description, fill_value, flag meanings).
         field_dims: dataset path -> dimension names (grid axes, then extra dims).
-        group_attrs: group path ("map/boundary", "threshold", "branches") -> its attributes.
+        group_attrs: group path -> its attributes, as the file's: "ode" (the friction model of
+            the time integration: friction, stick_band or sign_smoothing [rad/s]) and the
+            stages' groups ("map/boundary", "threshold", "branches").
         chunk_size: points per compiled call.
     """
 
@@ -97,7 +106,7 @@ def compute_sweep(spec: SweepSpec, *, chunk_size: int | None = None, devices: in
     out = {f.path: flat[f.path].reshape(shape + flat[f.path].shape[1:]) for f in fields}
     attrs = {f.path: f.dataset_attrs() for f in fields}
     dims = {f.path: spec.axis_names + tuple(name for name, _ in f.extra_dims) for f in fields}
-    group_attrs = {}
+    group_attrs = result_group_attrs(spec)
     for stage in sweep_stages(spec):
         stage_size = stage.size(chunk_size)
         arrays = {f.name: np.empty((stage.n_items,) + tuple(f.trailing), dtype=f.storage_dtype) for f in stage.fields}

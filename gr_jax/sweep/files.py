@@ -2,7 +2,8 @@
 
 ``file_attributes`` lays out what the root of the file says about the sweep (version, title,
 structure, the base parameter values, the preset's assumed values); ``open_sweep_file`` makes
-the file with the grid's datasets (``kernel.result_fields``) or reopens one of the same config.
+the file with the grid's datasets (``kernel.result_fields``) and the attributes of their groups
+(``kernel.result_group_attrs``: the friction model of /ode) or reopens one of the same config.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import numpy as np
 from .. import __version__
 from ..parameters import PARAMETER_NAMES, TANG_DOWELL_1986_ASSUMED
 from ..storage import SweepFile
-from .kernel import result_fields
+from .kernel import result_fields, result_group_attrs
 from .spec import SweepSpec
 
 
@@ -45,7 +46,7 @@ def open_sweep_file(spec: SweepSpec, path: str, *, overwrite: bool, chunk_size: 
     units = {a.name: a.units for a in spec.axes}
     f = SweepFile.create(path, axes=axes, axis_units=units, fields=result_fields(spec), chunk_size=chunk_size,
                          config_text=spec.text, config_hash=spec.content_hash(), attrs=file_attributes(spec),
-                         overwrite=overwrite)
+                         group_attrs=result_group_attrs(spec), overwrite=overwrite)
     return f, False
 
 

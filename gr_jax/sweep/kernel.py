@@ -45,7 +45,7 @@ from ..parameters import PARAMETER_NAMES
 from ..results import INTEGRATION, LYAPUNOV
 from ..storage import ResultField, flag_attrs
 from . import regimes
-from .spec import LYAPUNOV_DEFAULTS, SweepSpec, gear_friction, integration_options
+from .spec import LYAPUNOV_DEFAULTS, SweepSpec, gear_friction, integration_options, ode_friction
 
 DEFAULT_MAX_BRANCHES = 4
 
@@ -151,6 +151,13 @@ def result_fields(spec: SweepSpec) -> list[Field]:
         ]
     fields.append(Field("map/regime", "i1", (), "1", regimes.DESCRIPTION, -1, regimes.FLAGS))
     return fields
+
+
+def result_group_attrs(spec: SweepSpec) -> dict[str, dict]:
+    """The attributes of the grid's result groups: /ode says which friction model its time
+    integration used (``spec.friction_attributes``: friction, with stick_band or sign_smoothing
+    [rad/s])."""
+    return {"ode": ode_friction(spec)} if "ode" in spec.analyses else {}
 
 
 class _Compiled:

@@ -63,12 +63,12 @@ _MODEL_KEYS = ("preset", "blade_damper", "fuselage", "geometry", "N", "params")
 _AXIS_KEYS = ("start", "stop", "num", "spacing")
 _HB_KEYS = ("max_branches", "n_modes", "seed_amplitudes", "rtol", "atol", "max_steps")
 _ODE_KEYS = ("t_end", "window", "theta_x0", "theta_z0", "dt", "method", "rtol", "atol", "max_steps",
-             "sign_smoothing", "samples", "bound", "history", "precision")
+             "sign_smoothing", "stick_band", "samples", "bound", "history", "precision")
 #: Most grid points for which a sweep may keep time histories (each is a second integration).
 MAX_HISTORY_POINTS = 64
 _LYAPUNOV_KEYS = ("t_transient", "t_record", "dt", "renorm_interval", "n_blocks", "theta_x0", "theta_z0",
                   "sign_smoothing", "bound")
-_THRESHOLD_KEYS = ("shape", "lower", "upper", "n_bisect", "t_end", "sign_smoothing")
+_THRESHOLD_KEYS = ("shape", "lower", "upper", "n_bisect", "t_end", "sign_smoothing", "stick_band")
 _BRANCH_KEYS = ("parameter", "start_omega", "stop_omega", "start", "max_points")
 _RUN_KEYS = ("chunk_size", "max_file_size")
 DEFAULT_CHUNK_SIZE = 256
@@ -383,7 +383,7 @@ def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[st
                 ode["method"] = choice(settings["method"], ("tsit5", "dopri5", "dopri8", "rk4"), f"{path}.method")
             if "precision" in settings:
                 ode["precision"] = choice(settings["precision"], ("float64", "float32"), f"{path}.precision")
-            for key in ("t_end", "window", "dt", "rtol", "atol", "sign_smoothing", "bound"):
+            for key in ("t_end", "window", "dt", "rtol", "atol", "sign_smoothing", "stick_band", "bound"):
                 if key in settings:
                     ode[key] = number(settings[key], f"{path}.{key}", positive=True)
             if "max_steps" in settings:
@@ -403,9 +403,10 @@ def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[st
                     raise ConfigError(f"{path}.history", f"time histories are kept for at most {MAX_HISTORY_POINTS} "
                                       f"grid points, the grid has {n_points}")
             try:
-                options = integration_options(ode)
+                options = integration_options(ode, gear_friction(base, axes))
+                options.check_friction(base)
             except ValueError as err:
-                raise _option_error(err, path) from None
+                raise _friction_error(_option_error(err, path), base) from None
             if options.dt is not None:
                 _check_constant_step(options, base, axes, path)
             out[name] = ode
@@ -504,7 +505,7 @@ def _threshold_section(settings: dict, path: str, base: RotorParams, axes) -> di
     out: dict[str, Any] = {}
     if "shape" in settings:
         out["shape"] = choice(settings["shape"], ("roll", "cycle"), f"{path}.shape")
-    for key in ("lower", "upper", "t_end", "sign_smoothing"):
+    for key in ("lower", "upper", "t_end", "sign_smoothing", "stick_band"):
         if key in settings:
             out[key] = number(settings[key], f"{path}.{key}", positive=True)
     if "n_bisect" in settings:
@@ -512,6 +513,15 @@ def _threshold_section(settings: dict, path: str, base: RotorParams, axes) -> di
     lower, upper = out.get("lower", 0.05), out.get("upper", 2.0)
     if lower >= upper:
         raise ConfigError(f"{path}.upper", f"must be above lower ({lower!r}), got {upper!r}")
+    if "stick_band" in out and "sign_smoothing" in out:
+        # Checked here, not by IntegrationOptions: threshold_options lets the section's choice
+        # replace the other one of the default options.
+        raise ConfigError(f"{path}.stick_band", f"the stick band of exact friction does not apply with "
+                          f"sign_smoothing={out['sign_smoothing']!r} (tanh(v / v_s) has no stick); give one of the two")
+    try:
+        threshold_options(out, gear_friction(base, axes)).check_friction(base)
+    except ValueError as err:
+        raise _friction_error(_option_error(err, path, _THRESHOLD_KEYS), base) from None
     return out
 
 
@@ -565,12 +575,24 @@ def hb_options(settings: dict, path: str) -> dict[str, Any]:
 LYAPUNOV_DEFAULTS = {"t_transient": 100.0, "t_record": 200.0, "dt": 0.005, "renorm_interval": 0.05, "n_blocks": 10}
 
 
-def _option_error(err: ValueError, path: str) -> ConfigError:
+def _option_error(err: ValueError, path: str, keys: Sequence[str] = _ODE_KEYS) -> ConfigError:
+    """Re-home an ``IntegrationOptions`` error ('name: message') under the YAML path of its key
+    (one of ``keys``, the section's), or of the section."""
     name, _, message = str(err).partition(": ")
     yaml_name = {"n_samples": "samples"}.get(name, name)
-    if yaml_name in _ODE_KEYS:
+    if yaml_name in keys:
         return ConfigError(f"{path}.{yaml_name}", message)
     return ConfigError(path, str(err))
+
+
+def _friction_error(err: ConfigError, base: RotorParams) -> ConfigError:
+    """A sweep's words for a stick band on a rotor without friction elements: the gear's friction
+    is decided from the model and the grid together (``gear_friction``)."""
+    message = str(err)[len(err.path) + 2:]
+    if err.path.endswith(".stick_band") and message.endswith("has no friction element"):
+        names = "m_dx and m_dz are" if base.pitch else "m_dx is"
+        return ConfigError(err.path, f"{message}, and {names} 0 in model.params and on the grid")
+    return err
 
 
 def gear_friction(base: RotorParams, axes: Sequence[Axis]) -> bool:
@@ -595,6 +617,63 @@ def integration_options(ode: dict, gear: bool | None = None):
     if "max_steps" in kwargs:
         kwargs["max_steps"] = int(kwargs["max_steps"])
     return IntegrationOptions(**kwargs)
+
+
+def threshold_options(threshold: dict, gear: bool | None = None):
+    """The time-integration options of an ``analyses.threshold`` section: the default options of
+    threshold work (``analyses.thresholds.THRESHOLD_OPTIONS``) with the section's t_end and its
+    choice of friction model: stick_band (exact friction; the default's sign_smoothing dropped)
+    or sign_smoothing (the default's stick_band dropped); gear as in ``integration_options``."""
+    import dataclasses
+
+    from ..analyses.thresholds import THRESHOLD_OPTIONS
+
+    fields = {f.name: getattr(THRESHOLD_OPTIONS, f.name) for f in dataclasses.fields(THRESHOLD_OPTIONS)}
+    if "t_end" in threshold:
+        fields["t_end"] = threshold["t_end"]
+        fields["window"] = min(fields["window"], threshold["t_end"])
+    if "stick_band" in threshold:
+        fields.update(stick_band=threshold["stick_band"], sign_smoothing=None)
+    if "sign_smoothing" in threshold:
+        fields.update(sign_smoothing=threshold["sign_smoothing"], stick_band=None)
+    if gear is not None:
+        fields["gear_friction"] = gear
+    return type(THRESHOLD_OPTIONS)(**fields)
+
+
+#: The friction models a sweep's time integration may use (``friction_attributes``).
+FRICTION_MODELS = ("stick_slip", "smoothed", "none")
+
+
+def friction_attributes(options, params: RotorParams) -> dict[str, Any]:
+    """What a sweep's output says about its dry friction: ``friction`` (one of FRICTION_MODELS:
+    "stick_slip", exact stick and slip of every friction element, ``models.stick_slip``;
+    "smoothed", tanh(v / v_s) in place of sign(v); "none", the rotor has no friction element),
+    with ``stick_band`` eta [rad/s] for stick_slip and ``sign_smoothing`` v_s [rad/s] for smoothed.
+
+    options: the ``IntegrationOptions`` of the analysis (with its gear_friction decided, as
+    ``integration_options`` / ``threshold_options`` give them); params: the base rotor."""
+    from ..analyses.time_integration import DEFAULT_STICK_BAND
+    from ..models.stick_slip import friction_elements
+
+    if options.stick_slip_elements(params) is not None:
+        band = DEFAULT_STICK_BAND if options.stick_band is None else options.stick_band
+        return {"friction": "stick_slip", "stick_band": float(band)}
+    if options.sign_smoothing is not None and friction_elements(params, options.gear_friction).any:
+        return {"friction": "smoothed", "sign_smoothing": float(options.sign_smoothing)}
+    return {"friction": "none"}
+
+
+def ode_friction(spec: SweepSpec) -> dict[str, Any]:
+    """``friction_attributes`` of the sweep's analyses.ode (the attributes of its /ode group)."""
+    return friction_attributes(integration_options(spec.analyses["ode"], gear_friction(spec.base_params, spec.axes)),
+                               spec.base_params)
+
+
+def threshold_friction(spec: SweepSpec) -> dict[str, Any]:
+    """``friction_attributes`` of the sweep's analyses.threshold (its bisection's trajectories)."""
+    return friction_attributes(threshold_options(spec.analyses["threshold"], gear_friction(spec.base_params, spec.axes)),
+                               spec.base_params)
 
 
 # --------------------------------------------------------------------------------------------

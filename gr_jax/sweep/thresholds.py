@@ -8,7 +8,6 @@ combination of the grid axes but theta_x0 (C order), computed a chunk of columns
 
 from __future__ import annotations
 
-import dataclasses
 from functools import partial
 
 import jax
@@ -19,20 +18,18 @@ from ..analyses import thresholds as th
 from ..parameters import PARAMETER_NAMES
 from ..results import THRESHOLD
 from ..storage import StageField
-from .spec import SweepSpec
+from .spec import SweepSpec, gear_friction, threshold_friction, threshold_options
 from .stages import Stage, stage_chunk_size
 
+#: Keys of analyses.threshold that set the integration options (``spec.threshold_options``),
+#: not the search's ``ThresholdOptions``.
+_INTEGRATION_KEYS = ("t_end", "sign_smoothing", "stick_band")
 
-def _options(settings: dict):
-    """The time-integration options of the bisection, with the sweep's t_end and sign_smoothing."""
-    options = th.THRESHOLD_OPTIONS
-    replace = {k: settings[k] for k in ("t_end", "sign_smoothing") if k in settings}
-    if replace:
-        fields = {f.name: getattr(options, f.name) for f in dataclasses.fields(options)}
-        fields.update(replace)
-        fields["window"] = min(fields["window"], fields["t_end"])
-        options = type(options)(**fields)
-    return options
+
+def _options(spec: SweepSpec):
+    """The time-integration options of the bisection: the threshold defaults with the sweep's
+    t_end and friction model, the gear's friction decided for the whole grid as in the kernel."""
+    return threshold_options(spec.analyses["threshold"], gear_friction(spec.base_params, spec.axes))
 
 
 def threshold_chunk(spec: SweepSpec, values: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -45,7 +42,7 @@ def threshold_chunk(spec: SweepSpec, values: dict[str, np.ndarray]) -> dict[str,
     with the amplitude of the unstable cycle that the bracket's trajectories shadow), and the
     harmonic-balance threshold cycle; ``hb_applies`` where the two cycles agree within 10 %.
     """
-    settings = {k: v for k, v in spec.analyses["threshold"].items() if k not in ("t_end", "sign_smoothing")}
+    settings = {k: v for k, v in spec.analyses["threshold"].items() if k not in _INTEGRATION_KEYS}
     n = len(next(iter(values.values())))
     params_names = [name for name in values if name in PARAMETER_NAMES]
     base = spec.base_params
@@ -55,7 +52,7 @@ def threshold_chunk(spec: SweepSpec, values: dict[str, np.ndarray]) -> dict[str,
     else:
         batch = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), base)
     Omega = jnp.asarray(values["Omega"])
-    options = _options(spec.analyses["threshold"])
+    options = _options(spec)
     hb = th.hb_threshold(batch, Omega)
     # 26 halvings narrow the bracket to ~1e-8 of the range: the trajectories from its two ends
     # then shadow the unstable cycle long enough to measure its amplitude (edge=True).
@@ -76,6 +73,10 @@ def threshold_chunk(spec: SweepSpec, values: dict[str, np.ndarray]) -> dict[str,
     }
 
 
+#: The threshold datasets that time integration finds (the others: its outcome code and harmonic balance).
+INTEGRATED = ("threshold", "lower", "upper", "cycle_amplitude")
+
+
 def threshold_stage(spec: SweepSpec) -> Stage:
     """The stage /threshold of ``spec``: dims the grid axes but theta_x0."""
     columns = [a for a in spec.axes if a.name != "theta_x0"]
@@ -93,6 +94,11 @@ def threshold_stage(spec: SweepSpec) -> Stage:
         "hb_threshold": ("f8", {"units": "rad", "description": "roll amplitude of the harmonic-balance threshold (unstable) limit cycle"}),
         "hb_applies": ("u1", {"units": "1", "description": "1 where the time-domain unstable cycle is within 10 % of the harmonic-balance one"}),
     }
+    # The datasets found by time integration say which friction model it used (the group's own
+    # attributes are the stage's: its disturbance shape).
+    friction = threshold_friction(spec)
+    for name in INTEGRATED:
+        described[name][1].update(friction)
     fields = tuple(StageField(name, dtype, dims, (), attrs) for name, (dtype, attrs) in described.items())
     n_items = int(np.prod([len(v) for v in items.values()]))
     return Stage("threshold", "threshold", items, fields, partial(threshold_chunk, spec),
