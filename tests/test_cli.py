@@ -263,3 +263,33 @@ def test_figures_only_runs_the_named_sweep(tmp_path, capsys):
 def test_figures_with_no_figure_sweeps_exits_2(tmp_path, capsys):
     assert cli.main(["figures", "--sweeps", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
     assert "no figure sweeps" in one_line(capsys.readouterr().err)
+
+
+@pytest.mark.parametrize("model, ode, line", [
+    ({"blade_damper": "dry_friction", "params": {"m_db": 0.02}}, {},
+     "friction: stick_slip (exact stick and slip, stick band 1e-06 rad/s)"),
+    ({"blade_damper": "dry_friction", "params": {"m_db": 0.02}}, {"stick_band": 1e-5},
+     "friction: stick_slip (exact stick and slip, stick band 1e-05 rad/s)"),
+    ({"blade_damper": "hydraulic_dry", "params": {"m_db": 0.02}}, {"sign_smoothing": 0.01},
+     "friction: smoothed (tanh(v/v_s) in place of sign(v), v_s = 0.01 rad/s)"),
+    ({"blade_damper": "viscous", "params": {"m_dx": 0.02}}, {}, "friction: stick_slip (exact stick and slip, stick band 1e-06 rad/s)"),
+    ({"blade_damper": "hydraulic"}, {}, "friction: none (no friction element)"),
+    ({"blade_damper": "hydraulic"}, {"sign_smoothing": 0.01}, "friction: none (no friction element)"),
+], ids=["exact", "stick-band", "smoothed", "gear", "none", "none-smoothing-unused"])
+def test_info_says_which_friction_model_the_ode_used(tmp_path, capsys, model, ode, line):
+    """The /ode group of a new sweep file names its friction model (written at creation, so no
+    chunk needs to run for this), and gr-jax info prints it once, under ode."""
+    from gr_jax.sweep.files import open_sweep_file
+    from gr_jax.sweep.spec import sweep_spec
+
+    spec = sweep_spec(model, {"Omega": [1.78]}, {"ode": ode})
+    path = str(tmp_path / "f.h5")
+    sweep_file, resumed = open_sweep_file(spec, path, overwrite=False, chunk_size=1)
+    sweep_file.close()
+    assert not resumed
+    with h5py.File(path, "r") as f:
+        assert f["ode"].attrs["friction"] in ("stick_slip", "smoothed", "none")
+    assert cli.main(["info", path]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[lines.index("  ode:") + 1] == f"    {line}"
+    assert sum(text.strip().startswith("friction:") for text in lines) == 1

@@ -734,7 +734,7 @@ def test_group_attrs_are_written_at_creation_read_back_and_described(tmp_path):
     lines = describe(path).splitlines()
     at = lines.index("  ode:")
     assert lines[at + 1] == "    friction: stick_slip (exact stick and slip, stick band 1e-06 rad/s)"
-    assert sum("friction" in line for line in lines) == 1
+    assert sum(line.strip().startswith("friction:") for line in lines) == 1
 
 
 @pytest.mark.parametrize("attrs, line", [
@@ -759,7 +759,7 @@ def test_files_without_group_attrs_read_and_describe_as_before(tmp_path):
     stored = read_sweep(path)
     assert stored.group_attrs == {}
     text = describe(path)
-    assert "friction" not in text and text.endswith("(100.0%), complete")
+    assert "friction:" not in text and text.endswith("(100.0%), complete")
 
 
 def test_group_attrs_need_a_result_group(tmp_path):
