@@ -293,3 +293,16 @@ def test_info_says_which_friction_model_the_ode_used(tmp_path, capsys, model, od
     lines = capsys.readouterr().out.splitlines()
     assert lines[lines.index("  ode:") + 1] == f"    {line}"
     assert sum(text.strip().startswith("friction:") for text in lines) == 1
+
+
+def test_info_says_which_friction_model_the_lyapunov_exponents_used(tmp_path, capsys):
+    from gr_jax.sweep.files import open_sweep_file
+    from gr_jax.sweep.spec import sweep_spec
+
+    spec = sweep_spec({"blade_damper": "dry_friction", "params": {"m_db": 0.02}}, {"Omega": [1.78]},
+                      {"lyapunov": {"sign_smoothing": 0.01}})
+    path = str(tmp_path / "f.h5")
+    open_sweep_file(spec, path, overwrite=False, chunk_size=1)[0].close()
+    assert cli.main(["info", path]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[lines.index("  lyapunov:") + 1] == "    friction: smoothed (tanh(v/v_s) in place of sign(v), v_s = 0.01 rad/s)"

@@ -10,7 +10,7 @@ reaches t_end (status settled, growing or decaying) has finite amplitudes. Leavi
 bound (unbounded) is a legitimate outcome inside the band for the laws that cannot bound the
 linear instability (viscous, gear friction).
 
-The damper laws, with the coefficients (each a value the README and docs use for that law):
+The damper laws, with their coefficients (values of the order the docs and tests use for each law):
 
 - blade viscous: n_b only; the gear without its hydraulic damper (m_hx = m_hz = 0), so the rotor
   is linear;
@@ -37,8 +37,11 @@ band, that of the viscous coefficients n_b, n_x (n_z): 1.1083-2.6273 Hz with the
 sign of the growth rate on either side of the upper edge). Inside: 1.78 Hz, the paper's speed,
 well inside both bands (growth rate 0.15 / 0.20 Hz). At the edge: the upper edge, where the
 growth rate is zero and a linear rotor neither grows nor decays (the slowest settling of all,
-and the fastest rotor of the band). Outside: 0.5 Hz above the upper edge, linearly stable
-(the rotor decays to rest, where friction elements stick).
+and the fastest rotor of the band). Outside: 0.5 Hz above the upper edge, where rest is linearly
+stable and every law stays bounded (status settled or decaying). Most decay to rest or to the
+stuck rotor's ~1e-3 rad 1/rev response; gear friction alone (no gear hydraulic) settles on a
+0.158 rad cycle at lambda = 1.62 Hz in roll (the same to 1e-3 with rtol 1e-10, with
+sign_smoothing 1e-3 and with rk4 at dt = 0.002 s: the model's, not the integrator's).
 """
 
 from __future__ import annotations

@@ -636,3 +636,15 @@ def test_friction_options_that_apply_pass(model, grid, analyses):
     spec = parse_spec(_sweep(model=model, grid=grid, analyses=analyses))
     for name, settings in yaml.safe_load(analyses).items():
         assert spec.analyses[name] == settings
+
+
+@pytest.mark.parametrize("model, grid", [
+    (DRY, "{Omega: [1.78]}"),
+    ("{blade_damper: viscous}", "{Omega: [1.78], m_dx: [0.0, 0.02]}"),
+], ids=["blade", "gear-axis"])
+def test_lyapunov_of_a_friction_rotor_needs_sign_smoothing(model, grid):
+    err = _error(_sweep(model=model, grid=grid, analyses="{lyapunov: {}}"))
+    assert err.path == "analyses.lyapunov.sign_smoothing" and "needs a smoothed sign" in str(err), str(err)
+    spec = parse_spec(_sweep(model=model, grid=grid, analyses="{lyapunov: {sign_smoothing: 0.01}}"))
+    assert spec.analyses["lyapunov"] == {"sign_smoothing": 0.01}
+    parse_spec(_sweep(model=HYDRAULIC, grid="{Omega: [1.78]}", analyses="{lyapunov: {}}"))

@@ -18,9 +18,10 @@ Layout (the names are a contract with users):
     as ``uint8``. Each result group also holds soft links ``/<analysis>/<axis> -> /axes/<axis>``
     (see ``_link_scales`` for why). Integer codes carry CF ``flag_values`` and ``flag_meanings``
     (see ``flag_attrs``). A result group may carry attributes of its own, given at creation
-    (``group_attrs``): a sweep's ``/ode`` says which friction model its time integration used,
-    ``friction`` = ``stick_slip`` (with ``stick_band`` [rad/s]), ``smoothed`` (with
-    ``sign_smoothing`` [rad/s]) or ``none``; files written before these attributes have none.
+    (``group_attrs``): a sweep's ``/ode`` and ``/lyapunov`` say which friction model their time
+    integration used, ``friction`` = ``stick_slip`` (with ``stick_band`` [rad/s]), ``smoothed``
+    (with ``sign_smoothing`` [rad/s]) or ``none``; files written before these attributes have
+    none. (The time-integrated datasets of ``/threshold`` carry the same attributes.)
 ``/map/boundary``, ``/threshold``, ``/branches``
     Stage datasets (``SweepFile.begin_stage``): over the work items of a stage after the grid
     (values of an axis, columns of several), allocated when the stage begins and written chunk

@@ -45,7 +45,7 @@ from ..parameters import PARAMETER_NAMES
 from ..results import INTEGRATION, LYAPUNOV
 from ..storage import ResultField, flag_attrs
 from . import regimes
-from .spec import LYAPUNOV_DEFAULTS, SweepSpec, gear_friction, integration_options, ode_friction
+from .spec import LYAPUNOV_DEFAULTS, SweepSpec, gear_friction, integration_options, lyapunov_friction, ode_friction
 
 DEFAULT_MAX_BRANCHES = 4
 
@@ -154,10 +154,15 @@ def result_fields(spec: SweepSpec) -> list[Field]:
 
 
 def result_group_attrs(spec: SweepSpec) -> dict[str, dict]:
-    """The attributes of the grid's result groups: /ode says which friction model its time
-    integration used (``spec.friction_attributes``: friction, with stick_band or sign_smoothing
-    [rad/s])."""
-    return {"ode": ode_friction(spec)} if "ode" in spec.analyses else {}
+    """The attributes of the grid's result groups: /ode and /lyapunov say which friction model
+    their time integration used (``spec.friction_attributes``: friction, with stick_band or
+    sign_smoothing [rad/s])."""
+    attrs = {}
+    if "ode" in spec.analyses:
+        attrs["ode"] = ode_friction(spec)
+    if "lyapunov" in spec.analyses:
+        attrs["lyapunov"] = lyapunov_friction(spec)
+    return attrs
 
 
 class _Compiled:

@@ -370,6 +370,7 @@ def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[st
             out[name] = hb_options(settings, path)
         elif name == "lyapunov":
             out[name] = _lyapunov_section(settings, path, base, names)
+            _check_lyapunov_friction(out[name], path, base, axes)
         elif name == "threshold":
             out[name] = _threshold_section(settings, path, base, axes)
         elif name == "branches":
@@ -494,6 +495,17 @@ def _lyapunov_section(settings: dict, path: str, base: RotorParams, grid_names: 
         raise ConfigError(f"{path}.n_blocks", f"t_record / renorm_interval must split into {full['n_blocks']} "
                           f"equal blocks, got {full['t_record']!r} / {full['renorm_interval']!r}")
     return out
+
+
+def _check_lyapunov_friction(lyapunov: dict, path: str, base: RotorParams, axes) -> None:
+    """The Lyapunov exponent of a rotor with dry friction (blade or gear, anywhere on the grid)
+    needs a smoothed sign: the tangent equations do not linearise stick and slip."""
+    from ..models.stick_slip import friction_elements
+
+    if "sign_smoothing" not in lyapunov and friction_elements(base, gear_friction(base, axes)).any:
+        raise ConfigError(f"{path}.sign_smoothing", "the Lyapunov exponent of a rotor with dry friction needs a "
+                          "smoothed sign (the tangent of stick and slip is not linearised); give sign_smoothing, "
+                          "e.g. 0.01 rad/s")
 
 
 def _threshold_section(settings: dict, path: str, base: RotorParams, axes) -> dict:
@@ -668,6 +680,17 @@ def ode_friction(spec: SweepSpec) -> dict[str, Any]:
     """``friction_attributes`` of the sweep's analyses.ode (the attributes of its /ode group)."""
     return friction_attributes(integration_options(spec.analyses["ode"], gear_friction(spec.base_params, spec.axes)),
                                spec.base_params)
+
+
+def lyapunov_friction(spec: SweepSpec) -> dict[str, Any]:
+    """The friction model of the sweep's analyses.lyapunov (the attributes of its /lyapunov
+    group): "smoothed" with its sign_smoothing [rad/s] where the rotor has a friction element
+    (validation requires the smoothing there), else "none"."""
+    from ..models.stick_slip import friction_elements
+
+    if friction_elements(spec.base_params, gear_friction(spec.base_params, spec.axes)).any:
+        return {"friction": "smoothed", "sign_smoothing": float(spec.analyses["lyapunov"]["sign_smoothing"])}
+    return {"friction": "none"}
 
 
 def threshold_friction(spec: SweepSpec) -> dict[str, Any]:
