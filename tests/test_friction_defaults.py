@@ -27,8 +27,11 @@ and gear hydraulic have the same structure (they differ in m_hx, m_hz only), so 
 batch and one compilation: 36 compiled calls for the 42 combinations, each one vmapped solve of
 the three rotor speeds (and of the two laws where batched).
 
-Four of the 36 calls fail today, none through friction: quadratic geometry's mass matrix turns
-singular at a finite lag (``SINGULAR_QUADRATIC`` below); they are strict expected failures.
+Quadratic geometry's mass matrix turns singular at a finite lag (its roll entry
+1 - (2 eps1 eps2 / N) sum_k R_k^2 with R_k = sin psi_k + cos psi_k xi~_k / kappa reaches zero at a
+physical lag of ~1.8 rad): a rotor without a gear hydraulic damper reaches it inside the band,
+and the integration stops it there as unbounded (``mass_matrix_degenerate``) instead of spending
+max_steps on diverging accelerations.
 
 Rotor speeds. The linear analysis linearises about rest, where the hydraulic laws have zero
 slope and dry friction has no linearisation (``analyses.linear``), so every law has the same
@@ -113,23 +116,7 @@ def test_the_speeds_are_inside_at_the_edge_and_outside_the_linear_band():
         assert inside > 0.1 and below > 0 and abs(on) < 1e-5 and above < 0 and outside < 0, fuselage
 
 
-#: Known failures, not of friction: quadratic geometry's mass matrix turns singular at a finite
-#: lag. Its roll entry is D = 1 - (2 eps1 eps2 / N) sum_k R_k^2 with R_k = sin psi_k + cos psi_k
-#: xi~_k / kappa growing without bound with the lag (docs/model.md section 3), so D = 0 at
-#: sum_k R_k^2 = N / (2 eps1 eps2) = 6.1 for the preset. A rotor whose lags grow to ~1.5-2 rad
-#: (no gear hydraulic damper, inside the band; with gear friction also at its edge in roll)
-#: reaches it long before the 100 rad bound: the accelerations diverge, the adaptive step
-#: collapses and the solve spends max_steps (status solver_failure; measured D = 2e-3 to 2e-2 at
-#: t_final, theta_x 0.7-18 rad). Time integration should stop such a trajectory as unbounded
-#: (or say the geometry broke down) instead. Strict: a fix makes these pass and the marks go.
-SINGULAR_QUADRATIC = pytest.mark.xfail(
-    strict=True, raises=AssertionError,
-    reason="quadratic geometry: the fuselage mass matrix turns singular at a finite lag (D -> 0 "
-           "before the bound); time integration reports solver_failure after max_steps")
-KNOWN_FAILURES = {("viscous", "roll", "quadratic"), ("viscous", "roll_pitch", "quadratic"),
-                  ("gear_friction", "roll", "quadratic"), ("gear_friction", "roll_pitch", "quadratic")}
-COMBINATIONS = [pytest.param(structure, fuselage, geometry, id=f"{structure}-{fuselage}-{geometry}",
-                             marks=[SINGULAR_QUADRATIC] if (structure, fuselage, geometry) in KNOWN_FAILURES else [])
+COMBINATIONS = [pytest.param(structure, fuselage, geometry, id=f"{structure}-{fuselage}-{geometry}")
                 for structure in STRUCTURES for fuselage in ("roll", "roll_pitch") for geometry in GEOMETRIES]
 
 

@@ -55,6 +55,7 @@ from ..models.equations_of_motion import (
     blade_azimuth_terms,
     blade_terms,
     fuselage_accelerations,
+    mass_matrix_degenerate,
     split_state,
 )
 from ..models.stick_slip import StickSlip, element_rates, held_flags, held_rates, stick_slip_accelerations
@@ -346,10 +347,14 @@ def solve_batch(params: RotorParams, Omega_rad, y0, ts, t_end, dt, bound, sign_s
             y_next = capture_sticking(stages, pred, y, y_next, sin_cos_next)
         return y_next, k1, k4, sin_cos_next
 
-    def check(m, y_next, escape: _Escape) -> _Escape:
+    def check(m, y_next, sin_cos, escape: _Escape) -> _Escape:
         inside = jnp.abs(y_next[0]) <= bound
         for q in y_next[1:nq]:
             inside = inside & (jnp.abs(q) <= bound)
+        if params.geometry != "linear":
+            # The lags' geometry can make the mass matrix singular: that stops a trajectory too.
+            sin_psi, cos_psi = blade_azimuth_terms(*sin_cos, params.N)
+            inside = inside & ~mass_matrix_degenerate(params, sin_psi, cos_psi, list(y_next[:params.N]))
         first = ~inside & ~escape.escaped  # ~(|q| <= bound) is also True for NaN
         return _Escape(
             escaped=escape.escaped | ~inside,
@@ -364,7 +369,7 @@ def solve_batch(params: RotorParams, Omega_rad, y0, ts, t_end, dt, bound, sign_s
     def step_and_sample(carry):
         m, y, sin_cos, escape, j, samples = carry
         y_next, k1, k4, sin_cos = step(m, y, sin_cos)
-        escape = check(m, y_next, escape)
+        escape = check(m, y_next, sin_cos, escape)
         t0, t1 = time(m), time(m + 1)
 
         def write(inner):
@@ -400,7 +405,7 @@ def solve_batch(params: RotorParams, Omega_rad, y0, ts, t_end, dt, bound, sign_s
     def step_only(carry):
         m, y, sin_cos, escape, j, samples = carry
         y_next, _, _, sin_cos = step(m, y, sin_cos)
-        return m + 1, y_next, sin_cos, check(m, y_next, escape), j, samples
+        return m + 1, y_next, sin_cos, check(m, y_next, sin_cos, escape), j, samples
 
     # Up to the step that holds the first sample, no sampling; then step and sample.
     carry = lax.while_loop(lambda c: going(c) & (time(c[0] + 1) < ts[0]), step_only, carry)

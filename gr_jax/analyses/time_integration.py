@@ -23,8 +23,10 @@ Status codes (``SimulationSummary.status``; ``results.INTEGRATION``):
     2 DECAYING        integrated to t_end; second-half amplitude < (1 - growth_tolerance) x the
                       first half and above rest_amplitude (still decaying to rest or to a
                       smaller cycle: the window was not yet steady).
-    3 UNBOUNDED       a lag or fuselage angle exceeded ``bound``; the solve was terminated by a
-                      diffrax Event at t_final < t_end. Window results are NaN.
+    3 UNBOUNDED       a lag or fuselage angle exceeded ``bound``, or (quadratic and exact
+                      geometry) the lags grew so large that the mass matrix became singular
+                      (``equations_of_motion.mass_matrix_degenerate``); the solve was
+                      terminated at t_final < t_end. Window results are NaN.
     4 SOLVER_FAILURE  diffrax did not succeed (max_steps reached, step size collapsed).
     5 NAN             a non-finite input (parameter, rotor speed, disturbance) or a non-finite
                       state. Non-finite inputs are replaced by harmless values before the solve,
@@ -57,7 +59,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..batching import given_arguments, map_batch, start_arguments
-from ..models.equations_of_motion import initial_state, rotating_frame_rhs, state_size
+from ..models.equations_of_motion import initial_state, mass_matrix_degenerate, rotating_frame_rhs, state_size
 from ..models.stick_slip import FrictionElements, StickSlip, friction_elements, stick_slip_rhs
 from ..parameters import PARAMETER_NAMES, RotorParams, in_seconds
 from . import rk4 as _rk4
@@ -442,7 +444,13 @@ def _solve(params: RotorParams, Omega, y0, ts, t_end, numbers, static, save_rate
 
     def escaped(t, y, args, **kwargs):
         # ~(x <= bound) is also True for NaN: a non-finite accepted state stops the solve too.
-        return jnp.logical_not(jnp.max(jnp.abs(y[:nq])) <= numbers["bound"])
+        out = jnp.logical_not(jnp.max(jnp.abs(y[:nq])) <= numbers["bound"])
+        if params.geometry != "linear":
+            p, Omega_rad = args
+            N = params.N
+            psi = Omega_rad * t + 2.0 * jnp.pi * jnp.arange(N) / N
+            out = out | mass_matrix_degenerate(p, jnp.sin(psi), jnp.cos(psi), y[:N])
+        return out
 
     if adaptive:
         controller = diffrax.PIDController(rtol=numbers["rtol"], atol=numbers["atol"], pcoeff=0.3, icoeff=0.4)

@@ -224,6 +224,31 @@ def solve_fuselage(system: FuselageSystem):
     return (b1 * a22 - a12 * b2) / det, (a11 * b2 - a21 * b1) / det
 
 
+#: The fraction of its value at rest below which the fuselage rows' determinant counts as
+#: singular (``mass_matrix_degenerate``): the blades' inertia coupling has grown a hundredfold.
+MASS_MATRIX_FLOOR = 0.01
+
+
+def mass_matrix_degenerate(params: RotorParams, sin_psi, cos_psi, xi):
+    """True where the lags make the fuselage rows singular: their determinant (``fuselage_system``
+    with every blade free) below ``MASS_MATRIX_FLOOR`` of its value at rest (1 - eps1 eps2)
+    (1 - eps1 eps3). Only the lag-displaced geometries can get there -- quadratic geometry at a
+    physical lag of about sqrt(1 / (eps1 eps2) - 1) rad (1.8 rad for the preset), far outside the
+    expansion's range; linear geometry's rows are validated regular -- so this is False for
+    linear geometry. Blade values in either container of ``blade_terms``.
+    """
+    if params.geometry == "linear":
+        return False
+    zero = (lambda v: [jnp.zeros_like(x) for x in v]) if _is_sequence(xi) else jnp.zeros_like
+    terms = blade_terms(params, sin_psi, cos_psi, xi, zero(xi), jnp.zeros(()))
+    a11, a12, a21, a22, _, _ = fuselage_system(params, terms, 0.0, 0.0 if params.pitch else None)
+    rest = 1.0 - params.eps1 * params.eps2
+    if not params.pitch:
+        return a11 < MASS_MATRIX_FLOOR * rest
+    rest = rest * (1.0 - params.eps1 * params.eps3)
+    return a11 * a22 - a12 * a21 < MASS_MATRIX_FLOOR * rest
+
+
 def fuselage_accelerations(params: RotorParams, terms: BladeTerms, th_x, thd_x, th_z=None, thd_z=None,
                            sign_smoothing=None):
     """(theta_x'', theta_z'') [rad/s^2] from the blade terms: the closed-form 1 x 1 (roll) or 2 x 2 solve.
