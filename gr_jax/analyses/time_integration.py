@@ -254,6 +254,9 @@ class SimulationSummary(NamedTuple):
     sign_smoothing: the width v_s of tanh(v / v_s) used [rad/s]; 0 for exact friction.
     stick_band: the stick band eta of exact friction [rad/s]; 0 where no element sticks and slips
         (a smoothed sign, or a rotor without friction elements).
+    lag_motion: (N,) half the peak-to-peak scaled lag xi~_k over the window [rad]: the blade's
+        oscillation about its mean, 0 for a blade held by friction throughout (whose lag
+        amplitude is then its stuck offset).
     """
 
     status: jax.Array
@@ -269,6 +272,7 @@ class SimulationSummary(NamedTuple):
     num_steps: jax.Array
     sign_smoothing: jax.Array
     stick_band: jax.Array
+    lag_motion: jax.Array = None
 
 
 class TimeHistory(NamedTuple):
@@ -378,6 +382,7 @@ def _window_summary(ts, ys, params: RotorParams, rest_amplitude, growth_toleranc
         lag_amplitude=lag,
         lag_amplitude_deg=jnp.degrees(lag / params.kappa),
         lam=lam, blade_frequency=f_blade, inter_blade_phase=phase, growth_ratio=ratio,
+        lag_motion=0.5 * (jnp.max(xi, axis=-1) - jnp.min(xi, axis=-1)),
     ), trend
 
 

@@ -13,7 +13,9 @@ Rules, first match wins:
    rest state held by friction or a limit cycle.
 3. With time integration, what happened from the point's disturbance: unbounded (left the
    bound, or still growing at t_end), limit_cycle (settled with a non-zero amplitude) or stable
-   (at rest, or decaying). A basin map over theta_x0 shows the disturbance dependence itself.
+   (at rest, decaying, or held by friction: every blade stuck through the final window, where
+   the fuselage keeps only the forced 1/rev response of the unequal stuck lags, ~1e-3 rad). A
+   basin map over theta_x0 shows the disturbance dependence itself.
 4. Without it: stable (linearly stable, no limit cycle), limit_cycle (a limit cycle found) or
    unbounded (linearly unstable and no limit cycle: nothing bounds the growth).
 
@@ -35,7 +37,8 @@ NAMES = ("stable", "limit_cycle", "unbounded", "disturbance_dependent", "failed"
 FLAGS = tuple(enumerate(NAMES))
 DESCRIPTION = ("regime of the point: " + ", ".join(f"{i} {n}" for i, n in FLAGS)
                + " (-1: not computed); rules in gr_jax.sweep.regimes")
-#: A time-integration amplitude below this [rad] is at rest.
+#: A time-integration amplitude below this [rad] is at rest; so is a rotor whose blades' lag
+#: oscillation (``SimulationSummary.lag_motion``, 0 for a stuck blade) is below it.
 REST_AMPLITUDE = 1e-4
 
 
@@ -50,6 +53,8 @@ def classify(linear=None, hb=None, ode=None):
     if ode is not None:
         status = ode.status
         at_rest = ode.theta_x_amplitude < REST_AMPLITUDE
+        if ode.lag_motion is not None:
+            at_rest = at_rest | (jnp.max(ode.lag_motion, axis=-1) < REST_AMPLITUDE)
         code = jnp.where((status == INTEGRATION.settled) & at_rest, STABLE, code)
         code = jnp.where(status == INTEGRATION.decaying, STABLE, code)
         code = jnp.where((status == INTEGRATION.settled) & ~at_rest, LIMIT_CYCLE, code)
