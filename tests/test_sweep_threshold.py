@@ -104,6 +104,8 @@ def test_the_dry_friction_basin_sweep_with_exact_friction(tmp_path, capsys):
     np.testing.assert_allclose(lam[2:], hb_lam[large_cycle], atol=1 / 128)
     # Harmonic balance's threshold cycle (the unstable one) lies in the bracket too.
     assert 0.2 < np.nanmin(hb_amp) < 0.3, hb_amp
+    # The map shows the threshold: held by friction (stable) below it, the large cycle above.
+    np.testing.assert_array_equal(data["map/regime"][0], [STABLE, STABLE, LIMIT_CYCLE, LIMIT_CYCLE, LIMIT_CYCLE])
     # The file, compute_sweep and gr-jax info say which friction model was used.
     assert data.group_attrs["ode"] == {"friction": "stick_slip", "stick_band": 1e-6}
     assert compute_sweep(load_spec(str(config))).group_attrs["ode"] == data.group_attrs["ode"]
