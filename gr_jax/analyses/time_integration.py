@@ -35,6 +35,13 @@ Status codes (``SimulationSummary.status``; ``results.INTEGRATION``):
 Runtime failures never raise (diffrax ``throw=False``): under vmap, one bad element does not
 stop a sweep.
 
+Dry friction (blade ``dry_friction`` / ``hydraulic_dry``, gear m_dx / m_dz) is exact by default:
+the elements stick and slip (``models.stick_slip``, Leine's switch model with the stick band
+``stick_band``); the adaptive methods locate each stick by error control, ``rk4`` captures it at
+the end of the step in which the rate changes sign, and the constant-step diffrax methods are
+refused with it (they step across the band). ``sign_smoothing`` replaces sign(v) by tanh(v / v_s)
+instead. ``SimulationSummary.stick_band`` and ``sign_smoothing`` say which was used.
+
 Integrators: the adaptive methods and constant-step tsit5 / dopri5 / dopri8 are diffrax's;
 constant-step ``rk4`` is ``analyses.rk4`` (gr_jax's one RK4 core, which the Lyapunov exponents
 step with too), the same scheme, time grid and interpolation as a diffrax RK4 solve, written to

@@ -16,11 +16,12 @@ lambda enters its row of the equations of motion as -lambda (as m_db sign(v) doe
 This is the switch model of Leine, van Campen, de Kraker and van den Steen (1998), "Stick-slip
 vibrations induced by alternate friction models", Nonlinear Dynamics 16, 41-54, extended to
 several coupled elements: the elements in the band form a small linear complementarity problem
-(which of them can be held together), solved here by releasing, one at a time, the held
-element whose holding moment exceeds its limit by the most, and solving again (at most one
-round per element, unrolled). The right-hand side is discontinuous only where a slipping
+(which of them can be held together), solved by principal pivoting
+(``stick_slip_accelerations``). The right-hand side is discontinuous only where a slipping
 element enters the band (its moment jumps from kinetic to holding, as the physical one does at
-v = 0); break-away is continuous (the holding moment equals the limit there).
+v = 0); break-away is continuous (the holding moment equals the limit there). An adaptive
+integrator locates each such jump by its error control; the constant-step RK4 of
+``analyses.rk4`` captures a stick at the end of the step in which the rate changes sign.
 
 Everything is elementwise on the state's components (``equations_of_motion``'s component form,
 with the blade values as lists of N arrays): under ``jax.vmap`` each trajectory of a batch is in
