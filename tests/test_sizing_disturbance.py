@@ -1,22 +1,30 @@
-"""Differentiable roll-disturbance threshold (gr_jax.sizing.disturbance).
+"""Differentiable roll-disturbance threshold (gr_jax.sizing.disturbance) and its exact check.
 
 The rotor: the preset with dry friction in the blades (sigma = 0, gear m_hx = 0.5), m_db = 0.025,
 at the paper's 1.78 Hz, with ``DISTURBANCE_OPTIONS`` (Tsit5, constant dt = 0.01 s, horizon
-T = 40 s). One compiled value-and-gradient kernel (scalar omega, differentiable in m_db, m_hx,
-omega, lower and upper) serves the gradient, agreement and no-bracket tests; the vmap test
-compiles the batched search once more.
+T = 40 s, smoothed sign v_s = 0.01 rad/s: the gradient surrogate). One compiled value-and-gradient
+kernel (scalar omega, differentiable in m_db, m_hx, omega, lower and upper) serves the gradient,
+agreement and no-bracket tests; the vmap test compiles the batched search once more. The exact
+model (stick-slip friction, ``sizing.checks.exact_threshold_check``) judges the optimum of
+``sweeps/size_mdb_disturbance.yaml`` before and after the sizing run's correction on it (the
+optimiser itself is not run here); its bisection kernel (one column) is the one of
+tests/test_thresholds.py's range tests.
 """
 
 from __future__ import annotations
 
+import h5py
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from gr_jax.analyses import thresholds as th
+from gr_jax.analyses import time_integration as ti
 from gr_jax.parameters import tang_dowell_1986
+from gr_jax.sizing import checks, driver
 from gr_jax.sizing import disturbance as dist
+from gr_jax.storage.sizing_file import read_sizing_file, write_sizing_file
 
 OMEGA = 1.78
 M_DB = 0.025
@@ -67,12 +75,15 @@ def test_gradient_matches_central_differences(center):
 
 
 def test_agrees_with_the_adaptive_bisection(center):
-    # The independent estimate: bisection on adaptive (rtol 1e-8) integration over 100 s with the
-    # outcome rule; these arguments are those of tests/test_thresholds.py, so the suite compiles
-    # that kernel once. Bracket width 5.5e-8 relative; measured 0.32036127.
+    # The independent estimate on the same (smoothed-sign) model: bisection on adaptive (rtol
+    # 1e-8) integration over 100 s with the outcome rule; these arguments are those of
+    # tests/test_thresholds.py, so the suite compiles that kernel once. Bracket width 5.5e-8
+    # relative; measured 0.32036127. (The exact friction model is further off, +1.3 % here: the
+    # tests below.)
     hb = th.hb_threshold(ROTOR, OMEGA)
-    r = th.disturbance_threshold(ROTOR, OMEGA, options=th.ThresholdOptions(lower=0.2, upper=0.5, n_bisect=24, shape="roll",
-                                 edge=True), hb_result=hb)
+    options = th.ThresholdOptions(lower=0.2, upper=0.5, n_bisect=24, shape="roll", edge=True,
+                                  integration=th.SMOOTHED_THRESHOLD_OPTIONS)
+    r = th.disturbance_threshold(ROTOR, OMEGA, options=options, hb_result=hb)
     assert int(r.status) == th.THRESHOLD_FOUND
     # The constant step dt = 0.01 s is the dominant difference: a_T moves by -4.3e-5 relative from
     # dt = 0.01 to 0.0025 here, and dt = 0.0025 agrees with the bisection to 1e-7; the horizon
@@ -116,8 +127,6 @@ def test_no_bracket_gives_the_range_end_and_zero_gradients():
 
 
 def test_options_and_inputs_are_checked():
-    from gr_jax.analyses import time_integration as ti
-
     with pytest.raises(ValueError, match="constant step"):
         dist.roll_disturbance_threshold(ROTOR, OMEGA, options=ti.IntegrationOptions(sign_smoothing=0.01))
     with pytest.raises(ValueError, match="smoothed sign"):
@@ -129,6 +138,113 @@ def test_options_and_inputs_are_checked():
     # m_db = 0.025, dt = 0.01, v_s = 0.01: dt lambda = 0.01 (2 pi)^2 0.025 / (0.01 (1 - 0.244)) = 1.31.
     np.testing.assert_allclose(float(dist.stiffness(ROTOR, dist.DISTURBANCE_OPTIONS)),
                                (2 * np.pi) ** 2 * 0.025 / (1 - 0.244), rtol=1e-12)
+
+
+# --------------------------------------------------------------------------------------------
+# The surrogate against the exact friction model (the sizing run's check)
+
+#: The smallest m_db with surrogate a_T(1.78 Hz) >= 0.3 (``sweeps/size_mdb_disturbance.yaml``
+#: solved with the surrogate alone, optimiser tol 1e-6) and the optimum after the driver's
+#: correction on the exact model (measured with ``gr-jax size``).
+SURROGATE_OPTIMUM = 0.0239695
+CORRECTED_OPTIMUM = 0.0237322
+
+
+@pytest.fixture(scope="module")
+def exact_at_optima():
+    """``checks.exact_threshold_check`` at both optima (one compiled bisection kernel)."""
+    return [checks.exact_threshold_check(ROTOR, {"m_db": m}, [OMEGA], ("min", 0.3), disturbance={"lower": 0.05, "upper": 2.0})
+            for m in (SURROGATE_OPTIMUM, CORRECTED_OPTIMUM)]
+
+
+def test_exact_check_at_the_known_optimum(exact_at_optima):
+    at_surrogate, at_corrected = exact_at_optima
+    for e in exact_at_optima:
+        assert e["friction"] == {"friction": "stick_slip", "stick_band": ti.DEFAULT_STICK_BAND, "method": "tsit5",
+                                 "rtol": 1e-8, "t_end": 100.0}
+        assert e["surrogate_friction"] == {"friction": "smoothed", "sign_smoothing": 0.01, "method": "tsit5",
+                                           "dt": 0.01, "t_end": 40.0}
+        assert e["threshold_status"].tolist() == [th.THRESHOLD_FOUND] and e["n_bisect"] == checks.EXACT_BISECT
+        # 24 halvings of [0.05, 2]: a bracket 40^(2^-24) - 1 = 2.2e-7 wide.
+        assert e["upper"][0] / e["lower"][0] - 1 < 2.3e-7
+    # The surrogate optimum sits on the surrogate constraint (to the optimiser's tol 1e-6 on the
+    # scaled constraint, and the 7-digit design).
+    assert abs(at_surrogate["surrogate"] / 0.3 - 1) < 1e-5
+    # With exact friction its threshold is higher (measured 0.30488, +1.63 %): the smoothed
+    # damper is the weaker one at this m_db (tests/test_thresholds.py: +1.3 % at m_db = 0.025,
+    # and the module docstring of sizing.disturbance: +2.9 % at 0.02). The constraint holds, but
+    # not tightly (beyond EXACT_TOLERANCE = 0.2 %): the driver corrects this optimum.
+    assert at_surrogate["holds"] and not at_surrogate["tight"]
+    assert 0.013 < at_surrogate["margin"] < 0.02
+    assert at_surrogate["value"] == at_surrogate["threshold"][0] and at_surrogate["ratio"] == at_surrogate["value"] / 0.3
+    # The corrected optimum: the exact threshold within [0.3, 0.3 (1 + EXACT_TOLERANCE)]
+    # (measured 0.300439, margin +0.15 %), the surrogate 1.5 % below the limit there.
+    assert at_corrected["holds"] and at_corrected["tight"]
+    assert 0.0 <= at_corrected["margin"] <= checks.EXACT_TOLERANCE
+    assert 0.98 < at_corrected["surrogate"] / 0.3 < 0.99
+
+
+def test_the_surrogate_gradient_predicts_the_exact_slope(exact_at_optima):
+    # The correction's premise: the surrogate's offset from the exact model is locally constant,
+    # so the surrogate's gradient carries the exact threshold. The exact slope between the two
+    # optima (0.2 % apart in threshold) against the implicit gradient of the surrogate between them.
+    exact = [e["value"] for e in exact_at_optima]
+    slope = (exact[0] - exact[1]) / (SURROGATE_OPTIMUM - CORRECTED_OPTIMUM)
+    grads = [float(_at(m_db=m, lower=0.28, upper=0.31)[2][0][0]) for m in (SURROGATE_OPTIMUM, CORRECTED_OPTIMUM)]
+    # Measured: exact 18.75 rad per unit m_db, surrogate 19.41 and 19.26 at the two ends (-3 %).
+    # The offset is not quite constant: the smoothing error falls from +2.9 % of the threshold at
+    # m_db = 0.02 to +1.3 % at 0.025 (module docstring of sizing.disturbance), i.e. by ~0.3 x
+    # 0.016 / 0.005 ~ 1 rad per unit m_db, 5 % of the slope; 10 % is twice that.
+    assert abs(slope / np.mean(grads) - 1) < 0.1, (slope, grads)
+
+
+def test_the_correction_lands_on_the_corrected_optimum(exact_at_optima):
+    at_surrogate, at_corrected = exact_at_optima
+    # At the surrogate optimum (constraint binding) the exact threshold is 1.6 % above the limit:
+    # the surrogate constraint gets the limit a_s + (0.3 (1 + EXACT_TOLERANCE / 2) - a_e).
+    target = driver.correction_target("min", 0.3)
+    np.testing.assert_allclose(target, 0.3 * (1 + checks.EXACT_TOLERANCE / 2), rtol=1e-15)
+    shifted = driver.exact_correction_limit(at_surrogate, at_surrogate["surrogate"], active=True)
+    np.testing.assert_allclose(shifted, at_surrogate["surrogate"] + target - at_surrogate["value"], rtol=1e-15)
+    # The corrected optimum (recorded by the sizing run, which re-solved the surrogate problem
+    # with that limit to tol 1e-6) is where the surrogate meets it, and no further correction is
+    # due there: the exact threshold is inside the band.
+    assert abs(at_corrected["surrogate"] / shifted - 1) < 1e-5
+    assert driver.exact_correction_limit(at_corrected, at_corrected["surrogate"], active=True) is None
+    # A violation moves the limit up by the shortfall; a slack constraint is left alone while it
+    # holds; a non-finite exact value (a solve failed) cannot be corrected.
+    violated = {**at_surrogate, "value": 0.29, "holds": False, "tight": False}
+    np.testing.assert_allclose(driver.exact_correction_limit(violated, 0.3, active=False), 0.3 + target - 0.29,
+                               rtol=1e-15)
+    assert driver.exact_correction_limit(at_surrogate, at_surrogate["surrogate"], active=False) is None
+    failed = {**violated, "value": -np.inf}
+    assert driver.exact_correction_limit(failed, 0.3, active=True) is None
+
+
+def test_the_record_names_the_friction_models(exact_at_optima, tmp_path):
+    # The datasets the sizing run writes for the threshold: the optimiser's (surrogate) numbers
+    # and the exact check, each with the friction model that gave it.
+    e = {**exact_at_optima[0], "corrections": [], "surrogate_limit": 0.3}
+    quantities = {"size": SURROGATE_OPTIMUM, "disturbance_threshold": 0.3, "disturbance_threshold_exact": 0.3}
+    tree = {"sizing": {"optimum": driver._quantity_datasets(quantities),
+                       "check": {"exact_threshold": driver._exact_group(e)}}}
+    path = str(tmp_path / "record.h5")
+    write_sizing_file(path, tree, config="", config_hash="", version="test")
+    s = read_sizing_file(path)["sizing"]
+    a = s["check"]["exact_threshold"]["@attrs"]
+    assert a["friction"] == "stick_slip" and a["stick_band"] == ti.DEFAULT_STICK_BAND and a["method"] == "tsit5"
+    assert a["holds"] and not a["tight"] and a["value"] == e["value"] and a["surrogate"] == e["surrogate"]
+    assert a["surrogate_friction"] == e["surrogate_friction"] and a["n_bisect"] == checks.EXACT_BISECT
+    with h5py.File(path) as f:
+        g = f["sizing"]
+        for name in ("threshold", "threshold_status", "bracket_lower", "bracket_upper"):
+            assert g["check/exact_threshold"][name].attrs["friction"] == "stick_slip"
+            assert g["check/exact_threshold"][name].attrs["stick_band"] == ti.DEFAULT_STICK_BAND
+        for name in ("check/exact_threshold/surrogate_threshold", "optimum/disturbance_threshold",
+                     "optimum/disturbance_threshold_exact"):
+            assert g[name].attrs["friction"] == "smoothed" and g[name].attrs["sign_smoothing"] == 0.01
+        assert "friction" not in g["optimum/size"].attrs
+        np.testing.assert_array_equal(g["check/exact_threshold/threshold"][()], e["threshold"])
 
 
 @pytest.mark.slow  # compiles the gradient of the batched search (~25 s on 2 cores)

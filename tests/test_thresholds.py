@@ -2,13 +2,15 @@
 
 The rotor: the preset with dry friction in the blades (sigma = 0, gear m_hx = 0.5), m_db = 0.025,
 at the paper's 1.78 Hz. Harmonic balance gives a threshold cycle theta_x0 = 0.262 and a large one
-(6.22). Time integration uses ``THRESHOLD_OPTIONS`` (t_end 100 s, sign smoothing 0.01 rad/s,
-bound 4 rad): below the threshold the fuselage loses its motion at the gear's rate
-(2 pi n_x ~ 0.2 /s, plus the hydraulic gear) and the blades stick, so after 100 s the amplitude is
-~1e-9 rad; above it the whirl grows at ~0.5 /s (the saddle cycle's Floquet rate, measured from the
-parting of the bracket's trajectories) and passes the 4 rad bound within ~40 s from 1 % above
-threshold. t_end = 100 s therefore decides every disturbance more than ~1e-6 (relative) from the
-threshold. Every threshold test shares one compiled bisection kernel (one column, same options).
+(6.22). Time integration uses ``THRESHOLD_OPTIONS``: exact (stick-slip) dry friction, adaptive
+Tsit5, t_end 100 s, bound 4 rad. Below the threshold the fuselage loses its motion at the gear's
+rate (2 pi n_x ~ 0.2 /s, plus the hydraulic gear) and the blades stick at unequal lag angles: the
+stuck, unbalanced rotor leaves a steady 1/rev fuselage response of ~2e-3 rad (A / s < 1e-2 here,
+against the decay_fraction 0.5 of the outcome rule). Above it the whirl grows at ~0.5 /s (the
+saddle cycle's Floquet rate) and passes the 4 rad bound within ~22 s from 0.1 % above threshold.
+t_end = 100 s therefore decides every disturbance more than ~1e-7 (relative) from the threshold.
+The threshold tests share one compiled bisection kernel per option set (one column); the
+trajectories that check them are integrated in one batched solve.
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ OMEGA = 1.78
 M_DB = 0.025
 HB_THRESHOLD = 0.262  # harmonic balance, docs/model.md section 5 at this rotor
 OPTIONS = th.THRESHOLD_OPTIONS
+#: The smoothed-sign threshold at v_s = 0.002 rad/s (docs/thresholds.md, roll, this rotor).
+ROLL_THRESHOLD_VS_0002 = 0.3237
 
 
 @pytest.fixture(scope="module")
@@ -36,11 +40,6 @@ def rotor():
 @pytest.fixture(scope="module")
 def hb_result(rotor):
     return th.hb_threshold(rotor, OMEGA)
-
-
-def _simulate(rotor, y_unit, sizes):
-    """One batched simulate from sizes[i] * y_unit."""
-    return jax.vmap(lambda a: ti.simulate(rotor, OMEGA, 0.0, y0=a * y_unit, options=OPTIONS))(jnp.asarray(sizes))
 
 
 # --------------------------------------------------------------------------------------------
@@ -83,7 +82,19 @@ def test_cycle_state_is_the_hb_ansatz_at_t0(rotor, hb_result):
     assert y[3] == pytest.approx(float(hb_result.theta_x0)) and y[7] == 0.0
 
 
-def test_bad_shape_is_an_error(rotor):
+def test_bad_options_are_errors(rotor):
+    # A stick band for a rotor without friction elements, and a constant step that cannot hold a
+    # sticking damper: refused before any work (no harmonic balance, no integration).
+    hydraulic = tang_dowell_1986(blade_damper="hydraulic")
+    banded = th.ThresholdOptions(integration=ti.IntegrationOptions(t_end=100.0, window=20.0, stick_band=1e-5))
+    with pytest.raises(ValueError, match="^stick_band: .*no friction element"):
+        th.disturbance_threshold(hydraulic, OMEGA, options=banded)
+    stepped = th.ThresholdOptions(integration=ti.IntegrationOptions(t_end=100.0, window=20.0, dt=0.01,
+                                                                    max_steps=10_000))
+    for call in (lambda: th.disturbance_threshold(rotor, OMEGA, options=stepped),
+                 lambda: th.basin_map(rotor, [0.2, 0.3], Omega=OMEGA, options=stepped)):
+        with pytest.raises(ValueError, match="^method: a constant step with 'tsit5' cannot hold a sticking"):
+            call()
     with pytest.raises(ValueError, match="shape: unknown disturbance shape"):
         th.ThresholdOptions(shape="pitch")
     with pytest.raises(ValueError, match="n_bisect: must be an integer"):
@@ -94,16 +105,6 @@ def test_bad_shape_is_an_error(rotor):
 
 # --------------------------------------------------------------------------------------------
 # The paper's situation and the bisection (time integration)
-
-
-def test_paper_situation_decay_decay_growth(rotor, hb_result):
-    # Figs. 11-13: roll-only disturbances 0.25 and 0.30 decay, 0.35 grows to the large cycle.
-    s = _simulate(rotor, th.roll_state(rotor), [0.25, 0.30, 0.35])
-    code = np.asarray(th.outcome(s, hb_result.theta_x0))
-    np.testing.assert_array_equal(code, [th.OUTCOME_DECAYS, th.OUTCOME_DECAYS, th.OUTCOME_GROWS])
-    amp = np.asarray(th.fuselage_amplitude(s))
-    assert np.all(amp[:2] < 1e-6)  # at rest: ~1e-9 after 100 s
-    assert int(s.status[2]) == ti.STATUS_UNBOUNDED and float(s.t_final[2]) < 80.0
 
 
 @pytest.fixture(scope="module")
@@ -119,39 +120,96 @@ def cycle_threshold(rotor, hb_result):
                                     edge=True), hb_result=hb_result)
 
 
-def test_roll_threshold_brackets_a_change_of_outcome(rotor, hb_result, roll_threshold):
+@pytest.fixture(scope="module")
+def smoothed_roll_threshold(rotor, hb_result):
+    # The same bisection with the smoothed sign (v_s = 0.01 rad/s); tests/test_sizing_disturbance.py
+    # compares the differentiable threshold with it (one kernel for both).
+    options = th.ThresholdOptions(lower=0.2, upper=0.5, n_bisect=24, shape="roll", edge=True,
+                                  integration=th.SMOOTHED_THRESHOLD_OPTIONS)
+    return th.disturbance_threshold(rotor, OMEGA, options=options, hb_result=hb_result)
+
+
+@pytest.fixture(scope="module")
+def checked(rotor, hb_result, roll_threshold, cycle_threshold):
+    """One batched solve (exact friction): the paper's three roll disturbances, then 0.5 % either
+    side of the roll and of the cycle-shaped thresholds."""
+    roll, cycle = th.roll_state(rotor), th.cycle_state(rotor, OMEGA, hb_result)
+    r, c = float(roll_threshold.threshold), float(cycle_threshold.threshold)
+    sizes = jnp.array([0.25, 0.30, 0.35, 0.995 * r, 1.005 * r, 0.995 * c, 1.005 * c])
+    shapes = jnp.stack([roll, roll, roll, roll, roll, cycle, cycle])
+    s = jax.vmap(lambda a, y: ti.simulate(rotor, OMEGA, 0.0, y0=a * y, options=OPTIONS))(sizes, shapes)
+    return s, np.asarray(th.outcome(s, hb_result.theta_x0))
+
+
+def test_paper_situation_decay_decay_growth(hb_result, checked):
+    # Figs. 11-13, with exact (stick-slip) friction: roll-only disturbances 0.25 and 0.30 decay,
+    # 0.35 grows to the large cycle.
+    s, code = checked
+    np.testing.assert_array_equal(code[:3], [th.OUTCOME_DECAYS, th.OUTCOME_DECAYS, th.OUTCOME_GROWS])
+    np.testing.assert_array_equal(np.asarray(s.sign_smoothing), 0.0)
+    np.testing.assert_array_equal(np.asarray(s.stick_band), ti.DEFAULT_STICK_BAND)
+    # A decay ends with the blades stuck at unequal angles: an unbalanced rotor, so the fuselage
+    # keeps a steady response at the rotor frequency (lambda = Omega within the zero-padded FFT's
+    # bin, 1 / (4 x 20 s) = 0.0125 Hz, measured to 1e-4; growth ratio 1 to 1e-3; so the blades
+    # are stuck, not creeping), small against the threshold cycle: measured
+    # A / s = 8.5e-3 and 6.5e-3, far below the outcome rule's decay_fraction = 0.5.
+    decayed = slice(0, 2)
+    amp = np.asarray(th.fuselage_amplitude(s))[decayed] / float(hb_result.theta_x0)
+    assert np.all((amp > 1e-4) & (amp < 2e-2)), amp
+    np.testing.assert_allclose(np.asarray(s.lam[decayed]), OMEGA, atol=0.0125)
+    np.testing.assert_allclose(np.asarray(s.growth_ratio[decayed]), 1.0, atol=1e-3)
+    # The growing one passes the bound early (measured 14.5 s).
+    assert int(s.status[2]) == ti.STATUS_UNBOUNDED and float(s.t_final[2]) < 40.0
+
+
+def test_roll_threshold_brackets_a_change_of_outcome(roll_threshold, checked):
     r = roll_threshold
     assert int(r.status) == th.THRESHOLD_FOUND and int(r.n_undecided) == 0 and int(r.n_failed) == 0
-    # Measured 0.3204 (0.3237 at sign smoothing 0.002): between the paper's 0.30 and 0.35.
+    # Measured 0.32460 with exact friction: between the paper's 0.30 and 0.35.
     assert 0.31 < float(r.threshold) < 0.33
     assert float(r.upper) / float(r.lower) - 1 < 1e-6
     # Checked by direct simulation 0.5 % either side (the bracket itself is only 5e-8 wide).
-    lo, hi = float(r.threshold) * 0.995, float(r.threshold) * 1.005
-    code = np.asarray(th.outcome(_simulate(rotor, th.roll_state(rotor), [lo, hi]), hb_result.theta_x0))
-    np.testing.assert_array_equal(code, [th.OUTCOME_DECAYS, th.OUTCOME_GROWS])
+    np.testing.assert_array_equal(checked[1][3:5], [th.OUTCOME_DECAYS, th.OUTCOME_GROWS])
 
 
-def test_cycle_threshold_brackets_a_change_of_outcome(rotor, hb_result, cycle_threshold):
+def test_cycle_threshold_brackets_a_change_of_outcome(cycle_threshold, checked):
     r = cycle_threshold
     assert int(r.status) == th.THRESHOLD_FOUND and int(r.n_undecided) == 0
-    y_unit = th.cycle_state(rotor, OMEGA, hb_result)
-    lo, hi = float(r.threshold) * 0.995, float(r.threshold) * 1.005
-    code = np.asarray(th.outcome(_simulate(rotor, y_unit, [lo, hi]), hb_result.theta_x0))
-    np.testing.assert_array_equal(code, [th.OUTCOME_DECAYS, th.OUTCOME_GROWS])
+    np.testing.assert_array_equal(checked[1][5:7], [th.OUTCOME_DECAYS, th.OUTCOME_GROWS])
+
+
+def test_exact_threshold_is_the_limit_of_the_smoothed_sign(roll_threshold, smoothed_roll_threshold):
+    exact, smooth = float(roll_threshold.threshold), float(smoothed_roll_threshold.threshold)
+    assert int(smoothed_roll_threshold.status) == th.THRESHOLD_FOUND
+    # tanh(v / v_s) differs from sign(v) only at |v| <~ v_s, where the smoothed damper pushes less
+    # than its friction limit: a weaker damper, a lower threshold, by an error first order in
+    # v_s. The smoothed thresholds at v_s = 0.01 (here: 0.32036) and 0.002 (docs/thresholds.md:
+    # 0.3237, +1.0 %) extrapolate linearly to 0.3245 at v_s = 0, 1.3 % above the v_s = 0.01
+    # value. Measured: exact 0.32460, +1.32 %. Bounds: above the smoothed value by 0.5-2 % (the
+    # ~1 % convergence of v_s = 0.01 at m_db >= 0.02, to a factor 2), and within 1e-3 of the
+    # extrapolation (its second-order remainder is a fraction ~0.002 / 0.01 of the 1 % change
+    # between the two smoothed values, ~2e-4; the 4-digit v_s = 0.002 value adds 2e-4).
+    assert 0.005 < exact / smooth - 1 < 0.02
+    extrapolated = smooth + (ROLL_THRESHOLD_VS_0002 - smooth) * 0.01 / (0.01 - 0.002)
+    assert abs(exact / extrapolated - 1) < 1e-3
+    # The saddle cycle's amplitude, which HB predicts, moves less: measured 0.24499 exact, 0.24408
+    # smoothed (+0.4 %; docs/thresholds.md has 0.2465 at v_s = 0.002): within 2 %.
+    assert abs(float(roll_threshold.edge_amplitude) / float(smoothed_roll_threshold.edge_amplitude) - 1) < 0.02
 
 
 def test_thresholds_against_harmonic_balance(hb_result, roll_threshold, cycle_threshold):
     hb_amp = float(hb_result.theta_x0)
-    # The disturbance threshold depends on its shape: roll-only +22 % (energy in the fuselage
-    # mode, which the gear damps), HB-cycle-shaped -16 % (measured -16.3 %). The cycle shape is
+    # The disturbance threshold depends on its shape: roll-only +24 % (energy in the fuselage
+    # mode, which the gear damps), HB-cycle-shaped -17 % (measured +23.9 % and -16.6 % with exact
+    # friction; +22.3 % and -16.3 % with the smoothed sign, v_s = 0.01). The cycle shape is
     # NOT within 10 % of HB here: the HB state at t = 0 is not on the time-domain saddle cycle
     # (whose lag motion has ~20 % higher harmonics from the friction), and a line of scaled
     # states crosses the saddle's stable manifold wherever its shape puts it.
     assert 0.15 < float(roll_threshold.threshold) / hb_amp - 1 < 0.30
     assert -0.25 < float(cycle_threshold.threshold) / hb_amp - 1 < -0.10
     # What harmonic balance predicts is the saddle cycle itself: both bisections end on
-    # trajectories that shadow the same unstable cycle (edge tracking), of amplitude 0.244,
-    # 7 % below the HB cycle -- within HB_AGREEMENT (10 %).
+    # trajectories that shadow the same unstable cycle (edge tracking), of amplitude 0.245 and
+    # 0.243 (roll, cycle), 6.5 % and 7.1 % below the HB cycle -- within HB_AGREEMENT (10 %).
     for r in (roll_threshold, cycle_threshold):
         assert int(r.edge_blocks) >= 3
         assert abs(float(r.edge_amplitude) / hb_amp - 1) < th.HB_AGREEMENT

@@ -37,11 +37,23 @@ amplitude b of the stable state below it (0 for rest): GROWS if the trajectory p
 the integration options' ``bound`` (UNBOUNDED) or A >= grow_factor s; DECAYS if A <= b + decay_fraction (s - b);
 UNDECIDED between (still near the unstable cycle at t_end); FAILED for a solver failure or NaN.
 s and b come from harmonic balance (``hb_threshold``) where it has a threshold cycle; elsewhere
-s is the disturbance size a and b = 0. With dry friction, decaying trajectories are at ~1e-9 rad
-at t_end = 100 s (the fuselage loses energy at the gear's rate, 2 pi n_x ~ 0.2 /s, and the blades
-stick) and growing ones pass the bound or sit on the large cycle (~20 s at 1.78 Hz), so the
-defaults decay_fraction = 0.5 and grow_factor = 2 leave a wide margin on both sides, and a
-trajectory still shadowing the unstable cycle (A ~ 0.93 s) is UNDECIDED, not misclassified.
+s is the disturbance size a and b = 0.
+
+Friction model. ``THRESHOLD_OPTIONS`` integrate exact dry friction (stick and slip,
+``models.stick_slip``; adaptive Tsit5). A decaying trajectory then ends with the blades stuck at
+unequal lag angles: the stuck rotor is unbalanced and the fuselage keeps a steady 1/rev response
+(lambda = Omega, growth ratio 1.0000), measured at A = 1e-4 to 3e-2 rad, A / s = 2e-4 to 6e-2
+(preset with dry friction, m_db = 0.01-0.05 at 1.78 Hz and m_db = 0.025 at 1.3-2.5 Hz, both
+shapes, disturbances 0.2-0.999 of the threshold; the largest from cycle-shaped disturbances far
+below the threshold, 4.5e-2 just below it at 1.3 Hz). A disturbance too small for any blade to
+break away leaves the rotor balanced and decays at the gear's rate (2 pi n_x ~ 0.2 /s) to ~1e-8
+rad at 100 s. (With the smoothed sign the blades creep back to a balanced rotor and every decay
+ends at ~1e-7.) Growing trajectories pass the 4 rad bound: at 1.78 Hz within 11-26 s from
+1.001-2 times the threshold, at 1.3 Hz (the slowest, Floquet rate ~0.3 /s) within 79 s from
+1.001 times it. So the defaults decay_fraction = 0.5 (8 times the largest decay measured) and
+grow_factor = 2 leave a wide margin on both sides, and a trajectory still shadowing the unstable
+cycle (A ~ 0.64-0.99 s, the edge amplitude at 1.3-2.5 Hz) is UNDECIDED, not misclassified; none
+of the measured bisections had an UNDECIDED or FAILED evaluation.
 
 Edge tracking (``disturbance_threshold(..., edge=True)``). The two trajectories from a narrow
 final bracket both run onto the unstable (saddle) limit cycle along its stable manifold and
@@ -89,13 +101,23 @@ THRESHOLD_FOUND, THRESHOLD_ALWAYS_DECAYS, THRESHOLD_ALWAYS_GROWS, THRESHOLD_NO_C
 #: cycle (README, measured agreement).
 HB_AGREEMENT = 0.10
 
-#: Integration options for threshold work. t_end 100 s: decay at ~0.2 /s leaves 1e-9 of the
-#: disturbance; growth from 1.005 x the threshold passes the bound in ~40 s at 1.78 Hz. Smoothed
-#: sign (0.01 rad/s, converged to 1e-4 in tests/test_time_integration.py). bound 4 rad: above any
+#: Integration options for threshold work: exact dry friction (stick and slip, the default stick
+#: band) with adaptive Tsit5 (rtol 1e-8). t_end 100 s: a decay ends at rest or on the stuck
+#: rotor's 1/rev response (module docstring: A / s <= 6e-2 measured) well before it; growth from
+#: 1.001 x the threshold passes the bound in ~22 s at 1.78 Hz and ~79 s at 1.3 Hz, and the
+#: 26-step bisections measured at 1.3-2.5 Hz (bracket ends ~7e-8 from the threshold) never met
+#: an UNDECIDED trajectory. bound 4 rad: above any
 #: disturbance a threshold search needs (<= 2 rad) and its transients, below the large cycle's
-#: lag (xi~ ~ 17 at 1.78 Hz), so a growing trajectory stops early (UNBOUNDED = GROWS).
-THRESHOLD_OPTIONS = ti.IntegrationOptions(t_end=100.0, window=20.0, sign_smoothing=0.01, bound=4.0,
-                                          n_samples=256, max_steps=200_000)
+#: lag (xi~ ~ 17 at 1.78 Hz), so a growing trajectory stops early (UNBOUNDED = GROWS). A
+#: trajectory takes at most ~17k steps (1.3 Hz), well inside max_steps.
+THRESHOLD_OPTIONS = ti.IntegrationOptions(t_end=100.0, window=20.0, bound=4.0, n_samples=256, max_steps=200_000)
+
+#: The same with the smoothed sign tanh(v / v_s), v_s = 0.01 rad/s (the model of the
+#: differentiable threshold in ``sizing.disturbance``), for comparison. Its thresholds lie below
+#: the exact ones by 1.3 % (roll) at m_db = 0.025, 1.78 Hz, by up to 10 % at m_db = 0.01, and
+#: within 0.6 % at m_db >= 0.03 (docs/thresholds.md).
+SMOOTHED_THRESHOLD_OPTIONS = ti.IntegrationOptions(t_end=100.0, window=20.0, sign_smoothing=0.01, bound=4.0,
+                                                   n_samples=256, max_steps=200_000)
 
 
 def _float(x):
@@ -118,7 +140,8 @@ class ThresholdOptions(eqx.Module):
         edge: also measure the amplitude of the unstable cycle that the bracket's trajectories
             shadow (``DisturbanceThreshold.edge_amplitude``; two more solves with histories;
             static). It needs a narrow bracket: n_bisect >~ 20 for a range ratio upper / lower ~ 5.
-        integration: the ``IntegrationOptions`` of every trajectory (default ``THRESHOLD_OPTIONS``).
+        integration: the ``IntegrationOptions`` of every trajectory (default ``THRESHOLD_OPTIONS``:
+            exact stick-slip friction; ``SMOOTHED_THRESHOLD_OPTIONS`` for the smoothed sign).
 
     Immutable; concrete values are checked on construction (ValueError naming the field).
     """
@@ -378,11 +401,27 @@ def _unit_state(params, Omega, cycle, shape):
 # Bisection (one column; vmapped over columns: each step is one batched simulate)
 
 
-def _check(params: RotorParams, options: ThresholdOptions) -> None:
+def _check(params: RotorParams, options: ThresholdOptions) -> ti.IntegrationOptions:
+    """Check the arguments before any work; return the integration options for this rotor.
+
+    ``IntegrationOptions.check_friction`` raises ValueError naming ``stick_band`` or ``method``
+    where a friction option does not apply to the rotor. Where ``gear_friction`` is None and the
+    gear's friction coefficients are concrete, it is decided here from their values: inside the
+    compiled bisection they are traced, and a traced m_dx would count as a possible gear
+    friction element (a frictionless gear integrated as one with a zero limit).
+    """
     if not isinstance(params, RotorParams):
         raise TypeError(f"params: expected RotorParams, got {type(params).__name__}")
     if not isinstance(options, ThresholdOptions):
         raise TypeError(f"options: expected ThresholdOptions, got {type(options).__name__}")
+    integration = options.integration
+    integration.check_friction(params)
+    if integration.gear_friction is None:
+        gear = [params.m_dx] + ([params.m_dz] if params.pitch else [])
+        if not any(isinstance(v, jax.core.Tracer) for v in gear):
+            integration = dataclasses.replace(integration, gear_friction=any(bool(np.any(np.asarray(v) != 0))
+                                                                            for v in gear))
+    return integration
 
 
 def _classify(summary, sizes, hb_scale, hb_below, decay_fraction, grow_factor):
@@ -529,8 +568,11 @@ def disturbance_threshold(
         ``DisturbanceThreshold`` with fields of the batch shape; ``status`` a ``results.THRESHOLD``
         code: always_grows / always_decays when the range holds no change of outcome, no_cycle
         for shape='cycle' without an HB threshold cycle, failed when an end's simulation failed.
+
+    Raises ValueError naming ``stick_band`` or ``method`` before any work where a friction option
+    of ``options.integration`` does not apply to the rotor (``IntegrationOptions.check_friction``).
     """
-    _check(params, options)
+    integration = _check(params, options)
     shape = options.shape
     Omega, lower, upper = _float(Omega), _float(options.lower), _float(options.upper)
     if hb_result is None:
@@ -544,7 +586,7 @@ def disturbance_threshold(
     y_unit, scale, below = _column_inputs(flat, Omega_flat, hb_flat, shape)
     out = _threshold_core(flat, Omega_flat, y_unit, scale, below, b(lower), b(upper), _float(options.decay_fraction),
                           _float(options.grow_factor), jnp.asarray(int(options.n_bisect), jnp.int32),
-                          options=options.integration, edge=bool(options.edge))
+                          options=integration, edge=bool(options.edge))
     out = unflatten(out, bshape)
     return DisturbanceThreshold(**{f: getattr(out, f) for f in DisturbanceThreshold.__dataclass_fields__
                                    if f != "shape"}, shape=shape)
@@ -619,7 +661,7 @@ def basin_map(
     shape) is within ``HB_AGREEMENT`` (10 %) of the HB threshold cycle. The disturbance threshold
     itself is not the criterion: it depends on the shape of the disturbance (docs/thresholds.md).
     """
-    _check(params, options)
+    integration = _check(params, options)
     shape = options.shape
     disturbances = _float(disturbances)
     if disturbances.ndim != 1:
@@ -629,7 +671,7 @@ def basin_map(
     y_unit, scale, below = _column_inputs(batch, Omega_c, hb_result, shape)
     code, amplitude, status = _grid_core(batch, Omega_c, y_unit, scale, below, disturbances,
                                          _float(options.decay_fraction), _float(options.grow_factor),
-                                         options=options.integration)
+                                         options=integration)
     threshold = disturbance_threshold(batch, Omega_c, options=dataclasses.replace(options, edge=True),
                                       hb_result=hb_result)
     rel_threshold = threshold.threshold / hb_result.theta_x0 - 1.0

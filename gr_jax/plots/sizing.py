@@ -63,7 +63,8 @@ def amplitude(record) -> Figure:
     """Limit-cycle roll and lag amplitudes (every HB branch) against rotor speed at the initial
     (grey, dashed) and optimal (colour) designs, the limits as horizontal lines, the time-
     integration check as circles; the growth rate when a constraint or the objective uses it; the
-    threshold check at the operating points when the disturbance threshold is constrained."""
+    threshold at the operating points when the disturbance threshold is constrained (the exact
+    friction model's, circles, and the optimiser's smoothed-friction surrogate, squares)."""
     s = record["sizing"]
     attrs = s["@attrs"]
     constraints = attrs.get("constraints", {}) or {}
@@ -111,13 +112,19 @@ def amplitude(record) -> Figure:
             points = np.asarray(s["operating_points"], float)
             sense, limit = constraints["disturbance_threshold"]
             hist = s["history"]
-            if "threshold" in check:
-                ax.plot(check["points"], check["threshold"], "o", mfc="none", mec="C3", ms=7,
-                        label="optimum, bisection on time integration")
-            ax.plot(points, np.full(points.shape, float(s["optimum"]["disturbance_threshold_exact"])), "s", color="C0",
-                    label="optimum, smooth threshold (sizing)")
+            exact = s.get("check", {}).get("exact_threshold", {})
+            judged = exact if "threshold" in exact else check
+            if "threshold" in judged:
+                ax.plot(judged["points"], judged["threshold"], "o", mfc="none", mec="C3", ms=7,
+                        label="optimum, exact friction (stick-slip bisection)")
+            if "surrogate_threshold" in exact:
+                ax.plot(exact["points"], exact["surrogate_threshold"], "s", color="C0",
+                        label="optimum, surrogate (smoothed friction, sizing)")
+            else:
+                ax.plot(points, np.full(points.shape, float(s["optimum"]["disturbance_threshold_exact"])), "s",
+                        color="C0", label="optimum, surrogate (smoothed friction, sizing)")
             ax.plot(points, np.full(points.shape, float(hist["disturbance_threshold_exact"][0])), "s", color="0.55",
-                    label="initial")
+                    label="initial, surrogate")
             ax.axhline(limit, color="k", lw=1.0, ls=":", label=f"required ({sense} {limit:g} rad)")
             ax.set_ylabel(_LABELS["disturbance_threshold"])
             scale_axis(ax, "y", *[np.asarray(ln.get_ydata(), float) for ln in ax.get_lines()])

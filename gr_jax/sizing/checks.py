@@ -1,21 +1,33 @@
-"""Proof of a sizing optimum: time integration and a brute-force grid.
+"""Proof of a sizing optimum: the exact friction model, time integration and a brute-force grid.
+
+``exact_threshold_check`` judges a disturbance-threshold constraint with the exact model: at
+each operating point the smallest roll disturbance that reaches the large cycle by bisection
+(``EXACT_BISECT`` steps) on the outcome of adaptive time integration with stick-slip friction
+(``analyses.thresholds.disturbance_threshold`` with ``THRESHOLD_OPTIONS``), next to the
+smoothed-friction surrogate that gave the optimiser its gradient (``sizing.disturbance``). The
+constraint holds when the exact threshold is on the feasible side of the limit, without
+tolerance (both are time integrations of the same equations; only the friction law differs).
+The sizing run (``sizing.driver``) calls it at the optimum and corrects the optimum where the
+exact value is not within ``EXACT_TOLERANCE`` of the limit.
 
 ``time_integration_check`` integrates the rotor at the optimal design in time (adaptive Tsit5,
 ``analyses.time_integration``): for the limit-cycle quantities it starts on the largest
 harmonic-balance cycle at the speeds where the peaks are and at evenly spaced speeds between,
-and reads the settled amplitudes; for the disturbance threshold it bisects on the outcome of
-time integration (``analyses.thresholds.disturbance_threshold``, an independent method: the
-outcome rule, not the smooth decision function of ``sizing.disturbance``). A constraint
-"holds within 5 %" when the time-domain value is within ``TIME_INTEGRATION_TOLERANCE`` of the
-limit on its side (harmonic balance keeps one harmonic: the ODE amplitudes of this model are
-2-4 % above it, see the README).
+and reads the settled amplitudes; for the disturbance threshold it takes the exact-model
+threshold (``exact_threshold_check``: the outcome rule, not the smooth decision function of
+``sizing.disturbance``) and integrates the limit disturbance itself (exact friction). A
+limit-cycle constraint "holds within 5 %" when the time-domain value is within
+``TIME_INTEGRATION_TOLERANCE`` of the limit on its side (harmonic balance keeps one harmonic: the
+ODE amplitudes of this model are 2-4 % above it, see the README); the threshold holds without
+tolerance, as above.
 
 ``grid_check`` runs a brute-force grid over the same design variables through the sweep engine
 (``sweep.compute_sweep`` on a sweep built with ``sweep.sweep_spec``, in memory): nested grids, each ``num`` points per
 variable (log-spaced where the lower bound is > 0), the first over the bounds, each next over
 the cells next to the best feasible point of the one before, until its step is below
 ``GRID_RESOLUTION`` relative. Feasibility and the objective are computed from the sweep's
-datasets with exact maxima over the speeds (no smoothing).
+datasets with exact maxima over the speeds (no smoothing); the sweep's disturbance thresholds
+use its default, exact friction (``THRESHOLD_OPTIONS``).
 """
 
 from __future__ import annotations
@@ -27,6 +39,7 @@ import numpy as np
 from ..analyses import thresholds as th
 from ..analyses import time_integration as ti
 from ..analyses.harmonic_balance import HBOptions, limit_cycles
+from .disturbance import DISTURBANCE_OPTIONS, friction_attributes, roll_disturbance_threshold
 from .objectives import HB_QUANTITIES, apply_design, growth_rates
 
 #: Relative tolerance of the time-integration confirmation of a constraint: one harmonic
@@ -36,6 +49,13 @@ TIME_INTEGRATION_TOLERANCE = 0.05
 GRID_RESOLUTION = 0.005
 #: Most nested levels of the brute-force grid.
 GRID_LEVELS = 6
+#: Bisection steps of the exact-model threshold: the default range [0.05, 2] rad (ratio 40)
+#: shrinks to a bracket 40^(2^-24) - 1 = 2.2e-7 wide (relative).
+EXACT_BISECT = 24
+#: The exact-model threshold meets its limit "tightly" within this relative distance on the
+#: feasible side (the optimiser's own accuracy: the default gap tolerance of the smooth
+#: extrema, ``optimizer.Sharpness.gap_tol``); ``sizing.driver`` corrects an optimum outside it.
+EXACT_TOLERANCE = 2e-3
 
 
 # --------------------------------------------------------------------------------------------
@@ -92,11 +112,75 @@ def _limit_check(values, sense, limit):
     return value, ratio, bool(holds)
 
 
+def _exact_side(sense: str, value: float, limit: float) -> tuple[float, float, bool, bool]:
+    """(ratio, margin, holds, tight) of a value against a limit: margin > 0 on the feasible side
+    (relative to |limit|); tight when 0 <= margin <= EXACT_TOLERANCE."""
+    scale = abs(limit) if limit != 0 else 1.0
+    ratio = value / limit if limit != 0 else float("nan")
+    margin = ((value - limit) if sense == "min" else (limit - value)) / scale
+    if not np.isfinite(margin):
+        margin = -np.inf
+    holds = bool(margin >= 0.0)
+    return float(ratio), float(margin), holds, bool(holds and margin <= EXACT_TOLERANCE)
+
+
+def exact_threshold_check(params, design, points, constraint, *, disturbance=None, surrogate=True) -> dict:
+    """Judge the constraint on ``disturbance_threshold`` at ``design`` with the exact friction model.
+
+    Args:
+        params: the rotor (``RotorParams``); design: {name: value} set on it.
+        points: operating points [Hz] (1-D).
+        constraint: (sense, limit) of the constraint, 'min' (threshold >= limit) or 'max' [rad].
+        disturbance: the sizing file's ``disturbance`` settings (lower, upper: the range [rad]).
+        surrogate: also evaluate the smoothed-friction surrogate at the points (the optimiser's
+            model, ``disturbance.roll_disturbance_threshold``) for comparison.
+
+    Returns a dict: ``points``; per point the exact ``threshold`` [rad] (the range's upper end
+    where every disturbance in it decays, NaN where even the lower end grows or a solve failed),
+    ``threshold_status`` (``results.THRESHOLD``), the final bracket ``lower`` / ``upper``; the
+    worst point's ``value``, the ``limit``, ``sense``, ``ratio`` = value / limit, ``margin`` (>= 0
+    on the feasible side, relative), ``holds`` (no tolerance), ``tight`` (holds within
+    ``EXACT_TOLERANCE``), ``friction`` (``disturbance.friction_attributes``), ``n_bisect``; with
+    ``surrogate`` also ``surrogate_threshold``, ``surrogate_status`` per point, ``surrogate`` (the
+    worst point's) and ``surrogate_friction``.
+    """
+    sense, limit = constraint
+    rotor = apply_design(params, {k: jnp.asarray(v) for k, v in design.items()})
+    settings = {k: v for k, v in (disturbance or {}).items() if k in ("lower", "upper")}
+    options = th.ThresholdOptions(n_bisect=EXACT_BISECT, shape="roll", **settings)
+    points = np.asarray(points, dtype=float).reshape(-1)
+    found = th.disturbance_threshold(rotor, jnp.asarray(points), options=options)
+    status = np.asarray(found.status)
+    value = np.where(status == th.THRESHOLD_FOUND, np.asarray(found.threshold),
+                     np.where(status == th.THRESHOLD_ALWAYS_DECAYS, np.asarray(found.upper), np.nan))
+    finite = np.isfinite(value)
+    worst = float(np.min(np.where(finite, value, -np.inf)) if sense == "min" else np.max(np.where(finite, value, np.inf)))
+    ratio, margin, holds, tight = _exact_side(sense, worst, limit)
+    out = {"points": points, "threshold": value, "threshold_status": status.astype(np.int8),
+           "lower": np.asarray(found.lower), "upper": np.asarray(found.upper), "value": worst, "limit": float(limit),
+           "sense": sense, "ratio": ratio, "margin": margin, "holds": holds, "tight": tight,
+           "friction": friction_attributes(options.integration), "n_bisect": EXACT_BISECT}
+    if surrogate:
+        r = roll_disturbance_threshold(rotor, jnp.asarray(points), **settings)
+        sur = np.asarray(r.threshold)
+        out["surrogate_threshold"] = sur
+        out["surrogate_status"] = np.asarray(r.status).astype(np.int8)
+        ok = np.isfinite(sur)
+        out["surrogate"] = (float(np.min(sur[ok]) if sense == "min" else np.max(sur[ok])) if ok.any()
+                            else float("nan"))
+        out["surrogate_friction"] = friction_attributes(DISTURBANCE_OPTIONS)
+    return out
+
+
 def time_integration_check(params, speeds, design, constraints, *, curves=None, points=None, count=9,
-                           hb_options=None, disturbance=None) -> dict:
+                           hb_options=None, disturbance=None, exact=None) -> dict:
     """Confirm the constraints of a design by time integration (see the module docstring).
 
-    Returns a dict of arrays and a ``constraints`` dict {quantity: {value, limit, ratio, holds}}.
+    ``exact``: the result of ``exact_threshold_check`` at this design, if already computed (the
+    threshold is not bisected again).
+
+    Returns a dict of arrays and a ``constraints`` dict {quantity: {value, limit, ratio, holds}}
+    (for the threshold also ``tolerance`` = 0 and ``friction``).
     """
     rotor = apply_design(params, {k: jnp.asarray(v) for k, v in design.items()})
     out: dict = {"constraints": {}}
@@ -131,19 +215,19 @@ def time_integration_check(params, speeds, design, constraints, *, curves=None, 
                 out["constraints"][name] = {"value": value, "limit": limit, "ratio": ratio, "holds": holds}
     if "disturbance_threshold" in constraints:
         sense, limit = constraints["disturbance_threshold"]
-        settings = {k: v for k, v in (disturbance or {}).items() if k in ("lower", "upper")}
-        found = th.disturbance_threshold(rotor, jnp.asarray(points), options=th.ThresholdOptions(n_bisect=24, **settings))
-        status = np.asarray(found.status)
-        value = np.where(status == th.THRESHOLD_FOUND, np.asarray(found.threshold),
-                         np.where(status == th.THRESHOLD_ALWAYS_DECAYS, np.asarray(found.upper), np.nan))
-        out["points"] = np.asarray(points)
-        out["threshold"] = value
-        out["threshold_status"] = status.astype(np.int8)
-        # The disturbance the rotor must survive, integrated as it is: its outcome at each point.
+        if exact is None:
+            exact = exact_threshold_check(params, design, points, (sense, limit), disturbance=disturbance,
+                                          surrogate=False)
+        out["points"] = exact["points"]
+        out["threshold"] = exact["threshold"]
+        out["threshold_status"] = exact["threshold_status"]
+        # The disturbance the rotor must survive, integrated as it is (exact friction): its
+        # outcome at each point.
         summary = jax.vmap(lambda w: ti.simulate(rotor, w, limit, options=th.THRESHOLD_OPTIONS))(jnp.asarray(points))
         out["limit_outcome"] = np.asarray(th.outcome(summary, jnp.full(len(points), limit))).astype(np.int8)
-        v, ratio, holds = _limit_check(np.where(np.isfinite(value), value, -np.inf), sense, limit)
-        out["constraints"]["disturbance_threshold"] = {"value": v, "limit": limit, "ratio": ratio, "holds": holds}
+        out["constraints"]["disturbance_threshold"] = {
+            "value": exact["value"], "limit": limit, "ratio": exact["ratio"], "holds": exact["holds"],
+            "tolerance": 0.0, "friction": exact["friction"]["friction"]}
     return out
 
 

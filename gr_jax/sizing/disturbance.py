@@ -7,6 +7,41 @@ integration, as a smooth function of every float leaf of ``RotorParams`` (m_db, 
 and of the rotor speed Omega [Hz]. It is meant as the sizing constraint "the rotor is safe
 against a roll disturbance up to 0.3 rad at 1.78 Hz": threshold(params, 1.78) >= 0.3.
 
+Surrogate for the gradient, exact model for the check
+-----------------------------------------------------
+The model integrated here is a SURROGATE: the friction sign is smoothed, tanh(v / v_s) with
+v_s = 0.01 rad/s, and the step is constant, so that the threshold is a smooth function of the
+design and the optimiser gets a gradient. Exact dry friction (stick and slip,
+``models.stick_slip``) is not differentiable in this sense (a blade sticks or slips; adaptive
+steps are accepted or rejected). The sizing run (``sizing.driver``) therefore uses this function
+only to drive the optimiser, and judges the constraint with the exact model:
+``sizing.checks.exact_threshold_check`` bisects on the outcome of adaptive time integration with
+stick and slip (``analyses.thresholds.disturbance_threshold`` with ``THRESHOLD_OPTIONS``) at the
+optimum, and where the two disagree by more than ``checks.EXACT_TOLERANCE`` the driver corrects
+the optimum on the exact model (see ``sizing.driver``). Both numbers are recorded, each with the
+friction model that gave it (``friction_attributes``).
+
+Measured at 1.78 Hz (preset with dry friction, m_hx = 0.5; surrogate a_T with
+``DISTURBANCE_OPTIONS``; exact: bisection with stick and slip, brackets < 2.2e-7 relative):
+
+    m_db         0.01      0.02      0.0237322  0.0239695  0.025     0.03      0.05
+    surrogate    0.08723   0.22808   0.29541    0.29999    0.32035   0.42690   1.06488
+    exact        0.09584   0.23461   0.30044    0.30488    0.32460   0.42778   1.06215
+    exact/sur.   +9.9 %    +2.9 %    +1.70 %    +1.63 %    +1.3 %    +0.2 %    -0.26 %
+
+The difference is the smoothing, first order in v_s: at m_db = 0.025, v_s = 0.002 moves the
+smoothed threshold from 0.3204 to 0.3237, and the linear extrapolation to v_s = 0 gives 0.3245
+against the exact 0.3246; the surrogate's constant step and horizon add 4e-5 there and up to 8e-4
+at m_db = 0.05 (below). Up to
+m_db ~0.03 the smoothed damper (whose force m_db tanh(v / v_s) stays below the friction limit at
+rates < v_s) is the weaker one and the surrogate threshold the lower, so a surrogate optimum is
+conservative there; at m_db = 0.05 the surrogate is 0.26 % optimistic. The difference exceeds
+the check's 0.2 % tolerance band (``checks.EXACT_TOLERANCE``) everywhere but near m_db = 0.03,
+which is why the exact model judges the optimum. The surrogate's gradient carries the exact threshold: between the two
+optima of ``sweeps/size_mdb_disturbance.yaml`` above (m_db = 0.0239695 with the surrogate alone,
+0.0237322 after the correction on the exact model) the exact threshold rises by 18.75 rad per
+unit m_db, the surrogate's implicit gradient is 19.3 (-3 %).
+
 Formulation
 -----------
 Response. Integrate the rotating-frame equations (``time_integration.simulate_history``) with a
@@ -43,7 +78,8 @@ Choice of dt, T, W (``DISTURBANCE_OPTIONS``):
   1.0e-4 at 1.4 Hz, 4.2e-4 at 2.2 Hz, 2.7e-3 at 2.5 Hz (the larger the threshold, the faster
   the blade motion through the smoothed sign), 8e-4 at m_db = 0.05 and 2e-5 at m_db = 0.015
   (1.78 Hz). At 1.78 Hz, m_db = 0.025, a_T = 0.3203475 is 4.3e-5 below the adaptive bisection
-  ``thresholds.disturbance_threshold`` (0.3203613), which dt = 0.0025 s reproduces to 1e-7.
+  on the same smoothed model (``thresholds.disturbance_threshold`` with
+  ``SMOOTHED_THRESHOLD_OPTIONS``: 0.3203613), which dt = 0.0025 s reproduces to 1e-7.
   These are well below the effect of the sign smoothing itself (v_s = 0.01 -> 0.002 moves the
   threshold by 1 %, docs/thresholds.md). Give options with dt = 0.005 s (twice the cost) for
   ~6x less.
@@ -56,7 +92,8 @@ Choice of dt, T, W (``DISTURBANCE_OPTIONS``):
   ~1e-10 at 2.6 (m_db 0.05) (the gradient, the exact derivative of the discrete map, is smooth).
 - T = 40 s: the truncation a_T - a* (table above) is below the dt error at every point measured.
 - W = 4 s (about four periods of the ~1 Hz whirl), 65 samples (16 per second).
-- v_s = 0.01 rad/s, as ``thresholds.THRESHOLD_OPTIONS``; bound 10 rad (above every disturbance
+- v_s = 0.01 rad/s, as ``thresholds.SMOOTHED_THRESHOLD_OPTIONS`` (the exact-friction
+  ``THRESHOLD_OPTIONS`` judge the result, see above); bound 10 rad (above every disturbance
   searched, below the large cycle: a growing trajectory stops early).
 
 Forward solve (no derivative is taken through it). Rounds of K trajectories, one vmapped solve
@@ -191,6 +228,27 @@ def roll_response(params: RotorParams, Omega, a, ts, options: ti.IntegrationOpti
     h = ti.simulate_history(params, Omega, ts, y0=a * th.roll_state(params), options=options)
     weights = _trapezoid_weights(ts.shape[0])
     return jnp.sqrt(2.0 * jnp.sum(weights * h.theta_x**2)), h.status
+
+
+def friction_attributes(options: ti.IntegrationOptions) -> dict:
+    """Which friction model and integrator gave a number, as attributes for the sizing file.
+
+    ``friction``: 'smoothed' (tanh(v / v_s); ``sign_smoothing`` = v_s [rad/s]) or 'stick_slip'
+    (exact dry friction; ``stick_band`` = eta [rad/s]); ``method``; ``dt`` [s] for a constant step
+    or ``rtol`` for adaptive stepping; ``t_end`` [s], the horizon.
+    """
+    if options.sign_smoothing is not None:
+        out = {"friction": "smoothed", "sign_smoothing": float(options.sign_smoothing)}
+    else:
+        band = ti.DEFAULT_STICK_BAND if options.stick_band is None else options.stick_band
+        out = {"friction": "stick_slip", "stick_band": float(band)}
+    out["method"] = options.method
+    if options.dt is None:
+        out["rtol"] = float(ti._DEFAULT_RTOL if options.rtol is None else options.rtol)
+    else:
+        out["dt"] = float(options.dt)
+    out["t_end"] = float(options.t_end)
+    return out
 
 
 def stiffness(params: RotorParams, options: ti.IntegrationOptions):

@@ -476,6 +476,7 @@ def size_dampers(
     points=None,
     sharpness: Sharpness | None = None,
     callback: Callable[[int, dict], None] | None = None,
+    multipliers=None,
     **options,
 ) -> SizingResult:
     """Solve a damper-sizing problem over the rotor-speed grid ``Omega`` [Hz].
@@ -490,6 +491,8 @@ def size_dampers(
             no tightening); with a schedule the problem's p and beta are replaced by its own.
         callback: called per iteration with (iteration, record); the record also has ``stage``,
             ``p`` and ``beta``.
+        multipliers: initial Lagrange multipliers of the scaled constraints (default 0; a solve
+            restarted near an earlier optimum passes that one's, with its ``penalty``).
         options: passed to ``minimize_augmented_lagrangian`` (tol, max_iter, ...); max_iter
             counts the iterations of every stage together.
 
@@ -523,7 +526,7 @@ def size_dampers(
     scale = float(jnp.abs(f0) * problem.objective_scale)
     problem = eqx.tree_at(lambda q: q.objective_scale, problem, jnp.asarray(scale if scale > 0 else 1.0, f64))
     max_iter = int(options.pop("max_iter", 300))
-    z, multipliers, penalty = z0, None, float(options.pop("penalty", 10.0))
+    z, penalty = z0, float(options.pop("penalty", 10.0))
     histories, result, done = [], None, 0
     for stage in range(int(sharpness.max_stages)):
         p = sharpness.p * sharpness.growth**stage
