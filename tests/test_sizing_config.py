@@ -105,6 +105,10 @@ BAD = [
     ("model.geometry", "exact", "model.geometry", "linear"),
     ("hb.seed_amplitudes", [], "hb.seed_amplitudes", "non-empty"),
     ("disturbance.upper", 0.01, "disturbance.upper", "above"),
+    # The friction models are fixed (smoothed surrogate for the gradient, stick and slip for the
+    # check): a sizing file takes no integration options.
+    ("disturbance.stick_band", 1e-6, "disturbance.stick_band", "lower, upper"),
+    ("disturbance.sign_smoothing", 0.01, "disturbance.sign_smoothing", "lower, upper"),
     ("optimizer.p", 0.5, "optimizer.p", ">= 1"),
     ("optimizer.tighten", 1.0, "optimizer.tighten", "> 1"),
     ("optimizer.max_iter", 0, "optimizer.max_iter", "integer"),

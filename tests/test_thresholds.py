@@ -240,8 +240,13 @@ def test_basin_map_equals_single_simulations(rotor):
         code = int(th.outcome(s, bm.hb.theta_x0[j]))
         assert code == int(bm.outcome[i, j])
         a, b = float(th.fuselage_amplitude(s)), float(bm.final_amplitude[i, j])
-        assert (np.isnan(a) and np.isnan(b)) or abs(a - b) <= 1e-9 * max(abs(a), 1.0)
-    # At 1.78 Hz the saddle cycle is 7 % below HB: harmonic balance applies there.
+        # A decayed trajectory ends on the stuck rotor's 1/rev response, set by the lag angles at
+        # which the blades stuck. The batched grid rounds differently from a single solve, and
+        # each sticking decision (|v| < eta = 1e-6 rad/s) moves with the rounding: measured
+        # 1.5e-6 relative at 0.30 rad, 1.78 Hz (1e-9 with the smoothed sign). 1e-4 of a ~2e-3 rad
+        # response is far from the outcome rule's 0.5 s.
+        assert (np.isnan(a) and np.isnan(b)) or abs(a - b) <= 1e-4 * abs(a)
+    # At 1.78 Hz the saddle cycle is 6.5 % below HB: harmonic balance applies there.
     assert bool(bm.hb_applies[1]) and abs(float(bm.hb_relative_difference[1])) < th.HB_AGREEMENT
     # the per-column threshold lies between the grid's last decay and first growth
     for j in range(2):

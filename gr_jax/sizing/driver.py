@@ -10,9 +10,10 @@ the file at once (``storage.sizing_file``, layout documented there and in the RE
 
 The disturbance threshold: surrogate gradient, exact check. The optimiser's threshold
 (``sizing.disturbance``) integrates a smoothed friction sign with a constant step so that it has
-a gradient; it is a surrogate of the rotor with exact stick-slip friction, which it misses by
--0.26 % to -10 % (measured at 1.78 Hz, m_db 0.05 to 0.01; ``sizing.disturbance``). At the
-optimum the threshold is therefore computed again with the exact model (``checks.exact_threshold_check``: bisection on adaptive time integration with stick and
+a gradient; it is a surrogate of the rotor with exact stick-slip friction, whose threshold it
+puts 9 % low at m_db = 0.01, 1.3 % low at 0.025 and 0.26 % high at 0.05 (1.78 Hz;
+``sizing.disturbance``). At the optimum the threshold is therefore computed again with the exact
+model (``checks.exact_threshold_check``: bisection on adaptive time integration with stick and
 slip). When the exact threshold a_e is not within ``checks.EXACT_TOLERANCE`` (0.2 %) of the limit
 L on the feasible side -- violated, or conservative while the surrogate constraint binds -- the
 optimum is corrected on the exact model: the surrogate constraint is given the limit
@@ -147,7 +148,8 @@ def _exact_line(exact: dict) -> str:
     f = exact["friction"]
     return (f"exact friction (stick-slip, stick band {f['stick_band']:g} rad/s): disturbance_threshold "
             f"{exact['value']:.6g} (surrogate {exact.get('surrogate', float('nan')):.6g}, smoothed sign "
-            f"{DISTURBANCE_OPTIONS.sign_smoothing:g} rad/s), required {sense} {exact['limit']:g}: "
+            f"{exact.get('surrogate_friction', {}).get('sign_smoothing', float('nan')):g} rad/s), required {sense} "
+            f"{exact['limit']:g}: "
             f"{'holds' if exact['holds'] else 'VIOLATED'}, margin {exact['margin']:+.3%}")
 
 
