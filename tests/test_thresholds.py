@@ -192,7 +192,7 @@ def test_exact_threshold_is_the_limit_of_the_smoothed_sign(roll_threshold, smoot
     assert 0.005 < exact / smooth - 1 < 0.02
     extrapolated = smooth + (ROLL_THRESHOLD_VS_0002 - smooth) * 0.01 / (0.01 - 0.002)
     assert abs(exact / extrapolated - 1) < 1e-3
-    # The saddle cycle's amplitude, which HB predicts, moves less: measured 0.24499 exact, 0.24408
+    # The saddle cycle's amplitude, which HB predicts, moves less: measured 0.2450 exact, 0.24408
     # smoothed (+0.4 %; docs/thresholds.md has 0.2465 at v_s = 0.002): within 2 %.
     assert abs(float(roll_threshold.edge_amplitude) / float(smoothed_roll_threshold.edge_amplitude) - 1) < 0.02
 

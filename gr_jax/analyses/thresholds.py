@@ -106,16 +106,16 @@ HB_AGREEMENT = 0.10
 #: rotor's 1/rev response (module docstring: A / s <= 6e-2 measured) well before it; growth from
 #: 1.001 x the threshold passes the bound in ~22 s at 1.78 Hz and ~79 s at 1.3 Hz, and the
 #: 26-step bisections measured at 1.3-2.5 Hz (bracket ends ~7e-8 from the threshold) never met
-#: an UNDECIDED trajectory. bound 4 rad: above any
-#: disturbance a threshold search needs (<= 2 rad) and its transients, below the large cycle's
-#: lag (xi~ ~ 17 at 1.78 Hz), so a growing trajectory stops early (UNBOUNDED = GROWS). A
-#: trajectory takes at most ~17k steps (1.3 Hz), well inside max_steps.
+#: an UNDECIDED trajectory. bound 4 rad: above any disturbance a threshold search needs
+#: (<= 2 rad) and its transients, below the large cycle's lag (xi~ ~ 17 at 1.78 Hz), so a growing
+#: trajectory stops early (UNBOUNDED = GROWS). A trajectory takes at most ~27k steps (1.3 Hz,
+#: 1.001 x the threshold), well inside max_steps.
 THRESHOLD_OPTIONS = ti.IntegrationOptions(t_end=100.0, window=20.0, bound=4.0, n_samples=256, max_steps=200_000)
 
 #: The same with the smoothed sign tanh(v / v_s), v_s = 0.01 rad/s (the model of the
-#: differentiable threshold in ``sizing.disturbance``), for comparison. Its thresholds lie below
-#: the exact ones by 1.3 % (roll) at m_db = 0.025, 1.78 Hz, by up to 10 % at m_db = 0.01, and
-#: within 0.6 % at m_db >= 0.03 (docs/thresholds.md).
+#: differentiable threshold in ``sizing.disturbance``), for comparison. At 1.78 Hz its roll
+#: threshold lies 9 % below the exact one at m_db = 0.01, 2.8 % at 0.02, 1.3 % at 0.025, and
+#: within 0.6 % of it (either side, both shapes) at m_db >= 0.03.
 SMOOTHED_THRESHOLD_OPTIONS = ti.IntegrationOptions(t_end=100.0, window=20.0, sign_smoothing=0.01, bound=4.0,
                                                    n_samples=256, max_steps=200_000)
 
