@@ -12,9 +12,17 @@ Layout (names are a contract with users; ``gr_jax.sizing.driver`` fills it):
     ``history/<name>``: one row per optimiser iteration (objective, residual, penalty, stage, p,
     beta, each design variable, each quantity; ``constraints`` and ``multipliers`` 2-D);
     ``curves/...``: amplitude and growth rate against rotor speed at the initial and optimal
-    designs; ``check/...``: the confirmation by time integration and the brute-force grid.
+    designs; ``check/...``: the confirmation by time integration and the brute-force grid;
+    ``check/exact_threshold`` (with a disturbance-threshold constraint): the constraint judged
+    with exact stick-slip friction at the optimum, per operating point the exact and the
+    surrogate threshold, and in its attributes value, surrogate, limit, margin, holds, tight and
+    the corrections of the optimum on the exact model (``sizing.driver``).
 
-Every dataset has ``units`` and ``description`` attributes. The file is written under a temporary
+Every dataset has ``units`` and ``description`` attributes. Every disturbance-threshold number
+also says which friction model gave it: ``friction`` = ``"smoothed"`` (the optimiser's
+differentiable surrogate, with ``sign_smoothing`` [rad/s]) or ``"stick_slip"`` (exact friction,
+with ``stick_band`` [rad/s]), with the integrator's ``method``, ``dt`` [s] or ``rtol``, and
+``t_end`` [s]. The file is written under a temporary
 name in the target's folder and renamed over the target only when complete, so a run killed at
 any moment leaves either the previous file untouched or the new one whole.
 """
