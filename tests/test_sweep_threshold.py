@@ -42,9 +42,10 @@ def test_thresholds_in_a_sweep(tmp_path):
     hb = th.hb_threshold(jax_batch(params, 2), omega)
     np.testing.assert_allclose(threshold["hb_threshold"], np.asarray(hb.theta_x0), rtol=1e-9)
     # The bisection itself is tested against direct simulation in tests/test_thresholds.py; here
-    # the sweep must reproduce what it measured (docs/thresholds.md, 26 halvings): 0.32036 at
-    # 1.78 Hz and 0.48389 at 2.2 Hz. A 12-step bracket over [0.05, 1] is 2.3e-4 wide.
-    assert abs(stored[0] - 0.32036) < 3e-4 and abs(stored[1] - 0.48389) < 3e-4
+    # the sweep must reproduce what it measured with exact friction (docs/thresholds.md, 26
+    # halvings): 0.32460 at 1.78 Hz and 0.49100 at 2.2 Hz. A 12-step bracket over [0.05, 1] is
+    # 2.3e-4 wide.
+    assert abs(stored[0] - 0.32460) < 3e-4 and abs(stored[1] - 0.49100) < 3e-4
     assert np.all(np.asarray(threshold["threshold"]) > np.asarray(threshold["hb_threshold"]))
     # The basin the sweep integrated agrees with its own thresholds, point by point: at 1.78 Hz
     # 0.30 decays and 0.35 reaches the large cycle; at 2.2 Hz both lie below the threshold.
