@@ -382,6 +382,13 @@ def sizing_summary(record) -> str:
         lines.append(f"  {name:<24s} {float(s['optimum'][name]):12.6g} smooth"
                      + (f", {float(exact):.6g} exact" if exact is not None else "") + limit)
     check = s.get("check", {})
+    exact = check.get("exact_threshold", {}).get("@attrs")
+    if exact:
+        # The optimiser's threshold is a smoothed-friction surrogate; this is the constraint with
+        # exact stick-slip friction, which decides.
+        lines.append(f"  exact friction: disturbance_threshold {exact['value']:.6g} (surrogate {exact['surrogate']:.6g}), "
+                     f"{exact['ratio']:.4f} x the limit: {'holds' if exact['holds'] else 'VIOLATED'}"
+                     + (f" after {len(exact['corrections'])} correction(s)" if exact.get("corrections") else ""))
     for name, c in (check.get("time_integration", {}).get("@attrs", {}).get("constraints") or {}).items():
         lines.append(f"  time integration: {name} {c['value']:.6g}, {c['ratio']:.4f} x the limit: "
                      f"{'holds' if c['holds'] else 'VIOLATED'}")
