@@ -13,8 +13,9 @@ Record (``record(path)``): a flat mapping of names to numpy arrays (storable in 
 
 Storage-format changes after the references were written (format 2): the format version may be
 newer, and the completion masks of the stages after the grid (``/progress/stage_<name>``,
-format 3) may be present where the reference has none (``FORMAT_ADDITIONS``); both are run
-bookkeeping, every result dataset is compared.
+format 3) and the attributes that say which friction model a time-integrating group used
+(``friction``, ``stick_band``, ``sign_smoothing``) may be present where the reference has none
+(``FORMAT_ADDITIONS``); they are run bookkeeping and metadata, every result dataset is compared.
 
 Left out: the file's ``created`` time stamp (the only value that differed between two runs of
 fig2-fig5 and the quickstart) and ``gr_jax_version`` (which a release changes); the
@@ -104,7 +105,8 @@ FORMAT_VERSION_ATTR = "attr:/:gr_jax_format_version"
 #: What the storage formats after the references' (version 2) add: the completion masks of the
 #: stages after the grid (format 3, ``/progress/stage_<name>``). Bookkeeping of the run, not
 #: results: present in a new file, absent from the reference, and not a difference.
-FORMAT_ADDITIONS = ("progress/stage_",)
+FORMAT_ADDITIONS = ("progress/stage_",) + tuple(f"{group}:{name}" for group in ("ode", "lyapunov")
+                                                for name in ("friction", "stick_band", "sign_smoothing"))
 
 
 def is_format_addition(name: str) -> bool:

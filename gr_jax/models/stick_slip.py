@@ -251,21 +251,30 @@ def stick_slip_accelerations(params: RotorParams, sin_psi, cos_psi, xi, xid, fus
                                         accelerations[moment_name], L)
         return out
 
-    def pivot(state, solution, flags):
-        """Switch the first infeasible element of each trajectory."""
+    def switch(state, solution, chosen, hold_released: bool):
+        """Release the chosen held elements (moment: the limit toward the holding moment) and,
+        with hold_released, hold the chosen released ones."""
         holding = solution[2]
-        before = jnp.zeros(jnp.shape(fuselage_dd_shape), bool)
         update = {}
         for held_name, moment_name in present:
-            first, before = _first(flags[held_name], before, held_name == "blades_held")
-            switch = lambda f, held, m, h, L: (held ^ f, jnp.where(f & held, L * jnp.sign(h), m))  # noqa: E731
-            pairs = _per_blade(switch, first, getattr(state, held_name), getattr(state, moment_name),
+            def one(f, held, m, h, L):
+                return (held ^ f) if hold_released else (held & ~f), jnp.where(f & held, L * jnp.sign(h), m)
+
+            pairs = _per_blade(one, chosen[held_name], getattr(state, held_name), getattr(state, moment_name),
                                getattr(holding, moment_name), limits[moment_name])
             if isinstance(pairs, list):
                 update[held_name], update[moment_name] = [p[0] for p in pairs], [p[1] for p in pairs]
             else:
                 update[held_name], update[moment_name] = pairs
         return state._replace(**update)
+
+    def pivot(state, solution, flags):
+        """Switch the first infeasible element of each trajectory (Murty's least-index rule)."""
+        before = jnp.zeros(jnp.shape(fuselage_dd_shape), bool)
+        first = {}
+        for held_name, _ in present:
+            first[held_name], before = _first(flags[held_name], before, held_name == "blades_held")
+        return switch(state, solution, first, hold_released=True)
 
     def pending(flags):
         out = jnp.zeros((), bool)
@@ -280,25 +289,11 @@ def stick_slip_accelerations(params: RotorParams, sin_psi, cos_psi, xi, xid, fus
         solution = _held_solve(params, terms, G0_x, G0_z, state)
         return i + 1, state, solution, infeasible(state, solution)
 
-    def release_all(state, solution, flags):
-        """Release every held element beyond its limit (the usual single switch, unrolled)."""
-        holding = solution[2]
-        update = {}
-        for held_name, moment_name in present:
-            release = lambda f, held, m, h, L: (held & ~f, jnp.where(f & held, L * jnp.sign(h), m))  # noqa: E731
-            pairs = _per_blade(release, flags[held_name], getattr(state, held_name), getattr(state, moment_name),
-                               getattr(holding, moment_name), limits[moment_name])
-            if isinstance(pairs, list):
-                update[held_name], update[moment_name] = [p[0] for p in pairs], [p[1] for p in pairs]
-            else:
-                update[held_name], update[moment_name] = pairs
-        return state._replace(**update)
-
     solution = _held_solve(params, terms, G0_x, G0_z, state)
     fuselage_dd_shape = solution[1][0]  # one trajectory's (or the batch's) shape
     # An element that reverses through the band is held at first and released here; the
     # pivoting loop below then runs only where releasing it changed what the others need.
-    state = release_all(state, solution, infeasible(state, solution))
+    state = switch(state, solution, infeasible(state, solution), hold_released=False)
     solution = _held_solve(params, terms, G0_x, G0_z, state)
     carry = (jnp.zeros((), jnp.int32), state, solution, infeasible(state, solution))
     _, state, solution, _ = jax.lax.while_loop(lambda c: (c[0] < MAX_PIVOTS) & pending(c[3]), body, carry)
