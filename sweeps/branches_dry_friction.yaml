@@ -10,7 +10,7 @@ grid:
   Omega: {start: 1.2, stop: 2.6, num: 15}
 analyses:
   hb: {}
-  ode: {t_end: 100.0, window: 20.0, theta_x0: 0.5, sign_smoothing: 0.01, bound: 100.0}
+  ode: {t_end: 100.0, window: 20.0, theta_x0: 0.5, bound: 100.0}
   branches: {start: 1.78}
 output: branches_dry_friction.h5
 plots: [bifurcation]

@@ -15,6 +15,6 @@ grid:
   theta_x0: [0.25, 0.30, 0.35]
 analyses:
   hb: {}
-  ode: {t_end: 120.0, window: 30.0, sign_smoothing: 0.01, history: 4801, bound: 1000.0}
+  ode: {t_end: 120.0, window: 30.0, history: 4801, bound: 1000.0}
 output: fig11_13.h5
 plots: [time_history]

@@ -12,7 +12,7 @@ grid:
   theta_x0: {start: 0.05, stop: 0.6, num: 100}
 analyses:
   hb: {}
-  ode: {t_end: 100.0, window: 20.0, sign_smoothing: 0.01, bound: 100.0}
+  ode: {t_end: 100.0, window: 20.0, bound: 100.0}
   threshold: {lower: 0.05, upper: 1.5}
 output: omega_disturbance_dry.h5
 plots: [map]
