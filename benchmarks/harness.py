@@ -398,14 +398,88 @@ def section_scale_out(sizes, repeats, tmp, results):
         out[f"dask_{workers}"] = {"cold": cold, "warm": warm, "runs": runs, "rate": n / warm}
 
 
+FRICTION_MODEL = {"preset": "tang_dowell_1986", "blade_damper": "dry_friction", "params": {"m_db": 0.02}}
+FRICTION_ODE = {"t_end": 130.0, "window": 32.0}
+
+
+def friction_grids(quick: bool) -> dict:
+    """The grids of the friction section: the five disturbances at 1.78 Hz, and Omega x theta_x0."""
+    side = 4 if quick else 8
+    return {"five": {"Omega": [1.78], "theta_x0": [0.1, 0.2, 0.3, 0.4, 0.6]},
+            "grid": {"Omega": {"start": 1.3, "stop": 2.5, "num": side}, "theta_x0": {"start": 0.1, "stop": 0.6, "num": side}}}
+
+
+def section_friction(sizes, repeats, tmp, results):
+    """Exact dry friction (stick and slip, the default) against the smoothed sign
+    (``sign_smoothing: 0.01``), on the sweep of a dry-friction rotor (m_db = 0.02): hb + ode
+    (t_end 130 s, window 32 s) at 1.78 Hz over five disturbances, and over an Omega x theta_x0
+    grid (one chunk of the default size); adaptive tsit5 (the default, rtol 1e-8) and rk4 at
+    dt = 0.005 s. Warm ``run_sweep`` runs (HDF5 writes included), exact and smoothed taking turns
+    run by run (the machine is shared: its load then weighs on both alike), medians; compile time
+    apart; the solver steps per trajectory from ``simulate`` on the same points and options."""
+    from gr_jax.analyses.time_integration import simulate
+
+    out = results.setdefault("friction", {})
+    for grid_name, grid in friction_grids(sizes.trajectories < 4096).items():
+        rows = out.setdefault(grid_name, {})
+        for method in ("tsit5", "rk4"):
+            specs = {}
+            for friction in ("exact", "smoothed"):
+                ode = dict(FRICTION_ODE)
+                if method == "rk4":
+                    ode.update(method="rk4", dt=0.005)
+                if friction == "smoothed":
+                    ode["sign_smoothing"] = 0.01
+                key = f"{method}_{friction}"
+                specs[key] = sweep_spec(FRICTION_MODEL, grid, {"hb": {}, "ode": ode},
+                                        output=os.path.join(tmp, f"friction_{key}.h5"))
+            say(f"(h) dry friction, {grid_name}: {method}, exact and smoothed ...")
+            cold, runs = {}, {key: [] for key in specs}
+            for key, spec in specs.items():
+                t0 = time.perf_counter()
+                run_sweep(spec, overwrite=True, progress=None)
+                cold[key] = time.perf_counter() - t0
+            for _ in range(repeats):
+                for key, spec in specs.items():
+                    os.remove(spec.output)
+                    t0 = time.perf_counter()
+                    run_sweep(spec, overwrite=True, progress=None)
+                    runs[key].append(time.perf_counter() - t0)
+            for key, spec in specs.items():
+                # The steps of every trajectory of the grid (one vmapped call of the same options).
+                omega, theta = np.meshgrid(spec.axes[0].values, spec.axes[1].values, indexing="ij")
+                steps = np.asarray(simulate(spec.base_params, jnp.asarray(omega.ravel()), jnp.asarray(theta.ravel()),
+                                            options=spec_options(spec)).num_steps)
+                amp = np.asarray(read_sweep(spec.output)["ode/theta_x_amp"]).ravel()
+                warm = statistics.median(runs[key])
+                rows[key] = {"cold": cold[key], "warm": warm, "runs": runs[key], "compile": cold[key] - warm,
+                             "points": int(amp.size), "steps_median": float(np.median(steps)),
+                             "steps_max": int(steps.max()), "steps_total": int(steps.sum()), "amplitudes": amp.tolist(),
+                             "ode": spec.analyses["ode"], "grid": grid}
+
+
+def spec_options(spec):
+    """The IntegrationOptions of a sweep's ode analysis (as its kernel builds them)."""
+    from gr_jax.sweep.spec import gear_friction, integration_options
+
+    return integration_options(spec.analyses["ode"], gear_friction(spec.base_params, spec.axes))
+
+
 # --------------------------------------------------------------------------------------------
 # Report
 
 
 def machine() -> dict:
+    import importlib.metadata
+
     import diffrax
-    import numba
-    import scipy
+
+    def version(name):
+        # numba and scipy serve only some sections (the bench extra): a machine without them can still run the others.
+        try:
+            return importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            return "not installed"
 
     cpu = platform.processor() or ""
     try:
@@ -414,12 +488,15 @@ def machine() -> dict:
     except (OSError, StopIteration):
         pass
     return {"cpu": cpu, "cores": len(os.sched_getaffinity(0)), "python": platform.python_version(),
-            "jax": jax.__version__, "diffrax": diffrax.__version__, "numba": numba.__version__,
-            "scipy": scipy.__version__, "numpy": np.__version__, "devices": [str(d) for d in jax.devices()]}
+            "jax": jax.__version__, "diffrax": diffrax.__version__, "numba": version("numba"),
+            "scipy": version("scipy"), "numpy": np.__version__, "devices": [str(d) for d in jax.devices()]}
 
 
 SECTIONS = {"ode": section_ode, "scipy": section_scipy, "hb": section_hb, "hb_profile": section_hb_profile,
-            "processes": section_processes, "scale_out": section_scale_out}
+            "processes": section_processes, "scale_out": section_scale_out,
+            "friction": section_friction}
+#: Sections that record their own machine, date and command (results[name]["measured"]).
+SELF_RECORDING = {"friction"}
 
 
 def main(argv=None) -> int:
@@ -443,12 +520,19 @@ def main(argv=None) -> int:
         with open(args.merge) as fh:
             results = json.load(fh)
     command = "python benchmarks/harness.py " + " ".join(argv or sys.argv[1:])
-    results.update({"machine": machine(), "date": time.strftime("%Y-%m-%d"),
-                    "sizes": dict(vars(sizes), t_end=sizes.t_end, window=sizes.window),
-                    "command": command if not args.merge else results.get("command", "") + "; then " + command})
+    measured = {"machine": machine(), "date": time.strftime("%Y-%m-%d"), "command": command}
+    run = args.sections.split(",")
+    # The header (machine, date, command, sizes) describes the sections measured with it; a
+    # section that records its own (SELF_RECORDING) merged into an earlier file leaves it alone.
+    if not (args.merge and set(run) <= SELF_RECORDING):
+        results.update({"machine": measured["machine"], "date": measured["date"],
+                        "sizes": dict(vars(sizes), t_end=sizes.t_end, window=sizes.window),
+                        "command": command if not args.merge else results.get("command", "") + "; then " + command})
     with tempfile.TemporaryDirectory() as tmp:
-        for name in args.sections.split(","):
+        for name in run:
             SECTIONS[name](sizes, args.repeats, tmp, results)
+            if name in SELF_RECORDING:
+                results[name]["measured"] = measured
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=1, default=float)

@@ -124,6 +124,7 @@ def render(r: dict) -> str:
                   f"ODE sweep of {c['trajectories']} trajectories x {c['steps']} steps: one core (taskset -c 0) "
                   f"{c['one']:.2f} s, both cores available {c['two']:.2f} s: **{c['one'] / c['two']:.2f}x**.", ""]
     lines += scale_out(r)
+    lines += friction(r)
     lines += targets(r)
     return "\n".join(lines) + "\n"
 
@@ -151,6 +152,55 @@ def scale_out(r: dict) -> list[str]:
         lines += ["", f"2 workers against 1: **{so['dask_2']['rate'] / so['dask_1']['rate']:.2f}x**; "
                   f"2 devices against 1: **{so['devices_2']['rate'] / base:.2f}x**.", ""]
     return lines
+
+
+FRICTION_GRIDS = {"five": "1.78 Hz, theta_x(0) = 0.1, 0.2, 0.3, 0.4, 0.6", "grid": "Omega x theta_x(0)"}
+FRICTION_METHODS = {"tsit5": "tsit5 adaptive (rtol 1e-8, the default)", "rk4": "rk4, dt = 0.005 s"}
+
+
+def _friction_ratios(fr: dict):
+    """(grid, method, exact / smoothed warm time) of the friction section."""
+    for grid, rows in fr.items():
+        if grid not in FRICTION_GRIDS:
+            continue
+        for method in FRICTION_METHODS:
+            if f"{method}_exact" in rows and f"{method}_smoothed" in rows:
+                yield grid, method, rows[f"{method}_exact"]["warm"] / rows[f"{method}_smoothed"]["warm"]
+
+
+def friction(r: dict) -> list[str]:
+    """Exact dry friction (stick and slip) against the smoothed sign on the same sweep."""
+    fr = r.get("friction")
+    if not fr:
+        return []
+    lines = ["## Exact dry friction against the smoothed sign", ""]
+    meas = fr.get("measured")
+    if meas:
+        m = meas["machine"]
+        lines += [f"Measured {meas['date']} with `{meas['command']}` on {m['cpu']}, {m['cores']} cores available "
+                  f"(jax {m['jax']}, diffrax {m['diffrax']}; JAX devices: {len(m['devices'])} x "
+                  f"{m['devices'][0].split(':')[0] if m['devices'] else '?'}), every figure a median of the runs.", ""]
+    lines += ["The sweep `model: {blade_damper: dry_friction, params: {m_db: 0.02}}`, `analyses: {hb: {}, ode: {t_end: "
+              "130.0, window: 32.0}}` (exact friction, stick and slip: the default) against the same with `sign_smoothing: "
+              "0.01`, and both with `method: rk4, dt: 0.005`. `run_sweep` (the `gr-jax run` code path, HDF5 writes "
+              "included, plots off), one chunk of the default size per grid; steps per trajectory from `simulate` on the "
+              "same points and options.", "",
+              "| grid | points | method | exact: compile | exact: run | smoothed: compile | smoothed: run | exact / smoothed "
+              "| steps per trajectory, exact (median / max) | smoothed (median / max) | outcomes that differ |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for grid, method, ratio in _friction_ratios(fr):
+        e, sm = fr[grid][f"{method}_exact"], fr[grid][f"{method}_smoothed"]
+        g = e["grid"]
+        label = FRICTION_GRIDS.get(grid, grid)
+        if grid == "grid":
+            label = (f"Omega {g['Omega']['start']}-{g['Omega']['stop']} Hz x theta_x(0) {g['theta_x0']['start']}-"
+                     f"{g['theta_x0']['stop']} rad, {g['Omega']['num']} x {g['theta_x0']['num']}")
+        # Decay or growth to the large cycle (fuselage amplitude above 1 rad), exact against smoothed.
+        differ = sum((a > 1.0) != (b > 1.0) for a, b in zip(e["amplitudes"], sm["amplitudes"]))
+        lines.append(f"| {label} | {e['points']} | {FRICTION_METHODS[method]} | {_s(e['compile'])} | {_s(e['warm'])} | "
+                     f"{_s(sm['compile'])} | {_s(sm['warm'])} | **{ratio:.2f}** | {e['steps_median']:.0f} / {e['steps_max']} "
+                     f"| {sm['steps_median']:.0f} / {sm['steps_max']} | {differ} |")
+    return lines + [""]
 
 
 def targets(r: dict) -> list[str]:
@@ -196,4 +246,10 @@ def targets(r: dict) -> list[str]:
                    f"vs {q:.1f} s | reported |")
         c = p["cores"]
         out.append(f"| both cores busy (1-core / 2-core ratio) | {c['one'] / c['two']:.2f}x | reported |")
+    fr = r.get("friction")
+    if fr:
+        ratios = list(_friction_ratios(fr))
+        worst = max(ratio for _, _, ratio in ratios)
+        out.append(f"| default dry-friction sweep within 3x of the same sweep with sign_smoothing | largest exact / smoothed "
+                   f"{worst:.2f}x ({len(ratios)} sweeps) | {_met(worst <= 3)} |")
     return out + [""]
