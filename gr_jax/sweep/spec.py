@@ -57,9 +57,9 @@ PRESETS = {"tang_dowell_1986": tang_dowell_1986}
 INITIAL_CONDITIONS = ("theta_x0", "theta_z0")
 #: Every name a grid axis may take: the rotor speed, the model parameters, the disturbances.
 GRID_NAMES = ("Omega",) + PARAMETER_NAMES + INITIAL_CONDITIONS
-ANALYSES = ("linear", "hb", "ode", "lyapunov", "threshold", "branches")
+ANALYSES = ("linear", "hb", "ode", "lyapunov", "threshold", "branches", "required")
 
-_TOP_KEYS = ("model", "grid", "analyses", "output", "plots", "run", "title")
+_TOP_KEYS = ("model", "grid", "analyses", "reduce", "limits", "boundaries", "output", "plots", "run", "title")
 _MODEL_KEYS = ("preset", "blade_damper", "fuselage", "geometry", "N", "params", "physical")
 _AXIS_KEYS = ("start", "stop", "num", "spacing")
 #: analyses.linear: ``modes`` adds every mode's frequency and damping ratio (``linear_modes``,
@@ -75,6 +75,18 @@ _LYAPUNOV_KEYS = ("t_transient", "t_record", "dt", "renorm_interval", "n_blocks"
 _THRESHOLD_KEYS = ("shape", "lower", "upper", "n_bisect", "t_end", "sign_smoothing", "stick_band")
 _BRANCH_KEYS = ("parameter", "start_omega", "stop_omega", "start", "max_points")
 _RUN_KEYS = ("chunk_size", "max_file_size")
+#: The analyses a reduction over Omega (``reduce``) gives the worst case of.
+REDUCIBLE_ANALYSES = ("linear", "hb", "required")
+#: Limits on a limit cycle (``limits``): the physical lag amplitude xi0 / kappa [deg], the roll
+#: amplitude theta_x0 [rad], the pitch amplitude theta_z0 [rad] (roll_pitch).
+LIMIT_NAMES = {"lag_deg": "deg", "roll": "rad", "pitch": "rad"}
+#: Parameters whose required value ``analyses.required`` finds: those that move the linear
+#: growth rate (``parameters.linearized`` keeps them).
+REQUIRED_PARAMETERS = ("n_b", "n_x", "n_z", "omega_lag", "P_x", "P_z", "nu0", "eps1", "eps2", "eps3")
+_REQUIRED_KEYS = ("parameter", "lower", "upper", "num", "spacing", "limits")
+_BOUNDARY_KEYS = ("axes", "kinds", "threshold_levels")
+#: The boundaries a map can have, each with the analysis it needs.
+BOUNDARY_KINDS = {"linear": "linear", "cycles": "hb", "limits": "hb", "threshold": "threshold"}
 DEFAULT_CHUNK_SIZE = 256
 #: Largest HDF5 file [bytes] a run writes without ``--force`` unless run.max_file_size says otherwise.
 DEFAULT_MAX_FILE_SIZE = 20 * 10**9
@@ -136,6 +148,11 @@ class SweepSpec:
     # Grid axes given on physical keys: {model parameter: (physical key, its values, unit)}; the
     # axis itself (``axes``) is on the model parameter, its values converted.
     physical_axes: dict[str, Any] = field(default_factory=dict)
+    # ``reduce``: the axis reduced over (Omega, its values the scan of the worst case), not among
+    # ``axes``; None for a sweep without a reduction.
+    reduced: Axis | None = None
+    limits: dict[str, float] = field(default_factory=dict)        # ``limits``: {name: limit} (LIMIT_NAMES)
+    boundaries: dict[str, Any] = field(default_factory=dict)      # ``boundaries``: axes, kinds, threshold_levels
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -158,6 +175,11 @@ class SweepSpec:
             blob["physical"] = jsonable(self.physical)
         if self.physical_axes:
             blob["physical_axes"] = jsonable(self.physical_axes)
+        if self.reduced is not None:
+            blob["reduced"] = (self.reduced.name, np.asarray(self.reduced.values, dtype=float).tolist())
+        for key in ("limits", "boundaries"):
+            if getattr(self, key):
+                blob[key] = jsonable(getattr(self, key))
         return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()
 
 
@@ -458,7 +480,7 @@ def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[st
         settings = mapping(settings, path)
         if name in IDENTICAL_BLADE_ANALYSES:
             _require_identical_blades(base, path)
-        if name in ("linear", "hb") and base.N < 3:
+        if name in ("linear", "hb", "required") and base.N < 3:
             raise ConfigError("model.N", f"analyses.{name} needs N >= 3 blades (multiblade coordinates), got {base.N}")
         if name == "linear":
             check_keys(settings, _LINEAR_KEYS, path)
@@ -477,6 +499,8 @@ def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[st
             out[name] = _threshold_section(settings, path, base, axes)
         elif name == "branches":
             out[name] = _branches_section(settings, path, base, axes)
+        elif name == "required":
+            out[name] = dict(settings)  # checked by _required_section, after the limits
         else:
             check_keys(settings, _ODE_KEYS, path)
             if base.N < 2:
@@ -661,6 +685,139 @@ def _branches_section(settings: dict, path: str, base: RotorParams, axes) -> dic
     return out
 
 
+def _limits_section(raw, base: RotorParams, analyses: dict) -> dict[str, float]:
+    """``limits``: the largest acceptable limit cycle, judged on harmonic balance."""
+    limits = mapping(raw, "limits")
+    check_keys(limits, tuple(LIMIT_NAMES), "limits")
+    if not limits:
+        raise ConfigError("limits", f"is empty: give one or more of {', '.join(LIMIT_NAMES)}")
+    if "hb" not in analyses:
+        raise ConfigError("limits", "limits are judged on the limit cycles of harmonic balance: add analyses.hb")
+    if "pitch" in limits and not base.pitch:
+        raise ConfigError("limits.pitch", "fuselage 'roll' has no pitch amplitude (it needs fuselage: roll_pitch)")
+    return {name: number(limits[name], f"limits.{name}", positive=True) for name in LIMIT_NAMES if name in limits}
+
+
+def _required_section(settings: dict, path: str, base: RotorParams, axes: tuple[Axis, ...],
+                      limits: dict) -> dict[str, Any]:
+    """``analyses.required``: the smallest value of a parameter in [lower, upper] that keeps the
+    rotor linearly stable at every speed of the grid's Omega range (``sweep.required``)."""
+    check_keys(settings, _REQUIRED_KEYS, path)
+    for key in ("parameter", "lower", "upper"):
+        if key not in settings:
+            raise ConfigError(f"{path}.{key}", "missing (the required value needs parameter, lower and upper)")
+    name = settings["parameter"]
+    if not isinstance(name, str):
+        raise ConfigError(f"{path}.parameter", f"must be a parameter name, got {show(name)}")
+    if name not in REQUIRED_PARAMETERS:
+        if name in PARAMETER_NAMES:
+            raise ConfigError(f"{path}.parameter", f"{name} does not enter the linear stability (the linearisation keeps "
+                              f"only {', '.join(REQUIRED_PARAMETERS)}), so no value of it is required for it")
+        raise ConfigError(f"{path}.parameter", f"unknown parameter {name!r}{suggest(name, REQUIRED_PARAMETERS)}; "
+                          f"one of {', '.join(REQUIRED_PARAMETERS)}")
+    if not base.uses(name):
+        raise ConfigError(f"{path}.parameter", unused_message(base, name))
+    if any(a.name == name for a in axes):
+        raise ConfigError(f"{path}.parameter", f"{name} is also a grid axis (grid.{name}); the required value is "
+                          f"searched over [lower, upper]: remove grid.{name}")
+    omega = next(a for a in axes if a.name == "Omega")
+    if len(omega.values) < 2:
+        raise ConfigError("grid.Omega", "the required value holds at every speed of the grid's Omega range: give at "
+                          "least two rotor speeds")
+    lower = number(settings["lower"], f"{path}.lower", nonnegative=True)
+    upper = number(settings["upper"], f"{path}.upper", nonnegative=True)
+    if lower >= upper:
+        raise ConfigError(f"{path}.upper", f"must be above lower ({lower!r}), got {upper!r}")
+    out: dict[str, Any] = {"parameter": name, "lower": lower, "upper": upper}
+    if "num" in settings:
+        out["num"] = positive_int(settings["num"], f"{path}.num", most=4096, what="values of the scan")
+        if out["num"] < 2:
+            raise ConfigError(f"{path}.num", f"the scan of [lower, upper] needs at least 2 values, got {out['num']}")
+    if "spacing" in settings:
+        out["spacing"] = choice(settings["spacing"], ("linear", "log"), f"{path}.spacing")
+        if out["spacing"] == "log" and lower <= 0:
+            raise ConfigError(f"{path}.lower", f"a log-spaced scan needs lower > 0, got {lower!r}")
+    if "limits" in settings:
+        out["limits"] = boolean(settings["limits"], f"{path}.limits")
+        if out["limits"] and not limits:
+            raise ConfigError(f"{path}.limits", "true, but the sweep gives no limits: add limits (lag_deg, roll, pitch)")
+    for value, key in ((lower, "lower"), (upper, "upper")):
+        try:
+            base.replace(**{name: value})
+        except ValueError as err:
+            raise ConfigError(f"{path}.{key}", str(err).partition(": ")[2] or str(err)) from None
+    return out
+
+
+def _reduce_section(raw, axes: tuple[Axis, ...], analyses: dict) -> tuple[tuple[Axis, ...], Axis]:
+    """``reduce``: the grid axis (Omega) over which the worst case is taken; the axes that remain
+    and the reduced axis, whose values are the scan."""
+    if not isinstance(raw, str):
+        raise ConfigError("reduce", f"must name the grid axis to reduce over (Omega), got {show(raw)}")
+    if raw not in {a.name for a in axes}:
+        raise ConfigError("reduce", f"{raw!r} is not a grid axis (the grid has {', '.join(a.name for a in axes)})")
+    if raw != "Omega":
+        raise ConfigError("reduce", f"the worst case is taken over the rotor speed: reduce: Omega, got {raw!r}")
+    omega = next(a for a in axes if a.name == "Omega")
+    if len(omega.values) < 2:
+        raise ConfigError("grid.Omega", "a reduction over Omega needs at least two rotor speeds (the scan it refines)")
+    for name in analyses:
+        if name not in REDUCIBLE_ANALYSES:
+            raise ConfigError(f"analyses.{name}", f"has no worst case over Omega (reduce gives that of "
+                              f"{', '.join(REDUCIBLE_ANALYSES)}): remove reduce or analyses.{name}")
+    return tuple(a for a in axes if a.name != "Omega"), omega
+
+
+def _boundaries_section(raw, axes: tuple[Axis, ...], analyses: dict, limits: dict) -> dict[str, Any]:
+    """``boundaries``: the plane (two grid axes) and the kinds of boundary drawn in it."""
+    if raw is True:
+        raw = {}
+    settings = mapping(raw, "boundaries")
+    check_keys(settings, _BOUNDARY_KEYS, "boundaries")
+    names = [a.name for a in axes]
+    if "axes" in settings:
+        plane = settings["axes"]
+        if not isinstance(plane, list) or len(plane) != 2 or not all(isinstance(n, str) for n in plane):
+            raise ConfigError("boundaries.axes", f"must name two grid axes, e.g. [Omega, n_b], got {show(plane)}")
+        for i, n in enumerate(plane):
+            if n not in names:
+                raise ConfigError(f"boundaries.axes[{i}]", f"{n!r} is not a grid axis (the grid has {', '.join(names)})")
+        if plane[0] == plane[1]:
+            raise ConfigError("boundaries.axes[1]", f"the plane needs two different axes, got {plane[0]!r} twice")
+    else:
+        plane = [a.name for a in axes if len(a.values) > 1][:2]
+        if len(plane) < 2:
+            raise ConfigError("boundaries", "boundaries are lines in a plane of two grid axes with two values or more; "
+                              f"the grid has {', '.join(names) or 'none'}")
+    for i, n in enumerate(plane):
+        if len(next(a for a in axes if a.name == n).values) < 2:
+            raise ConfigError(f"boundaries.axes[{i}]", f"grid.{n} has one value: a boundary needs two or more")
+    available = [k for k, need in BOUNDARY_KINDS.items() if need in analyses and (k != "limits" or limits)]
+    if "kinds" in settings:
+        kinds = settings["kinds"]
+        if not isinstance(kinds, list) or not kinds:
+            raise ConfigError("boundaries.kinds", f"must be a list of {', '.join(BOUNDARY_KINDS)}, got {show(kinds)}")
+        for i, k in enumerate(kinds):
+            path = f"boundaries.kinds[{i}]"
+            choice(k, tuple(BOUNDARY_KINDS), path)
+            if BOUNDARY_KINDS[k] not in analyses:
+                raise ConfigError(path, f"the {k} boundary needs analyses.{BOUNDARY_KINDS[k]}")
+            if k == "limits" and not limits:
+                raise ConfigError(path, "the limits boundary needs limits (lag_deg, roll, pitch)")
+    else:
+        kinds = available
+        if not kinds:
+            raise ConfigError("boundaries", "no analysis of the sweep has a boundary: add analyses.linear, hb or threshold")
+    out: dict[str, Any] = {"axes": list(plane), "kinds": list(dict.fromkeys(kinds))}
+    if "threshold_levels" in settings:
+        levels = settings["threshold_levels"]
+        if not isinstance(levels, list) or not levels:
+            raise ConfigError("boundaries.threshold_levels", f"must be a list of disturbances [rad], got {show(levels)}")
+        out["threshold_levels"] = [number(v, f"boundaries.threshold_levels[{i}]", positive=True)
+                                   for i, v in enumerate(levels)]
+    return out
+
+
 def hb_options(settings: dict, path: str) -> dict[str, Any]:
     """The options of harmonic balance (``limit_cycles``) from a mapping at ``path``: max_branches,
     n_modes, max_steps, rtol, atol, seed_amplitudes (a list). Shared by sweep and sizing files."""
@@ -834,6 +991,11 @@ def _validate(raw: dict, text: str, *, output_required: bool) -> SweepSpec:
     if "Omega" not in {a.name for a in axes}:
         raise ConfigError("grid.Omega", "missing: every sweep needs rotor speeds (a list, one value, or {start, stop, num})")
     analyses = _analyses_section(raw["analyses"], base, axes)
+    limits = _limits_section(raw["limits"], base, analyses) if "limits" in raw else {}
+    if "required" in analyses:
+        analyses["required"] = _required_section(analyses["required"], "analyses.required", base, axes, limits)
+    axes, reduced = _reduce_section(raw["reduce"], axes, analyses) if "reduce" in raw else (axes, None)
+    boundaries = _boundaries_section(raw["boundaries"], axes, analyses, limits) if "boundaries" in raw else {}
     output = raw.get("output", "")
     if "output" in raw:
         if not isinstance(output, str) or not output.strip():
@@ -856,7 +1018,8 @@ def _validate(raw: dict, text: str, *, output_required: bool) -> SweepSpec:
         raise ConfigError("title", f"must be a string, got {show(title)}")
     return SweepSpec(structure=structure, preset=preset, overrides=overrides, axes=axes, analyses=analyses,
                      output=output, plots=plots, chunk_size=chunk_size, max_file_size=max_file_size, text=text,
-                     title=title, base_params=base, physical=physical, physical_axes=physical_axes)
+                     title=title, base_params=base, physical=physical, physical_axes=physical_axes,
+                     reduced=reduced, limits=limits, boundaries=boundaries)
 
 
 _PLOT_OPTION_KEYS = ("kind", "x", "y", "curves", "panels", "select", "units")

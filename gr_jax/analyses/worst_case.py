@@ -1,0 +1,162 @@
+"""The worst case of the linear growth rate over a range of rotor speeds, refined between the speeds.
+
+The multiblade growth rate g(Omega) (``analyses.linear.growth_rate``) is evaluated at the speeds
+of a scan and at the Coleman critical speeds of the range (where an uncoupled regressing lag line
+meets a body frequency: ``models.multiblade.coleman_critical_speed``, for P_x and, with pitch,
+P_z). Each of the largest ``candidates`` local maxima of the scan is refined by golden-section
+search in the bracket between its neighbours until the bracket is at most ``rtol`` times the
+speed wide; the worst case is the largest value seen, scan values included, so it is never below
+the scan's maximum.
+
+Why the Coleman speeds: an unstable band that is narrower than the scan's spacing is one where
+the damping nearly suffices, and as the damping grows towards enough the band shrinks onto the
+coalescence of the regressing lag mode with a body mode, i.e. around the crossing of their
+uncoupled lines (docs/model.md section 6). A scan that holds the crossing therefore sees the
+band's peak however narrow the band, and the refinement finds the peak's value. What can still be
+missed: a local maximum away from every scan speed and every crossing, narrower than the spacing
+(a second peak of another character inside one scan interval); the bracket search finds the
+largest value inside the bracket of a scan maximum, not a second peak beside it.
+
+Rotor speeds in Hz, growth rates in Hz (amplitude ~ exp(2 pi g t)), as ``analyses.linear``.
+The scan speeds are concrete (numpy): they fix the shapes and the number of golden-section steps.
+Batches follow ``gr_jax.batching``: a RotorParams with leading batch dimensions.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..batching import map_batch
+from ..models.multiblade import coleman_critical_speed
+from ..parameters import RotorParams, require_cyclic_rotor
+from .linear import _growth_rate_core
+
+#: Local maxima of the scan refined by default (the two body crossings of a roll-pitch rotor
+#: and one more).
+CANDIDATES = 3
+#: Default relative width [1] of the final golden-section bracket of a maximum.
+RTOL = 1e-6
+_INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+class WorstGrowthRate(NamedTuple):
+    """The largest linear growth rate over a range of rotor speeds.
+
+    Attributes:
+        growth_rate: the worst case [Hz] (> 0: unstable somewhere in the range).
+        Omega: the rotor speed [Hz] where it occurs (within ``rtol`` relative).
+        scan_growth_rate: the largest growth rate at the scan speeds alone [Hz].
+        scan_Omega: the scan speed [Hz] where that occurs.
+    For a batch every field has the batch shape in front.
+    """
+
+    growth_rate: jax.Array
+    Omega: jax.Array
+    scan_growth_rate: jax.Array
+    scan_Omega: jax.Array
+
+
+def scan_speeds(speeds) -> np.ndarray:
+    """The scan's speeds [Hz], checked: a 1-D array of at least two distinct positive speeds, in
+    increasing order."""
+    s = np.unique(np.asarray(speeds, dtype=float).ravel())
+    if s.size < 2:
+        raise ValueError(f"speeds: a range needs at least two distinct rotor speeds, got {np.asarray(speeds).tolist()!r}")
+    if not np.all(np.isfinite(s)) or s[0] <= 0:
+        raise ValueError(f"speeds: rotor speeds must be finite and > 0 Hz, got {s.tolist()!r}")
+    return s
+
+
+def golden_steps(speeds: np.ndarray, rtol: float) -> int:
+    """Golden-section steps that shrink the widest bracket of two scan intervals to ``rtol``
+    times the lowest speed (so to at most rtol times the speed of any maximum)."""
+    widest = float(np.max(speeds[2:] - speeds[:-2])) if speeds.size > 2 else float(speeds[-1] - speeds[0])
+    return max(1, math.ceil(math.log(rtol * speeds[0] / widest) / math.log(_INV_PHI)))
+
+
+def _crossings(params: RotorParams):
+    """Coleman critical speeds [Hz]: the regressing lag line meets P_x (and P_z with pitch)."""
+    speeds = [coleman_critical_speed(params)]
+    if params.pitch:
+        speeds.append(coleman_critical_speed(params.replace(P_x=params.P_z)))
+    return jnp.stack(speeds)
+
+
+@partial(jax.jit, static_argnums=(2, 3))
+def _worst(params: RotorParams, speeds: jax.Array, steps: int, candidates: int) -> WorstGrowthRate:
+    crossing = jnp.clip(_crossings(params), speeds[0], speeds[-1])
+    s = jnp.sort(jnp.concatenate([speeds, crossing]))
+    rate = jax.vmap(lambda w: _growth_rate_core(params, w))
+
+    def safe(g):
+        return jnp.where(jnp.isnan(g), -jnp.inf, g)
+
+    g = safe(rate(s))
+    n = s.shape[0]
+    left = jnp.concatenate([jnp.array([-jnp.inf]), g[:-1]])
+    right = jnp.concatenate([g[1:], jnp.array([-jnp.inf])])
+    peak = (g >= left) & (g >= right)
+    k = min(candidates, n)
+    _, index = jax.lax.top_k(jnp.where(peak, g, -jnp.inf), k)
+    a = s[jnp.maximum(index - 1, 0)]
+    b = s[jnp.minimum(index + 1, n - 1)]
+    c = b - _INV_PHI * (b - a)
+    d = a + _INV_PHI * (b - a)
+    fc, fd = safe(rate(c)), safe(rate(d))
+
+    def step(_, state):
+        a, b, c, d, fc, fd = state
+        keep_left = fc >= fd  # the maximum lies in [a, d]
+        a2 = jnp.where(keep_left, a, c)
+        b2 = jnp.where(keep_left, d, b)
+        new = jnp.where(keep_left, b2 - _INV_PHI * (b2 - a2), a2 + _INV_PHI * (b2 - a2))
+        f_new = safe(rate(new))
+        c2 = jnp.where(keep_left, new, d)
+        d2 = jnp.where(keep_left, c, new)
+        fc2 = jnp.where(keep_left, f_new, fd)
+        fd2 = jnp.where(keep_left, fc, f_new)
+        return a2, b2, c2, d2, fc2, fd2
+
+    a, b, c, d, fc, fd = jax.lax.fori_loop(0, steps, step, (a, b, c, d, fc, fd), unroll=True)
+    values = jnp.concatenate([g[index], fc, fd])
+    where = jnp.concatenate([s[index], c, d])
+    best = jnp.argmax(values)
+    scan_best = jnp.argmax(g)
+    nan = jnp.asarray(jnp.nan)
+    finite = jnp.isfinite(values[best])
+    return WorstGrowthRate(
+        growth_rate=jnp.where(finite, values[best], nan),
+        Omega=jnp.where(finite, where[best], nan),
+        scan_growth_rate=jnp.where(jnp.isfinite(g[scan_best]), g[scan_best], nan),
+        scan_Omega=jnp.where(jnp.isfinite(g[scan_best]), s[scan_best], nan),
+    )
+
+
+def worst_growth_rate(params: RotorParams, speeds, *, rtol: float = RTOL,
+                      candidates: int = CANDIDATES) -> WorstGrowthRate:
+    """The largest multiblade growth rate [Hz] over the rotor speeds [min(speeds), max(speeds)]
+    and the speed where it occurs, refined between the scan ``speeds`` [Hz] (module docstring).
+
+    speeds: concrete, at least two distinct positive values (any order; repeats dropped). rtol:
+    relative width of the final bracket of each refined maximum. candidates: local maxima of the
+    scan that are refined. Batches (``gr_jax.batching``): params with leading batch dimensions.
+    Pure and jit/vmap-able in params. Raises ValueError for N < 3 or bad speeds.
+    """
+    require_cyclic_rotor(params, "the multiblade analysis")
+    s = scan_speeds(speeds)
+    if not 0 < rtol < 1:
+        raise ValueError(f"rtol: must be in (0, 1), got {rtol!r}")
+    if isinstance(candidates, bool) or not isinstance(candidates, (int, np.integer)) or candidates < 1:
+        raise ValueError(f"candidates: must be an integer >= 1, got {candidates!r}")
+    steps = golden_steps(s, rtol)
+    speeds = jnp.asarray(s)
+    return map_batch(lambda p: _worst(p, speeds, steps, int(candidates)), params)
+
+
+__all__ = ["CANDIDATES", "RTOL", "WorstGrowthRate", "golden_steps", "scan_speeds", "worst_growth_rate"]
