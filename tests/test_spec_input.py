@@ -649,3 +649,38 @@ def test_lyapunov_of_a_friction_rotor_needs_sign_smoothing(model, grid):
     spec = parse_spec(_sweep(model=model, grid=grid, analyses="{lyapunov: {sign_smoothing: 0.01}}"))
     assert spec.analyses["lyapunov"] == {"sign_smoothing": 0.01}
     parse_spec(_sweep(model=HYDRAULIC, grid="{Omega: [1.78]}", analyses="{lyapunov: {}}"))
+
+
+# --------------------------------------------------------------------------------------------
+# Limits on the limit cycle, reductions and boundaries: the keys a stability chart adds
+
+
+def test_limits_as_people_write_them():
+    spec = parse_spec(_sweep(analyses="{hb: {}}") + "limits: {lag_deg: 2e1, roll: .5}\n")
+    assert spec.limits == {"lag_deg": 20.0, "roll": 0.5}
+    assert "limits" in spec.text
+
+
+@pytest.mark.parametrize("limits, analyses, path, words", [
+    ("{lag_degs: 20}", "{hb: {}}", "limits.lag_degs", "did you mean 'lag_deg'"),
+    ("{roll: -1.0}", "{hb: {}}", "limits.roll", "> 0"),
+    ("{roll: 0}", "{hb: {}}", "limits.roll", "> 0"),
+    ("{}", "{hb: {}}", "limits", "is empty"),
+    ("{lag_deg: 20}", "{linear: {}}", "limits", "add analyses.hb"),
+    ("{pitch: 0.1}", "{hb: {}}", "limits.pitch", "roll_pitch"),
+    ("20", "{hb: {}}", "limits", "mapping"),
+])
+def test_bad_limits_name_the_key(limits, analyses, path, words):
+    err = _error(_sweep(analyses=analyses) + f"limits: {limits}\n")
+    assert err.path == path and words in str(err), str(err)
+
+
+def test_charts_keys_change_the_content_hash():
+    """A resumed file must not mix a map with its worst case, or two sets of limits."""
+    plain = parse_spec(_sweep(analyses="{linear: {}, hb: {}}"))
+    reduced = parse_spec(_sweep(analyses="{linear: {}, hb: {}}") + "reduce: Omega\n")
+    limited = parse_spec(_sweep(analyses="{linear: {}, hb: {}}") + "limits: {roll: 1.0}\n")
+    other = parse_spec(_sweep(analyses="{linear: {}, hb: {}}") + "limits: {roll: 0.5}\n")
+    hashes = {s.content_hash() for s in (plain, reduced, limited, other)}
+    assert len(hashes) == 4
+    assert reduced.axis_names == () and reduced.reduced.name == "Omega"
