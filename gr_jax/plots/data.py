@@ -34,6 +34,10 @@ class SweepData:
         boundary: for a 2-D map with an ``Omega`` axis, or None: ``{"axis": other axis name,
             "values": (n,), "lower": (n, bands), "upper": (n, bands)}``, the edges [Hz] of the
             linearly unstable Omega bands at each value of the other axis (NaN padded).
+        boundaries: the map's boundaries as polylines (/map/boundaries): {name ("linear",
+            "cycles", "limits/lag_deg", "threshold", "threshold/0.1"): {"x_axis", "y_axis": the
+            plane's axes, "lines": [(x, y, {other axis: value})], "attrs": the group's}}; ``sel``
+            keeps the lines of the slice it selects.
         attrs: root attributes (``title``, ``config``; ``kappa`` if the reader knows it, for
             lag angles in degrees).
         axis_labels: axis name -> the words that label it, for an axis drawn in other terms than
@@ -47,6 +51,7 @@ class SweepData:
     field_attrs: dict[str, dict[str, Any]] = field(default_factory=dict)
     boundary: dict[str, Any] | None = None
     attrs: dict[str, Any] = field(default_factory=dict)
+    boundaries: dict[str, dict[str, Any]] = field(default_factory=dict)
     axis_labels: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self):
@@ -141,4 +146,18 @@ class SweepData:
         attrs["selected"] = selected
         fields = {p: (a if p in GRID_FREE_FIELDS else a[tuple(index)]) for p, a in self.fields.items()}
         axes = {n: a for n, a in self.axes.items() if n not in values}
-        return replace(self, axes=axes, fields=fields, boundary=None, attrs=attrs)
+        return replace(self, axes=axes, fields=fields, boundary=None, attrs=attrs,
+                       boundaries=_select_lines(self.boundaries, selected))
+
+
+def _select_lines(boundaries: dict[str, dict[str, Any]], selected: dict[str, float]) -> dict[str, dict[str, Any]]:
+    """The boundaries' lines in the slice at the ``selected`` axis values (a plane axis fixed:
+    none of that boundary)."""
+    out = {}
+    for name, b in boundaries.items():
+        if b["x_axis"] in selected or b["y_axis"] in selected:
+            continue
+        lines = [line for line in b["lines"]
+                 if all(np.isclose(line[2].get(a, v), v, rtol=1e-12, atol=0.0) for a, v in selected.items())]
+        out[name] = {**b, "lines": lines}
+    return out

@@ -313,6 +313,67 @@ _HB_THRESHOLD_STYLE = dict(color="w", lw=1.4, ls="--",
                            path_effects=[patheffects.withStroke(linewidth=2.8, foreground="k")])
 
 
+_HALO = [patheffects.withStroke(linewidth=3.4, foreground="w")]
+#: How each kind of /map/boundaries line is drawn (limits and threshold levels take the next
+#: colour of their list, one per limit or level).
+_LINE_STYLES = {
+    "linear": dict(color="k", ls="-", lw=2.2, path_effects=_HALO),
+    "cycles": dict(color="#c2185b", ls="-.", lw=1.8, path_effects=_HALO),
+}
+_LIMIT_COLORS = ("#e65100", "#1565c0", "#2e7d32")
+_LEVEL_COLORS = ("#4a148c", "#6a1b9a", "#8e24aa", "#ab47bc", "#ce93d8")
+
+
+def _line_entries(data: SweepData) -> list[tuple[str, dict, str]]:
+    """(name, style, legend label) of every boundary of ``data.boundaries``, in a fixed order."""
+    out = []
+    limits = levels = 0
+    order = {"linear": 0, "cycles": 1, "limits": 2, "threshold": 3}
+    for name in sorted(data.boundaries, key=lambda n: (order.get(n.split("/")[0], 4), n)):
+        b = data.boundaries[name]
+        attrs = b.get("attrs", {})
+        if name in _LINE_STYLES:
+            label = "linear stability boundary" if name == "linear" else "limit cycles exist (boundary)"
+            out.append((name, _LINE_STYLES[name], label))
+        elif name.startswith("limits/"):
+            words = {"lag_deg": "lag", "roll": "roll", "pitch": "pitch"}.get(name.split("/", 1)[1], name)
+            label = f"{words} {float(attrs.get('limit', np.nan)):g} {attrs.get('limit_units', '')}".strip()
+            out.append((name, dict(color=_LIMIT_COLORS[limits % len(_LIMIT_COLORS)], ls=(0, (1.5, 1.2)), lw=2.0,
+                                   path_effects=_HALO), label))
+            limits += 1
+        elif name.startswith("threshold/"):
+            label = f"threshold {float(attrs.get('level', np.nan)):g} {attrs.get('level_units', 'rad')}"
+            out.append((name, dict(color=_LEVEL_COLORS[levels % len(_LEVEL_COLORS)], ls="--", lw=1.6,
+                                   path_effects=_HALO), label))
+            levels += 1
+        elif name == "threshold":
+            out.append((name, dict(color="k", lw=1.6, marker="s", ms=3.0, path_effects=_HALO),
+                        "disturbance threshold"))
+    return out
+
+
+def _overlay_lines(ax, data: SweepData, x: str, y: str, skip=()) -> list[tuple[dict, str]]:
+    """Draw the boundaries of ``data.boundaries`` that lie in the (x, y) plane; returns the
+    (style, label) of those drawn (a boundary with no line in this slice is not listed)."""
+    drawn = []
+    for name, style, label in _line_entries(data):
+        if name in skip:
+            continue
+        b = data.boundaries[name]
+        if (b["x_axis"], b["y_axis"]) == (x, y):
+            swap = False
+        elif (b["x_axis"], b["y_axis"]) == (y, x):
+            swap = True
+        else:
+            continue
+        lines = b["lines"]
+        for lx, ly, _ in lines:
+            ax.plot(*((ly, lx) if swap else (lx, ly)), **style)
+        if lines:
+            drawn.append((style, label))
+    return drawn
+
+
 def _overlay_threshold(ax, data: SweepData, x: str, y: str) -> bool:
     """Disturbance thresholds over a (column axis, theta_x0) map: time integration and HB."""
     t = data.attrs.get("threshold")
@@ -341,7 +402,9 @@ def stability_map(data: SweepData, *, x: str | None = None, y: str | None = None
     there is no harmonic balance; ``amplitude_source`` = "hb" / "ode" overrides); the regime
     (``map/regime``) in discrete colours with a legend of the code meanings; the linear growth
     rate (diverging colours, only when there is neither amplitude nor regime). The edges of the
-    linearly unstable Omega band (``boundary``) are drawn over every panel as dashed curves.
+    linearly unstable Omega band (``boundary``) are drawn over every panel as dashed curves, and
+    the map's boundaries (``boundaries``, /map/boundaries) in this plane, each kind in its own
+    style with a legend entry.
     """
     data = _prepare(data, select)
     dims = list(data.dims)
@@ -381,6 +444,7 @@ def stability_map(data: SweepData, *, x: str | None = None, y: str | None = None
     fig = Figure(figsize=(5.6 * len(panels) + 1.0, 4.6), layout="constrained")
     axs = fig.subplots(1, len(panels), squeeze=False, sharey=True)[0]
     drew_boundary = False
+    line_labels: dict[str, dict] = {}
     regime_entries = None
     for ax, panel in zip(axs, panels):
         if panel == "amplitude":
@@ -403,9 +467,14 @@ def stability_map(data: SweepData, *, x: str | None = None, y: str | None = None
             ax.set_title("linear growth rate", fontsize="medium")
         else:
             regime_entries = _regime_panel(fig, ax, data, xe, ye, grid)
-        if _overlay_boundary(ax, data, x, y):
+        in_plane = {name for name, b in data.boundaries.items() if {b["x_axis"], b["y_axis"]} == {x, y}}
+        # the /map/boundaries linear line is the band edges refined in both directions: one of them
+        if "linear" not in in_plane and _overlay_boundary(ax, data, x, y):
             drew_boundary = True
         drew_threshold = _overlay_threshold(ax, data, x, y)
+        for style, label in _overlay_lines(ax, data, x, y, skip=("threshold",) if drew_threshold else ()):
+            if label not in line_labels:
+                line_labels[label] = style
         ax.set_xlabel(axis_label(data, x))
         if xlog:
             ax.set_xscale("log")
@@ -418,6 +487,9 @@ def stability_map(data: SweepData, *, x: str | None = None, y: str | None = None
     if drew_boundary:
         handles.append(Line2D([], [], **_BOUNDARY_STYLE))
         labels.append(r"linear stability boundary ($\Omega$ band edges)")
+    for label, style in line_labels.items():
+        handles.append(Line2D([], [], **style))
+        labels.append(label)
     if drew_threshold:
         handles += [Line2D([], [], color="k", lw=1.6, marker="s", ms=3.5), Line2D([], [], **_HB_THRESHOLD_STYLE),
                     Line2D([], [], ls="none", marker="o", ms=4, mfc="w", mec="k")]

@@ -64,9 +64,35 @@ def load_sweep_data(path: str) -> SweepData:
     for summary in ("threshold", "branches"):
         if summary in attrs and attrs[summary].get("axis") in axis_labels:
             attrs[summary]["values"] = axes[attrs[summary]["axis"]]
+    boundaries = _boundaries(stored, axes, axis_labels)
     return SweepData(axes=axes, axis_units=axis_units, fields=fields,
                      field_attrs={p: stored.field_attrs.get(p, {}) for p in fields}, boundary=boundary, attrs=attrs,
-                     axis_labels=axis_labels)
+                     axis_labels=axis_labels, boundaries=boundaries)
+
+
+def _boundaries(stored, axes, axis_labels) -> dict:
+    """The polylines of /map/boundaries, as ``SweepData.boundaries``; the coordinates on an axis
+    drawn in physical terms mapped onto its physical values (piecewise linearly between the
+    grid's values: exact for a conversion that is linear in the parameter)."""
+    from ..sweep.contours import read_boundaries
+
+    out = {}
+    for name, p in read_boundaries(stored.fields, stored.group_attrs).items():
+        x_axis, y_axis = str(p.attrs.get("x_axis", "")), str(p.attrs.get("y_axis", ""))
+        if x_axis not in stored.axes or y_axis not in stored.axes:
+            continue
+
+        def shown(axis, v):
+            if axis not in axis_labels:
+                return v
+            model = np.asarray(stored.axes[axis], float)
+            order = np.argsort(model)
+            return np.interp(v, model[order], np.asarray(axes[axis], float)[order])
+
+        lines = [(shown(x_axis, x), shown(y_axis, y), {a: float(shown(a, v)) for a, v in fixed.items()})
+                 for x, y, fixed in p.lines()]
+        out[name] = {"x_axis": x_axis, "y_axis": y_axis, "lines": lines, "attrs": dict(p.attrs)}
+    return out
 
 
 def _physical_axes(stored, attrs) -> tuple[dict, dict, dict]:

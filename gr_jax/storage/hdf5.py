@@ -891,6 +891,52 @@ class SweepFile:
             group.attrs[key] = attr
         self._file.flush()
 
+    def read_values(self, path: str) -> np.ndarray | None:
+        """The values of dataset ``path`` of this file (None when it has none), e.g. the grid's
+        results for what is computed from them after the grid."""
+        path = path.strip("/")
+        obj = self._file.get(path)
+        return obj[()] if isinstance(obj, h5py.Dataset) else None
+
+    def write_polylines(self, path: str, lines: Mapping[str, Mapping[str, Any]], *,
+                        attrs: Mapping[str, Any] | None = None) -> None:
+        """Replace group ``path`` (e.g. "map/boundaries") with polylines, one subgroup each.
+
+        lines: subgroup name ("linear", "limits/lag_deg") -> {"x", "y": (vertices,) coordinates,
+        "count": (polylines,) vertices of each (a CF contiguous ragged array), "slice": {axis:
+        (polylines,) value}, "units": {"x", "y", and each slice axis: units}, "attrs": the
+        subgroup's attributes}. The whole group is rewritten, so a rerun after a kill leaves no
+        part of an older write. Changes metadata: call it once the chunks are complete.
+        """
+        path = path.strip("/")
+        if path.split("/")[0] in ("axes", "progress") or not path or path in self._file and \
+                isinstance(self._file[path], h5py.Dataset):
+            raise ValueError(f"write_polylines({path!r}): not a place for free-form datasets")
+        if path in self._file:
+            del self._file[path]
+        top = self._file.require_group(path)
+        for key, attr in (attrs or {}).items():
+            top.attrs[key] = attr
+        for name, line in lines.items():
+            group = top.require_group(name)
+            units = line["units"]
+            count = np.asarray(line["count"], dtype=np.int64)
+            group.create_dataset("x", data=np.asarray(line["x"], dtype=np.float64))
+            group.create_dataset("y", data=np.asarray(line["y"], dtype=np.float64))
+            group.create_dataset("count", data=count)
+            group["x"].attrs.update({"units": units["x"], "description": "vertices, x coordinate"})
+            group["y"].attrs.update({"units": units["y"], "description": "vertices, y coordinate"})
+            group["count"].attrs.update({"units": "1", "sample_dimension": "vertex",
+                                         "description": "vertices of each polyline, back to back in x and y"})
+            sliced = group.require_group("slice")
+            for axis, values in line["slice"].items():
+                sliced.create_dataset(axis, data=np.asarray(values, dtype=np.float64))
+                sliced[axis].attrs.update({"units": units.get(axis, "1"),
+                                           "description": f"value of {axis} of each polyline's slice"})
+            for key, attr in line.get("attrs", {}).items():
+                group.attrs[key] = attr
+        self._file.flush()
+
     def _dimension(self, group: h5py.Group, dim: str, size: int) -> h5py.Dataset:
         """The scale for dimension `dim` of `size` seen from `group`: the group's own, else
         /axes/<dim> (linked into the group), else a new dimension without coordinates."""

@@ -126,6 +126,14 @@ def compute_sweep(spec: SweepSpec, *, chunk_size: int | None = None, devices: in
             out[path] = np.asarray(values)
             attrs[path] = dict(group.dataset_attrs[name])
             dims[path] = tuple(group.dims.get(name, ()))
+    if spec.boundaries:  # the map's boundaries, as read_sweep reads them from /map/boundaries
+        from .contours import in_memory, map_boundaries
+
+        lines, line_attrs, line_groups = in_memory(spec, map_boundaries(spec, out, dims))
+        out.update(lines)
+        attrs.update(line_attrs)
+        dims.update({path: ("dim_0",) for path in lines})
+        group_attrs.update(line_groups)
     return SweepResult(axes=axes, fields=out, grid_fields=tuple(f.path for f in fields), field_attrs=attrs,
                        field_dims=dims, group_attrs=group_attrs, chunk_size=size)
 

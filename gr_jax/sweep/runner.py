@@ -208,7 +208,7 @@ def _run_locked(spec, path, plan: RunPlan, progress, device_list, client, chunk_
 def post_process(spec: SweepSpec, sweep_file: SweepFile, *, client=None, chunk_size: int | None = None) -> dict[str, str]:
     """Run every stage after the grid (``stages.sweep_stages``: boundary, thresholds, branches),
     each chunk by chunk into the file (``run_stage``), then write the groups written whole
-    (``groups.whole_groups``: the history times) and record that all is there
+    (``groups.whole_groups``: the history times; the map's boundaries, ``write_map_boundaries``) and record that all is there
     (``SweepFile.mark_post_processed``). A run killed before that leaves a file that says
     "post-processing pending", whose next run computes only the stage chunks not written.
     Returns the failed stage chunks on a cluster, {"<stage> chunk <i>": reason}; then nothing
@@ -221,8 +221,21 @@ def post_process(spec: SweepSpec, sweep_file: SweepFile, *, client=None, chunk_s
     for group in whole_groups(spec):
         sweep_file.write_group(group.path, group.datasets, dataset_attrs=group.dataset_attrs, dims=group.dims,
                                attrs=group.attrs)
+    if spec.boundaries:
+        write_map_boundaries(spec, sweep_file)
     sweep_file.mark_post_processed()
     return failures
+
+
+def write_map_boundaries(spec: SweepSpec, sweep_file: SweepFile) -> None:
+    """Compute the boundaries of ``spec.boundaries`` from the grid's results in the file and
+    write them, all at once, under /map/boundaries (``sweep.contours``): the group is replaced
+    whole, so a rerun after a kill or a failure here leaves no part of an older write."""
+    from .contours import GROUP, SOURCE_FIELDS, boundary_group_attrs, map_boundaries, polyline_groups
+
+    fields = {path: values for path in SOURCE_FIELDS if (values := sweep_file.read_values(path)) is not None}
+    lines = polyline_groups(spec, map_boundaries(spec, fields))
+    sweep_file.write_polylines(GROUP, lines, attrs=boundary_group_attrs(spec))
 
 
 def run_stage(spec: SweepSpec, stage: Stage, sweep_file: SweepFile, *, client=None,
