@@ -47,7 +47,7 @@ LINEAR_RTOL = 1e-6
 #: Relative width [1] of the final bracket of a harmonic-balance crossing (existence, limits):
 #: each step is a harmonic-balance solve from the seeds; finer than this the answer is decided
 #: by which seed converges, not by the cycle branch.
-HB_RTOL = 1e-4
+HB_RTOL = 1e-5
 #: Rotors per compiled call of an indicator (the batched eigenvalue solvers stay well inside
 #: what one XLA call handles).
 BATCH = 256
@@ -181,9 +181,11 @@ def chain(segments: list[tuple[tuple, tuple]]) -> list[list[tuple]]:
 
 
 def _is_log(values: np.ndarray, spacing: str) -> bool:
+    """Whether an axis is bisected (and interpolated) in log: a log-spaced axis, or a list of
+    values in geometric progression (as the map plot draws it on a log scale)."""
     v = np.asarray(values, float)
-    if spacing == "log":
-        return True
+    if spacing in ("log", "linear"):
+        return spacing == "log"
     if v.size < 3 or np.any(v <= 0):
         return False
     d, r = np.diff(v), np.diff(np.log(v))
@@ -195,7 +197,8 @@ def bisect_crossings(indicator: Callable[[np.ndarray], np.ndarray], lo: np.ndarr
     """Bisect n brackets [lo, hi] of one coordinate at once to ``rtol`` relative width.
 
     indicator: (n,) coordinates -> (n,) values (the other coordinates of each bracket are bound
-    in it); positive_lo: whether the indicator is > 0 at lo. log: bisect in log(coordinate).
+    in it), or a ``Tracked`` one of the coordinates (it follows a state from each bracket's
+    positive end, updated when the midpoint is positive); positive_lo: whether the indicator is > 0 at lo. log: bisect in log(coordinate).
     The final width is at most rtol times max(|lo|, |hi|) (rtol in log(coordinate) for log).
     Returns the midpoints of the final brackets. The steps are as many as the widest bracket
     needs (all brackets take them: one batch per step)."""
@@ -210,9 +213,17 @@ def bisect_crossings(indicator: Callable[[np.ndarray], np.ndarray], lo: np.ndarr
     scale = np.where(log, 1.0, np.maximum(np.maximum(np.abs(lo), np.abs(hi)), 1e-300))
     need = np.abs(b - a) / (rtol * scale)
     steps = int(math.ceil(math.log2(max(float(need.max()), 1.0)))) + 1
+    tracked = isinstance(indicator, Tracked)
+    if tracked:  # what is followed: the state at each bracket's positive end
+        state = indicator.start(from_t(np.where(positive_lo, a, b)))[1]
     for _ in range(steps):
         m = 0.5 * (a + b)
-        fm = _node_positive(indicator(from_t(m)))
+        if tracked:
+            value, found = indicator.step(from_t(m), state)
+            fm = _node_positive(value)
+            state = np.where(fm[:, None], found, state)
+        else:
+            fm = _node_positive(indicator(from_t(m)))
         move_lo = fm == positive_lo
         a = np.where(move_lo, m, a)
         b = np.where(move_lo, b, m)
@@ -235,10 +246,10 @@ def _param_axes(spec: SweepSpec) -> list[str]:
 _WIDTHS = (32, BATCH)
 
 
-def _batched(spec: SweepSpec, kind: str, point: Callable, column: int | None = None
-             ) -> Callable[[dict[str, np.ndarray]], np.ndarray]:
-    """{axis: (n,) values} -> (n,) indicator, in padded batches of at most BATCH (``column``:
-    the one column of a point function that returns several)."""
+def _batched(spec: SweepSpec, kind: str, point: Callable, extra: tuple[str, ...] = ()) -> Callable:
+    """{axis: (n,) values} -> the point function's outputs, (n, ...) numpy arrays (a tuple of
+    them for a point function that returns a tuple), in padded batches of at most BATCH.
+    extra: inputs that are not axes, passed through (e.g. a seed, (n, k))."""
     names = _param_axes(spec)
     key = repr((kind, spec.structure, spec.analyses, names,
                 None if spec.reduced is None else np.asarray(spec.reduced.values).tolist()))
@@ -246,17 +257,18 @@ def _batched(spec: SweepSpec, kind: str, point: Callable, column: int | None = N
         _COMPILED[key] = jax.jit(jax.vmap(point, in_axes=(None, 0)))
     compiled = _COMPILED[key]
 
-    def run(values: dict[str, np.ndarray]) -> np.ndarray:
+    def run(values: dict[str, np.ndarray]):
         n = len(next(iter(values.values())))
-        out = np.empty(n)
         width = next((w for w in _WIDTHS if w >= n), BATCH)
+        parts = []
         for start in range(0, n, width):
             stop = min(start + width, n)
-            chunk = {k: np.asarray(v[start:stop], float) for k, v in values.items() if k in names or k == "Omega"}
-            chunk = {k: np.concatenate([v, np.repeat(v[-1:], width - v.size)]) for k, v in chunk.items()}
-            result = np.asarray(compiled(spec.base_params, chunk))
-            out[start:stop] = (result if column is None else result[:, column])[:stop - start]
-        return out
+            chunk = {k: np.asarray(v[start:stop], float) for k, v in values.items()
+                     if k in names or k == "Omega" or k in extra}
+            chunk = {k: np.concatenate([v, np.repeat(v[-1:], width - len(v), axis=0)]) for k, v in chunk.items()}
+            result = compiled(spec.base_params, chunk)
+            parts.append(jax.tree_util.tree_map(lambda r: np.asarray(r)[:stop - start], result))
+        return jax.tree_util.tree_map(lambda *r: np.concatenate(r), *parts)
 
     return run
 
@@ -293,11 +305,36 @@ def _hb_options(spec: SweepSpec):
 _HB_COLUMNS = ("cycles", "lag_deg", "roll", "pitch")
 
 
-def hb_indicator(spec: SweepSpec, limit: str | None = None) -> Callable[[dict[str, np.ndarray]], np.ndarray]:
+class Tracked:
+    """An indicator that follows a cycle along the bisection: ``start(values)`` -> (indicator,
+    state) at points where nothing is known yet; ``step(values, state)`` -> (indicator, state)
+    seeded with the state of the bracket's positive end (``bisect_crossings``)."""
+
+    def __init__(self, run: Callable, column: int):
+        self.run, self.column = run, column
+
+    def __call__(self, values: dict[str, np.ndarray]) -> np.ndarray:
+        return self.start(values)[0]
+
+    def start(self, values):
+        n = len(next(iter(values.values())))
+        return self.step(values, None if n == 0 else np.full((n, self.run.n_unknowns), np.nan))
+
+    def step(self, values, state):
+        f, y = self.run({**values, "_y0": state})
+        return f[:, self.column], y
+
+
+def hb_indicator(spec: SweepSpec, limit: str | None = None) -> Tracked:
     """{axis: (n,) values} -> +1 / -1 where harmonic balance finds a cycle / none (limit None);
     else the largest cycle's amplitude minus ``spec.limits[limit]`` (-limit without a cycle).
-    One compiled function serves every column."""
-    from ..analyses.harmonic_balance import limit_cycles
+
+    The cycles are those of ``limit_cycles`` (the grid's multi-seed search, with the sweep's
+    options) and, inside a bisection, the cycle of the bracket's positive end followed by one
+    Newton solve from it (``Tracked``): the multi-seed search alone misses the large cycle at
+    some speeds where it exists (beyond the linear band), which would put a crossing where the
+    branch has none. One compiled function serves every column."""
+    from ..analyses.harmonic_balance import limit_cycles, solve_limit_cycle
 
     names = _param_axes(spec)
     options = _hb_options(spec)
@@ -307,12 +344,23 @@ def hb_indicator(spec: SweepSpec, limit: str | None = None) -> Callable[[dict[st
         params = _params(base, names, v)
         result = limit_cycles(params, v["Omega"], options=options)
         b = result.branches
-        exist = jnp.where(result.n_branches > 0, 1.0, -1.0)
-        largest = [jnp.max(jnp.where(jnp.isfinite(a), a, 0.0)) for a in
-                   (jnp.degrees(b.xi0 / params.kappa), b.theta_x0, b.theta_z0 if params.pitch else b.theta_x0)]
-        return jnp.stack([exist] + largest) - bounds
+        y0 = v["_y0"]
+        seeded = jnp.all(jnp.isfinite(y0))
+        one = solve_limit_cycle(params, v["Omega"], jnp.where(seeded, y0, 1.0), options=options)
+        join = lambda a, c: jnp.concatenate([a, c[None]])  # noqa: E731
+        ok = join(jnp.isfinite(b.theta_x0), seeded & one.converged & jnp.isfinite(one.theta_x0))
+        roll, xi0 = join(b.theta_x0, one.theta_x0), join(b.xi0, one.xi0)
+        pitch = join(b.theta_z0, one.theta_z0) if params.pitch else roll
+        exist = jnp.where(jnp.any(ok), 1.0, -1.0)
+        largest = [jnp.max(jnp.where(ok, a, 0.0)) for a in (jnp.degrees(xi0 / params.kappa), roll, pitch)]
+        ys = jnp.concatenate([b.y, one.y[None]])
+        pick = jnp.argmax(jnp.where(ok, roll, -jnp.inf))
+        y = jnp.where(jnp.any(ok), ys[pick], jnp.nan)
+        return jnp.stack([exist] + largest) - bounds, y
 
-    return _batched(spec, f"hb {sorted(spec.limits.items())}", point, _HB_COLUMNS.index(limit or "cycles"))
+    run = _batched(spec, f"hb {sorted(spec.limits.items())}", point, extra=("_y0",))
+    run.n_unknowns = 6 if spec.base_params.pitch else 4
+    return Tracked(run, _HB_COLUMNS.index(limit or "cycles"))
 
 
 def _hb_refined(spec: SweepSpec, limit: str | None):
@@ -392,12 +440,18 @@ def contour_lines(spec: SweepSpec, f2: np.ndarray, fixed: dict[str, float],
         fixed_y = np.concatenate([yv[jx], np.full(len(ey), np.nan)])
         along_x = np.arange(n) < len(ex)
 
-        def along(t):
+        def coordinates(t):
             values = {name: np.full(n, v) for name, v in fixed.items()}
             values[x] = np.where(along_x, t, fixed_x)
             values[y] = np.where(along_x, fixed_y, t)
-            return indicator(values)
+            return values
 
+        if isinstance(indicator, Tracked):
+            along = Tracked(None, indicator.column)
+            along.start = lambda t: indicator.start(coordinates(t))  # noqa: E731
+            along.step = lambda t, state: indicator.step(coordinates(t), state)  # noqa: E731
+        else:
+            along = lambda t: indicator(coordinates(t))  # noqa: E731
         t = bisect_crossings(along, lo, hi, pos_lo, log, rtol)
         px, py = np.where(along_x, t, fixed_x), np.where(along_x, fixed_y, t)
     point = {key: (px[k], py[k]) for k, key in enumerate(keys)}
