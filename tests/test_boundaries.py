@@ -180,6 +180,8 @@ def test_the_file_holds_the_boundaries_as_compute_sweep_does_and_a_rerun_keeps_t
     assert stored.field_attrs[f"{base}/y"]["units"] == spec.axes[1].units
     assert int(stored[f"{base}/count"].sum()) == stored[f"{base}/x"].size == stored[f"{base}/y"].size
     assert stored[f"{base}/slice/n_x"].shape == stored[f"{base}/count"].shape
+    for name, dim in (("x", "vertex"), ("y", "vertex"), ("count", "polyline"), ("slice/n_x", "polyline")):
+        assert stored.field_dims[f"{base}/{name}"] == result.field_dims[f"{base}/{name}"] == (dim,)
     attrs = stored.group_attrs[base]
     assert (attrs["x_axis"], attrs["y_axis"], float(attrs["tolerance"])) == ("Omega", "n_b", C.LINEAR_RTOL)
     assert "bisection" in attrs["method"]
@@ -188,6 +190,26 @@ def test_the_file_holds_the_boundaries_as_compute_sweep_does_and_a_rerun_keeps_t
     report = run_sweep(spec, progress=None)  # complete: nothing is written
     assert report.already_complete
     np.testing.assert_array_equal(read_sweep(path)[f"{base}/x"], stored[f"{base}/x"])
+
+
+def test_a_failure_in_the_boundaries_leaves_the_grid_and_a_rerun_writes_them(tmp_path, monkeypatch):
+    spec = spec_of(LINEAR, str(tmp_path / "failing.h5"))
+
+    def fail(*args, **kwargs):
+        raise RuntimeError("boundaries failed")
+
+    monkeypatch.setattr(C, "map_boundaries", fail)
+    with pytest.raises(RuntimeError, match="boundaries failed"):
+        run_sweep(spec, progress=None)
+    stored = read_sweep(tmp_path / "failing.h5")
+    assert stored.chunk_done.all() and not stored.post_processed  # the grid is there, the end is not
+    assert not any(p.startswith("map/boundaries") for p in stored.fields)
+    monkeypatch.undo()
+    report = run_sweep(spec, progress=None)
+    assert report.chunks_computed == 0  # the grid is not recomputed
+    again = read_sweep(tmp_path / "failing.h5")
+    assert again.post_processed and "map/boundaries/linear/x" in again.fields
+    np.testing.assert_array_equal(again["linear/growth_rate"], stored["linear/growth_rate"])
 
 
 def test_the_map_draws_the_lines_of_its_slice_with_a_legend(linear_run):

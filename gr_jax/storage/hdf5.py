@@ -933,6 +933,12 @@ class SweepFile:
                 sliced.create_dataset(axis, data=np.asarray(values, dtype=np.float64))
                 sliced[axis].attrs.update({"units": units.get(axis, "1"),
                                            "description": f"value of {axis} of each polyline's slice"})
+            # netCDF dimensions (no coordinates): vertex for x and y, polyline for the rest
+            vertex = _not_a_variable_dim(group, "vertex", group["x"].shape[0])
+            polyline = _not_a_variable_dim(group, "polyline", count.shape[0])
+            for dset, scale in ((group["x"], vertex), (group["y"], vertex), (group["count"], polyline),
+                                *((sliced[axis], polyline) for axis in line["slice"])):
+                dset.dims[0].attach_scale(scale)
             for key, attr in line.get("attrs", {}).items():
                 group.attrs[key] = attr
         self._file.flush()

@@ -132,7 +132,7 @@ def compute_sweep(spec: SweepSpec, *, chunk_size: int | None = None, devices: in
         lines, line_attrs, line_groups = in_memory(spec, map_boundaries(spec, out, dims))
         out.update(lines)
         attrs.update(line_attrs)
-        dims.update({path: ("dim_0",) for path in lines})
+        dims.update({path: ("vertex",) if path.endswith(("/x", "/y")) else ("polyline",) for path in lines})
         group_attrs.update(line_groups)
     return SweepResult(axes=axes, fields=out, grid_fields=tuple(f.path for f in fields), field_attrs=attrs,
                        field_dims=dims, group_attrs=group_attrs, chunk_size=size)
