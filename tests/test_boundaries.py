@@ -297,13 +297,17 @@ def test_the_cycles_boundary_is_the_fold_of_the_continued_branch(hb_result):
     assert found == 2
 
 
-def test_the_limit_lines_are_where_the_largest_cycle_reaches_the_limit():
+def test_the_limit_lines_are_where_the_largest_cycle_reaches_the_limit(tmp_path):
     """Inside the band (Omega 1.4 to 1.7 Hz), where the multi-seed search finds the large cycle
     at every point, the largest cycle's roll and lag amplitudes straddle their limits across
     each vertex (the bracket: 2 HB_RTOL wide at most). Same analyses and limits as HB_SWEEP:
     its compiled functions serve."""
-    spec = spec_of({**HB_SWEEP, "grid": {"Omega": [1.4, 1.7], "sigma": [0.15, 0.5]}})
+    spec = spec_of({**HB_SWEEP, "grid": {"Omega": [1.4, 1.7], "sigma": [0.15, 0.5]}}, str(tmp_path / "limits.h5"))
     result = compute_sweep(spec)
+    run_sweep(spec, progress=None)
+    fig = stability_map(load_sweep_data(str(tmp_path / "limits.h5")))
+    legend = [t.get_text() for legend in fig.legends for t in legend.get_texts()]
+    assert {"lag 20 deg", "roll 1.5 rad"} <= set(legend)
     lines = C.read_boundaries(result.fields, result.group_attrs)
     assert {"limits/roll", "limits/lag_deg"} <= set(lines)
     assert lines["limits/roll"].attrs["limit"] == 1.5 and lines["limits/lag_deg"].attrs["limit_units"] == "deg"
@@ -343,13 +347,17 @@ def _fake_threshold(monkeypatch):
     monkeypatch.setattr(th, "disturbance_threshold", bisection)
 
 
-def test_threshold_levels_and_the_threshold_curve(monkeypatch):
+def test_threshold_levels_and_the_threshold_curve(monkeypatch, tmp_path):
     _fake_threshold(monkeypatch)
     model = {"preset": "tang_dowell_1986", "blade_damper": "dry_friction", "params": {"m_hx": 0.5}}
     spec = spec_of({"model": model, "grid": {"Omega": [1.5, 2.0, 2.5], "m_db": [0.01, 0.02, 0.03]},
                     "analyses": {"threshold": {"n_bisect": 3}},
-                    "boundaries": {"threshold_levels": [0.25, 0.3]}})
+                    "boundaries": {"threshold_levels": [0.25, 0.3]}}, str(tmp_path / "levels.h5"))
     result = compute_sweep(spec)
+    run_sweep(spec, progress=None)
+    fig = stability_map(load_sweep_data(str(tmp_path / "levels.h5")))
+    legend = [t.get_text() for legend in fig.legends for t in legend.get_texts()]
+    assert {"threshold 0.25 rad", "threshold 0.3 rad"} <= set(legend)
     lines = C.read_boundaries(result.fields, result.group_attrs)
     assert set(lines) == {"threshold/0.25", "threshold/0.3"}
     for level in (0.25, 0.3):
@@ -364,6 +372,10 @@ def test_threshold_levels_and_the_threshold_curve(monkeypatch):
     np.testing.assert_array_equal(curve.x, [1.5, 2.0, 2.5])
     np.testing.assert_allclose(curve.y, 0.1 * curve.x + 4.0 * 0.02, rtol=1e-12)
     np.testing.assert_array_equal(curve.slice["m_db"], [0.02])
+    # levels are contours over two other axes: not with theta_x0 in the plane
+    with pytest.raises(ConfigError, match=r"boundaries.threshold_levels: with theta_x0 in boundaries.axes"):
+        spec_of({"model": model, "grid": {"Omega": [1.5, 2.0], "theta_x0": [0.1, 0.4]},
+                 "analyses": {"threshold": {}}, "boundaries": {"axes": ["Omega", "theta_x0"], "threshold_levels": [0.2]}})
 
 
 # --------------------------------------------------------------------------------------------
@@ -378,6 +390,7 @@ def test_threshold_levels_and_the_threshold_curve(monkeypatch):
     ({"kinds": ["contours"]}, {"linear": {}}, "boundaries.kinds[0]", "contours"),
     ({"threshold_levels": [-0.1]}, {"linear": {}}, "boundaries.threshold_levels[0]", "-0.1"),
     ({"kinds": "linear"}, {"linear": {}}, "boundaries.kinds", "must be a list"),
+    ({"threshold_levels": [0.1]}, {"linear": {}}, "boundaries.threshold_levels", "no threshold boundary"),
 ])
 def test_bad_boundaries_name_the_key_and_the_value(boundaries, analyses, key, words):
     config = {"model": HYDRAULIC, "grid": {"Omega": [1.0, 2.0], "n_b": [0.01, 0.02]}, "analyses": analyses,

@@ -815,6 +815,13 @@ def _boundaries_section(raw, axes: tuple[Axis, ...], analyses: dict, limits: dic
             raise ConfigError("boundaries.threshold_levels", f"must be a list of disturbances [rad], got {show(levels)}")
         out["threshold_levels"] = [number(v, f"boundaries.threshold_levels[{i}]", positive=True)
                                    for i, v in enumerate(levels)]
+        if "threshold" not in out["kinds"]:
+            raise ConfigError("boundaries.threshold_levels", "given, but no threshold boundary is drawn (it needs "
+                              "analyses.threshold and the kind threshold)")
+        if "theta_x0" in plane:
+            raise ConfigError("boundaries.threshold_levels", "with theta_x0 in boundaries.axes the threshold boundary "
+                              "is the threshold curve itself; levels are contours of the threshold over two other "
+                              "axes: remove threshold_levels")
     return out
 
 
