@@ -12,21 +12,31 @@ of an indicator that is positive on one side:
   no cycle counts as below the limit;
 - ``threshold``: with theta_x0 a plane axis, the disturbance threshold curve itself
   (``threshold/threshold`` against the other plane axis); else the contours of the threshold
-  field at ``boundaries.threshold_levels`` [rad].
+  field at ``boundaries.threshold_levels`` [rad] (default: up to three round levels between the
+  field's quartiles, ``default_threshold_levels``).
 
 The indicator at the grid nodes is read from the grid's results. Every grid edge (neighbouring
 nodes along x or along y) where its sign changes holds one crossing, refined by bisection along
 that grid line, the other coordinate fixed (in log for a log-spaced axis): on the indicator
 itself (the growth rate, or harmonic balance at the midpoint) to ``LINEAR_RTOL`` / ``HB_RTOL``
-relative in the coordinate. Threshold contours are not re-integrated: their crossings are the
-linear interpolation of the stored field along the edge. The crossings are joined cell by cell
+relative in the coordinate (relative to the bracket's larger end). A harmonic-balance bisection
+follows the cycle of the bracket's positive end (one Newton solve from it at each midpoint,
+besides the grid's multi-seed search: ``hb_indicator``), so a cycle that the multi-seed search
+misses at a midpoint does not move the crossing. Threshold contours are not re-integrated: their
+crossings are the linear interpolation of the stored field along the edge, as are the
+harmonic-balance crossings of a sweep reduced over Omega (its nodes hold a worst case over the
+speeds, which one harmonic-balance solve does not give). The crossings are joined cell by cell
 (marching squares): a cell with two crossing edges holds one segment; a saddle cell (four) is
 resolved by the indicator at the cell's centre (the corners whose sign differs from the centre's
 are cut off). Segments that share an edge are chained into polylines: open ones end on the
 grid's border or beside a cell with a NaN corner, closed ones repeat their first vertex.
 
-All bisections of a boundary run at once, in batches of at most ``BATCH`` rotors (one compiled
-call per batch width and indicator), as the grid's chunks do.
+The crossings of one slice are bisected all at once, in batches of at most ``BATCH`` rotors (one
+compiled call per batch width and indicator), as the grid's chunks are. What is not guaranteed:
+a boundary that enters and leaves a grid cell through the same edge (two crossings on one grid
+line between neighbouring nodes) is not seen, as in any contouring of sampled values; and the
+nodes are the grid's own results (a node where the multi-seed search misses a cycle is drawn as
+one without it, and the lines go round it).
 """
 
 from __future__ import annotations
@@ -198,7 +208,8 @@ def bisect_crossings(indicator: Callable[[np.ndarray], np.ndarray], lo: np.ndarr
 
     indicator: (n,) coordinates -> (n,) values (the other coordinates of each bracket are bound
     in it), or a ``Tracked`` one of the coordinates (it follows a state from each bracket's
-    positive end, updated when the midpoint is positive); positive_lo: whether the indicator is > 0 at lo. log: bisect in log(coordinate).
+    positive end, updated when the midpoint is positive); positive_lo: whether the indicator is
+    > 0 at lo. log: bisect in log(coordinate).
     The final width is at most rtol times max(|lo|, |hi|) (rtol in log(coordinate) for log).
     Returns the midpoints of the final brackets. The steps are as many as the widest bracket
     needs (all brackets take them: one batch per step)."""
@@ -629,6 +640,7 @@ def read_boundaries(fields: dict[str, np.ndarray], group_attrs: dict[str, dict[s
     return out
 
 
-__all__ = ["BATCH", "SOURCE_FIELDS", "in_memory", "polyline_groups", "read_boundaries", "GROUP", "HB_RTOL", "LINEAR_RTOL", "Polylines", "bisect_crossings", "boundary_group_attrs",
-           "chain", "contour_lines", "crossing_edges", "default_threshold_levels", "hb_indicator", "linear_indicator",
-           "map_boundaries", "march", "plane"]
+__all__ = ["BATCH", "GROUP", "HB_RTOL", "LINEAR_RTOL", "SOURCE_FIELDS", "Polylines", "Tracked", "bisect_crossings",
+           "boundary_group_attrs", "chain", "contour_lines", "crossing_edges", "default_threshold_levels",
+           "hb_indicator", "in_memory", "linear_indicator", "map_boundaries", "march", "plane", "polyline_groups",
+           "read_boundaries"]
