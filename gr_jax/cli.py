@@ -282,8 +282,11 @@ def summary_table(h5_path: str) -> str:
 
     if "linear/growth_rate" in f:
         columns.append(("growth [Hz]", f["linear/growth_rate"].reshape(-1)))
+    if "linear/worst_Omega" in f:  # reduce: Omega, the worst case over the speed range
+        columns.append(("worst at [Hz]", f["linear/worst_Omega"].reshape(-1)))
     if "hb/theta_x0" in f:
         columns.append(("HB theta_x0 [rad]", largest("hb/theta_x0")))
+    if "hb/lam" in f:
         columns.append(("HB lam [Hz]", largest("hb/lam")))
     if "ode/theta_x_amp" in f:
         columns.append(("ODE theta_x [rad]", f["ode/theta_x_amp"].reshape(-1)))

@@ -37,9 +37,9 @@ from ..models.multiblade import coleman_critical_speed
 from ..parameters import RotorParams, require_cyclic_rotor
 from .linear import _growth_rate_core
 
-#: Local maxima of the scan refined by default (the two body crossings of a roll-pitch rotor
-#: and one more).
-CANDIDATES = 3
+#: Local maxima of the scan refined by default: one per body crossing (P_x, and P_z with pitch)
+#: and one more, so 2 for a roll rotor and 3 for a roll-pitch one (``default_candidates``).
+CANDIDATES = None
 #: Default relative width [1] of the final golden-section bracket of a maximum.
 RTOL = 1e-6
 _INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
@@ -138,20 +138,28 @@ def _worst(params: RotorParams, speeds: jax.Array, steps: int, candidates: int) 
     )
 
 
+def default_candidates(params: RotorParams) -> int:
+    """Local maxima refined by default: one per body crossing of the regressing lag line and one
+    more (2 for the roll fuselage, 3 with pitch)."""
+    return 3 if params.pitch else 2
+
+
 def worst_growth_rate(params: RotorParams, speeds, *, rtol: float = RTOL,
-                      candidates: int = CANDIDATES) -> WorstGrowthRate:
+                      candidates: int | None = CANDIDATES) -> WorstGrowthRate:
     """The largest multiblade growth rate [Hz] over the rotor speeds [min(speeds), max(speeds)]
     and the speed where it occurs, refined between the scan ``speeds`` [Hz] (module docstring).
 
     speeds: concrete, at least two distinct positive values (any order; repeats dropped). rtol:
     relative width of the final bracket of each refined maximum. candidates: local maxima of the
-    scan that are refined. Batches (``gr_jax.batching``): params with leading batch dimensions.
+    scan that are refined (None: ``default_candidates``). Batches (``gr_jax.batching``): params with leading batch dimensions.
     Pure and jit/vmap-able in params. Raises ValueError for N < 3 or bad speeds.
     """
     require_cyclic_rotor(params, "the multiblade analysis")
     s = scan_speeds(speeds)
     if not 0 < rtol < 1:
         raise ValueError(f"rtol: must be in (0, 1), got {rtol!r}")
+    if candidates is None:
+        candidates = default_candidates(params)
     if isinstance(candidates, bool) or not isinstance(candidates, (int, np.integer)) or candidates < 1:
         raise ValueError(f"candidates: must be an integer >= 1, got {candidates!r}")
     steps = golden_steps(s, rtol)
@@ -159,4 +167,152 @@ def worst_growth_rate(params: RotorParams, speeds, *, rtol: float = RTOL,
     return map_batch(lambda p: _worst(p, speeds, steps, int(candidates)), params)
 
 
-__all__ = ["CANDIDATES", "RTOL", "WorstGrowthRate", "golden_steps", "scan_speeds", "worst_growth_rate"]
+# --------------------------------------------------------------------------------------------
+# The largest harmonic-balance limit cycle over the range
+
+#: Default relative width [1] of the final bracket of a largest limit cycle: the amplitude at a
+#: smooth maximum is then exact to ~1e-8 relative, and where the maximum is an end of the branch
+#: (a fold, or the end of the band) the speed is within 1e-4 relative of it.
+HB_RTOL = 1e-4
+
+
+class WorstLimitCycle(NamedTuple):
+    """The largest harmonic-balance limit cycle over a range of rotor speeds.
+
+    Attributes:
+        theta_x0, theta_x0_Omega: the largest roll amplitude [rad] and the speed [Hz] where it
+            occurs (NaN where no cycle exists at any speed tried).
+        xi0, xi0_Omega: the largest scaled lag amplitude xi~0 = kappa xi0 [rad] and its speed [Hz].
+        theta_z0, theta_z0_Omega: the largest pitch amplitude [rad] and its speed [Hz] (0 and NaN
+            for the roll fuselage, whose cycles have no pitch).
+        n_cycle_speeds: scan speeds at which harmonic balance finds a limit cycle.
+        cycle_Omega_min, cycle_Omega_max: the lowest and highest such scan speed [Hz] (NaN: none).
+        n_branches: the most distinct limit cycles at one scan speed.
+        scan: the ``LimitCycles`` at the scan speeds (fields ``(n_speeds, max_branches)``).
+    For a batch every field has the batch shape in front.
+    """
+
+    theta_x0: jax.Array
+    theta_x0_Omega: jax.Array
+    xi0: jax.Array
+    xi0_Omega: jax.Array
+    theta_z0: jax.Array
+    theta_z0_Omega: jax.Array
+    n_cycle_speeds: jax.Array
+    cycle_Omega_min: jax.Array
+    cycle_Omega_max: jax.Array
+    n_branches: jax.Array
+    scan: object
+
+
+def _cycle_amplitudes(cycle, pitch: bool):
+    """(theta_x0, xi0, theta_z0) of a LimitCycle stacked on a new last axis."""
+    names = ("theta_x0", "xi0", "theta_z0") if pitch else ("theta_x0", "xi0")
+    return jnp.stack([getattr(cycle, n) for n in names], axis=-1)
+
+
+def _worst_cycle_point(params, speeds, options, steps: int) -> WorstLimitCycle:
+    """One rotor: harmonic balance at every scan speed, then each largest amplitude refined by
+    golden-section search between the neighbours of its scan speed, each trial a single Newton
+    solve seeded with the scan's cycle there (continuation by one step)."""
+    from .harmonic_balance import limit_cycles, solve_point
+
+    scan = jax.vmap(lambda w: limit_cycles(params, w, options=options))(speeds)
+    n = speeds.shape[0]
+    amp = _cycle_amplitudes(scan.branches, params.pitch)          # (n, branch, q)
+    amp0 = jnp.where(jnp.isnan(amp), -jnp.inf, amp)
+    best_branch = jnp.argmax(amp0, axis=1)                        # (n, q)
+    per_speed = jnp.max(amp0, axis=1)                             # (n, q)
+    k = jnp.argmax(per_speed, axis=0)                             # (q,)
+    branch = best_branch[k, jnp.arange(k.shape[0])]
+    seed = scan.branches.y[k, branch]                             # (q, n_unknowns)
+    a = speeds[jnp.maximum(k - 1, 0)]
+    b = speeds[jnp.minimum(k + 1, n - 1)]
+
+    def refine(q, seed, a, b):
+        def f(w):
+            value = _cycle_amplitudes(solve_point(params, w, seed, options.rtol, options.atol, options.max_steps),
+                                      params.pitch)[q]
+            return jnp.where(jnp.isnan(value), -jnp.inf, value)
+
+        c = b - _INV_PHI * (b - a)
+        d = a + _INV_PHI * (b - a)
+        fc, fd = f(c), f(d)
+
+        def step(_, state):
+            a, b, c, d, fc, fd = state
+            keep_left = fc >= fd
+            a2 = jnp.where(keep_left, a, c)
+            b2 = jnp.where(keep_left, d, b)
+            new = jnp.where(keep_left, b2 - _INV_PHI * (b2 - a2), a2 + _INV_PHI * (b2 - a2))
+            f_new = f(new)
+            return (a2, b2, jnp.where(keep_left, new, d), jnp.where(keep_left, c, new),
+                    jnp.where(keep_left, f_new, fd), jnp.where(keep_left, fc, f_new))
+
+        a, b, c, d, fc, fd = jax.lax.fori_loop(0, steps, step, (a, b, c, d, fc, fd))
+        return jnp.where(fc >= fd, fc, fd), jnp.where(fc >= fd, c, d)
+
+    q = jnp.arange(k.shape[0])
+    refined, where = jax.vmap(refine)(q, seed, a, b)
+    scan_best = per_speed[k, q]
+    use = refined > scan_best
+    value = jnp.where(use, refined, scan_best)
+    Omega = jnp.where(use, where, speeds[k])
+    found = jnp.isfinite(value)
+    value = jnp.where(found, value, jnp.nan)
+    Omega = jnp.where(found, Omega, jnp.nan)
+    has = scan.n_branches > 0
+    nan = jnp.asarray(jnp.nan)
+    if params.pitch:
+        theta_z0, theta_z0_Omega = value[2], Omega[2]
+    else:
+        theta_z0, theta_z0_Omega = jnp.where(found[0], 0.0, nan), nan
+    return WorstLimitCycle(
+        theta_x0=value[0], theta_x0_Omega=Omega[0], xi0=value[1], xi0_Omega=Omega[1],
+        theta_z0=theta_z0, theta_z0_Omega=theta_z0_Omega,
+        n_cycle_speeds=jnp.sum(has),
+        cycle_Omega_min=jnp.min(jnp.where(has, speeds, jnp.inf)).astype(speeds.dtype),
+        cycle_Omega_max=jnp.max(jnp.where(has, speeds, -jnp.inf)).astype(speeds.dtype),
+        n_branches=jnp.max(scan.n_branches),
+        scan=scan,
+    )
+
+
+def _finite_or_nan(x):
+    return jnp.where(jnp.isfinite(x), x, jnp.nan)
+
+
+def worst_limit_cycle_point(params: RotorParams, speeds, options=None, *, rtol: float = HB_RTOL) -> WorstLimitCycle:
+    """``worst_limit_cycle`` for one rotor inside a traced function (the sweep kernel): speeds a
+    concrete 1-D array, sorted and distinct (``scan_speeds``)."""
+    from .harmonic_balance import HBOptions
+
+    options = HBOptions() if options is None else options
+    s = np.asarray(speeds, dtype=float)
+    result = _worst_cycle_point(params, jnp.asarray(s), options, golden_steps(s, rtol))
+    return result._replace(cycle_Omega_min=_finite_or_nan(result.cycle_Omega_min),
+                           cycle_Omega_max=_finite_or_nan(result.cycle_Omega_max))
+
+
+def worst_limit_cycle(params: RotorParams, speeds, *, options=None, rtol: float = HB_RTOL) -> WorstLimitCycle:
+    """The largest harmonic-balance limit cycle over the rotor speeds [min(speeds), max(speeds)]
+    [Hz]: for each of theta_x0, xi0 (and theta_z0 with pitch) the largest amplitude over the
+    cycles found at the scan speeds (``limit_cycles`` with ``options``, an ``HBOptions``), refined
+    by golden-section search in the bracket of the neighbouring scan speeds until it is ``rtol``
+    times the lowest speed wide, each trial one Newton solve seeded with the scan's largest cycle
+    (so it follows that branch). The result is never below the scan's largest. Like the linear
+    worst case it finds the largest value inside the bracket of the scan's largest, not a second
+    peak of another branch elsewhere. Batches as ``worst_growth_rate``.
+    """
+    from .harmonic_balance import HBOptions, check_rotor
+
+    check_rotor(params)
+    s = scan_speeds(speeds)
+    if not 0 < rtol < 1:
+        raise ValueError(f"rtol: must be in (0, 1), got {rtol!r}")
+    options = HBOptions() if options is None else options
+    return jax.jit(lambda p: map_batch(lambda one: worst_limit_cycle_point(one, s, options, rtol=rtol), p))(params)
+
+
+__all__ = ["CANDIDATES", "HB_RTOL", "RTOL", "WorstGrowthRate", "WorstLimitCycle", "default_candidates", "golden_steps",
+           "scan_speeds", "worst_growth_rate", "worst_limit_cycle", "worst_limit_cycle_point"]

@@ -58,6 +58,31 @@ HB_SECONDS = 546e-6
 HB_SOLVES = 20
 RK4_STEP_SECONDS = 81e-9
 LYAPUNOV_STEP_SECONDS = 184e-9
+#: reduce: Omega: seconds per growth-rate evaluation (one eigenvalue problem of the coupled block)
+#: inside the worst case over the range, measured through the sweep (benchmarks/worst_case_bench.py:
+#: the preset, viscous, 40000 points, 38 scan speeds, 91 evaluations per point; HDF5 writes included).
+WORST_EIG_SECONDS = 10e-6
+
+
+def _reduced_seconds(spec: SweepSpec, hb_seconds: float | None) -> dict[str, float]:
+    """Seconds per point of a sweep reduced over Omega: the linear worst case is the scan, the
+    Coleman crossings and the golden-section steps of each refined maximum; the harmonic balance
+    runs at every scan speed (and the worst linear one), then one Newton solve per golden step of
+    each refined amplitude."""
+    from ..analyses.worst_case import HB_RTOL, RTOL, golden_steps, scan_speeds
+
+    speeds = scan_speeds(spec.reduced.values)
+    pitch = spec.structure["fuselage"] == "roll_pitch"
+    costs: dict[str, float] = {}
+    if "linear" in spec.analyses:
+        candidates = 3 if pitch else 2
+        evaluations = speeds.size + (2 if pitch else 1) + candidates * (golden_steps(speeds, RTOL) + 2) + 1
+        costs["linear"] = WORST_EIG_SECONDS * evaluations
+    if hb_seconds is not None:
+        amplitudes = 3 if pitch else 2
+        solves = amplitudes * (golden_steps(speeds, HB_RTOL) + 2)
+        costs["hb"] = hb_seconds * (speeds.size + ("linear" in spec.analyses)) + HB_SECONDS / HB_SOLVES * solves
+    return costs
 ADAPTIVE_SECONDS_PER_SIMULATED_SECOND = 0.33e-3
 ADAPTIVE_RTOL = 1e-8
 #: An adaptive ODE chunk of n points costs about (1 + ADAPTIVE_SMALL_CHUNK / n) times n points.
@@ -93,10 +118,17 @@ def seconds_per_point(spec: SweepSpec, chunk_size: int | None = None) -> dict[st
     hb scales with its Newton solves per point (seed amplitudes x modes, 20 at the defaults);
     ode with its simulated time (and step for rk4, tolerance for adaptive methods), twice with
     ``history`` (a second integration); lyapunov with its steps, (t_transient + t_record) / dt.
-    The stages after the grid (boundary, thresholds, branches) are not counted.
+    A sweep reduced over Omega (``reduce``) pays its scan and refinement per point
+    (``_reduced_seconds``). The stages after the grid (boundary, thresholds, branches) are not counted.
     """
     costs: dict[str, float] = {}
     analyses = spec.analyses
+    if spec.reduced is not None:
+        hb_seconds = None
+        if "hb" in analyses:
+            hb = analyses["hb"]
+            hb_seconds = HB_SECONDS * len(hb.get("seed_amplitudes", [None] * 10)) * int(hb.get("n_modes", 2)) / HB_SOLVES
+        return _reduced_seconds(spec, hb_seconds)
     if "linear" in analyses:
         costs["linear"] = LINEAR_SECONDS + (MODES_SECONDS if analyses["linear"].get("modes") else 0.0)
     if "hb" in analyses:

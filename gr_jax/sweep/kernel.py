@@ -31,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+from types import SimpleNamespace
 from typing import Callable, Sequence
 
 import jax
@@ -91,6 +92,8 @@ def Field(path, dtype, extra_dims, units, description, fill, flags=()) -> Result
 
 def result_fields(spec: SweepSpec) -> list[Field]:
     """Every dataset the sweep writes, in the order of the HDF5 layout."""
+    if spec.reduced is not None:
+        return reduced_fields(spec)
     N = spec.structure["N"]
     pitch = spec.structure["fuselage"] == "roll_pitch"
     fields: list[Field] = []
@@ -166,6 +169,180 @@ def result_fields(spec: SweepSpec) -> list[Field]:
     fields += physical_fields(spec)
     fields.append(Field("map/regime", "i1", (), "1", regimes.DESCRIPTION, -1, regimes.FLAGS))
     return fields
+
+
+# --------------------------------------------------------------------------------------------
+# reduce: Omega, the worst case over the rotor speed range at each point of the other axes
+
+#: Severity of a regime, lowest first: the worst regime over a speed range is the most severe
+#: of those at the speeds (``failed`` never comes from linear and harmonic balance alone).
+REGIME_SEVERITY = (regimes.STABLE, regimes.LIMIT_CYCLE, regimes.DISTURBANCE_DEPENDENT, regimes.UNBOUNDED,
+                   regimes.FAILED)
+REDUCED_REGIME_DESCRIPTION = (
+    "worst regime over the rotor speed range (reduce: Omega), the most severe of those at the scan speeds and at "
+    "the worst linear speed, in the order stable, limit_cycle, disturbance_dependent, unbounded: "
+    + ", ".join(f"{i} {n}" for i, n in regimes.FLAGS) + " (-1: not computed); rules in gr_jax.sweep.regimes")
+
+
+def reduced_fields(spec: SweepSpec) -> list[Field]:
+    """The datasets of a sweep reduced over Omega (``reduce: Omega``): the worst case over the
+    speed range at every point of the remaining axes (docs/model.md, the worst case over Omega)."""
+    pitch = spec.structure["fuselage"] == "roll_pitch"
+    fields: list[Field] = []
+    if "linear" in spec.analyses:
+        fields += [
+            Field("linear/growth_rate", "f8", (), "Hz",
+                  "worst (largest) multiblade growth rate over the rotor speed range, refined between the scan speeds",
+                  np.nan),
+            Field("linear/stable", "u1", (), "1", "1 where the rotor is linearly stable at every speed of the range", 255),
+            Field("linear/critical_frequency", "f8", (), "Hz",
+                  "frequency of the least-stable coupled multiblade mode at the worst speed linear/worst_Omega", np.nan),
+            Field("linear/worst_Omega", "f8", (), "Hz", "rotor speed where the worst growth rate occurs", np.nan),
+            Field("linear/scan_growth_rate", "f8", (), "Hz",
+                  "largest growth rate at the scan speeds alone (no refinement), for comparison", np.nan),
+        ]
+    if "hb" in spec.analyses:
+        what = [("theta_x0", "rad", "roll amplitude theta_x0"), ("xi0", "rad", "scaled lag amplitude xi~0 = kappa xi0")]
+        if pitch:
+            what.append(("theta_z0", "rad", "pitch amplitude theta_z0"))
+        for name, units, text in what:
+            fields += [
+                Field(f"hb/{name}", "f8", (), units,
+                      f"largest harmonic-balance {text} over the rotor speed range (NaN: no limit cycle)", np.nan),
+                Field(f"hb/{name}_Omega", "f8", (), "Hz", f"rotor speed where hb/{name} occurs", np.nan),
+            ]
+        fields += [
+            Field("hb/lag_deg", "f8", (), "deg", "largest physical lag amplitude xi~0 / kappa over the range (at hb/xi0_Omega)",
+                  np.nan),
+            Field("hb/n_cycle_speeds", "i2", (), "1", "scan speeds at which harmonic balance finds a limit cycle", -1),
+            Field("hb/cycle_Omega_min", "f8", (), "Hz", "lowest scan speed with a limit cycle (NaN: none)", np.nan),
+            Field("hb/cycle_Omega_max", "f8", (), "Hz", "highest scan speed with a limit cycle (NaN: none)", np.nan),
+            Field("hb/n_branches", "i2", (), "1", "most distinct limit cycles at one scan speed", -1),
+        ]
+    structure = _physical_structure(spec)
+    if structure is not None:
+        form = structure[1]
+        if "linear" in spec.analyses:
+            fields += [
+                Field("physical/linear/growth_rate", "f8", (), "1/s",
+                      "worst growth rate of the amplitude over the range, 2 pi linear/growth_rate", np.nan),
+                Field("physical/linear/critical_frequency", "f8", (), "rad/s",
+                      "frequency of the least-stable mode at the worst speed, 2 pi linear/critical_frequency", np.nan),
+                Field("physical/linear/worst_Omega", "f8", (), "rad/s", "the worst speed, 2 pi linear/worst_Omega", np.nan),
+            ]
+        if "hb" in spec.analyses:
+            fields.append(Field("physical/hb/lag_amplitude", "f8", (), "deg",
+                                "largest physical lag amplitude xi~0 / kappa over the range", np.nan))
+            if form == "rotation":
+                fuselage = [("roll_amplitude", "deg", "roll amplitude")] + (
+                    [("pitch_amplitude", "deg", "pitch amplitude")] if pitch else [])
+            else:
+                fuselage = [("hub_displacement_x", "m", "hub displacement amplitude in x")] + (
+                    [("hub_displacement_y", "m", "hub displacement amplitude in y")] if pitch else [])
+            fields += [Field(f"physical/hb/{name}", "f8", (), units, f"largest harmonic-balance {text} over the range",
+                             np.nan) for name, units, text in fuselage]
+    fields.append(Field("map/regime", "i1", (), "1", REDUCED_REGIME_DESCRIPTION, -1, regimes.FLAGS))
+    return fields
+
+
+def _worst_regime(codes):
+    """The most severe of regime codes (last axis), by REGIME_SEVERITY."""
+    rank = jnp.zeros((max(REGIME_SEVERITY) + 1,), jnp.int32).at[jnp.asarray(REGIME_SEVERITY)].set(
+        jnp.arange(len(REGIME_SEVERITY)))
+    order = jnp.asarray(REGIME_SEVERITY, jnp.int32)
+    return order[jnp.max(rank[codes], axis=-1)]
+
+
+def _reduced_point_function(spec: SweepSpec) -> Callable:
+    """point(base parameters, {axis name: value}) -> {dataset path: value} of a reduced sweep."""
+    from ..analyses.linear import _growth_rate_core
+    from ..analyses.worst_case import _worst, default_candidates, golden_steps, scan_speeds, worst_limit_cycle_point
+
+    analyses = spec.analyses
+    param_axes = [a.name for a in spec.axes if a.name in PARAMETER_NAMES]
+    speeds = scan_speeds(spec.reduced.values)
+    steps = golden_steps(speeds, 1e-6)
+    hb = dict(analyses.get("hb", {}))
+    hb.setdefault("max_branches", DEFAULT_MAX_BRANCHES)
+    hb_options = HBOptions(**hb) if "hb" in analyses else None
+    physical = _physical_structure(spec)
+
+    def point(base, values: dict[str, jax.Array]) -> dict[str, jax.Array]:
+        params = base.replace(**{name: values[name] for name in param_axes}) if param_axes else base
+        out: dict[str, jax.Array] = {}
+        worst = None
+        if "linear" in analyses:
+            worst = _worst(params, jnp.asarray(speeds), steps, default_candidates(params))
+            at = linear_stability(params, worst.Omega)
+            out["linear/growth_rate"] = worst.growth_rate
+            out["linear/stable"] = (worst.growth_rate < 0).astype(jnp.uint8)
+            out["linear/critical_frequency"] = at.critical_frequency
+            out["linear/worst_Omega"] = worst.Omega
+            out["linear/scan_growth_rate"] = worst.scan_growth_rate
+        codes = None
+        if "hb" in analyses:
+            cyc = worst_limit_cycle_point(params, speeds, hb_options)
+            scan = cyc.scan
+            if worst is not None:
+                # The worst linear speed too: a band narrower than the scan spacing has its cycles looked for.
+                worst_speed = jnp.where(jnp.isnan(worst.Omega), speeds[0], worst.Omega)
+                extra = limit_cycles(params, worst_speed, options=hb_options)
+                n_per_speed = jnp.concatenate([scan.n_branches, extra.n_branches[None]])
+                amp = lambda name: jnp.nanmax(getattr(extra.branches, name), initial=-jnp.inf)  # noqa: E731
+                ex = {name: jnp.where(extra.n_branches > 0, amp(name), -jnp.inf) for name in ("theta_x0", "xi0", "theta_z0")}
+                pairs = {"theta_x0": (cyc.theta_x0, cyc.theta_x0_Omega), "xi0": (cyc.xi0, cyc.xi0_Omega),
+                         "theta_z0": (cyc.theta_z0, cyc.theta_z0_Omega)}
+                merged = {}
+                for name, (v, w) in pairs.items():
+                    v0 = jnp.where(jnp.isnan(v), -jnp.inf, v)
+                    better = ex[name] > v0
+                    merged[name] = (jnp.where(better, ex[name], v), jnp.where(better, worst_speed, w))
+                cyc = cyc._replace(theta_x0=merged["theta_x0"][0], theta_x0_Omega=merged["theta_x0"][1],
+                                   xi0=merged["xi0"][0], xi0_Omega=merged["xi0"][1])
+                if params.pitch:
+                    cyc = cyc._replace(theta_z0=merged["theta_z0"][0], theta_z0_Omega=merged["theta_z0"][1])
+                g = jnp.concatenate([jax.vmap(lambda w: _growth_rate_core(params, w))(jnp.asarray(speeds)),
+                                     worst.growth_rate[None]])
+                linear_at = SimpleNamespace(stable=g < 0)
+            else:
+                n_per_speed = scan.n_branches
+                linear_at = None
+            # The regime at each scan speed (and the worst linear one) from what classify reads.
+            codes = regimes.classify(linear_at, SimpleNamespace(n_branches=n_per_speed), None)
+            out["hb/theta_x0"] = cyc.theta_x0
+            out["hb/theta_x0_Omega"] = cyc.theta_x0_Omega
+            out["hb/xi0"] = cyc.xi0
+            out["hb/xi0_Omega"] = cyc.xi0_Omega
+            if params.pitch:
+                out["hb/theta_z0"] = cyc.theta_z0
+                out["hb/theta_z0_Omega"] = cyc.theta_z0_Omega
+            out["hb/lag_deg"] = jnp.degrees(cyc.xi0 / params.kappa)
+            out["hb/n_cycle_speeds"] = cyc.n_cycle_speeds.astype(jnp.int16)
+            out["hb/cycle_Omega_min"] = cyc.cycle_Omega_min
+            out["hb/cycle_Omega_max"] = cyc.cycle_Omega_max
+            out["hb/n_branches"] = jnp.max(n_per_speed).astype(jnp.int16)
+        if codes is None and worst is not None:
+            codes = jnp.where(worst.growth_rate < 0, regimes.STABLE, regimes.UNBOUNDED)[None]
+            codes = jnp.where(jnp.isnan(worst.growth_rate), regimes.FAILED, codes)
+        if physical is not None:
+            two_pi = 2.0 * jnp.pi
+            if worst is not None:
+                out["physical/linear/growth_rate"] = two_pi * out["linear/growth_rate"]
+                out["physical/linear/critical_frequency"] = two_pi * out["linear/critical_frequency"]
+                out["physical/linear/worst_Omega"] = two_pi * out["linear/worst_Omega"]
+            if "hb" in analyses:
+                rotation = physical[1] == "rotation"
+                fuselage = jnp.degrees if rotation else (lambda theta: theta)
+                names = ("roll_amplitude", "pitch_amplitude") if rotation else ("hub_displacement_x", "hub_displacement_y")
+                out["physical/hb/lag_amplitude"] = out["hb/lag_deg"]
+                out[f"physical/hb/{names[0]}"] = fuselage(out["hb/theta_x0"])
+                if params.pitch:
+                    out[f"physical/hb/{names[1]}"] = fuselage(out["hb/theta_z0"])
+        out["map/regime"] = (_worst_regime(jnp.atleast_1d(codes)) if codes is not None
+                             else jnp.asarray(-1)).astype(jnp.int8)
+        return out
+
+    return point
 
 
 # --------------------------------------------------------------------------------------------
@@ -408,6 +585,8 @@ def kernel_key(spec: SweepSpec) -> str:
     key = [spec.structure, spec.analyses, list(spec.axis_names), gear_friction(spec.base_params, spec.axes)]
     if spec.physical:  # the /physical results read the blade inertia and the fuselage form
         key.append(list(_physical_structure(spec)))
+    if spec.reduced is not None:  # the scan speeds are constants of a reduced kernel
+        key.append([spec.reduced.name, np.asarray(spec.reduced.values, dtype=float).tolist()])
     return json.dumps(key, sort_keys=True, default=str)
 
 
@@ -421,7 +600,8 @@ def make_chunk_kernel(spec: SweepSpec, devices: Sequence[jax.Device] | None = No
     enable_compilation_cache()
     key = kernel_key(spec)
     if key not in _KERNELS:
-        _KERNELS[key] = _Compiled(_point_function(spec))
+        point = _reduced_point_function(spec) if spec.reduced is not None else _point_function(spec)
+        _KERNELS[key] = _Compiled(point)
     return ChunkKernel(_KERNELS[key], spec.base_params, sweep_devices() if devices is None else devices)
 
 

@@ -1008,6 +1008,8 @@ def _validate(raw: dict, text: str, *, output_required: bool) -> SweepSpec:
     aliases = {key: target for target, (key, _, _) in physical_axes.items()}
     plots = tuple(_plot_entry(k, f"plots[{i}]", axes, analyses, aliases) for i, k in enumerate(plots_raw))
     _coleman_needs_modes(plots, analyses)
+    if reduced is not None:
+        _reduced_plot_needs(plots, analyses)
     run = mapping(raw.get("run"), "run")
     check_keys(run, _RUN_KEYS, "run")
     chunk_size = positive_int(run["chunk_size"], "run.chunk_size") if "chunk_size" in run else DEFAULT_CHUNK_SIZE
@@ -1095,6 +1097,17 @@ def _plot_entry(entry, path: str, axes: tuple[Axis, ...], analyses: dict, aliase
         options["units"] = choice(entry["units"], COLEMAN_UNITS, f"{path}.units")
     _check_plot_needs(kind, options, path, axes, analyses)
     return (kind, options)
+
+
+def _reduced_plot_needs(plots: tuple, analyses: dict) -> None:
+    """A sweep reduced over Omega keeps no Omega axis: refuse what draws along it or follows modes along it."""
+    if analyses.get("linear", {}).get("modes"):
+        raise ConfigError("analyses.linear.modes", "follows every mode along Omega, which reduce: Omega takes the "
+                          "worst case over: remove reduce or modes")
+    for i, entry in enumerate(plots):
+        if (entry if isinstance(entry, str) else entry[0]) == "coleman":
+            raise ConfigError(f"plots[{i}]", "a coleman plot draws along Omega, which reduce: Omega takes the worst "
+                              "case over: remove reduce or the plot")
 
 
 def _check_plot_needs(kind: str, options: dict, path: str, axes: tuple[Axis, ...], analyses: dict) -> None:
