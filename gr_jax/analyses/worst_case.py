@@ -33,9 +33,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..batching import map_batch
-from ..models.multiblade import coleman_critical_speed
+from ..models.multiblade import coleman_critical_speed, coupled_matrices, reactionless_eigenvalues
 from ..parameters import RotorParams, require_cyclic_rotor
-from .linear import _growth_rate_core
 
 #: Local maxima of the scan refined by default: one per body crossing (P_x, and P_z with pitch)
 #: and one more, so 2 for a roll rotor and 3 for a roll-pitch one (``default_candidates``).
@@ -88,11 +87,31 @@ def _crossings(params: RotorParams):
     return jnp.stack(speeds)
 
 
+def growth_rate_function(params: RotorParams):
+    """g(Omega): the largest real part [Hz] of the multiblade eigenvalues of one rotor at speed
+    Omega [Hz], as ``analyses.linear.growth_rate`` but cheaper for many speeds of one rotor: the
+    mass matrix does not depend on the speed, so it is inverted once, and only the eigenvalues
+    (no eigenvectors) of the coupled block are computed."""
+    M, _, _ = coupled_matrices(params, jnp.asarray(1.0))
+    n = M.shape[0]
+    M_inv = jnp.linalg.inv(M)
+    top = jnp.concatenate([jnp.zeros((n, n)), jnp.eye(n)], axis=1)
+
+    def rate(Omega):
+        _, C, K = coupled_matrices(params, Omega)
+        A = jnp.concatenate([top, jnp.concatenate([-M_inv @ K, -M_inv @ C], axis=1)], axis=0)
+        coupled = jnp.max(jnp.real(jnp.linalg.eigvals(A)))
+        # The N - 2 >= 1 reactionless pairs are all equal: one of them is enough for the maximum.
+        return jnp.maximum(coupled, jnp.max(jnp.real(reactionless_eigenvalues(params, Omega))))
+
+    return rate
+
+
 @partial(jax.jit, static_argnums=(2, 3))
 def _worst(params: RotorParams, speeds: jax.Array, steps: int, candidates: int) -> WorstGrowthRate:
     crossing = jnp.clip(_crossings(params), speeds[0], speeds[-1])
     s = jnp.sort(jnp.concatenate([speeds, crossing]))
-    rate = jax.vmap(lambda w: _growth_rate_core(params, w))
+    rate = jax.vmap(growth_rate_function(params))
 
     def safe(g):
         return jnp.where(jnp.isnan(g), -jnp.inf, g)
