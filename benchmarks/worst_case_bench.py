@@ -22,15 +22,19 @@ import statistics
 import tempfile
 import time
 
-import h5py
-import jax
-import jax.numpy as jnp
-import numpy as np
+from gr_jax.runtime import configure_for_sweeps
 
-import gr_jax
-from gr_jax.analyses.worst_case import worst_growth_rate
-from gr_jax.models.multiblade import coupled_state_matrix, reactionless_eigenvalues
-from gr_jax.parameters import tang_dowell_1986
+configure_for_sweeps()  # first, before JAX and equinox start: as the gr-jax command does
+
+import h5py  # noqa: E402
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import gr_jax  # noqa: E402
+from gr_jax.analyses.worst_case import worst_growth_rate  # noqa: E402
+from gr_jax.models.multiblade import coupled_state_matrix, reactionless_eigenvalues  # noqa: E402
+from gr_jax.parameters import tang_dowell_1986  # noqa: E402
 
 SPEEDS = {"start": 0.3, "stop": 4.0, "num": 38}
 DENSE = 20001
@@ -49,6 +53,15 @@ def spec(n: int, reduced: bool, output: str):
     from gr_jax.sweep.spec import parse_spec
 
     return parse_spec(yaml.safe_dump(text))
+
+
+def evaluations() -> int:
+    """Growth-rate evaluations per point of the reduced sweep: the scan, the crossing, the golden
+    steps (and two starting points) of each of the 2 refined maxima, and the mode at the worst speed."""
+    from gr_jax.analyses.worst_case import RTOL, golden_steps
+
+    speeds = np.linspace(SPEEDS["start"], SPEEDS["stop"], SPEEDS["num"])
+    return speeds.size + 1 + 2 * (golden_steps(speeds, RTOL) + 2) + 1
 
 
 def timed_sweep(s, repeats: int) -> list[float]:
@@ -74,9 +87,6 @@ def brute_force(params_list, speeds):
 
 
 def main():
-    from gr_jax.runtime import configure_for_sweeps
-
-    configure_for_sweeps()
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=200, help="values of n_b and of n_x")
     ap.add_argument("--repeats", type=int, default=3)
@@ -85,7 +95,7 @@ def main():
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         reduced = timed_sweep(spec(args.n, True, os.path.join(tmp, "reduced.h5")), args.repeats)
-        rows.append(("reduced sweep (worst case, refined)", statistics.median(reduced), args.n ** 2 * (38 + 1 + 2 * 30 + 1)))
+        rows.append(("reduced sweep (worst case, refined)", statistics.median(reduced), args.n ** 2 * evaluations()))
         with h5py.File(os.path.join(tmp, "reduced.h5")) as f:
             worst = np.asarray(f["linear/growth_rate"])
         if not args.skip_plain:

@@ -50,7 +50,8 @@ class WorstGrowthRate(NamedTuple):
     Attributes:
         growth_rate: the worst case [Hz] (> 0: unstable somewhere in the range).
         Omega: the rotor speed [Hz] where it occurs (within ``rtol`` relative).
-        scan_growth_rate: the largest growth rate at the scan speeds alone [Hz].
+        scan_growth_rate: the largest growth rate at the scan speeds alone [Hz] (the plain grid
+            maximum: neither the Coleman speeds nor the refinement).
         scan_Omega: the scan speed [Hz] where that occurs.
     For a batch every field has the batch shape in front.
     """
@@ -110,13 +111,15 @@ def growth_rate_function(params: RotorParams):
 @partial(jax.jit, static_argnums=(2, 3))
 def _worst(params: RotorParams, speeds: jax.Array, steps: int, candidates: int) -> WorstGrowthRate:
     crossing = jnp.clip(_crossings(params), speeds[0], speeds[-1])
-    s = jnp.sort(jnp.concatenate([speeds, crossing]))
     rate = jax.vmap(growth_rate_function(params))
 
     def safe(g):
         return jnp.where(jnp.isnan(g), -jnp.inf, g)
 
-    g = safe(rate(s))
+    g_scan = safe(rate(speeds))
+    order = jnp.argsort(jnp.concatenate([speeds, crossing]))
+    s = jnp.concatenate([speeds, crossing])[order]
+    g = jnp.concatenate([g_scan, safe(rate(crossing))])[order]
     n = s.shape[0]
     left = jnp.concatenate([jnp.array([-jnp.inf]), g[:-1]])
     right = jnp.concatenate([g[1:], jnp.array([-jnp.inf])])
@@ -146,14 +149,14 @@ def _worst(params: RotorParams, speeds: jax.Array, steps: int, candidates: int) 
     values = jnp.concatenate([g[index], fc, fd])
     where = jnp.concatenate([s[index], c, d])
     best = jnp.argmax(values)
-    scan_best = jnp.argmax(g)
+    scan_best = jnp.argmax(g_scan)
     nan = jnp.asarray(jnp.nan)
     finite = jnp.isfinite(values[best])
     return WorstGrowthRate(
         growth_rate=jnp.where(finite, values[best], nan),
         Omega=jnp.where(finite, where[best], nan),
-        scan_growth_rate=jnp.where(jnp.isfinite(g[scan_best]), g[scan_best], nan),
-        scan_Omega=jnp.where(jnp.isfinite(g[scan_best]), s[scan_best], nan),
+        scan_growth_rate=jnp.where(jnp.isfinite(g_scan[scan_best]), g_scan[scan_best], nan),
+        scan_Omega=jnp.where(jnp.isfinite(g_scan[scan_best]), speeds[scan_best], nan),
     )
 
 

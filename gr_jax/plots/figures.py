@@ -370,7 +370,8 @@ def stability_map(data: SweepData, *, x: str | None = None, y: str | None = None
         panels.append("amplitude")
     if has_regime:
         panels.append("regime")
-    if not panels:
+    # A sweep reduced over Omega (linear/worst_Omega) shows its worst growth rate beside the regime.
+    if not panels or (data.has("linear/worst_Omega") and data.has("linear/growth_rate")):
         if data.has("linear/growth_rate"):
             panels.append("growth")
         else:
@@ -400,7 +401,8 @@ def stability_map(data: SweepData, *, x: str | None = None, y: str | None = None
             mesh = ax.pcolormesh(xe, ye, grid(np.ma.masked_invalid(g)), cmap="RdBu_r", vmin=-lim,
                                  vmax=lim, shading="flat", **_MESH)
             fig.colorbar(mesh, ax=ax, label=f"linear growth rate [{field_units(data, 'linear/growth_rate', 'Hz')}]")
-            ax.set_title("linear growth rate", fontsize="medium")
+            ax.set_title("worst linear growth rate over " + r"$\Omega$" if data.has("linear/worst_Omega")
+                         else "linear growth rate", fontsize="medium")
         else:
             regime_entries = _regime_panel(fig, ax, data, xe, ye, grid)
         if _overlay_boundary(ax, data, x, y):

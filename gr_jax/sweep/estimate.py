@@ -60,8 +60,9 @@ RK4_STEP_SECONDS = 81e-9
 LYAPUNOV_STEP_SECONDS = 184e-9
 #: reduce: Omega: seconds per growth-rate evaluation (one eigenvalue problem of the coupled block)
 #: inside the worst case over the range, measured through the sweep (benchmarks/worst_case_bench.py:
-#: the preset, viscous, 40000 points, 38 scan speeds, 91 evaluations per point; HDF5 writes included).
-WORST_EIG_SECONDS = 10e-6
+#: the preset, viscous, 200 x 200 points, 38 scan speeds, 100 evaluations per point: 23.1 s, median
+#: of 3; HDF5 writes included).
+WORST_EIG_SECONDS = 5.8e-6
 
 
 def _reduced_seconds(spec: SweepSpec, hb_seconds: float | None) -> dict[str, float]:

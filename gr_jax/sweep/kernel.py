@@ -247,10 +247,10 @@ def reduced_fields(spec: SweepSpec) -> list[Field]:
 
 def _worst_regime(codes):
     """The most severe of regime codes (last axis), by REGIME_SEVERITY."""
-    rank = jnp.zeros((max(REGIME_SEVERITY) + 1,), jnp.int32).at[jnp.asarray(REGIME_SEVERITY)].set(
-        jnp.arange(len(REGIME_SEVERITY)))
+    rank = np.zeros(max(REGIME_SEVERITY) + 1, np.int32)
+    rank[list(REGIME_SEVERITY)] = np.arange(len(REGIME_SEVERITY))
     order = jnp.asarray(REGIME_SEVERITY, jnp.int32)
-    return order[jnp.max(rank[codes], axis=-1)]
+    return order[jnp.max(jnp.asarray(rank)[codes], axis=-1)]
 
 
 def _reduced_point_function(spec: SweepSpec) -> Callable:

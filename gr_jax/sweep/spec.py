@@ -1006,10 +1006,12 @@ def _validate(raw: dict, text: str, *, output_required: bool) -> SweepSpec:
     if not isinstance(plots_raw, list):
         raise ConfigError("plots", f"must be a list of plot kinds, got {show(plots_raw)}")
     aliases = {key: target for target, (key, _, _) in physical_axes.items()}
+    if reduced is not None:
+        _reduced_plots(plots_raw)
     plots = tuple(_plot_entry(k, f"plots[{i}]", axes, analyses, aliases) for i, k in enumerate(plots_raw))
     _coleman_needs_modes(plots, analyses)
     if reduced is not None:
-        _reduced_plot_needs(plots, analyses)
+        _reduced_needs(analyses)
     run = mapping(raw.get("run"), "run")
     check_keys(run, _RUN_KEYS, "run")
     chunk_size = positive_int(run["chunk_size"], "run.chunk_size") if "chunk_size" in run else DEFAULT_CHUNK_SIZE
@@ -1099,15 +1101,19 @@ def _plot_entry(entry, path: str, axes: tuple[Axis, ...], analyses: dict, aliase
     return (kind, options)
 
 
-def _reduced_plot_needs(plots: tuple, analyses: dict) -> None:
-    """A sweep reduced over Omega keeps no Omega axis: refuse what draws along it or follows modes along it."""
+def _reduced_plots(plots_raw: list) -> None:
+    """A sweep reduced over Omega keeps no Omega axis: refuse a plot that draws along it."""
+    for i, entry in enumerate(plots_raw):
+        if (entry.get("kind") if isinstance(entry, dict) else entry) == "coleman":
+            raise ConfigError(f"plots[{i}]", "a coleman plot draws along Omega, which reduce: Omega takes the worst "
+                              "case over: remove reduce or the plot")
+
+
+def _reduced_needs(analyses: dict) -> None:
+    """A sweep reduced over Omega keeps no Omega axis: refuse modes followed along it."""
     if analyses.get("linear", {}).get("modes"):
         raise ConfigError("analyses.linear.modes", "follows every mode along Omega, which reduce: Omega takes the "
                           "worst case over: remove reduce or modes")
-    for i, entry in enumerate(plots):
-        if (entry if isinstance(entry, str) else entry[0]) == "coleman":
-            raise ConfigError(f"plots[{i}]", "a coleman plot draws along Omega, which reduce: Omega takes the worst "
-                              "case over: remove reduce or the plot")
 
 
 def _check_plot_needs(kind: str, options: dict, path: str, axes: tuple[Axis, ...], analyses: dict) -> None:
