@@ -203,3 +203,30 @@ def test_bad_reductions_are_refused_naming_the_key(reduce, analyses, plots, path
     with pytest.raises(ConfigError) as err:
         parse_spec(text)
     assert err.value.path == path
+
+
+PHYSICAL = """
+model:
+  physical: {N: 4, blade_mass_moment: 289.1, blade_inertia: 1084.7, blade_mass: 94.9, hinge_offset: 0.3048,
+             lag_damper: 4067.5, hub_mass_x: 8026.6, hub_stiffness_x: 1240481.8, hub_damping_x: 51078.7,
+             hub_mass_y: 3283.6, hub_stiffness_y: 1240481.8, hub_damping_y: 25539.3}
+grid: {Omega: {start: 0.8, stop: 7.2, num: 30}, lag_damper: [0.0, 4067.5]}
+reduce: Omega
+analyses: {linear: {}}
+output: OUT
+"""
+
+
+def test_a_reduced_sweep_in_physical_units(tmp_path):
+    out, config = tmp_path / "physical.h5", tmp_path / "physical.yaml"
+    config.write_text(PHYSICAL.replace("OUT", str(out)))
+    assert main(["run", str(config), "--quiet", "--no-plots"]) == 0
+    with h5py.File(out) as f:
+        g = np.asarray(f["linear/growth_rate"])
+        assert f["physical/linear/growth_rate"].attrs["units"] == "1/s"
+        np.testing.assert_allclose(np.asarray(f["physical/linear/growth_rate"]), 2 * np.pi * g, rtol=1e-15)
+        np.testing.assert_allclose(np.asarray(f["physical/linear/worst_Omega"]),
+                                   2 * np.pi * np.asarray(f["linear/worst_Omega"]), rtol=1e-15)
+        # Hammond's rotor: unstable without its lag dampers, stable at every speed with them.
+        assert g[0] > 0 > g[1]
+        assert list(np.asarray(f["map/regime"])) == [2, 0]
