@@ -119,7 +119,8 @@ def test_largest_limit_cycle_matches_a_dense_harmonic_balance_scan():
         assert float(getattr(worst, name)) >= per_speed[k] - 1e-9
         assert float(getattr(worst, name)) - per_speed[k] < 1e-5
         assert abs(float(Omega) - dense[k]) < 2e-3
-    assert int(worst.n_cycle_speeds) == int(np.sum(np.asarray(limit_cycles(HYDRAULIC, jnp.asarray(speeds)).n_branches) > 0))
+    scan = limit_cycles(HYDRAULIC, jnp.asarray(speeds))
+    assert int(worst.n_cycle_speeds) == int(np.sum(np.asarray(scan.n_branches) > 0))
 
 
 REDUCED = """

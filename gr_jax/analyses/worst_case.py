@@ -17,6 +17,12 @@ missed: a local maximum away from every scan speed and every crossing, narrower 
 (a second peak of another character inside one scan interval); the bracket search finds the
 largest value inside the bracket of a scan maximum, not a second peak beside it.
 
+The growth rate at the many speeds of one rotor is computed with the (speed-independent) mass
+matrix inverted once and the eigenvalues alone (``growth_rate_function``), about 4 times cheaper
+than ``analyses.linear.growth_rate`` per speed in a sweep's chunks. ``worst_limit_cycle`` does the
+same for the harmonic-balance limit cycles: the largest roll, lag (and pitch) amplitude over the
+range, refined between the scan speeds by one Newton solve per golden-section step.
+
 Rotor speeds in Hz, growth rates in Hz (amplitude ~ exp(2 pi g t)), as ``analyses.linear``.
 The scan speeds are concrete (numpy): they fix the shapes and the number of golden-section steps.
 Batches follow ``gr_jax.batching``: a RotorParams with leading batch dimensions.
@@ -173,7 +179,8 @@ def worst_growth_rate(params: RotorParams, speeds, *, rtol: float = RTOL,
 
     speeds: concrete, at least two distinct positive values (any order; repeats dropped). rtol:
     relative width of the final bracket of each refined maximum. candidates: local maxima of the
-    scan that are refined (None: ``default_candidates``). Batches (``gr_jax.batching``): params with leading batch dimensions.
+    scan that are refined (None: ``default_candidates``). Batches (``gr_jax.batching``): params
+    with leading batch dimensions.
     Pure and jit/vmap-able in params. Raises ValueError for N < 3 or bad speeds.
     """
     require_cyclic_rotor(params, "the multiblade analysis")

@@ -128,7 +128,8 @@ def seconds_per_point(spec: SweepSpec, chunk_size: int | None = None) -> dict[st
         hb_seconds = None
         if "hb" in analyses:
             hb = analyses["hb"]
-            hb_seconds = HB_SECONDS * len(hb.get("seed_amplitudes", [None] * 10)) * int(hb.get("n_modes", 2)) / HB_SOLVES
+            solves = len(hb.get("seed_amplitudes", [None] * 10)) * int(hb.get("n_modes", 2))
+            hb_seconds = HB_SECONDS * solves / HB_SOLVES
         return _reduced_seconds(spec, hb_seconds)
     if "linear" in analyses:
         costs["linear"] = LINEAR_SECONDS + (MODES_SECONDS if analyses["linear"].get("modes") else 0.0)

@@ -46,7 +46,8 @@ def file_attributes(spec: SweepSpec) -> dict[str, str]:
         attrs["reduced_axis"] = spec.reduced.name
         attrs["reduced_values"] = str(np.asarray(spec.reduced.values, dtype=float).tolist())
         attrs["reduced_units"] = spec.reduced.units
-        attrs["reduced_range"] = f"{float(np.min(spec.reduced.values))} to {float(np.max(spec.reduced.values))} {spec.reduced.units}"
+        lo, hi = float(np.min(spec.reduced.values)), float(np.max(spec.reduced.values))
+        attrs["reduced_range"] = f"{lo} to {hi} {spec.reduced.units}"
     for name, (value, why) in TANG_DOWELL_1986_ASSUMED.items():
         if spec.preset == "tang_dowell_1986":
             overridden = " (overridden by this config)" if name in spec.overrides or name in spec.axis_names else ""

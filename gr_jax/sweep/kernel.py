@@ -194,9 +194,11 @@ def reduced_fields(spec: SweepSpec) -> list[Field]:
             Field("linear/growth_rate", "f8", (), "Hz",
                   "worst (largest) multiblade growth rate over the rotor speed range, refined between the scan speeds",
                   np.nan),
-            Field("linear/stable", "u1", (), "1", "1 where the rotor is linearly stable at every speed of the range", 255),
+            Field("linear/stable", "u1", (), "1", "1 where the rotor is linearly stable at every speed of the range",
+                  255),
             Field("linear/critical_frequency", "f8", (), "Hz",
-                  "frequency of the least-stable coupled multiblade mode at the worst speed linear/worst_Omega", np.nan),
+                  "frequency of the least-stable coupled multiblade mode at the worst speed linear/worst_Omega",
+                  np.nan),
             Field("linear/worst_Omega", "f8", (), "Hz", "rotor speed where the worst growth rate occurs", np.nan),
             Field("linear/scan_growth_rate", "f8", (), "Hz",
                   "largest growth rate at the scan speeds alone (no refinement), for comparison", np.nan),
@@ -212,8 +214,8 @@ def reduced_fields(spec: SweepSpec) -> list[Field]:
                 Field(f"hb/{name}_Omega", "f8", (), "Hz", f"rotor speed where hb/{name} occurs", np.nan),
             ]
         fields += [
-            Field("hb/lag_deg", "f8", (), "deg", "largest physical lag amplitude xi~0 / kappa over the range (at hb/xi0_Omega)",
-                  np.nan),
+            Field("hb/lag_deg", "f8", (), "deg",
+                  "largest physical lag amplitude xi~0 / kappa over the range (at hb/xi0_Omega)", np.nan),
             Field("hb/n_cycle_speeds", "i2", (), "1", "scan speeds at which harmonic balance finds a limit cycle", -1),
             Field("hb/cycle_Omega_min", "f8", (), "Hz", "lowest scan speed with a limit cycle (NaN: none)", np.nan),
             Field("hb/cycle_Omega_max", "f8", (), "Hz", "highest scan speed with a limit cycle (NaN: none)", np.nan),
@@ -228,7 +230,8 @@ def reduced_fields(spec: SweepSpec) -> list[Field]:
                       "worst growth rate of the amplitude over the range, 2 pi linear/growth_rate", np.nan),
                 Field("physical/linear/critical_frequency", "f8", (), "rad/s",
                       "frequency of the least-stable mode at the worst speed, 2 pi linear/critical_frequency", np.nan),
-                Field("physical/linear/worst_Omega", "f8", (), "rad/s", "the worst speed, 2 pi linear/worst_Omega", np.nan),
+                Field("physical/linear/worst_Omega", "f8", (), "rad/s", "the worst speed, 2 pi linear/worst_Omega",
+                      np.nan),
             ]
         if "hb" in spec.analyses:
             fields.append(Field("physical/hb/lag_amplitude", "f8", (), "deg",
@@ -289,7 +292,8 @@ def _reduced_point_function(spec: SweepSpec) -> Callable:
                 extra = limit_cycles(params, worst_speed, options=hb_options)
                 n_per_speed = jnp.concatenate([scan.n_branches, extra.n_branches[None]])
                 amp = lambda name: jnp.nanmax(getattr(extra.branches, name), initial=-jnp.inf)  # noqa: E731
-                ex = {name: jnp.where(extra.n_branches > 0, amp(name), -jnp.inf) for name in ("theta_x0", "xi0", "theta_z0")}
+                ex = {name: jnp.where(extra.n_branches > 0, amp(name), -jnp.inf)
+                      for name in ("theta_x0", "xi0", "theta_z0")}
                 pairs = {"theta_x0": (cyc.theta_x0, cyc.theta_x0_Omega), "xi0": (cyc.xi0, cyc.xi0_Omega),
                          "theta_z0": (cyc.theta_z0, cyc.theta_z0_Omega)}
                 merged = {}
@@ -333,7 +337,8 @@ def _reduced_point_function(spec: SweepSpec) -> Callable:
             if "hb" in analyses:
                 rotation = physical[1] == "rotation"
                 fuselage = jnp.degrees if rotation else (lambda theta: theta)
-                names = ("roll_amplitude", "pitch_amplitude") if rotation else ("hub_displacement_x", "hub_displacement_y")
+                names = (("roll_amplitude", "pitch_amplitude") if rotation
+                         else ("hub_displacement_x", "hub_displacement_y"))
                 out["physical/hb/lag_amplitude"] = out["hb/lag_deg"]
                 out[f"physical/hb/{names[0]}"] = fuselage(out["hb/theta_x0"])
                 if params.pitch:
