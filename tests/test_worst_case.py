@@ -16,6 +16,7 @@ from gr_jax.cli import main
 from gr_jax.config_checks import ConfigError
 from gr_jax.models.multiblade import coupled_state_matrix, reactionless_eigenvalues
 from gr_jax.parameters import tang_dowell_1986
+from gr_jax.storage.hdf5 import describe
 from gr_jax.sweep.kernel import REGIME_SEVERITY
 from gr_jax.sweep.spec import parse_spec
 
@@ -180,6 +181,7 @@ def test_a_reduced_sweep_holds_the_worst_case_of_the_full_grid(reduced_and_full)
         full_rank = np.vectorize(rank.get)(np.asarray(f["map/regime"])).max(axis=0)
         assert np.all(np.vectorize(rank.get)(np.asarray(r["map/regime"])) >= full_rank)
     assert (tmp / "plots" / "reduced_map.png").stat().st_size > 10_000
+    assert "reduced over Omega: each point is the worst case over 1.0 to 2.8 Hz" in describe(paths["reduced"])
 
 
 BAD = """

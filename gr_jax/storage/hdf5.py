@@ -1304,6 +1304,8 @@ def describe(path: str | os.PathLike) -> str:
         f"grid: {' x '.join(map(str, data.grid_shape))} = {plural(data.n_points, 'point')} "
         f"({' x '.join(data.axes)})",
     ]
+    if "reduced_axis" in a:  # reduce: every point holds the worst case over this axis's range
+        lines.append(f"  reduced over {a['reduced_axis']}: each point is the worst case over {a.get('reduced_range', '?')}")
     lines.append("axes:")
     width = max(len(n) for n in data.axes)
     for name, values in data.axes.items():
