@@ -9,7 +9,7 @@ model:
   params: {m_hx: 0.5}
 grid:
   Omega: {start: 0.9, stop: 3.0, num: 43}
-  sigma: {start: 0.05, stop: 2.0, num: 25, spacing: log}
+  sigma: {start: 0.2, stop: 2.0, num: 21, spacing: log}
 analyses:
   linear: {}
   hb: {}
