@@ -27,6 +27,7 @@ __all__ = [
     "INTEGRATION",
     "LYAPUNOV",
     "OUTCOME",
+    "REQUIRED",
     "RESULTS",
     "THRESHOLD",
     "ResultCodes",
@@ -164,6 +165,14 @@ CONTINUATION = ResultCodes("continuation", (
     ("start_failure", 5, "the start point did not converge"),
 ))
 
+#: The required value of a parameter (``analyses.required``): ``/required/status``.
+REQUIRED = ResultCodes("required value", (
+    ("found", 0, "the lower edge of the first stable interval was bracketed and bisected"),
+    ("none", 1, "no value in [lower, upper] is stable at every speed of the range"),
+    ("stable_at_lower", 2, "already stable at every speed with the parameter at lower"),
+    ("failed", 3, "a growth rate of the search was NaN"),
+))
+
 #: Every set, by analysis: ``RESULTS.integration.unbounded`` is ``INTEGRATION.unbounded``.
 RESULTS = SimpleNamespace(integration=INTEGRATION, lyapunov=LYAPUNOV, floquet=FLOQUET, outcome=OUTCOME,
-                          threshold=THRESHOLD, continuation=CONTINUATION)
+                          threshold=THRESHOLD, continuation=CONTINUATION, required=REQUIRED)
