@@ -40,7 +40,6 @@ from ..batching import map_batch
 from ..parameters import PARAMETER_NAMES, RotorParams, require_cyclic_rotor
 from ..results import REQUIRED
 from .worst_case import CANDIDATES as SPEED_CANDIDATES
-from .worst_case import RTOL as SPEED_RTOL
 from .worst_case import _worst, golden_steps, scan_speeds
 
 #: Values of the scan of [lower, upper] by default.
@@ -53,6 +52,11 @@ CANDIDATES = 2
 #: to 0.618^16 ~ 5e-4 of its width, where F near a smooth minimum is within ~1e-7 of the bracket's
 #: variation of its minimum.
 GOLDEN_STEPS = 16
+#: Default relative width [1] of the speed bracket of each worst case. The search uses only the
+#: sign of the worst growth rate; near a smooth maximum over the speed a location error of
+#: delta (relative) changes the maximum by O(delta^2) of its curvature, ~1e-8 relative here, far
+#: below the bisection's tolerance on the parameter (worst_case.RTOL = 1e-6 costs a third more).
+SPEED_RTOL = 1e-4
 _INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
 
 

@@ -83,7 +83,7 @@ LIMIT_NAMES = {"lag_deg": "deg", "roll": "rad", "pitch": "rad"}
 #: Parameters whose required value ``analyses.required`` finds: those that move the linear
 #: growth rate (``parameters.linearized`` keeps them).
 REQUIRED_PARAMETERS = ("n_b", "n_x", "n_z", "omega_lag", "P_x", "P_z", "nu0", "eps1", "eps2", "eps3")
-_REQUIRED_KEYS = ("parameter", "lower", "upper", "num", "spacing", "limits")
+_REQUIRED_KEYS = ("parameter", "lower", "upper", "num", "spacing")
 _BOUNDARY_KEYS = ("axes", "kinds", "threshold_levels")
 #: The boundaries a map can have, each with the analysis it needs.
 BOUNDARY_KINDS = {"linear": "linear", "cycles": "hb", "limits": "hb", "threshold": "threshold"}
@@ -737,10 +737,6 @@ def _required_section(settings: dict, path: str, base: RotorParams, axes: tuple[
         out["spacing"] = choice(settings["spacing"], ("linear", "log"), f"{path}.spacing")
         if out["spacing"] == "log" and lower <= 0:
             raise ConfigError(f"{path}.lower", f"a log-spaced scan needs lower > 0, got {lower!r}")
-    if "limits" in settings:
-        out["limits"] = boolean(settings["limits"], f"{path}.limits")
-        if out["limits"] and not limits:
-            raise ConfigError(f"{path}.limits", "true, but the sweep gives no limits: add limits (lag_deg, roll, pitch)")
     for value, key in ((lower, "lower"), (upper, "upper")):
         try:
             base.replace(**{name: value})

@@ -6,7 +6,8 @@ of ``sweep.kernel`` and stored over the grid (``kernel.result_fields``, the mask
 
 - ``boundary`` (``sweep.boundaries``): the values of the map's other axis, for /map/boundary;
 - ``threshold`` (``sweep.thresholds``): the columns, every combination of the axes but theta_x0;
-- ``branches`` (``sweep.branches``): the values of the other axis, one branch family each.
+- ``branches`` (``sweep.branches``): the values of the other axis, one branch family each;
+- ``required`` (``sweep.required``): the points of the grid axes but Omega.
 
 Each is a ``Stage``: its work items (the cartesian product of ``items``, C order, as the grid's
 points), the datasets it declares (``storage.StageField``: name, dtype, dims, trailing sizes,
@@ -76,9 +77,10 @@ def stage_chunk_size(spec: SweepSpec, n_items: int) -> int:
 
 def sweep_stages(spec: SweepSpec) -> list[Stage]:
     """The stages after the grid of ``spec``, in the order they run: the stability boundary
-    (where one is defined), the thresholds, the branches."""
+    (where one is defined), the thresholds, the branches, the required value."""
     from .boundaries import boundary_stage
     from .branches import branch_stage
+    from .required import required_stage
     from .thresholds import threshold_stage
 
     stages = []
@@ -89,6 +91,8 @@ def sweep_stages(spec: SweepSpec) -> list[Stage]:
         stages.append(threshold_stage(spec))
     if "branches" in spec.analyses:
         stages.append(branch_stage(spec))
+    if "required" in spec.analyses:
+        stages.append(required_stage(spec))
     return stages
 
 
