@@ -6,7 +6,7 @@ draws them), so that neither imports the other for the names.
 
 #: The plot kinds, in the order the plots draw them.
 PLOT_KINDS = ("amplitude", "growth_rate", "map", "hb_vs_ode", "time_history", "phase_plane", "spectrum",
-              "lyapunov", "bifurcation", "coleman")
+              "lyapunov", "bifurcation", "coleman", "required")
 
 #: More values than this on a plot's panel axis is an error (fix it with ``select``).
 MAX_PANELS = 9

@@ -58,6 +58,16 @@ def load_sweep_data(path: str) -> SweepData:
             **{name: stored.fields[f"branches/{name}"] for name in
                ("parameter", "theta_x0", "lam", "stable", "fold_parameter", "fold_theta_x0", "n_points")},
         }
+    if "required/status" in stored.fields:
+        dims = stored.field_dims.get("required/status", ())
+        group = stored.group_attrs.get("required", {})
+        name = str(group.get("parameter", ""))
+        attrs["required"] = {
+            "dims": tuple(dims), "axes": {d: stored.axes[d] for d in dims if d in stored.axes},
+            "value": stored.fields[f"required/{name}"], "upper_edge": stored.fields["required/upper_edge"],
+            "status": stored.fields["required/status"], "critical_Omega": stored.fields["required/critical_Omega"],
+            **{k: group.get(k) for k in ("parameter", "units", "lower", "upper", "spacing", "Omega_min", "Omega_max")},
+        }
     axes, axis_units, axis_labels = _physical_axes(stored, attrs)
     if boundary is not None and boundary["axis"] in axis_labels:
         boundary["values"] = axes[boundary["axis"]]

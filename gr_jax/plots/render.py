@@ -14,6 +14,7 @@ from .coleman import coleman
 from .data import SweepData
 from .figures import amplitude, bifurcation, growth_rate, hb_vs_ode, lyapunov, stability_map
 from .histories import phase_plane, spectrum, time_history
+from .required import required
 
 PLOTTERS: dict[str, Callable[..., Figure]] = {
     "amplitude": amplitude,
@@ -26,6 +27,7 @@ PLOTTERS: dict[str, Callable[..., Figure]] = {
     "lyapunov": lyapunov,
     "bifurcation": bifurcation,
     "coleman": coleman,
+    "required": required,
 }
 assert tuple(PLOTTERS) == PLOT_KINDS
 
@@ -65,6 +67,8 @@ def default_kinds(data: SweepData) -> list[str]:
         kinds.append("map")
     if data.attrs.get("branches") is not None:
         kinds.append("bifurcation")
+    if data.attrs.get("required") is not None:
+        kinds.append("required")
     if lines and data.has("lyapunov/exponent"):
         kinds.append("lyapunov")
     if data.has("ode/history/t", "ode/history/theta_x") and np.isfinite(

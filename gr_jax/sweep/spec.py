@@ -1038,6 +1038,7 @@ PLOT_NEEDS: dict[str, tuple[tuple[str, ...], ...]] = {
     "lyapunov": (("lyapunov",),),
     "bifurcation": (("branches",),),
     "coleman": (("linear",),),
+    "required": (("required",),),
 }
 assert tuple(PLOT_NEEDS) == PLOT_KINDS
 
@@ -1104,11 +1105,35 @@ def _check_plot_needs(kind: str, options: dict, path: str, axes: tuple[Axis, ...
             raise ConfigError(path, f"a {kind} plot needs {wanted}, which this sweep does not run")
     if kind == "coleman":
         _check_coleman_axes(options, path, axes)
+    if kind == "required":
+        _check_required_axes(options, path, axes)
     if kind == "map":
         drawn = [a.name for a in axes if a.name not in options.get("select", {})]
         if len(drawn) != 2:
             raise ConfigError(path, f"a map plot needs a 2-D grid, this one draws {len(drawn)} axes ({', '.join(drawn)})"
                               + ("; fix the others with select" if len(drawn) > 2 else ""))
+
+
+def _check_required_axes(options: dict, path: str, axes: tuple[Axis, ...]) -> None:
+    """A required plot draws the required value along an axis besides Omega (x), one curve per
+    value of one more (curves)."""
+    for key in ("y", "panels"):
+        if key in options:
+            raise ConfigError(f"{path}.{key}", f"a required plot draws along x with curves; it takes no {key}")
+    for key in ("x", "curves"):
+        if options.get(key) == "Omega":
+            raise ConfigError(f"{path}.{key}", "the required value holds over the whole Omega range: "
+                              f"{key} must be another grid axis")
+    select = options.get("select", {})
+    others = [a.name for a in axes if a.name != "Omega" and a.name not in select and len(a.values) > 1]
+    if not others:
+        raise ConfigError(path, "a required plot draws along a grid axis besides Omega with two or more values; "
+                                "the grid has none")
+    drawn = {options.get("x", others[0])} | ({options["curves"]} if "curves" in options else set(others[1:2]))
+    left = [n for n in others if n not in drawn]
+    if left:
+        raise ConfigError(path, f"a required plot draws x and one curve per value of one more axis; fix "
+                                f"{', '.join(left)} with select")
 
 
 def _check_coleman_axes(options: dict, path: str, axes: tuple[Axis, ...]) -> None:
