@@ -273,7 +273,7 @@ def _required(params: RotorParams, name: str, values: jax.Array, speeds: jax.Arr
     good = ~failed & any_stable
     nan = jnp.asarray(jnp.nan)
     return RequiredValue(
-        value=jnp.where(good, to_value(s[0]), nan),
+        value=jnp.where(good, jnp.where(low_edge, to_value(s[0]), values[0]), nan),
         critical_Omega=jnp.where(good, state["omega_req"], nan),
         growth_rate=jnp.where(good, g_req, nan),
         status=status.astype(jnp.int32),
