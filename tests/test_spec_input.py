@@ -421,6 +421,7 @@ PLOT_CASES = [
     ("bifurcation", "{hb: {}}", "analyses.branches"),
     ("map", "{linear: {}}", "a 2-D grid"),
     ("coleman", "{hb: {}}", "analyses.linear"),
+    ("required", "{linear: {}}", "analyses.required"),
 ]
 
 
