@@ -19,6 +19,8 @@ from .data import SweepData
 #: Fill of the unstable region below a single curve, and of the x range where no value suffices.
 UNSTABLE = "0.3"
 NONE = "tab:red"
+#: At most this many values along x, the values are marked as well as joined.
+COARSE = 40
 
 
 def _runs(mask: np.ndarray):
@@ -80,16 +82,17 @@ def required(data: SweepData, *, x: str | None = None, curves: str | None = None
     name, units = summary["parameter"], summary["units"]
     lower, upper = float(summary["lower"]), float(summary["upper"])
     colors = curve_colors(n_curves)
+    marker = {"marker": "o", "ms": 3.5} if xv.size <= COARSE else {}  # a lone point of a coarse grid shows
     fig = Figure(figsize=(7.6, 4.8), layout="constrained")
     ax = fig.add_subplot()
     for c in range(n_curves):
         value, edge, status = arrays["value"][c], arrays["upper_edge"][c], arrays["status"][c]
         color = colors[c]
-        ax.plot(xv, value, color=color, lw=1.6)
+        ax.plot(xv, value, color=color, lw=1.6, **marker)
         ax.fill_between(xv, lower, value, where=np.isfinite(value), color=UNSTABLE if n_curves == 1 else color,
                         alpha=0.12 if n_curves == 1 else 0.06, lw=0)
         if np.isfinite(edge).any():
-            ax.plot(xv, edge, color=color, lw=1.2, ls="--")
+            ax.plot(xv, edge, color=color, lw=1.2, ls="--", **({**marker, "mfc": "none"} if marker else {}))
             ax.fill_between(xv, edge, upper, where=np.isfinite(edge), facecolor="none", edgecolor="0.45",
                             hatch="//", lw=0)
         for start, stop in _runs(status == REQUIRED.none):
