@@ -196,3 +196,21 @@ def test_bad_input_names_the_key_and_writes_nothing(tmp_path, capsys, required, 
     err = capsys.readouterr().err
     assert message in err, err
     assert not (tmp_path / "bad.h5").exists()
+
+
+def test_a_stable_window_between_the_scan_values_is_found():
+    """n_x = 0.13: n_b is stable only from ~0.41 to ~1.03. A 3-value linear scan of [0.2, 2]
+    (0.2, 1.1, 2.0) sees no stable value; its middle value is a positive local minimum, whose
+    golden section (between 0.2 and 2.0) lands in the window, and the bisections then find the
+    edges that the 33-value log scan of [0.12, 20] finds (each to its 1e-6 relative tolerance;
+    1e-5 allows for both)."""
+    rotor = BASE.replace(n_x=0.13)
+    fine = required_value(rotor, "n_b", LOWER, UPPER, SPEEDS)
+    scan = np.linspace(0.2, 2.0, 3)
+    scan_rates = [float(worst_growth_rate(rotor.replace(n_b=v), SPEEDS).growth_rate) for v in scan]
+    assert min(scan_rates) > 0 and scan_rates[1] < min(scan_rates[0], scan_rates[2])  # no stable scan value
+    coarse = required_value(rotor, "n_b", 0.2, 2.0, SPEEDS, num=3, spacing="linear")
+    assert int(fine.status) == int(coarse.status) == REQUIRED.found
+    np.testing.assert_allclose(float(coarse.value), float(fine.value), rtol=1e-5)
+    np.testing.assert_allclose(float(coarse.upper_edge), float(fine.upper_edge), rtol=1e-5)
+    assert int(coarse.stable_intervals) == 1
