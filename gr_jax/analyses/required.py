@@ -40,7 +40,7 @@ from ..batching import map_batch
 from ..parameters import PARAMETER_NAMES, RotorParams, require_cyclic_rotor
 from ..results import REQUIRED
 from .worst_case import CANDIDATES as SPEED_CANDIDATES
-from .worst_case import _worst, golden_steps, scan_speeds
+from .worst_case import _worst, default_candidates, golden_steps, scan_speeds
 
 #: Values of the scan of [lower, upper] by default.
 NUM = 33
@@ -284,7 +284,7 @@ def _required(params: RotorParams, name: str, values: jax.Array, speeds: jax.Arr
 
 def required_value(params: RotorParams, name: str, lower: float, upper: float, speeds, *, num: int = NUM,
                    spacing: str | None = None, rtol: float = RTOL, candidates: int = CANDIDATES,
-                   speed_rtol: float = SPEED_RTOL, speed_candidates: int = SPEED_CANDIDATES) -> RequiredValue:
+                   speed_rtol: float = SPEED_RTOL, speed_candidates: int | None = SPEED_CANDIDATES) -> RequiredValue:
     """The smallest value of parameter ``name`` in [lower, upper] for which the rotor is linearly
     stable at every rotor speed of [min(speeds), max(speeds)] [Hz] (module docstring).
 
@@ -304,6 +304,8 @@ def required_value(params: RotorParams, name: str, lower: float, upper: float, s
         raise ValueError(f"rtol: must be in (0, 1), got {rtol!r}")
     if not 0 < speed_rtol < 1:
         raise ValueError(f"speed_rtol: must be in (0, 1), got {speed_rtol!r}")
+    if speed_candidates is None:
+        speed_candidates = default_candidates(params)
     for what, count in (("candidates", candidates), ("speed_candidates", speed_candidates)):
         if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
             raise ValueError(f"{what}: must be an integer >= 1, got {count!r}")
