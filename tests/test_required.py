@@ -182,7 +182,8 @@ def test_a_sweep_writes_required_and_resumes(tmp_path, batch, capsys):
     ({"parameter": "n_z", "lower": 0.1, "upper": 1.0}, "analyses.required.parameter:"),
     ({"parameter": "n_b", "lower": 1.0, "upper": 0.5}, "analyses.required.upper: must be above lower (1.0), got 0.5"),
     ({"parameter": "n_x", "lower": 0.1, "upper": 1.0}, "analyses.required.parameter: n_x is also a grid axis"),
-    ({"parameter": "n_b", "lower": 0.1, "upper": 1.0, "limits": True}, "analyses.required.limits: unknown key"),
+    ({"parameter": "n_b", "lower": 0.1, "upper": 1.0, "limits": True}, "analyses.required.limits: true needs the sweep's limits"),
+    ({"parameter": "n_b", "lower": 0.1, "upper": 1.0, "limits": "yes"}, "analyses.required.limits: must be true or false"),
 ])
 def test_bad_input_names_the_key_and_writes_nothing(tmp_path, capsys, required, message):
     config = {

@@ -24,18 +24,27 @@ narrower than the spacing inside a stable run of the scan (the upper edge is the
 the scan sees). Near p = 0 on a linear scan from lower = 0 the tolerance is relative to the first
 scan step instead. The growth rates are those of ``analyses.linear`` [Hz] (amplitude ~
 exp(2 pi g t)), the speeds in Hz, p in the units of the parameter (``gr_jax.units``).
+
+With ``limits`` ({lag_deg, roll, pitch}: the largest acceptable physical lag amplitude xi0 / kappa
+[deg], roll amplitude theta_x0 [rad], pitch amplitude theta_z0 [rad]) the rotor must also keep
+every harmonic-balance limit cycle inside them: F(p) becomes max(g(p), CYCLE_SCALE * (r(p) - 1))
+with r(p) = max_k A_k(p) / limit_k and A_k the largest amplitude of quantity k over every branch
+``limit_cycles`` finds at each SCAN speed (not refined between them). F <= 0 again means
+acceptable, so the scan, the golden sections and the bisections are those above.
 """
 
 from __future__ import annotations
 
 import math
 from functools import partial
+from collections.abc import Mapping
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..analyses.harmonic_balance import HBOptions, limit_cycles
 from ..batching import map_batch
 from ..parameters import PARAMETER_NAMES, RotorParams, require_cyclic_rotor
 from ..results import REQUIRED
@@ -58,6 +67,12 @@ GOLDEN_STEPS = 16
 #: below the bisection's tolerance on the parameter (worst_case.RTOL = 1e-6 costs a third more).
 SPEED_RTOL = 1e-4
 _INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
+#: The cycle term of the criterion with ``limits`` [Hz per unit relative excess of a limit]: only
+#: its sign and continuity matter to the bisection; 1 Hz puts a 1 % excess at 0.01 Hz, the size of
+#: the growth rates near an edge, so the golden section of a minimum weighs both terms alike.
+CYCLE_SCALE = 1.0
+#: The limits a limit cycle can be held to (``limits``), with their units.
+LIMITS = {"lag_deg": "deg", "roll": "rad", "pitch": "rad"}
 
 
 class RequiredValue(NamedTuple):
@@ -76,6 +91,10 @@ class RequiredValue(NamedTuple):
             more of the parameter destabilises again; NaN when the interval reaches ``upper``.
         stable_intervals: the number of stable intervals of [lower, upper] seen (scan and refined
             minima); > 1: more than one lower edge, the first is reported.
+        limit_ratio: with ``limits``, the largest ratio [1] of a harmonic-balance cycle amplitude
+            to its limit over the scan speeds at ``value`` (<= 1; 0: no cycle); NaN without.
+    With ``limits`` the search is for the value that is also within them, and critical_Omega is
+    the speed where the criterion binds: the worst growth rate's or the largest cycle's.
     For a batch every field has the batch shape in front.
     """
 
@@ -85,6 +104,7 @@ class RequiredValue(NamedTuple):
     status: jax.Array
     upper_edge: jax.Array
     stable_intervals: jax.Array
+    limit_ratio: jax.Array
 
 
 def parameter_scan(lower: float, upper: float, num: int, spacing: str | None) -> tuple[np.ndarray, bool]:
@@ -157,9 +177,25 @@ def _merged(x_scan, g_scan, index, refined, x_min, g_min):
     return s, t, intervals, any_stable, low_edge, has_upper
 
 
-@partial(jax.jit, static_argnums=(1, 4, 5, 6, 7, 8))
+def limit_ratio(params: RotorParams, speeds: jax.Array, limits: tuple, hb: tuple):
+    """The largest ratio [1] of a harmonic-balance limit-cycle amplitude to its limit over the
+    speeds [Hz] (0: no cycle), and the speed [Hz] where it is reached. limits: (name, limit)
+    pairs of ``LIMITS``; hb: (option, value) pairs of ``HBOptions``. One rotor (no batch axes)."""
+    cycles = limit_cycles(params, speeds, options=HBOptions(**dict(hb)))
+    found = cycles.branches.converged
+    amplitudes = {"roll": cycles.branches.theta_x0, "pitch": cycles.branches.theta_z0,
+                  "lag_deg": jnp.rad2deg(cycles.branches.xi0 / params.kappa)}  # physical lag xi0 / kappa
+    # The padded (NaN) branches are replaced before any arithmetic: no cycle counts as 0.
+    ratio = jnp.max(jnp.stack([jnp.max(jnp.where(found, amplitudes[k], 0.0), axis=-1) / limit for k, limit in limits]),
+                    axis=0)
+    at = jnp.argmax(ratio)
+    return ratio[at], speeds[at]
+
+
+@partial(jax.jit, static_argnums=(1, 4, 5, 6, 7, 8, 9, 10))
 def _required(params: RotorParams, name: str, values: jax.Array, speeds: jax.Array, log: bool,
-              speed_steps: int, speed_candidates: int, candidates: int, steps: int) -> RequiredValue:
+              speed_steps: int, speed_candidates: int, candidates: int, steps: int, limits: tuple = (),
+              hb: tuple = ()) -> RequiredValue:
     # One loop whose every step evaluates the worst growth rate at ``width`` values of the
     # parameter, so that the costly worst case (eigenvalues at every speed, golden sections) is
     # compiled once: the scan, then the golden sections of the minima, the bisections, the end.
@@ -174,8 +210,18 @@ def _required(params: RotorParams, name: str, values: jax.Array, speeds: jax.Arr
     ends = np.cumsum([n_scan, 2, GOLDEN_STEPS, steps, 1])
 
     def worst(x):
-        w = _worst(params.replace(**{name: to_value(x)}), speeds, speed_steps, speed_candidates)
-        return w.growth_rate, w.Omega
+        """The criterion F [Hz] (<= 0: acceptable), the speed [Hz] where it binds, the worst growth
+        rate [Hz] and the limit ratio [1] (NaN without limits) at the value exp(x) (or x)."""
+        rotor = params.replace(**{name: to_value(x)})
+        w = _worst(rotor, speeds, speed_steps, speed_candidates)
+        if not limits:
+            return w.growth_rate, w.Omega, w.growth_rate, jnp.full_like(w.growth_rate, jnp.nan)
+        ratio, at = limit_ratio(rotor, speeds, limits, hb)
+        cycle = CYCLE_SCALE * (ratio - 1.0)
+        binds = cycle > w.growth_rate
+        # A NaN growth rate stays NaN (the search fails) whatever the cycles.
+        criterion = jnp.where(binds & ~jnp.isnan(w.growth_rate), cycle, w.growth_rate)
+        return criterion, jnp.where(binds, at, w.Omega), w.growth_rate, ratio
 
     def pad(x):
         return jnp.concatenate([x, jnp.full((width - x.shape[0],), x[0])]) if x.shape[0] < width else x
@@ -222,7 +268,7 @@ def _required(params: RotorParams, name: str, values: jax.Array, speeds: jax.Arr
 
         return jax.lax.switch(branch, [scan, golden_start, golden, bisect, final], None)
 
-    def update(branch, t, state, x, g, omega):
+    def update(branch, t, state, x, g, omega, rate, ratio):
         def scan(_):
             return {**state, "g_scan": jax.lax.dynamic_update_slice(state["g_scan"], g, (t * width,))}
 
@@ -247,20 +293,20 @@ def _required(params: RotorParams, name: str, values: jax.Array, speeds: jax.Arr
             return {**state, "s": jnp.where(ok, mid, s), "t": jnp.where(ok, u, mid)}
 
         def final(_):
-            return {**state, "g_req": g[0], "omega_req": omega[0]}
+            return {**state, "g_req": rate[0], "omega_req": omega[0], "ratio_req": ratio[0]}
 
         return jax.lax.switch(branch, [scan, golden_start, golden, bisect, final], None)
 
     def body(t, state):
         branch = jnp.searchsorted(jnp.asarray(ends), t, side="right")
         x = points(branch, t, state)
-        g, omega = jax.vmap(worst)(x)
-        return update(branch, t, state, x, g, omega)
+        g, omega, rate, ratio = jax.vmap(worst)(x)
+        return update(branch, t, state, x, g, omega, rate, ratio)
 
     zeros_k = jnp.zeros((k,))
     state = {"g_scan": jnp.zeros((n_scan * width,)), "a": zeros_k, "b": zeros_k, "c": zeros_k, "d": zeros_k,
              "fc": zeros_k, "fd": zeros_k, "s": jnp.zeros((2,)), "t": jnp.zeros((2,)),
-             "g_req": jnp.asarray(0.0), "omega_req": jnp.asarray(0.0)}
+             "g_req": jnp.asarray(0.0), "omega_req": jnp.asarray(0.0), "ratio_req": jnp.asarray(0.0)}
     state = jax.lax.fori_loop(0, int(ends[-1]), body, state)
 
     g_scan = state["g_scan"][:num]
@@ -279,12 +325,14 @@ def _required(params: RotorParams, name: str, values: jax.Array, speeds: jax.Arr
         status=status.astype(jnp.int32),
         upper_edge=jnp.where(good & has_upper, to_value(s[1]), nan),
         stable_intervals=jnp.where(failed, 0, intervals).astype(jnp.int32),
+        limit_ratio=jnp.where(good, state["ratio_req"], nan),
     )
 
 
 def required_value(params: RotorParams, name: str, lower: float, upper: float, speeds, *, num: int = NUM,
                    spacing: str | None = None, rtol: float = RTOL, candidates: int = CANDIDATES,
-                   speed_rtol: float = SPEED_RTOL, speed_candidates: int | None = SPEED_CANDIDATES) -> RequiredValue:
+                   speed_rtol: float = SPEED_RTOL, speed_candidates: int | None = SPEED_CANDIDATES,
+                   limits: Mapping[str, float] | None = None, hb_options: Mapping | None = None) -> RequiredValue:
     """The smallest value of parameter ``name`` in [lower, upper] for which the rotor is linearly
     stable at every rotor speed of [min(speeds), max(speeds)] [Hz] (module docstring).
 
@@ -293,7 +341,9 @@ def required_value(params: RotorParams, name: str, lower: float, upper: float, s
     positive values). num, spacing: the scan of [lower, upper] ('log' by default when lower > 0,
     else 'linear'). rtol: relative tolerance of the edges (bisection). candidates: positive local
     minima of the scan refined for a narrow stable window. speed_rtol, speed_candidates: those of
-    ``worst_growth_rate``. Batches (``gr_jax.batching``): params with leading batch dimensions;
+    ``worst_growth_rate``. limits: {lag_deg [deg], roll [rad], pitch [rad]} that every harmonic-
+    balance limit cycle at every scan speed must also be within (module docstring); hb_options:
+    keyword options of ``HBOptions`` for those cycles. Batches (``gr_jax.batching``): params with leading batch dimensions;
     pure and jit/vmap-able in params. Raises ValueError for bad arguments or N < 3.
     """
     require_cyclic_rotor(params, "the multiblade analysis")
@@ -309,12 +359,26 @@ def required_value(params: RotorParams, name: str, lower: float, upper: float, s
     for what, count in (("candidates", candidates), ("speed_candidates", speed_candidates)):
         if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
             raise ValueError(f"{what}: must be an integer >= 1, got {count!r}")
+    limit_items = ()
+    if limits:
+        for key, limit in limits.items():
+            if key not in LIMITS:
+                raise ValueError(f"limits: unknown limit {key!r}; one of {', '.join(LIMITS)}")
+            if not (isinstance(limit, (int, float, np.floating)) and np.isfinite(limit) and limit > 0):
+                raise ValueError(f"limits.{key}: must be a positive number, got {limit!r}")
+        if "pitch" in limits and not params.pitch:
+            raise ValueError("limits.pitch: the roll fuselage has no pitch amplitude (it needs roll_pitch)")
+        limit_items = tuple((k, float(limits[k])) for k in LIMITS if k in limits)
+    hb_items = tuple(sorted((k, tuple(v) if isinstance(v, (list, tuple, np.ndarray)) else v)
+                            for k, v in (hb_options or {}).items()))
+    HBOptions(**dict(hb_items))  # checks the options (ValueError naming the field)
     s = scan_speeds(speeds)
     steps = bisection_steps(values, rtol)
     speed_steps = golden_steps(s, speed_rtol)
     v, sp = jnp.asarray(values), jnp.asarray(s)
     return map_batch(lambda p: _required(p, name, v, sp, log, speed_steps, int(speed_candidates), int(candidates),
-                                         steps), params)
+                                         steps, limit_items, hb_items), params)
 
 
-__all__ = ["CANDIDATES", "NUM", "RTOL", "RequiredValue", "bisection_steps", "parameter_scan", "required_value"]
+__all__ = ["CANDIDATES", "CYCLE_SCALE", "LIMITS", "NUM", "RTOL", "RequiredValue", "bisection_steps", "limit_ratio",
+           "parameter_scan", "required_value"]

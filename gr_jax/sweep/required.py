@@ -4,7 +4,9 @@
 other than Omega, the smallest value of ``parameter`` in [lower, upper] for which the rotor is
 linearly stable at every speed of the grid's Omega range (``analyses.required.required_value``;
 the speeds of the worst case are the grid's Omega values, or the reduced axis's where the sweep
-is ``reduce: Omega``). The stage's work items are those points (one item, dimension ``point``,
+is ``reduce: Omega``). With ``limits: true`` the value must also keep every harmonic-balance
+limit cycle at every scan speed within the sweep's ``limits`` (options of ``analyses.hb``), and the
+stage writes the limit ratio at the value. The stage's work items are those points (one item, dimension ``point``,
 for a grid of Omega alone), a chunk of ``run.chunk_size`` rotors at a time.
 """
 
@@ -16,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..analyses.required import CANDIDATES, NUM, RTOL, SPEED_RTOL, parameter_scan, required_value
+from ..analyses.required import CANDIDATES, CYCLE_SCALE, NUM, RTOL, SPEED_RTOL, parameter_scan, required_value
 from ..parameters import PARAMETER_NAMES
 from ..results import REQUIRED
 from ..storage import StageField
@@ -50,9 +52,10 @@ def required_chunk(spec: SweepSpec, values: dict[str, np.ndarray]) -> dict[str, 
             jnp.stack([jnp.asarray(values[k], dtype=float) for k in names], axis=-1))
     else:  # Omega alone, or disturbance axes: the same rotor at every item
         batch = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), base)
+    cycles = {"limits": spec.limits, "hb_options": spec.analyses["hb"]} if settings.get("limits") else {}
     found = required_value(batch, settings["parameter"], settings["lower"], settings["upper"], required_speeds(spec),
-                           num=settings.get("num", NUM), spacing=settings.get("spacing"))
-    return {
+                           num=settings.get("num", NUM), spacing=settings.get("spacing"), **cycles)
+    out = {
         settings["parameter"]: np.asarray(found.value),
         "critical_Omega": np.asarray(found.critical_Omega),
         "growth_rate": np.asarray(found.growth_rate),
@@ -60,6 +63,9 @@ def required_chunk(spec: SweepSpec, values: dict[str, np.ndarray]) -> dict[str, 
         "upper_edge": np.asarray(found.upper_edge),
         "stable_intervals": np.asarray(found.stable_intervals).astype(np.int16),
     }
+    if settings.get("limits"):
+        out["limit_ratio"] = np.asarray(found.limit_ratio)
+    return out
 
 
 def required_stage(spec: SweepSpec) -> Stage:
@@ -84,6 +90,17 @@ def required_stage(spec: SweepSpec) -> Stage:
         "stable_intervals": ("i2", {"units": "1", "description": f"stable intervals of {name} in [lower, upper] seen "
                                     "(> 1: the lower edge is not unique; the first is reported)"}),
     }
+    with_limits = bool(settings.get("limits"))
+    if with_limits:
+        described[name][1]["description"] = (f"smallest {name} in [lower, upper] that is linearly stable at every speed "
+                                             "of the Omega range and keeps every harmonic-balance limit cycle at the "
+                                             "scan speeds within the limits: the lower edge of the first acceptable "
+                                             "interval (NaN: none)")
+        described["critical_Omega"][1]["description"] = (f"rotor speed where the criterion binds at the required {name}: "
+                                                         "that of the worst growth rate, or of the largest cycle "
+                                                         "relative to its limit")
+        described["limit_ratio"] = ("f8", {"units": "1", "description": f"largest harmonic-balance cycle amplitude over "
+                                           f"its limit at the scan speeds at the required {name} (<= 1; 0: no cycle)"})
     fields = tuple(StageField(key, dtype, dims, (), attrs) for key, (dtype, attrs) in described.items())
     speeds = required_speeds(spec)
     attrs = {
@@ -95,7 +112,12 @@ def required_stage(spec: SweepSpec) -> Stage:
                    f"golden section of the {CANDIDATES} lowest positive minima, bisection of the first stable "
                    "interval's edges"),
         "tolerance": RTOL,
+        "limits": with_limits,
     }
+    if with_limits:
+        attrs["method"] += (f"; criterion max(growth rate, {CYCLE_SCALE:g} Hz x (largest cycle / limit - 1)) with the "
+                            "harmonic-balance cycles at the scan speeds (not refined between them)")
+        attrs.update({f"limit_{k}": float(v) for k, v in spec.limits.items()})
     n_items = int(np.prod([len(v) for v in items.values()]))
     return Stage("required", "required", items, fields, partial(required_chunk, spec), stage_chunk_size(spec, n_items),
                  attrs)

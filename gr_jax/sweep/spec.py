@@ -83,7 +83,7 @@ LIMIT_NAMES = {"lag_deg": "deg", "roll": "rad", "pitch": "rad"}
 #: Parameters whose required value ``analyses.required`` finds: those that move the linear
 #: growth rate (``parameters.linearized`` keeps them).
 REQUIRED_PARAMETERS = ("n_b", "n_x", "n_z", "omega_lag", "P_x", "P_z", "nu0", "eps1", "eps2", "eps3")
-_REQUIRED_KEYS = ("parameter", "lower", "upper", "num", "spacing")
+_REQUIRED_KEYS = ("parameter", "lower", "upper", "num", "spacing", "limits")
 _BOUNDARY_KEYS = ("axes", "kinds", "threshold_levels")
 #: The boundaries a map can have, each with the analysis it needs.
 BOUNDARY_KINDS = {"linear": "linear", "cycles": "hb", "limits": "hb", "threshold": "threshold"}
@@ -742,6 +742,11 @@ def _required_section(settings: dict, path: str, base: RotorParams, axes: tuple[
             base.replace(**{name: value})
         except ValueError as err:
             raise ConfigError(f"{path}.{key}", str(err).partition(": ")[2] or str(err)) from None
+    if "limits" in settings:
+        out["limits"] = boolean(settings["limits"], f"{path}.limits")
+        if out["limits"] and not limits:
+            raise ConfigError(f"{path}.limits", "true needs the sweep's limits (lag_deg, roll, pitch) to judge the "
+                              "limit cycles against: add limits (and analyses.hb)")
     return out
 
 
