@@ -79,6 +79,26 @@ def test_at_the_value_the_cycles_are_within_the_limits_and_just_below_not(both):
         assert not within_limits(below) or float(worst_growth_rate(below, SPEEDS).growth_rate) > 0.0
 
 
+def test_the_limit_ratio_is_the_largest_cycle_over_its_limit():
+    """Below the required value (n_b = 0.1, n_x = 0.2: unstable, with cycles of ~0.1-0.4 rad at
+    1.5 and 2 Hz) the criterion's cycle term is the largest amplitude over its limit, its speed
+    the one of that cycle: against limit_cycles directly."""
+    from gr_jax.analyses.required import limit_ratio
+
+    rotor = BASE.replace(n_x=0.2, n_b=0.1)
+    roll, lag = largest_cycles(rotor)
+    assert roll > LIMITS["roll"]
+    ratio, at = limit_ratio(rotor, SPEEDS, tuple(LIMITS.items()), ())
+    # The same cycles (same seeds, same Newton tolerance): equal to rounding.
+    np.testing.assert_allclose(float(ratio), max(roll / LIMITS["roll"], lag / LIMITS["lag_deg"]), rtol=1e-12)
+    cycles = limit_cycles(rotor, np.array([float(at)]))
+    ok = np.asarray(cycles.branches.converged)
+    at_speed = max(np.where(ok, np.asarray(cycles.branches.theta_x0), 0.0).max() / LIMITS["roll"],
+                   np.rad2deg(np.where(ok, np.asarray(cycles.branches.xi0), 0.0).max() / float(rotor.kappa))
+                   / LIMITS["lag_deg"])
+    np.testing.assert_allclose(at_speed, float(ratio), rtol=1e-9)
+
+
 def test_a_sweep_with_limits_writes_the_limit_ratio(tmp_path, both):
     _, limited = both
     config = {

@@ -99,6 +99,9 @@ def required_stage(spec: SweepSpec) -> Stage:
         described["critical_Omega"][1]["description"] = (f"rotor speed where the criterion binds at the required {name}: "
                                                          "that of the worst growth rate, or of the largest cycle "
                                                          "relative to its limit")
+        described["upper_edge"][1]["description"] = (f"largest {name} of the first acceptable interval, above which "
+                                                     f"more {name} is unstable or its cycles exceed the limits again "
+                                                     "(NaN: acceptable up to upper)")
         described["limit_ratio"] = ("f8", {"units": "1", "description": f"largest harmonic-balance cycle amplitude over "
                                            f"its limit at the scan speeds at the required {name} (<= 1; 0: no cycle)"})
     fields = tuple(StageField(key, dtype, dims, (), attrs) for key, (dtype, attrs) in described.items())
