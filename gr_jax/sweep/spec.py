@@ -756,7 +756,8 @@ def _reduce_section(raw, axes: tuple[Axis, ...], analyses: dict) -> tuple[tuple[
     if not isinstance(raw, str):
         raise ConfigError("reduce", f"must name the grid axis to reduce over (Omega), got {show(raw)}")
     if raw not in {a.name for a in axes}:
-        raise ConfigError("reduce", f"{raw!r} is not a grid axis (the grid has {', '.join(a.name for a in axes)})")
+        hint = suggest(raw, [a.name for a in axes])
+        raise ConfigError("reduce", f"{raw!r} is not a grid axis{hint} (the grid has {', '.join(a.name for a in axes)})")
     if raw != "Omega":
         raise ConfigError("reduce", f"the worst case is taken over the rotor speed: reduce: Omega, got {raw!r}")
     omega = next(a for a in axes if a.name == "Omega")
