@@ -13,3 +13,26 @@ import gr_jax  # noqa: E402,F401  (turns on float64)
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")
+
+
+import gc  # noqa: E402
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_programs():
+    """Drop the compiled XLA programs of a test module when it ends.
+
+    One pytest process compiles some thousands of programs (every module its own structures and
+    options); kept to the end they hold gigabytes and enough memory mappings that a late
+    compilation crashed in XLA's backend. Programs that later modules need again are recompiled
+    (or read back from the persistent compilation cache)."""
+    yield
+    from gr_jax.sizing import disturbance
+    from gr_jax.sweep import kernel
+
+    kernel._KERNELS.clear()
+    disturbance._compiled.cache_clear()
+    jax.clear_caches()
+    gc.collect()
