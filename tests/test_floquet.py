@@ -5,8 +5,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gr_jax.analyses.floquet import FloquetOptions, FloquetResult, floquet_analysis, floquet_growth_rate, floquet_growth_rates
-from gr_jax.analyses.linear import multiblade_eigenvalues
+from gr_jax.analyses.floquet import (
+    FloquetOptions, FloquetResult, FloquetStability, floquet_analysis, floquet_growth_rate, floquet_growth_rates,
+    floquet_stability, growth_rate_error_bound,
+)
+from gr_jax.analyses.linear import linear_stability, multiblade_eigenvalues
 from gr_jax.models.equations_of_motion import state_size
 from gr_jax.parameters import tang_dowell_1986
 from gr_jax.results import FLOQUET
@@ -94,3 +97,79 @@ def test_failed_integration_is_data_not_an_exception():
 def test_nonpositive_rotor_speed_is_rejected():
     with pytest.raises(ValueError, match="Omega: .*> 0"):
         floquet_analysis(tang_dowell_1986(), 0.0)
+
+
+# --------------------------------------------------------------------------------------------
+# floquet_stability: the fixed-step monodromy for sweeps
+
+# Stable (0.5, 0.8, 3.2, 4.0) and unstable (1.3, 1.78, 2.4) speeds of both fuselages.
+SWEEP_OMEGAS = jnp.array([0.5, 0.8, 1.3, 1.78, 2.4, 3.2, 4.0])
+
+
+@pytest.fixture(scope="module", params=["roll", "roll_pitch"])
+def identical_blades(request):
+    params = tang_dowell_1986(fuselage=request.param)
+    return (params, floquet_stability(params, SWEEP_OMEGAS), linear_stability(params, SWEEP_OMEGAS),
+            floquet_analysis(params, SWEEP_OMEGAS))
+
+
+def test_fixed_step_growth_rate_equals_multiblade_and_adaptive_within_the_step_bound(identical_blades):
+    params, fast, multiblade, adaptive = identical_blades
+    assert np.all(fast.status == FLOQUET.ok)
+    # The RK4 bound of the docstring, f_max z^4 / 120 (the fastest frequency's phase error per
+    # unit time); the multiblade and the adaptive Floquet rates are exact to ~1e-11 Hz beside it.
+    bound = np.asarray(growth_rate_error_bound(params, SWEEP_OMEGAS))
+    assert np.all(bound < 2e-5)  # a meaningful check: the rates are 1e-2 - 2e-1 Hz
+    np.testing.assert_array_less(np.abs(fast.growth_rate - multiblade.growth_rate), bound)
+    np.testing.assert_array_less(np.abs(fast.growth_rate - adaptive.growth_rate), bound)
+    np.testing.assert_array_equal(fast.stable, multiblade.stable)
+    assert np.any(fast.stable) and not np.all(fast.stable)
+
+
+def test_fixed_step_critical_frequency_is_the_multiblade_one(identical_blades):
+    params, fast, multiblade, _ = identical_blades
+    # For identical blades the least-stable coupled mode's roll is a pure exp(2 pi s t): its
+    # frequency Im s is exact in the multiblade analysis, and the Floquet one carries the same
+    # RK4 phase error as the rates (relative z^4 / 120 of the fastest frequency): the same bound.
+    bound = np.asarray(growth_rate_error_bound(params, SWEEP_OMEGAS))
+    np.testing.assert_array_less(np.abs(fast.critical_frequency - multiblade.critical_frequency), bound)
+
+
+def test_fixed_step_error_falls_as_the_fourth_power_of_the_step():
+    # Classical RK4: halving the step divides the error by 2^4 = 16 (asymptotically); a check
+    # that the bound's order is the scheme's. 64 -> 128 steps at 1.78 Hz, against the adaptive.
+    params = tang_dowell_1986()
+    exact = float(floquet_analysis(params, 1.78).growth_rate)
+    coarse = abs(float(floquet_stability(params, 1.78, steps_per_period=64).growth_rate) - exact)
+    fine = abs(float(floquet_stability(params, 1.78, steps_per_period=128).growth_rate) - exact)
+    assert 10.0 < coarse / fine < 25.0, (coarse, fine)
+
+
+def test_fixed_step_vmap_equals_a_loop_of_single_calls():
+    params = tang_dowell_1986(fuselage="roll_pitch")
+    batched = floquet_stability(params, SWEEP_OMEGAS[:4])
+    for i, w in enumerate(np.asarray(SWEEP_OMEGAS[:4])):
+        single = floquet_stability(params, float(w))
+        assert isinstance(single, FloquetStability) and single.growth_rate.shape == ()
+        for name in ("growth_rate", "critical_frequency"):
+            # Batched and single small matrix products may round differently: 1e-12 Hz.
+            np.testing.assert_allclose(getattr(batched, name)[i], getattr(single, name), rtol=0, atol=1e-12)
+        assert batched.status[i] == single.status and batched.stable[i] == single.stable
+
+
+def test_fixed_step_non_finite_monodromy_is_a_status_not_an_exception():
+    params = tang_dowell_1986()
+    # A NaN rotor speed, and an absurd damping whose monodromy overflows, inside one vmap.
+    result = floquet_stability(params, jnp.array([1.78, jnp.nan]))
+    np.testing.assert_array_equal(result.status, [FLOQUET.ok, FLOQUET.solver_failure])
+    assert np.isnan(result.growth_rate[1]) and np.isnan(result.critical_frequency[1]) and not result.stable[1]
+    absurd = jax.vmap(lambda nb: floquet_stability(params.replace(n_b=nb), 1.78))(jnp.array([0.03067, -1e200]))
+    np.testing.assert_array_equal(absurd.status, [FLOQUET.ok, FLOQUET.solver_failure])
+    assert np.isnan(absurd.growth_rate[1]) and np.isfinite(absurd.growth_rate[0])
+
+
+def test_fixed_step_bad_arguments_name_themselves():
+    with pytest.raises(ValueError, match="steps_per_period: .*>= 8.*4"):
+        floquet_stability(tang_dowell_1986(), 1.78, steps_per_period=4)
+    with pytest.raises(ValueError, match="Omega: .*> 0"):
+        floquet_stability(tang_dowell_1986(), -1.0)
