@@ -25,13 +25,16 @@ BLADE_DAMPERS = ("viscous", "hydraulic", "dry_friction", "combined", "hydraulic_
 GEOMETRIES = ("linear", "quadratic", "exact")
 FUSELAGES = ("roll", "roll_pitch")
 
-#: Blade-damper coefficients, one value per blade.
-BLADE_COEFFICIENTS = ("sigma", "m_db", "m0", "d")
-#: Scalar coefficients, in the order of the fields.
-SCALAR_COEFFICIENTS = (
-    "nu0", "eps1", "eps2", "eps3", "P_x", "P_z", "n_b", "n_x", "n_z",
-    "m_hx", "m_dx", "m_hz", "m_dz", "kappa", "omega_lag",
-)
+#: The blade-damper law's coefficients (which of them a law reads: ``DAMPER_COEFFICIENTS``).
+DAMPER_LAW_COEFFICIENTS = ("sigma", "m_db", "m0", "d")
+#: Coefficients of each blade, one value per blade (shape (..., N)): the blade's lag frequency
+#: ratio, coupling and scaling (from its mass moment and inertia), lag spring, linear lag damper
+#: and damper law. Equal values on every blade are the rotor of the multiblade and
+#: harmonic-balance analyses; any other set is a rotor with dissimilar blades.
+BLADE_COEFFICIENTS = ("nu0", "eps1", "n_b", "kappa", "omega_lag") + DAMPER_LAW_COEFFICIENTS
+#: Coefficients of the rotor as a whole (the fuselage and its gear; eps2, eps3 are fuselage
+#: inertia ratios), one value per rotor.
+SCALAR_COEFFICIENTS = ("eps2", "eps3", "P_x", "P_z", "n_x", "n_z", "m_hx", "m_dx", "m_hz", "m_dz")
 #: Which blade-damper coefficients each damper law reads (n_b is always there).
 DAMPER_COEFFICIENTS = {
     "viscous": (),
@@ -41,7 +44,7 @@ DAMPER_COEFFICIENTS = {
     "hydraulic_dry": ("sigma", "m_db"),
 }
 #: Coefficients that must not be negative (damping of every kind).
-NONNEGATIVE = ("n_b", "n_x", "n_z", "m_hx", "m_dx", "m_hz", "m_dz", "eps1", "eps3", "nu0", "omega_lag") + BLADE_COEFFICIENTS
+NONNEGATIVE = ("n_b", "n_x", "n_z", "m_hx", "m_dx", "m_hz", "m_dz", "eps1", "eps3", "nu0", "omega_lag") + DAMPER_LAW_COEFFICIENTS
 #: Coefficients that must be strictly positive.
 POSITIVE = ("eps2", "P_x", "P_z", "kappa")
 
@@ -66,13 +69,18 @@ class RotorParams(eqx.Module):
         eps1, eps2, eps3: inertia coupling parameters (docs/model.md section 1).
         P_x, P_z: fuselage roll and pitch natural frequencies [Hz].
         n_b, n_x, n_z: viscous damping coefficients of blade, roll, pitch [Hz].
-        sigma, m_db, m0, d: blade-damper coefficients, shape (N,): hydraulic [1/rad],
-            dry friction and knee moment [Hz^2], combined-damper slope [Hz].
+        sigma, m_db, m0, d: blade-damper coefficients: hydraulic [1/rad], dry friction and
+            knee moment [Hz^2], combined-damper slope [Hz].
         m_hx, m_dx, m_hz, m_dz: landing-gear hydraulic [1/rad] and dry-friction [Hz^2]
             coefficients in roll (x) and pitch (z).
         kappa: lag scaling N S H / (2 J0); physical lag xi = xi~ / kappa [rad].
         omega_lag: non-rotating lag frequency of the blade on its lag spring [Hz] (0: no spring);
             the blade's lag stiffness per unit inertia is nu0^2 Omega^2 + omega_lag^2.
+
+    The blade coefficients (``BLADE_COEFFICIENTS``: nu0, eps1, n_b, kappa, omega_lag and the
+    damper law's sigma, m_db, m0, d) are per blade, shape (N,) (a leading batch shape in
+    front); a single number sets every blade alike, a list of N numbers gives each blade its own
+    (a degraded damper on one blade). The other coefficients are the rotor's, one number each.
 
     Build one with ``tang_dowell_1986(...)`` or ``RotorParams(...)``; change values with
     ``params.replace(...)``. Concrete values are validated on construction; traced values
@@ -118,12 +126,13 @@ class RotorParams(eqx.Module):
         self.blade_damper = blade_damper
         self.geometry = geometry
         self.fuselage = fuselage
-        scalars = dict(nu0=nu0, eps1=eps1, eps2=eps2, eps3=eps3, P_x=P_x, P_z=P_z, n_b=n_b,
-                       n_x=n_x, n_z=n_z, m_hx=m_hx, m_dx=m_dx, m_hz=m_hz, m_dz=m_dz, kappa=kappa,
-                       omega_lag=omega_lag)
+        scalars = dict(eps2=eps2, eps3=eps3, P_x=P_x, P_z=P_z, n_x=n_x, n_z=n_z, m_hx=m_hx, m_dx=m_dx,
+                       m_hz=m_hz, m_dz=m_dz)
         for name, value in scalars.items():
             setattr(self, name, _as_float(value))
-        for name, value in dict(sigma=sigma, m_db=m_db, m0=m0, d=d).items():
+        blades = dict(nu0=nu0, eps1=eps1, n_b=n_b, kappa=kappa, omega_lag=omega_lag, sigma=sigma, m_db=m_db,
+                      m0=m0, d=d)
+        for name, value in blades.items():
             setattr(self, name, _per_blade(name, value, self.N))
 
     def __check_init__(self):
@@ -152,9 +161,15 @@ class RotorParams(eqx.Module):
         """True for the 2-DOF (roll + pitch) fuselage."""
         return self.fuselage == "roll_pitch"
 
+    @property
+    def identical_blades(self) -> bool:
+        """Whether every blade coefficient is equal on all blades (concrete values only: a traced
+        rotor raises TypeError -- its blades are known only when the values are)."""
+        return blades_identical(self)
+
     def uses(self, name: str) -> bool:
         """Whether the blade damper law (or the fuselage model) reads coefficient ``name``."""
-        if name in BLADE_COEFFICIENTS:
+        if name in DAMPER_LAW_COEFFICIENTS:
             return name in DAMPER_COEFFICIENTS[self.blade_damper]
         if name in ("eps3", "P_z", "n_z", "m_hz", "m_dz"):
             return self.pitch
@@ -165,7 +180,43 @@ class RotorParams(eqx.Module):
         return name in PARAMETER_NAMES
 
 
-PARAMETER_NAMES = SCALAR_COEFFICIENTS + BLADE_COEFFICIENTS
+#: Every coefficient, in the order of the fields.
+PARAMETER_NAMES = ("nu0", "eps1", "eps2", "eps3", "P_x", "P_z", "n_b", "n_x", "n_z", "m_hx", "m_dx", "m_hz", "m_dz",
+                   "kappa", "omega_lag") + DAMPER_LAW_COEFFICIENTS
+
+
+def blade_target(name: str) -> tuple[str, int | None]:
+    """(parameter, blade) of a value's name: ``"n_b[0]"`` is blade 0's n_b -> ("n_b", 0); a plain
+    name -> (name, None). The name itself is not checked."""
+    if name.endswith("]") and "[" in name:
+        base, _, index = name[:-1].partition("[")
+        if index.isdigit():
+            return base, int(index)
+    return name, None
+
+
+def with_values(params: RotorParams, values) -> RotorParams:
+    """``params`` with named values set: ``{"P_x": 1.1}`` sets a rotor coefficient (a blade
+    coefficient on every blade), ``{"n_b[0]": 0.0}`` one blade's coefficient, the others keeping
+    theirs; a blade coefficient may also be given with a trailing blade axis (..., N). Values may be
+    traced (inside jit / vmap), as ``replace``."""
+    whole = {name: v for name, v in values.items() if blade_target(name)[1] is None}
+    out = params.replace(**whole) if whole else params
+    single = [(blade_target(name), v) for name, v in values.items() if blade_target(name)[1] is not None]
+    if not single:
+        return out
+    changed = {}
+    for (name, blade), v in single:
+        if name not in BLADE_COEFFICIENTS:
+            raise ValueError(f"{name}[{blade}]: {name} is not a blade coefficient (one value per blade: "
+                             f"{', '.join(BLADE_COEFFICIENTS)})")
+        if not 0 <= blade < params.N:
+            raise ValueError(f"{name}[{blade}]: no such blade, the rotor has N={params.N} (blades 0 to {params.N - 1})")
+        leaf = changed.get(name, getattr(out, name))
+        v = _as_float(v)
+        leaf = jnp.broadcast_to(leaf, jnp.broadcast_shapes(leaf.shape, v.shape + (params.N,)))
+        changed[name] = leaf.at[..., blade].set(v)
+    return out.replace(**changed)
 
 
 def _suggest(name: str) -> str:
@@ -184,6 +235,25 @@ def _check_structure(N, blade_damper, geometry, fuselage) -> None:
         raise ValueError(f"geometry: unknown geometry {geometry!r}; expected one of {', '.join(GEOMETRIES)}")
     if fuselage not in FUSELAGES:
         raise ValueError(f"fuselage: unknown fuselage model {fuselage!r}; expected one of {', '.join(FUSELAGES)}")
+
+
+def first_blade(leaf):
+    """Blade 0's value of a per-blade coefficient (..., N) -> (...): the blade that stands for
+    all of them in the analyses of identical blades (multiblade, harmonic balance)."""
+    return leaf[..., 0]
+
+
+def blades_identical(params: RotorParams) -> bool:
+    """Whether every blade coefficient of a concrete rotor (or every rotor of a concrete batch)
+    is equal on all blades."""
+    for name in BLADE_COEFFICIENTS:
+        leaf = getattr(params, name)
+        if not _is_concrete(leaf):
+            raise TypeError(f"{name}: traced values; whether the blades are identical is known only for concrete ones")
+        arr = np.asarray(leaf)
+        if not np.all(arr == arr[..., :1]):
+            return False
+    return True
 
 
 def _per_blade(name: str, value, N: int) -> jax.Array:
@@ -245,10 +315,27 @@ def first_violation(values, *, N: int, blade_damper: str, fuselage: str) -> Viol
     limit, why = mass_matrix_limit(N)
     products = [("eps1", "eps2")] + ([("eps1", "eps3")] if fuselage == "roll_pitch" else [])
     for a, b in products:
-        if a in values and b in values and (bad := values[a] * values[b] >= limit).any():
+        if a not in values or b not in values:
+            continue
+        e1 = values[a]
+        if e1.ndim and e1.shape[-1] == N and N > 1 and not np.all(e1 == e1[..., :1]):
+            # Dissimilar blades: the blades' share of the fuselage row peaks at
+            # (eps / N) (sum eps1_k + |sum eps1_k exp(4 pi i k / N)|) over the azimuth
+            # (docs/model.md section 2); equal blades give back eps1 eps / limit.
+            phases = np.exp(4j * np.pi * np.arange(N) / N)
+            share = (e1.sum(axis=-1) + np.abs((e1 * phases).sum(axis=-1))) / N
+            other = values[b][..., 0] if values[b].ndim == e1.ndim else values[b]
+            bad = np.asarray(share * other >= 1.0)
+            bad = np.broadcast_to(bad[..., None], np.broadcast_shapes(bad.shape + (1,), e1.shape))
+            if bad.any():
+                return Violation(f"{a}*{b}", (a, b), "must be < 1 for the blades' average coupling, "
+                                 f"(sum {a}_k + |sum {a}_k exp(4 pi i k / N)|) {b} / N (the mass matrix is singular "
+                                 "otherwise), got {got}", bad)
+            continue
+        if (bad := e1 * values[b] >= limit).any():
             return Violation(f"{a}*{b}", (a, b), f"must be < {limit:g} (the mass matrix is singular otherwise{why}), "
                              "got {got}", bad)
-    for name in BLADE_COEFFICIENTS:
+    for name in DAMPER_LAW_COEFFICIENTS:
         if name in values and name not in DAMPER_COEFFICIENTS[blade_damper] and (bad := values[name] != 0).any():
             uses = ", ".join(DAMPER_COEFFICIENTS[blade_damper]) or "only n_b"
             return Violation(name, (name,), f"blade_damper={blade_damper!r} does not use {name} (got {{got}}); "
@@ -354,7 +441,7 @@ def tang_dowell_1986(**overrides) -> RotorParams:
     values.update(structure)
     damper = values.get("blade_damper", "hydraulic")
     if damper in DAMPER_COEFFICIENTS:
-        for name in BLADE_COEFFICIENTS:
+        for name in DAMPER_LAW_COEFFICIENTS:
             if name not in DAMPER_COEFFICIENTS[damper]:
                 values[name] = 0.0
     values.update(overrides)

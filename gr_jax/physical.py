@@ -381,7 +381,7 @@ def _check_mass_matrix(values: dict, N: int, form: str, pitch: bool) -> None:
     if pitch:
         pairs.append(("eps3", "pitch_inertia" if form == "rotation" else "hub_mass_y", "z"))
     for eps, inertia_key, axis in pairs:
-        product = float(model["eps1"] * model[eps])
+        product = float(np.max(np.asarray(model["eps1"]) * np.asarray(model[eps])))
         if product >= limit:
             J = values[inertia_key] + N * m_b * (H**2 if form == "rotation" else 1.0)
             height = f", hub_height={H!r}" if form == "rotation" else ""
@@ -492,19 +492,18 @@ def to_physical(params: RotorParams, *, blade_inertia, blade_mass, hub_height=No
     f = lambda name: np.asarray(getattr(params, name), dtype=float)  # noqa: E731
     kappa, eps1 = f("kappa"), f("eps1")
     S = eps1 * I / (kappa * H)              # eps1 / kappa = S H / I
-    J_0 = N * S * H / (2.0 * kappa)         # kappa = N S H / (2 J_0)
+    J_0 = float((N * S * H / (2.0 * kappa))[0])  # kappa = N S H / (2 J_0)
     J_x = J_0 / f("eps2")
-    out: dict[str, Any] = {"N": N, "blade_mass_moment": float(S), "blade_inertia": I, "blade_mass": m_b,
-                           "hinge_offset": float(f("nu0") ** 2 * I / S),
-                           "lag_spring": float(I * (TWO_PI * f("omega_lag")) ** 2),
-                           "lag_damper": float(2.0 * I * TWO_PI * f("n_b"))}
+    out: dict[str, Any] = {"N": N, "blade_mass_moment": _one_or_list(S), "blade_inertia": I, "blade_mass": m_b,
+                           "hinge_offset": _one_or_list(f("nu0") ** 2 * I / S),
+                           "lag_spring": _one_or_list(I * (TWO_PI * f("omega_lag")) ** 2),
+                           "lag_damper": _one_or_list(2.0 * I * TWO_PI * f("n_b"))}
     blade = {"lag_damper_hydraulic": I * kappa * f("sigma"),
              "lag_damper_friction": I * f("m_db") / kappa * TWO_PI**2,
              "lag_damper_knee": I * f("m0") / kappa * TWO_PI**2,
              "lag_damper_slope": I * f("d") * TWO_PI}
     for key in DAMPER_KEYS[params.blade_damper]:
-        arr = blade[key]
-        out[key] = float(arr[0]) if np.all(arr == arr[0]) else arr.tolist()
+        out[key] = _one_or_list(blade[key])
     axes = [("x", J_x, "P_x", "n_x", "m_hx", "m_dx")]
     if params.pitch:
         axes.append(("z", J_0 / f("eps3"), "P_z", "n_z", "m_hz", "m_dz"))
@@ -522,6 +521,12 @@ def to_physical(params: RotorParams, *, blade_inertia, blade_mass, hub_height=No
         values = (fuselage, J * (TWO_PI * f(P)) ** 2, 2.0 * J * TWO_PI * f(n), J * f(mh), J * f(md) * TWO_PI**2)
         out.update({k: float(v) for k, v in zip(keys, values)})
     return out
+
+
+def _one_or_list(values):
+    """Per-blade values as one number when every blade's is the same, else a list."""
+    arr = np.asarray(values, dtype=float).reshape(-1)
+    return float(arr[0]) if np.all(arr == arr[0]) else arr.tolist()
 
 
 def physical_scale(checked_or_physical: Mapping[str, Any]) -> dict[str, Any]:

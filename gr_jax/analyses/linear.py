@@ -34,7 +34,7 @@ from ..models.multiblade import (
     coupled_dofs, coupled_matrices, coupled_state_matrix, lag_stiffness, reactionless_eigenvalues,
     rotating_lag_frequency,
 )
-from ..parameters import RotorParams, require_cyclic_rotor
+from ..parameters import RotorParams, first_blade, require_cyclic_rotor
 
 _FLOAT = jnp.float64
 
@@ -397,7 +397,7 @@ def uncoupled_modes(params: RotorParams, Omega) -> tuple[jax.Array, jax.Array]:
     P_z [Hz] (omega_rot = ``models.multiblade.rotating_lag_frequency``). Omega [Hz], one point.
     """
     omega_rot = rotating_lag_frequency(params, Omega)
-    nb = params.n_b + 0j
+    nb = first_blade(params.n_b) + 0j
     # Rotating-frame blade roots -n_b +/- i omega_d; the fixed-frame cyclic modes add +/- i Omega.
     root = -nb + jnp.sqrt(nb**2 - lag_stiffness(params, Omega) + 0j)
     regressing = _folded(root - 1j * Omega)
@@ -425,8 +425,8 @@ def reference_speed(params: RotorParams):
     (1.5 P_x at nu0 = 0.95, omega_lag = 0.5 Hz; far below them at nu0 = 1 exactly).
     """
     P = jnp.maximum(params.P_x, params.P_z) if params.pitch else params.P_x
-    rates = params.n_b + params.n_x + (params.n_z if params.pitch else 0.0)
-    return 2.0 * (P + params.omega_lag + rates) / jnp.maximum(jnp.abs(1.0 - params.nu0), 0.1)
+    rates = first_blade(params.n_b) + params.n_x + (params.n_z if params.pitch else 0.0)
+    return 2.0 * (P + first_blade(params.omega_lag) + rates) / jnp.maximum(jnp.abs(1.0 - first_blade(params.nu0)), 0.1)
 
 
 #: Newton iterations per continuation step (quadratic convergence from an extrapolation that is

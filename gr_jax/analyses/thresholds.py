@@ -610,7 +610,7 @@ def _grid_core(params, Omega, y_unit, scale, below, disturbances, decay_fraction
 
 def _columns(params: RotorParams, Omega, m_db):
     """Column batch: params with leading axis n_c (m_db replaced when given), Omega (n_c,)."""
-    if jnp.ndim(params.nu0) != 0:
+    if jnp.ndim(params.P_x) != 0:
         raise ValueError("params: basin_map takes one rotor (scalar coefficients); give the columns through Omega / m_db")
     Omega = jnp.atleast_1d(_float(Omega))
     if Omega.ndim != 1:

@@ -59,7 +59,7 @@ import jax.numpy as jnp
 
 from ..models import harmonic_balance as hbm
 from ..models.dampers import DRY_FRICTION_DF, HYDRAULIC_DF, combined_describing_function, combined_knee
-from ..parameters import RotorParams
+from ..parameters import RotorParams, first_blade
 
 #: The scan's first and last points, as fractions of the interval from its ends. An end where
 #: K_p = 0 is a pole of the equivalent damping the cycle needs: the cycles next to it have the
@@ -91,9 +91,9 @@ def _frame(params: RotorParams, Omega, lam):
     """The lam-dependent coefficients shared by both kinds of residual (see the module docstring)."""
     P = Omega - lam
     lam2 = lam * lam
-    K = (params.nu0 * Omega) ** 2 - P * P + params.omega_lag**2
+    K = (first_blade(params.nu0) * Omega) ** 2 - P * P + first_blade(params.omega_lag)**2
     X = params.P_x**2 - lam2
-    half_e1 = 0.5 * params.eps1 * lam2
+    half_e1 = 0.5 * first_blade(params.eps1) * lam2
     H = half_e1 * params.eps2 * lam2
     if params.pitch:
         Z = params.P_z**2 - lam2
@@ -141,7 +141,7 @@ def _nonlinear_gear_state(params: RotorParams, Omega, lam):
 
 def _blade_damping(params: RotorParams, xi0, P):
     """D(xi~0) = 2 n_b P + N_b(xi~0 P) / xi~0 [Hz^2 per unit lag] for P > 0."""
-    return 2.0 * params.n_b * P + hbm.blade_equivalent_damping(params, xi0, P)
+    return 2.0 * first_blade(params.n_b) * P + hbm.blade_equivalent_damping(params, xi0, P)
 
 
 def nonlinear_gear_residual(params: RotorParams, Omega, lam, root: int):
@@ -188,7 +188,7 @@ def search_intervals(params: RotorParams, Omega, n_scan: int, max_roots: int):
     lo = hi = 0, pad the fixed count)."""
     zero = jnp.zeros_like(Omega)
     if not params.pitch:
-        regressing = Omega - jnp.sqrt((params.nu0 * Omega) ** 2 + params.omega_lag**2)
+        regressing = Omega - jnp.sqrt((first_blade(params.nu0) * Omega) ** 2 + first_blade(params.omega_lag)**2)
         lo = jnp.clip(jnp.minimum(regressing, params.P_x), zero, Omega)
         hi = jnp.clip(jnp.maximum(regressing, params.P_x), zero, Omega)
         return lo[None], hi[None]
@@ -331,7 +331,7 @@ def linear_gear_cycles(params: RotorParams, Omega, lam):
     R2 = f["X"] ** 2 + C * C
     D_required = f["H"] * C / R2 + f["G_im"] / f["Zc2"]
     P = f["P"]
-    t = (D_required - 2.0 * params.n_b * P) / P
+    t = (D_required - 2.0 * first_blade(params.n_b) * P) / P
     V, ok = _blade_velocities(params, t)
     xi0 = V / P
     a = xi0 * params.eps2 * f["lam2"] / jnp.sqrt(R2)

@@ -139,6 +139,21 @@ def _blade_sum(fn, *blades):
     return jnp.sum(fn(*blades), axis=-1)
 
 
+def _blade_map(fn, *blades):
+    """fn applied blade by blade, in the container of ``blades[0]``."""
+    if _is_sequence(blades[0]):
+        return [fn(*values) for values in zip(*blades)]
+    return fn(*blades)
+
+
+def blade_values(leaf, like, N: int):
+    """A per-blade coefficient (..., N) in the blade container of ``like`` (``blade_terms``): the
+    list of its N columns for a sequence, the array itself (its trailing blade axis) otherwise."""
+    if _is_sequence(like):
+        return [leaf[..., k] for k in range(N)]
+    return leaf
+
+
 def blade_terms(params: RotorParams, sin_psi, cos_psi, xi, xid, Omega_rad, sign_smoothing=None,
                 friction: bool = True) -> BladeTerms:
     """F_k, R_k, Q_k, Bx_k, Bz_k of each blade from its azimuth's sine and cosine, lag xi~_k and rate.
@@ -152,18 +167,17 @@ def blade_terms(params: RotorParams, sin_psi, cos_psi, xi, xid, Omega_rad, sign_
     law, else the width v_s [rad/s] of tanh(v / v_s); friction=False leaves the dry-friction
     moment out of F_k (``models.stick_slip`` adds it). Returns ``BladeTerms`` in the same container.
 
-    The restoring term of F_k is (nu0^2 Omega^2 + omega_lag^2) xi~_k (``multiblade.lag_stiffness``:
+    The restoring term of F_k is (nu0_k^2 Omega^2 + omega_lag_k^2) xi~_k (``multiblade.lag_stiffness``:
     centrifugal stiffness plus the lag spring) in every geometry: both are linear in the lag
     angle in A1, and the spring's moment about the hinge does not reach the fuselage rows
-    (docs/model.md section 3).
+    (docs/model.md section 3). Every blade coefficient is the blade's own (dissimilar blades).
     """
-    spring = lag_stiffness(params, Omega_rad)
-
     def blade(s, c, x, xd, coefficient):
-        r, q, bx, bz = geometry_terms(params.geometry, s, c, x, xd, Omega_rad, params.kappa)
+        r, q, bx, bz = geometry_terms(params.geometry, s, c, x, xd, Omega_rad, coefficient(params.kappa))
         moment = blade_damper_moment(params.blade_damper, xd, coefficient(params.sigma), coefficient(params.m_db),
                                      coefficient(params.m0), coefficient(params.d), sign_smoothing, friction)
-        return -(2.0 * params.n_b * xd + moment + spring * x), r, q, bx, bz
+        spring = lag_stiffness(params, Omega_rad, coefficient)
+        return -(2.0 * coefficient(params.n_b) * xd + moment + spring * x), r, q, bx, bz
 
     if not _is_sequence(xi):
         return BladeTerms(*blade(sin_psi, cos_psi, xi, xid, lambda leaf: leaf))
@@ -207,16 +221,21 @@ def fuselage_system(params: RotorParams, terms: BladeTerms, G_x, G_z=None, free=
         weighted = lambda fn: _blade_sum(fn, terms.R, terms.Q, terms.F)  # noqa: E731
     else:
         weighted = lambda fn: _blade_sum(lambda r, q, f, w: w * fn(r, q, f), terms.R, terms.Q, terms.F, free)  # noqa: E731
+    # The inertia coupling of each blade: its eps1_k (dissimilar blades), times 0 for a held lag.
+    coupling = blade_values(params.eps1, terms.R, N)
+    if free is not None:
+        coupling = _blade_map(lambda e, w: e * w, coupling, free)
+    coupled = lambda fn: _blade_sum(lambda e, r, q: e * fn(r, q), coupling, terms.R, terms.Q)  # noqa: E731
     c_x = 2.0 * params.eps2 / N
-    a11 = 1.0 - c_x * params.eps1 * weighted(lambda r, q, f: r * r)
+    a11 = 1.0 - c_x * coupled(lambda r, q: r * r)
     b1 = G_x + c_x * (weighted(lambda r, q, f: r * f) + _blade_sum(lambda b: b, terms.Bx))
     if not params.pitch:
         return FuselageSystem(a11, None, None, None, b1, None)
     c_z = 2.0 * params.eps3 / N
-    rq = weighted(lambda r, q, f: r * q)
-    a12 = c_x * params.eps1 * rq
-    a21 = c_z * params.eps1 * rq
-    a22 = 1.0 - c_z * params.eps1 * weighted(lambda r, q, f: q * q)
+    rq = coupled(lambda r, q: r * q)
+    a12 = c_x * rq
+    a21 = c_z * rq
+    a22 = 1.0 - c_z * coupled(lambda r, q: q * q)
     b2 = G_z - c_z * (weighted(lambda r, q, f: q * f) + _blade_sum(lambda b: b, terms.Bz))
     return FuselageSystem(a11, a12, a21, a22, b1, b2)
 
@@ -248,10 +267,11 @@ def mass_matrix_degenerate(params: RotorParams, sin_psi, cos_psi, xi):
     zero = (lambda v: [jnp.zeros_like(x) for x in v]) if _is_sequence(xi) else jnp.zeros_like
     terms = blade_terms(params, sin_psi, cos_psi, xi, zero(xi), jnp.zeros(()))
     a11, a12, a21, a22, _, _ = fuselage_system(params, terms, 0.0, 0.0 if params.pitch else None)
-    rest = 1.0 - params.eps1 * params.eps2
+    eps1 = jnp.mean(params.eps1, axis=-1)  # the blades' mean coupling (equal blades: theirs)
+    rest = 1.0 - eps1 * params.eps2
     if not params.pitch:
         return a11 < MASS_MATRIX_FLOOR * rest
-    rest = rest * (1.0 - params.eps1 * params.eps3)
+    rest = rest * (1.0 - eps1 * params.eps3)
     return a11 * a22 - a12 * a21 < MASS_MATRIX_FLOOR * rest
 
 
@@ -270,15 +290,10 @@ def fuselage_accelerations(params: RotorParams, terms: BladeTerms, th_x, thd_x, 
 def blade_accelerations(params: RotorParams, terms: BladeTerms, thdd_x, thdd_z=None):
     """xi~_k'' = F_k + eps1 (R_k theta_x'' - Q_k theta_z'') for each blade, in the container of
     ``terms`` (a list of N arrays, or an array with a trailing blade axis)."""
+    eps1 = blade_values(params.eps1, terms.F, params.N)
     if thdd_z is None:
-        row = lambda f, r: f + params.eps1 * r * thdd_x  # noqa: E731
-        args = (terms.F, terms.R)
-    else:
-        row = lambda f, r, q: f + params.eps1 * (r * thdd_x - q * thdd_z)  # noqa: E731
-        args = (terms.F, terms.R, terms.Q)
-    if _is_sequence(terms.F):
-        return [row(*values) for values in zip(*args)]
-    return row(*args)
+        return _blade_map(lambda f, r, e: f + e * r * thdd_x, terms.F, terms.R, eps1)
+    return _blade_map(lambda f, r, q, e: f + e * (r * thdd_x - q * thdd_z), terms.F, terms.R, terms.Q, eps1)
 
 
 def component_accelerations(params: RotorParams, sin_psi, cos_psi, xi, xid, fuselage: Sequence, Omega_rad,

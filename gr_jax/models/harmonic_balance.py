@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from ..parameters import RotorParams, linearized
+from ..parameters import RotorParams, first_blade, linearized
 from .dampers import DRY_FRICTION_DF, HYDRAULIC_DF, blade_describing_function
 
 #: Names of the physical unknowns, in order.
@@ -121,11 +121,11 @@ def _balance(params: RotorParams, Omega, xi_c, xi_s, theta_x0, theta_zc, theta_z
     P = Omega - lam
     # K = lag_stiffness(params, Omega) - P^2, the spring's omega_lag^2 added last: without a
     # spring the compiled arithmetic rounds as nu0^2 Omega^2 - P^2 did (outputs bit for bit).
-    K = (params.nu0 * Omega) ** 2 - P * P + params.omega_lag**2
+    K = (first_blade(params.nu0) * Omega) ** 2 - P * P + first_blade(params.omega_lag)**2
     lam2 = lam * lam
     xi0 = jnp.sqrt(xi_c * xi_c + xi_s * xi_s)
-    D = 2.0 * params.n_b * P + blade_equivalent_damping(params, scale * xi0, P)
-    half_e1 = 0.5 * params.eps1 * lam2
+    D = 2.0 * first_blade(params.n_b) * P + blade_equivalent_damping(params, scale * xi0, P)
+    half_e1 = 0.5 * first_blade(params.eps1) * lam2
     C_x = 2.0 * params.n_x * lam + gear_equivalent_damping(params.m_hx, params.m_dx, scale * theta_x0, lam)
     rows = [
         K * xi_c - D * xi_s + half_e1 * (theta_x0 + theta_zs),

@@ -1,6 +1,6 @@
 """Multiblade (Coleman) form of the linear equations (docs/model.md section 6).
 
-For N >= 3 identical blades, xi~_k = xi_0 + xi_c cos psi_k + xi_s sin psi_k (+ reactionless modes)
+For N >= 3 identical blades (blade 0's coefficients stand for all: ``parameters.first_blade``), xi~_k = xi_0 + xi_c cos psi_k + xi_s sin psi_k (+ reactionless modes)
 turns the linear rotating-frame equations into constant coefficients. The cyclic pair (xi_s,
 xi_c) couples with the fuselage; the collective, differential and higher cyclic modes do not:
 each is the isolated rotating blade, xi'' + 2 n_b xi' + (nu0^2 Omega^2 + omega_lag^2) xi = 0
@@ -15,13 +15,16 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from ..parameters import RotorParams
+from ..parameters import RotorParams, first_blade
 
 
-def lag_stiffness(params: RotorParams, Omega):
-    """The blade's lag stiffness per unit inertia: centrifugal nu0^2 Omega^2 plus the lag
-    spring's omega_lag^2 (docs/model.md section 2); Omega and omega_lag in the same unit."""
-    return (params.nu0 * Omega) ** 2 + params.omega_lag**2
+def lag_stiffness(params: RotorParams, Omega, blade=first_blade):
+    """A blade's lag stiffness per unit inertia: centrifugal nu0^2 Omega^2 plus the lag
+    spring's omega_lag^2 (docs/model.md section 2); Omega and omega_lag in the same unit.
+
+    blade: which blade's coefficients, a function of a per-blade leaf (..., N): blade 0's
+    (``first_blade``, the blade of the identical-blade analyses) unless given."""
+    return (blade(params.nu0) * Omega) ** 2 + blade(params.omega_lag) ** 2
 
 
 def rotating_lag_frequency(params: RotorParams, Omega):
@@ -44,8 +47,8 @@ def coleman_critical_speed(params: RotorParams):
     and exactly P_x / (1 - nu0) without a spring. nu0 < 1 is assumed: it is clipped at 0.99
     (for nu0 >= 1 without a spring the regressing frequency never reaches P_x).
     """
-    nu = jnp.minimum(params.nu0, 0.99)
-    w2 = params.omega_lag**2
+    nu = jnp.minimum(first_blade(params.nu0), 0.99)
+    w2 = first_blade(params.omega_lag) ** 2
     below = nu * params.P_x + jnp.sqrt((nu * params.P_x) ** 2 + (1.0 - nu * nu) * w2)
     safe = jnp.where(below > 0, below, 1.0)
     return params.P_x / (1.0 - nu) + jnp.where(below > 0, w2 / safe, 0.0)
@@ -63,11 +66,11 @@ def coupled_matrices(params: RotorParams, Omega):
     lag stiffness is the blade's (``lag_stiffness``) less the Omega^2 of the transformation to
     the non-rotating frame: nu0^2 Omega^2 + omega_lag^2 - Omega^2.
     """
-    e1, e2, e3 = params.eps1, params.eps2, params.eps3
-    nb, W = params.n_b, Omega
+    e1, e2, e3 = first_blade(params.eps1), params.eps2, params.eps3
+    nb, W = first_blade(params.n_b), Omega
     # lag_stiffness(params, W) - W^2 with the two Omega^2 terms taken together first: no
     # cancellation for nu0 near 1, and without a spring the same rounding as (nu0^2 - 1) W^2.
-    k_lag = (params.nu0**2 - 1.0) * W**2 + params.omega_lag**2
+    k_lag = (first_blade(params.nu0) ** 2 - 1.0) * W**2 + first_blade(params.omega_lag) ** 2
     zero = jnp.zeros_like(W * e1)
     one = zero + 1.0
     if params.pitch:
@@ -100,6 +103,6 @@ def reactionless_eigenvalues(params: RotorParams, Omega):
     Roots of s^2 + 2 n_b s + nu0^2 Omega^2 + omega_lag^2 = 0 (``lag_stiffness``), complex even
     when overdamped.
     """
-    nb = params.n_b + 0j
+    nb = first_blade(params.n_b) + 0j
     disc = jnp.sqrt(nb**2 - lag_stiffness(params, Omega) + 0j)
     return jnp.stack([-nb + disc, -nb - disc])

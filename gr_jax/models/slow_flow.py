@@ -99,7 +99,7 @@ import jax
 import jax.numpy as jnp
 
 from ..linalg import eigvals
-from ..parameters import RotorParams
+from ..parameters import RotorParams, first_blade
 from .harmonic_balance import blade_equivalent_damping, gear_equivalent_damping
 
 #: Names of the real slow-flow state, in order.
@@ -155,13 +155,13 @@ def complex_equations(params: RotorParams, Omega, lam, S, X, Z, dS, dX, dZ, *, s
     P = Omega - lam
     # K = lag_stiffness(params, Omega) - P^2, the spring's omega_lag^2 added last: without a
     # spring the compiled arithmetic rounds as nu0^2 Omega^2 - P^2 did (outputs bit for bit).
-    K = (params.nu0 * Omega) ** 2 - P * P + params.omega_lag**2
+    K = (first_blade(params.nu0) * Omega) ** 2 - P * P + first_blade(params.omega_lag)**2
     lam2 = lam * lam
-    e1 = 0.5 * params.eps1
+    e1 = 0.5 * first_blade(params.eps1)
     W_b = P * S + 1j * dS
     W_x = 1j * lam * X + dX
     g_x = gear_equivalent_damping(params.m_hx, params.m_dx, scale * _safe_abs(W_x), jnp.ones_like(lam))
-    E_b = ((K - 2j * params.n_b * P) * S + (2.0 * params.n_b - 2j * P) * dS
+    E_b = ((K - 2j * first_blade(params.n_b) * P) * S + (2.0 * first_blade(params.n_b) - 2j * P) * dS
            - 1j * _blade_c(params, scale * _safe_abs(W_b)) * W_b
            + e1 * (lam2 * (X + 1j * Z) - 2j * lam * (dX + 1j * dZ)))
     E_x = ((params.P_x**2 - lam2 + 2j * params.n_x * lam) * X + (2.0 * params.n_x + 2j * lam) * dX + g_x * W_x
@@ -193,10 +193,10 @@ def complex_rate_matrix(params: RotorParams, Omega, lam):
     nonlinear dampers add their N'(V) terms (``rate_matrix``).
     """
     P = Omega - lam
-    e1 = params.eps1 * lam
+    e1 = first_blade(params.eps1) * lam
     zero = jnp.zeros_like(P * e1) + 0j
     rows = [
-        [2.0 * params.n_b - 2j * P, -1j * e1, e1],
+        [2.0 * first_blade(params.n_b) - 2j * P, -1j * e1, e1],
         [-2j * params.eps2 * lam, 2.0 * params.n_x + 2j * lam, zero],
         [-2.0 * params.eps3 * lam, zero, 2.0 * params.n_z + 2j * lam],
     ]

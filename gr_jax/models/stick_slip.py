@@ -44,6 +44,7 @@ from .dampers import FRICTION_DAMPERS
 from .equations_of_motion import (
     FuselageSystem,
     blade_terms,
+    blade_values,
     fuselage_system,
     gear_terms,
     solve_fuselage,
@@ -151,11 +152,11 @@ def _held_solve(params: RotorParams, terms, G0_x, G0_z, state: ElementState):
             jnp.where(hx, zero, b1), jnp.where(hz, zero, b2)))
         holding_x = b1 - a12 * thdd_z
         holding_z = b2 - a21 * thdd_x
-    eps1 = params.eps1
+    eps1 = blade_values(params.eps1, terms.R, params.N)  # each blade's own coupling
     if params.pitch:
-        coupling = _per_blade(lambda r, q: eps1 * (r * thdd_x - q * thdd_z), terms.R, terms.Q)
+        coupling = _per_blade(lambda r, q, e: e * (r * thdd_x - q * thdd_z), terms.R, terms.Q, eps1)
     else:
-        coupling = _per_blade(lambda r: eps1 * r * thdd_x, terms.R)
+        coupling = _per_blade(lambda r, e: e * r * thdd_x, terms.R, eps1)
     if state.blades_held is not None:
         holding_b = _per_blade(lambda f, c: f + c, terms.F, coupling)
         xidd = _per_blade(lambda h, f, c: jnp.where(h, 0.0, f + c), state.blades_held, F, coupling)

@@ -73,7 +73,7 @@ def design_curves(params, speeds, design, hb_options=None) -> dict[str, np.ndarr
         b = cycles.branches
         found = np.asarray(b.converged)
         out["theta_x0"] = np.where(found, np.asarray(b.theta_x0), np.nan)
-        out["lag_deg"] = np.where(found, np.rad2deg(np.asarray(b.xi0) / float(rotor.kappa)), np.nan)
+        out["lag_deg"] = np.where(found, np.rad2deg(np.asarray(b.xi0) / float(rotor.kappa[0])), np.nan)
         out["lam"] = np.where(found, np.asarray(b.lam), np.nan)
         out["n_branches"] = np.asarray(cycles.n_branches).astype(np.int32)
     if rotor.N >= 3:
@@ -202,7 +202,7 @@ def time_integration_check(params, speeds, design, constraints, *, curves=None, 
             out["lag_deg"] = np.asarray(jnp.max(summary.lag_amplitude_deg, axis=-1))
             out["status"] = np.asarray(summary.status).astype(np.int8)
             out["hb_roll_amplitude"] = np.asarray(largest.theta_x0)
-            out["hb_lag_deg"] = np.rad2deg(np.asarray(largest.xi0) / float(rotor.kappa))
+            out["hb_lag_deg"] = np.rad2deg(np.asarray(largest.xi0) / float(rotor.kappa[0]))
         for name, column in (("peak_roll_amplitude", "roll_amplitude"), ("peak_lag_deg", "lag_deg")):
             if name in constraints:
                 sense, limit = constraints[name]
@@ -269,7 +269,7 @@ def grid_quantities(spec, stored, shape) -> dict[str, np.ndarray]:
     """Exact sizing quantities at every design point of a sweep (``sweep.SweepResult``; design
     axes first, Omega last)."""
     out = {}
-    kappa = float(spec.base_params.kappa)
+    kappa = float(spec.base_params.kappa[0])
     if "hb/theta_x0" in stored.fields:
         roll = np.nan_to_num(stored["hb/theta_x0"], nan=0.0)  # (design..., Omega, branch)
         lag = np.nan_to_num(np.rad2deg(stored["hb/xi0"] / kappa), nan=0.0)

@@ -265,7 +265,7 @@ def stiffness(params: RotorParams, options: ti.IntegrationOptions):
     if params.pitch:
         m = jnp.maximum(m, params.m_dz)
         eps = jnp.maximum(eps, params.eps3)
-    factor = 1.0 - params.eps1 * eps
+    factor = 1.0 - jnp.max(params.eps1, axis=-1) * eps
     z = options.dt * TWO_PI**2 * m / (options.sign_smoothing * jnp.where(factor > 0, factor, 1.0))
     return jnp.where(factor > 0, z, jnp.inf)
 
@@ -429,8 +429,8 @@ def _compiled(cfg: _Config, batched: bool):
 def _check(params, options, K, max_rounds, xtol):
     if not isinstance(params, RotorParams):
         raise TypeError(f"params: expected RotorParams, got {type(params).__name__}")
-    if jnp.ndim(params.nu0) != 0:
-        raise ValueError(f"params: expected one rotor (scalar coefficients), got nu0 of shape {jnp.shape(params.nu0)}; "
+    if jnp.ndim(params.P_x) != 0:
+        raise ValueError(f"params: expected one rotor (scalar coefficients), got P_x of shape {jnp.shape(params.P_x)}; "
                          f"give several operating points through Omega, or map batches of params with jax.vmap")
     if not isinstance(options, ti.IntegrationOptions):
         raise TypeError(f"options: expected IntegrationOptions, got {type(options).__name__}")

@@ -37,7 +37,7 @@ import jax.numpy as jnp
 from ..analyses.harmonic_balance import HBOptions, limit_cycles
 from ..linalg import eigvals
 from ..models.multiblade import coupled_state_matrix, lag_stiffness
-from ..parameters import PARAMETER_NAMES, RotorParams, require_cyclic_rotor
+from ..parameters import PARAMETER_NAMES, RotorParams, first_blade, require_cyclic_rotor
 from .disturbance import roll_disturbance_threshold
 
 #: Default p of the p-norm smooth maximum of amplitudes (see the module docstring).
@@ -123,7 +123,7 @@ def limit_cycle_amplitudes(params: RotorParams, Omega, **hb_options):
     roll = jnp.where(found, cycles.branches.theta_x0, 0.0)
     lag = jnp.where(found, cycles.branches.xi0, 0.0)
     # kappa is a scalar (unbatched params): xi = xi~ / kappa [rad].
-    return jnp.max(roll, axis=-1), jnp.rad2deg(jnp.max(lag, axis=-1) / params.kappa)
+    return jnp.max(roll, axis=-1), jnp.rad2deg(jnp.max(lag / params.kappa, axis=-1))
 
 
 def growth_rates(params: RotorParams, Omega) -> jax.Array:
@@ -142,10 +142,10 @@ def growth_rates(params: RotorParams, Omega) -> jax.Array:
         if params.N > 2:
             # Re of -n_b +/- sqrt(n_b^2 - k), k = nu0^2 w^2 + omega_lag^2: -n_b when underdamped,
             # else -n_b + sqrt(...).
-            disc = params.n_b**2 - lag_stiffness(params, w)
+            disc = first_blade(params.n_b) ** 2 - lag_stiffness(params, w)
             # Double where: sqrt'(0) = inf would turn a zero cotangent into NaN.
             root = jnp.where(disc > 0, jnp.sqrt(jnp.where(disc > 0, disc, 1.0)), 0.0)
-            rate = jnp.maximum(rate, -params.n_b + root)
+            rate = jnp.maximum(rate, -first_blade(params.n_b) + root)
         return rate
 
     return jax.vmap(one)(_float(Omega))

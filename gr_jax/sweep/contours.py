@@ -363,7 +363,7 @@ def hb_indicator(spec: SweepSpec, limit: str | None = None) -> Tracked:
         roll, xi0 = join(b.theta_x0, one.theta_x0), join(b.xi0, one.xi0)
         pitch = join(b.theta_z0, one.theta_z0) if params.pitch else roll
         exist = jnp.where(jnp.any(ok), 1.0, -1.0)
-        largest = [jnp.max(jnp.where(ok, a, 0.0)) for a in (jnp.degrees(xi0 / params.kappa), roll, pitch)]
+        largest = [jnp.max(jnp.where(ok, a, 0.0)) for a in (jnp.degrees(xi0 / params.kappa[..., 0]), roll, pitch)]
         ys = jnp.concatenate([b.y, one.y[None]])
         pick = jnp.argmax(jnp.where(ok, roll, -jnp.inf))
         y = jnp.where(jnp.any(ok), ys[pick], jnp.nan)
@@ -385,7 +385,7 @@ def _hb_node_values(spec: SweepSpec, fields: dict[str, np.ndarray], limit: str |
     n = np.asarray(fields["hb/n_branches"])
     if limit is None:
         return np.where(n > 0, 1.0, -1.0)
-    kappa = float(np.asarray(spec.base_params.kappa))
+    kappa = float(np.asarray(spec.base_params.kappa)[0])
     path = {"lag_deg": "hb/xi0", "roll": "hb/theta_x0", "pitch": "hb/theta_z0"}[limit]
     amp = np.asarray(fields[path], float)
     if limit == "lag_deg":
