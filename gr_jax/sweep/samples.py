@@ -414,7 +414,8 @@ def truncated_standard_normal_ppf(u, a: float, b: float) -> np.ndarray:
     u = np.asarray(u, dtype=float)
     if a > 0:
         q_a, q_b = special.ndtr(-a), special.ndtr(-b)
-        return -special.ndtri(q_a - u * (q_a - q_b))
+        # (1 - u) is exact for u >= 1/2, so the far end of the tail keeps its digits.
+        return -special.ndtri((1.0 - u) * q_a + u * q_b)
     p_a, p_b = special.ndtr(a), special.ndtr(b)
     return special.ndtri(p_a + u * (p_b - p_a))
 
