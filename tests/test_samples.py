@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from gr_jax.config_checks import ConfigError
+from gr_jax.config_checks import ConfigError, read_yaml_mapping
 from gr_jax.sweep.samples import (
     MAX_SAMPLE_COUNT,
     binomial_interval,
@@ -384,3 +384,23 @@ def test_sample_quantiles_ignore_nan_and_put_levels_last():
     assert np.all(np.isnan(sample_quantiles(np.empty((3, 0)), levels)))
     with pytest.raises(ValueError, match="levels"):
         sample_quantiles(values, [0.5, 1.5])
+
+
+def test_section_from_yaml_text():
+    # As a sweep file writes it: a blade's target needs no quotes in block style, and 1e-8 is a
+    # number (the loader reads YAML 1.2 floats), so a number where a mapping belongs is refused.
+    text = """
+samples:
+  n: 1e4
+  seed: 1
+  distributions:
+    P_x: {normal: {mean: 1.03, std: 0.05}}
+    sigma: {uniform: [0.3, 0.5], per_blade: true}
+    n_b[0]: {lognormal: {mean: 0.03, std: 0.01}}
+    n_x: {normal: {mean: 0.0315, std: 0.02}, lower: 0.01, upper: 0.1}
+    m_hx: {loguniform: [0.1, 1.0]}
+"""
+    spec = parse(read_yaml_mapping(text, "a sweep")["samples"])
+    assert spec == parse(EXAMPLE)
+    with pytest.raises(ConfigError, match=r"^samples.distributions.P_x.normal: must be a mapping"):
+        parse(read_yaml_mapping(text.replace("{mean: 1.03, std: 0.05}", "1e-8"), "a sweep")["samples"])
