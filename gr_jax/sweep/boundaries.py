@@ -36,6 +36,8 @@ _DESCRIPTIONS = {
 def _defined(spec: SweepSpec) -> bool:
     if "linear" not in spec.analyses or "Omega" not in spec.axis_names or len(spec.axes) > 2:
         return False
+    if spec.linear_method != "multiblade" or spec.samples is not None:
+        return False  # the bisection is of the multiblade growth rate, on the model's rotor
     return len(next(a for a in spec.axes if a.name == "Omega").values) >= 2
 
 

@@ -123,7 +123,10 @@ def compute_sweep(spec: SweepSpec, *, chunk_size: int | None = None, devices: in
             attrs[path] = dict(f.attrs)
             dims[path] = tuple(f.dims)
         group_attrs[stage.group] = dict(stage.attrs)
-    for group in whole_groups(spec):
+    from .sample_summary import sample_groups
+
+    for group in whole_groups(spec) + sample_groups(spec, out.get):
+        group_attrs[group.path] = dict(group.attrs) if group.attrs else group_attrs.get(group.path, {})
         for name, values in group.datasets.items():
             path = f"{group.path}/{name}"
             out[path] = np.asarray(values)

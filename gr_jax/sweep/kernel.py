@@ -43,8 +43,8 @@ from ..analyses.linear import linear_modes, linear_stability, mode_names
 from ..analyses.lyapunov import LyapunovOptions, largest_lyapunov
 from ..analyses.spectrum import FIG7_LINE_NAMES, response_lines
 from ..analyses.time_integration import simulate, simulate_history
-from ..parameters import PARAMETER_NAMES
-from ..results import INTEGRATION, LYAPUNOV
+from ..parameters import BLADE_COEFFICIENTS, PARAMETER_NAMES, blade_target, with_values
+from ..results import FLOQUET, INTEGRATION, LYAPUNOV
 from ..storage import ResultField, flag_attrs
 from . import regimes
 from .spec import (
@@ -58,6 +58,15 @@ from .spec import (
 )
 
 DEFAULT_MAX_BRANCHES = 4
+
+#: hb/status of a sweep whose blades may differ: harmonic balance ran, or does not apply.
+HB_APPLIES, HB_NOT_APPLICABLE = 0, 1
+HB_STATUS_FLAGS = ((HB_APPLIES, "ok"), (HB_NOT_APPLICABLE, "not_applicable"))
+#: What the file and the log say where harmonic balance does not apply.
+HB_NOT_APPLICABLE_MESSAGE = ("harmonic balance assumes identical blades (one lag amplitude for all, the multiblade "
+                             "reduction): it is not applicable where the blades differ; those points have "
+                             "hb/status = not_applicable and no limit cycles (linear stability by Floquet analysis "
+                             "and time integration cover them)")
 
 #: Environment variable: the persistent compilation cache folder ("off": none).
 CACHE_DIR_ENV = "GR_JAX_CACHE_DIR"
@@ -105,7 +114,17 @@ def result_fields(spec: SweepSpec) -> list[Field]:
     N = spec.structure["N"]
     pitch = spec.structure["fuselage"] == "roll_pitch"
     fields: list[Field] = []
-    if "linear" in spec.analyses:
+    if "linear" in spec.analyses and spec.linear_method == "floquet":
+        fields += [
+            Field("linear/growth_rate", "f8", (), "Hz",
+                  "largest Floquet growth rate log|mu| / (2 pi T) of the rotating-frame equations (amplitude ~ "
+                  "exp(2 pi g t))", np.nan),
+            Field("linear/stable", "u1", (), "1", "1 where every Floquet multiplier is inside the unit circle", 255),
+            Field("linear/critical_frequency", "f8", (), "Hz",
+                  "fixed-frame frequency of the least-stable Floquet mode's roll motion", np.nan),
+            Field("linear/status", "i1", (), "1", "outcome of the monodromy integration", -1, tuple(FLOQUET)),
+        ]
+    elif "linear" in spec.analyses:
         fields += [
             Field("linear/growth_rate", "f8", (), "Hz",
                   "largest real part of the multiblade eigenvalues (amplitude ~ exp(2 pi g t))", np.nan),
@@ -137,6 +156,10 @@ def result_fields(spec: SweepSpec) -> list[Field]:
         ]
         if pitch:
             fields.append(Field("hb/theta_z0", "f8", branch, "rad", "harmonic-balance pitch amplitude", np.nan))
+        if spec.dissimilar_blades:
+            fields.append(Field("hb/status", "i1", (), "1", "whether harmonic balance applies at the point: "
+                                "not_applicable where the blades differ (it assumes identical blades; the other hb "
+                                "results are then empty)", -1, HB_STATUS_FLAGS))
     if "ode" in spec.analyses:
         blade = (("blade", N),)
         fields += [
@@ -270,7 +293,7 @@ def _reduced_point_function(spec: SweepSpec) -> Callable:
     from ..analyses.worst_case import _worst, default_candidates, golden_steps, scan_speeds, worst_limit_cycle_point
 
     analyses = spec.analyses
-    param_axes = [a.name for a in spec.axes if a.name in PARAMETER_NAMES]
+    param_axes = [a.name for a in spec.axes if blade_target(a.name)[0] in PARAMETER_NAMES]
     speeds = scan_speeds(spec.reduced.values)
     steps = golden_steps(speeds, 1e-6)
     hb = dict(analyses.get("hb", {}))
@@ -279,7 +302,7 @@ def _reduced_point_function(spec: SweepSpec) -> Callable:
     physical = _physical_structure(spec)
 
     def point(base, values: dict[str, jax.Array]) -> dict[str, jax.Array]:
-        params = base.replace(**{name: values[name] for name in param_axes}) if param_axes else base
+        params = with_values(base, {name: values[name] for name in param_axes}) if param_axes else base
         out: dict[str, jax.Array] = {}
         worst = None
         if "linear" in analyses:
@@ -328,7 +351,7 @@ def _reduced_point_function(spec: SweepSpec) -> Callable:
             if params.pitch:
                 out["hb/theta_z0"] = cyc.theta_z0
                 out["hb/theta_z0_Omega"] = cyc.theta_z0_Omega
-            out["hb/lag_deg"] = jnp.degrees(cyc.xi0 / params.kappa)
+            out["hb/lag_deg"] = jnp.degrees(cyc.xi0 / params.kappa[0])
             out["hb/n_cycle_speeds"] = cyc.n_cycle_speeds.astype(jnp.int16)
             out["hb/cycle_Omega_min"] = cyc.cycle_Omega_min
             out["hb/cycle_Omega_max"] = cyc.cycle_Omega_max
@@ -444,10 +467,12 @@ def _damper_moment(params, blade_inertia: float, scaled_rate, blade: int | None 
 
     p = in_seconds(params)
     coefficients = [getattr(p, name) for name in ("sigma", "m_db", "m0", "d")]
+    n_b, kappa = p.n_b, params.kappa
     if blade is not None:
         coefficients = [c[blade] for c in coefficients]
+        n_b, kappa = n_b[blade], kappa[blade]
     law = blade_damper_moment(params.blade_damper, scaled_rate, *coefficients)
-    return blade_inertia * (2.0 * p.n_b * scaled_rate + law) / params.kappa
+    return blade_inertia * (2.0 * n_b * scaled_rate + law) / kappa
 
 
 def _physical_point(params, Omega, blade_inertia: float, form: str, linear, modes, hb_result, ode_result) -> dict:
@@ -465,14 +490,14 @@ def _physical_point(params, Omega, blade_inertia: float, form: str, linear, mode
         out["physical/linear/frequency"] = two_pi * modes.frequency
     if hb_result is not None:
         b = hb_result.branches
-        out["physical/hb/lag_amplitude"] = jnp.degrees(b.xi0 / params.kappa)
+        out["physical/hb/lag_amplitude"] = jnp.degrees(b.xi0 / params.kappa[0])
         out[f"physical/hb/{names[0]}"] = fuselage(b.theta_x0)
         if params.pitch:
             out[f"physical/hb/{names[1]}"] = fuselage(b.theta_z0)
         out["physical/hb/lam"] = b.lam
         out["physical/hb/lam_rad_s"] = two_pi * b.lam
         scaled_rate = b.xi0 * two_pi * (Omega - b.lam)
-        out["physical/hb/lag_rate_amplitude"] = scaled_rate / params.kappa
+        out["physical/hb/lag_rate_amplitude"] = scaled_rate / params.kappa[0]
         out["physical/hb/damper_moment"] = _damper_moment(params, blade_inertia, scaled_rate, blade=0)
     if ode_result is not None:
         out["physical/ode/lag_amplitude"] = ode_result.lag_amplitude_deg
@@ -488,8 +513,13 @@ def _physical_point(params, Omega, blade_inertia: float, form: str, linear, mode
 def result_group_attrs(spec: SweepSpec) -> dict[str, dict]:
     """The attributes of the grid's result groups: /ode and /lyapunov say which friction model
     their time integration used (``spec.friction_attributes``: friction, with stick_band or
-    sign_smoothing [rad/s])."""
+    sign_smoothing [rad/s]); /linear of a rotor whose blades may differ says it is Floquet analysis
+    (method, and why), /hb where harmonic balance does not apply."""
     attrs = {}
+    if "linear" in spec.analyses and spec.linear_method == "floquet":
+        attrs["linear"] = {"method": "floquet", "method_reason": spec.floquet_reason}
+    if "hb" in spec.analyses and spec.dissimilar_blades:
+        attrs["hb"] = {"not_applicable": HB_NOT_APPLICABLE_MESSAGE}
     if "ode" in spec.analyses:
         attrs["ode"] = ode_friction(spec)
     if "lyapunov" in spec.analyses:
@@ -627,6 +657,9 @@ def kernel_key(spec: SweepSpec) -> str:
         key.append(list(_physical_structure(spec)))
     if spec.reduced is not None:  # the scan speeds are constants of a reduced kernel
         key.append([spec.reduced.name, np.asarray(spec.reduced.values, dtype=float).tolist()])
+    if spec.samples is not None:  # the draws are an argument; which parameters they set is structure
+        key.append([[d.target, d.per_blade] for d in spec.samples.distributions])
+    key.append(spec.linear_method)
     return json.dumps(key, sort_keys=True, default=str)
 
 
@@ -642,7 +675,16 @@ def make_chunk_kernel(spec: SweepSpec, devices: Sequence[jax.Device] | None = No
     if key not in _KERNELS:
         point = _reduced_point_function(spec) if spec.reduced is not None else _point_function(spec)
         _KERNELS[key] = _Compiled(point)
-    return ChunkKernel(_KERNELS[key], spec.base_params, sweep_devices() if devices is None else devices)
+    return ChunkKernel(_KERNELS[key], kernel_argument(spec), sweep_devices() if devices is None else devices)
+
+
+def kernel_argument(spec: SweepSpec):
+    """What a sweep's kernel is bound to: its base parameters, and for a Monte Carlo sweep also the
+    drawn values of every sample ({target: (n,) or (n, N)}), which each point indexes by its
+    sample coordinate (``point_rotor``)."""
+    if spec.samples is None:
+        return spec.base_params
+    return spec.base_params, {target: jnp.asarray(values) for target, values in spec.drawn_samples().items()}
 
 
 def _hb_options(spec: SweepSpec, hb: dict) -> HBOptions:
@@ -657,7 +699,12 @@ def _hb_options(spec: SweepSpec, hb: dict) -> HBOptions:
 def _point_function(spec: SweepSpec) -> Callable:
     """point(base parameters, {axis name: value}) -> {dataset path: value}: every analysis of one point."""
     analyses = spec.analyses
-    param_axes = [a.name for a in spec.axes if a.name in PARAMETER_NAMES]
+    param_axes = [a.name for a in spec.axes if blade_target(a.name)[0] in PARAMETER_NAMES]
+    sampled = spec.samples is not None
+    floquet = spec.linear_method == "floquet"
+    if floquet:
+        from ..analyses.floquet import floquet_stability
+    check_blades = spec.dissimilar_blades
     ode = analyses.get("ode")
     options = integration_options(ode, gear_friction(spec.base_params, spec.axes)) if ode is not None else None
     hb = dict(analyses.get("hb", {}))
@@ -668,12 +715,18 @@ def _point_function(spec: SweepSpec) -> Callable:
     times = history_times(spec) if ode is not None and "history" in ode else None
     physical = _physical_structure(spec)
 
-    def point(base, values: dict[str, jax.Array]) -> dict[str, jax.Array]:
-        params = base.replace(**{name: values[name] for name in param_axes}) if param_axes else base
+    def point(bound, values: dict[str, jax.Array]) -> dict[str, jax.Array]:
+        params = point_rotor(bound, values, param_axes, sampled)
         Omega = values["Omega"]
         out: dict[str, jax.Array] = {}
         linear = modes = hb_result = ode_result = None
-        if "linear" in analyses:
+        if "linear" in analyses and floquet:
+            linear = floquet_stability(params, Omega)
+            out["linear/growth_rate"] = linear.growth_rate
+            out["linear/stable"] = linear.stable.astype(jnp.uint8)
+            out["linear/critical_frequency"] = linear.critical_frequency
+            out["linear/status"] = linear.status.astype(jnp.int8)
+        elif "linear" in analyses:
             linear = linear_stability(params, Omega)
             out["linear/growth_rate"] = linear.growth_rate
             out["linear/stable"] = linear.stable.astype(jnp.uint8)
@@ -683,16 +736,20 @@ def _point_function(spec: SweepSpec) -> Callable:
             out["linear/frequency"] = modes.frequency
             out["linear/damping_ratio"] = 100.0 * modes.damping_ratio
             out["linear/uncoupled_frequency"] = modes.uncoupled_frequency
+        identical = identical_blades(params) if check_blades else True
         if "hb" in analyses:
             hb_result = limit_cycles(params, Omega, options=hb_options)
             b = hb_result.branches
-            out["hb/theta_x0"] = b.theta_x0
-            out["hb/xi0"] = b.xi0
-            out["hb/lam"] = b.lam
-            out["hb/converged"] = b.converged.astype(jnp.uint8)
-            out["hb/n_branches"] = hb_result.n_branches.astype(jnp.int16)
+            empty = lambda x, fill=jnp.nan: x if not check_blades else jnp.where(identical, x, fill)  # noqa: E731
+            out["hb/theta_x0"] = empty(b.theta_x0)
+            out["hb/xi0"] = empty(b.xi0)
+            out["hb/lam"] = empty(b.lam)
+            out["hb/converged"] = empty(b.converged.astype(jnp.uint8), 255)
+            out["hb/n_branches"] = empty(hb_result.n_branches.astype(jnp.int16), -1)
             if params.pitch:
-                out["hb/theta_z0"] = b.theta_z0
+                out["hb/theta_z0"] = empty(b.theta_z0)
+            if check_blades:
+                out["hb/status"] = jnp.where(identical, HB_APPLIES, HB_NOT_APPLICABLE).astype(jnp.int8)
         if ode is not None:
             theta_x0 = values.get("theta_x0", ode.get("theta_x0", 0.1))
             theta_z0 = values.get("theta_z0", ode.get("theta_z0", 0.0))
@@ -728,10 +785,37 @@ def _point_function(spec: SweepSpec) -> Callable:
             out["lyapunov/status"] = result.status.astype(jnp.int8)
         if physical is not None:
             out.update(_physical_point(params, Omega, *physical, linear, modes, hb_result, ode_result))
-        out["map/regime"] = regimes.classify(linear, hb_result, ode_result).astype(jnp.int8)
+            if check_blades and hb_result is not None:
+                for path in [p for p in out if p.startswith("physical/hb/")]:
+                    out[path] = jnp.where(identical, out[path], jnp.nan)
+        regime = regimes.classify(linear, hb_result, ode_result)
+        if check_blades and hb_result is not None:  # where it does not apply, the map is that of the others
+            regime = jnp.where(identical, regime, regimes.classify(linear, None, ode_result))
+        out["map/regime"] = regime.astype(jnp.int8)
         return out
 
     return point
+
+
+def identical_blades(params):
+    """Whether every blade coefficient of one (traced) rotor is equal on all its blades."""
+    same = jnp.asarray(True)
+    for name in BLADE_COEFFICIENTS:
+        leaf = getattr(params, name)
+        same = same & jnp.all(leaf == leaf[..., :1])
+    return same
+
+
+def point_rotor(bound, values: dict, param_axes: Sequence[str], sampled: bool):
+    """The rotor of one grid point: the base parameters with the point's axis values, and for a
+    Monte Carlo sweep the drawn values of its sample (``bound`` is then (base, {target: drawn
+    values}), the draws indexed by the point's ``sample`` coordinate)."""
+    base, table = bound if sampled else (bound, None)
+    named = {name: values[name] for name in param_axes}
+    if table is not None:
+        index = values["sample"].astype(jnp.int32)
+        named.update({target: drawn[index] for target, drawn in table.items()})
+    return with_values(base, named) if named else base
 
 
 def history_times(spec: SweepSpec) -> np.ndarray:

@@ -263,7 +263,8 @@ def _closing(chunks):
 def post_process(spec: SweepSpec, sweep_file: SweepFile, *, client=None, chunk_size: int | None = None) -> dict[str, str]:
     """Run every stage after the grid (``stages.sweep_stages``: boundary, thresholds, branches),
     each chunk by chunk into the file (``run_stage``), then write the groups written whole
-    (``groups.whole_groups``: the history times; the map's boundaries, ``write_map_boundaries``) and record that all is there
+    (``groups.whole_groups``: the history times; a Monte Carlo sweep's draws and summaries,
+    ``sample_summary.sample_groups``; the map's boundaries, ``write_map_boundaries``) and record that all is there
     (``SweepFile.mark_post_processed``). A run killed before that leaves a file that says
     "post-processing pending", whose next run computes only the stage chunks not written.
     Returns the failed stage chunks on a cluster, {"<stage> chunk <i>": reason}; then nothing
@@ -273,7 +274,9 @@ def post_process(spec: SweepSpec, sweep_file: SweepFile, *, client=None, chunk_s
         failures.update(run_stage(spec, stage, sweep_file, client=client, chunk_size=chunk_size))
     if failures:
         return failures
-    for group in whole_groups(spec):
+    from .sample_summary import sample_groups
+
+    for group in whole_groups(spec) + sample_groups(spec, sweep_file.read_values):
         sweep_file.write_group(group.path, group.datasets, dataset_attrs=group.dataset_attrs, dims=group.dims,
                                attrs=group.attrs)
     if spec.boundaries:

@@ -42,15 +42,18 @@ from ..parameters import (
     DAMPER_COEFFICIENTS,
     FUSELAGES,
     GEOMETRIES,
+    NONNEGATIVE,
     PARAMETER_NAMES,
+    POSITIVE,
     RotorParams,
+    blade_target,
     first_violation,
     offending_values,
     require_equal_blades,
     tang_dowell_1986,
 )
 from ..plot_kinds import MAX_PANELS, PLOT_KINDS
-from ..units import UNITS
+from ..units import UNITS, units_of
 
 PRESETS = {"tang_dowell_1986": tang_dowell_1986}
 #: Initial conditions that a grid axis (or analyses.ode) may set [rad].
@@ -59,7 +62,8 @@ INITIAL_CONDITIONS = ("theta_x0", "theta_z0")
 GRID_NAMES = ("Omega",) + PARAMETER_NAMES + INITIAL_CONDITIONS
 ANALYSES = ("linear", "hb", "ode", "lyapunov", "threshold", "branches", "required")
 
-_TOP_KEYS = ("model", "grid", "analyses", "reduce", "limits", "boundaries", "output", "plots", "run", "title")
+_TOP_KEYS = ("model", "grid", "samples", "analyses", "reduce", "limits", "boundaries", "output", "plots", "run",
+             "title")
 _MODEL_KEYS = ("preset", "blade_damper", "fuselage", "geometry", "N", "params", "physical")
 _AXIS_KEYS = ("start", "stop", "num", "spacing")
 #: analyses.linear: ``modes`` adds every mode's frequency and damping ratio (``linear_modes``,
@@ -111,7 +115,7 @@ class Axis:
 
     @property
     def units(self) -> str:
-        return UNITS.get(self.name, "1")
+        return units_of(self.name)
 
     def __eq__(self, other) -> bool:
         """Axes are equal when their names, spacings and values (exactly) are."""
@@ -156,6 +160,9 @@ class SweepSpec:
     reduced: Axis | None = None
     limits: dict[str, float] = field(default_factory=dict)        # ``limits``: {name: limit} (LIMIT_NAMES)
     boundaries: dict[str, Any] = field(default_factory=dict)      # ``boundaries``: axes, kinds, threshold_levels
+    # ``samples``: the Monte Carlo draws (``sweep.samples.SamplesSpec``), the grid's last axis
+    # ``sample`` their index; None for a sweep without.
+    samples: Any = None
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -168,6 +175,56 @@ class SweepSpec:
     @property
     def axis_names(self) -> tuple[str, ...]:
         return tuple(a.name for a in self.axes)
+
+    @property
+    def dissimilar_blades(self) -> bool:
+        """Whether the blades may differ somewhere on the grid: per-blade model values that
+        differ, a grid axis on one blade's coefficient, or Monte Carlo draws per blade."""
+        return bool(self._dissimilar_reason())
+
+    def _dissimilar_reason(self) -> str:
+        base = self.base_params
+        if base is not None and not base.identical_blades:
+            differ = [n for n in BLADE_COEFFICIENTS
+                      if not np.all(np.asarray(getattr(base, n)) == np.asarray(getattr(base, n))[..., :1])]
+            return f"the model's blades differ ({', '.join(differ)} per blade)"
+        on_blade = [a.name for a in self.axes if blade_target(a.name)[1] is not None]
+        if on_blade:
+            return f"the grid axis {on_blade[0]} sets one blade's coefficient"
+        if self.samples is not None:
+            drawn = [d.target for d in self.samples.distributions if d.blade is not None or d.per_blade]
+            if drawn:
+                return f"samples.distributions.{drawn[0]} draws per blade"
+        return ""
+
+    @property
+    def floquet_reason(self) -> str:
+        """Why the linear stability of this sweep is a Floquet analysis ("" when the multiblade
+        equations apply: identical blades, N >= 3)."""
+        reason = self._dissimilar_reason()
+        if reason:
+            return reason + ": the multiblade equations assume identical blades"
+        if self.base_params is not None and self.base_params.N < 3:
+            return f"N={self.base_params.N}: the multiblade equations need N >= 3"
+        return ""
+
+    @property
+    def linear_method(self) -> str:
+        """``multiblade`` (Coleman equations, identical blades, N >= 3) or ``floquet``."""
+        return "floquet" if self.floquet_reason else "multiblade"
+
+    def drawn_samples(self) -> dict[str, np.ndarray]:
+        """The Monte Carlo draws of every target ({target: (n,) or (n, N)}; {} without samples):
+        a pure function of the samples section, drawn once per spec."""
+        if self.samples is None:
+            return {}
+        cached = self.__dict__.get("_drawn")
+        if cached is None:
+            from .samples import draw_samples
+
+            cached = draw_samples(self.samples, self.structure["N"])
+            object.__setattr__(self, "_drawn", cached)
+        return cached
 
     def content_hash(self) -> str:
         """Hash of everything that defines the datasets (not output path, plots or title)."""
@@ -183,6 +240,10 @@ class SweepSpec:
         for key in ("limits", "boundaries"):
             if getattr(self, key):
                 blob[key] = jsonable(getattr(self, key))
+        if self.samples is not None:
+            from .samples import describe
+
+            blob["samples"] = jsonable(describe(self.samples))
         return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()
 
 
@@ -377,6 +438,9 @@ def _grid_section(raw, base: RotorParams, physical: dict | None = None,
         path = f"grid.{name}"
         if name == "N":  # a contract name, but not an axis: checked first so it is not 'unknown'
             raise ConfigError(path, "the number of blades is structure, not a value: run one sweep per N (model.N)")
+        if blade_target(str(name))[1] is not None:
+            axes.append(_blade_axis(str(name), value, path, base, grid))
+            continue
         if name not in GRID_NAMES and (axis := _physical_axis(name, value, path, base, physical, physical_axes)):
             if any(a.name == axis.name for a in axes) or axis.name in grid:
                 raise ConfigError(path, f"moves {axis.name}, which grid.{axis.name} sweeps too: give one")
@@ -395,6 +459,23 @@ def _grid_section(raw, base: RotorParams, physical: dict | None = None,
         axes.append(axis)
     _check_grid_points(base, tuple(axes), grid)
     return tuple(axes)
+
+
+def _blade_axis(name: str, value, path: str, base: RotorParams, grid: dict) -> Axis:
+    """A grid axis on one blade's coefficient, ``n_b[0]``: that blade's values, the other blades
+    keeping theirs (the model's)."""
+    parameter, blade = blade_target(name)
+    if parameter not in BLADE_COEFFICIENTS:
+        hint = f"; an axis on one blade is one of {', '.join(b + '[k]' for b in BLADE_COEFFICIENTS)}"
+        raise ConfigError(path, f"{parameter} is not a blade coefficient (one value per blade){hint}")
+    if blade >= base.N:
+        raise ConfigError(path, f"no blade {blade}: the rotor has N={base.N} blades, numbered 0 to {base.N - 1}")
+    if not base.uses(parameter):
+        raise ConfigError(path, unused_message(base, parameter))
+    if parameter in grid:
+        raise ConfigError(path, f"grid.{parameter} sets every blade's {parameter}, and this axis blade {blade}'s: "
+                          "give one")
+    return parse_axis(name, value, path)
 
 
 def _physical_axis(name: str, value, path: str, base: RotorParams, physical: dict | None,
@@ -438,27 +519,36 @@ def _check_grid_points(base: RotorParams, axes: tuple[Axis, ...], grid: dict) ->
     operations as the combinations of the axes it reads (one million for a 1000 x 1000 grid).
     """
     n = len(axes)
-    param_axes = {k: a for k, a in enumerate(axes) if a.name in PARAMETER_NAMES}
+    param_axes = {k: a for k, a in enumerate(axes) if blade_target(a.name)[0] in PARAMETER_NAMES}
     if not param_axes:
         return
     # Shape (axis 0, ..., axis n-1, blade): scalars and axes have one blade column, which stands
-    # for every blade (an axis sets all blades alike); per-blade model.params keep N columns.
+    # for every blade (an axis sets all blades alike); per-blade model.params keep N columns, and
+    # an axis on one blade ("n_b[0]") replaces that blade's column along its dimension.
     values = {name: np.asarray(getattr(base, name), dtype=float).reshape((1,) * n + (-1,)) for name in PARAMETER_NAMES}
     for k, axis in param_axes.items():
         shape = [1] * (n + 1)
         shape[k] = axis.values.size
-        values[axis.name] = axis.values.reshape(shape)
+        name, blade = blade_target(axis.name)
+        if blade is None:
+            values[name] = axis.values.reshape(shape)
+            continue
+        current = values[name]
+        full = np.broadcast_shapes(current.shape, tuple(shape[:-1]) + (base.N,))
+        column = np.broadcast_to(current, full).copy()
+        column[..., blade] = np.broadcast_to(axis.values.reshape(shape[:-1]), full[:-1])
+        values[name] = column
     violation = first_violation(values, N=base.N, blade_damper=base.blade_damper, fuselage=base.fuselage)
     if violation is None:
         return
     index, at = offending_values(violation, values)
-    involved = [k for k, a in param_axes.items() if a.name in violation.names]
+    involved = [k for k, a in param_axes.items() if blade_target(a.name)[0] in violation.names]
 
     def where(k: int) -> str:
         return value_path(f"grid.{axes[k].name}", grid[axes[k].name], index[k], axes[k].values.size)
 
     def shown(name: str) -> str:
-        k = next((k for k in involved if axes[k].name == name), None)
+        k = next((k for k in involved if blade_target(axes[k].name)[0] == name), None)
         return f"{name}={at[name]!r} ({where(k) if k is not None else 'model'})"
 
     label = "" if violation.names == (violation.label,) else f"{violation.label} "
@@ -483,7 +573,7 @@ def _analyses_section(raw, base: RotorParams, axes: tuple[Axis, ...]) -> dict[st
         settings = mapping(settings, path)
         if name in IDENTICAL_BLADE_ANALYSES:
             _require_identical_blades(base, path)
-        if name in ("linear", "hb", "required") and base.N < 3:
+        if name in ("hb", "required") and base.N < 3:
             raise ConfigError("model.N", f"analyses.{name} needs N >= 3 blades (multiblade coordinates), got {base.N}")
         if name == "linear":
             check_keys(settings, _LINEAR_KEYS, path)
@@ -576,10 +666,12 @@ def _round_down(x: float) -> float:
     return round(math.floor(x / scale) * scale, 12)
 
 
-#: Analyses that treat the blades as identical: harmonic balance solves for one lag amplitude of
-#: all blades, the threshold and the branches are harmonic-balance solutions. (The linear
-#: analysis is not among them: its linearisation drops every per-blade coefficient.)
-IDENTICAL_BLADE_ANALYSES = ("hb", "threshold", "branches")
+#: Analyses that need identical blades everywhere: the threshold and the branches are
+#: harmonic-balance solutions along a line of the grid, the required value and the worst case
+#: over Omega search the multiblade growth rate. (Harmonic balance itself runs where the blades
+#: are identical and reports the other points as not applicable; linear stability of
+#: dissimilar blades is a Floquet analysis.)
+IDENTICAL_BLADE_ANALYSES = ("threshold", "branches", "required")
 
 
 def _require_identical_blades(base: RotorParams, path: str) -> None:
@@ -588,7 +680,7 @@ def _require_identical_blades(base: RotorParams, path: str) -> None:
     except ValueError as err:
         name, _, message = str(err).partition(": ")
         raise ConfigError(f"model.params.{name}", f"{message}; give one value for all blades, or drop {path} "
-                          "(analyses ode and lyapunov take per-blade values)") from None
+                          "(analyses linear, hb, ode and lyapunov take per-blade values)") from None
 
 
 def _disturbances(settings: dict, path: str, base: RotorParams, grid_names: set) -> dict:
@@ -1022,6 +1114,9 @@ def _validate(raw: dict, text: str, *, output_required: bool) -> SweepSpec:
     if "Omega" not in {a.name for a in axes}:
         raise ConfigError("grid.Omega", "missing: every sweep needs rotor speeds (a list, one value, or {start, stop, num})")
     analyses = _analyses_section(raw["analyses"], base, axes)
+    samples = None
+    if "samples" in raw:
+        samples, axes = _samples_section(raw["samples"], base, axes, analyses, raw, physical)
     limits = _limits_section(raw["limits"], base, analyses) if "limits" in raw else {}
     if "required" in analyses:
         analyses["required"] = _required_section(analyses["required"], "analyses.required", base, axes, limits)
@@ -1051,10 +1146,108 @@ def _validate(raw: dict, text: str, *, output_required: bool) -> SweepSpec:
     title = raw.get("title", "")
     if not isinstance(title, str):
         raise ConfigError("title", f"must be a string, got {show(title)}")
-    return SweepSpec(structure=structure, preset=preset, overrides=overrides, axes=axes, analyses=analyses,
-                     output=output, plots=plots, chunk_size=chunk_size, chunk_size_given="chunk_size" in run, max_file_size=max_file_size, text=text,
-                     title=title, base_params=base, physical=physical, physical_axes=physical_axes,
-                     reduced=reduced, limits=limits, boundaries=boundaries)
+    spec = SweepSpec(structure=structure, preset=preset, overrides=overrides, axes=axes, analyses=analyses,
+                     output=output, plots=plots, chunk_size=chunk_size, chunk_size_given="chunk_size" in run,
+                     max_file_size=max_file_size, text=text, title=title, base_params=base, physical=physical,
+                     physical_axes=physical_axes, reduced=reduced, limits=limits, boundaries=boundaries,
+                     samples=samples)
+    _check_dissimilar_blades(spec)
+    return spec
+
+
+def _check_dissimilar_blades(spec: SweepSpec) -> None:
+    """What a sweep whose blades may differ cannot do: the analyses built on the multiblade
+    equations or on one lag amplitude of all blades (``IDENTICAL_BLADE_ANALYSES``, the
+    multiblade modes, the worst case over Omega, the linear boundaries)."""
+    reason = spec._dissimilar_reason()
+    if not reason:
+        return
+    if spec.analyses.get("linear", {}).get("modes"):
+        raise ConfigError("analyses.linear.modes", f"the multiblade modes need identical blades, but {reason}; "
+                          "drop modes (the Floquet analysis gives the growth rate and the critical frequency)")
+    for name in IDENTICAL_BLADE_ANALYSES:
+        if name in spec.analyses:
+            raise ConfigError(f"analyses.{name}", f"needs identical blades everywhere, but {reason}; drop it or "
+                              "make the blades equal")
+    if spec.reduced is not None:
+        raise ConfigError("reduce", f"the worst case over Omega searches the multiblade growth rate, which needs "
+                          f"identical blades, but {reason}")
+    if spec.boundaries:
+        raise ConfigError("boundaries", f"the boundaries are traced on the multiblade and harmonic-balance results, "
+                          f"which need identical blades, but {reason}")
+
+
+#: The axis of a Monte Carlo sweep's samples: the grid's last axis, the sample index.
+SAMPLE_AXIS = "sample"
+#: Analyses and sections a Monte Carlo sweep cannot have (each is a search over the grid's
+#: axes, not a per-sample result).
+_NOT_WITH_SAMPLES = ("threshold", "branches", "required")
+
+
+def _samples_section(raw, base: RotorParams, axes: tuple[Axis, ...], analyses: dict, top: dict,
+                     physical: dict) -> tuple[Any, tuple[Axis, ...]]:
+    """The ``samples`` section (``sweep.samples``): its draws checked against the model, and the
+    grid with the sample axis appended."""
+    from .samples import samples_section
+
+    for key in ("reduce", "boundaries"):
+        if key in top:
+            raise ConfigError("samples", f"cannot be combined with {key} (a Monte Carlo sweep summarises each "
+                              "grid point over its samples)")
+    for name in _NOT_WITH_SAMPLES:
+        if name in analyses:
+            raise ConfigError("samples", f"cannot be combined with analyses.{name}; run it in a sweep of its own")
+    if physical:
+        raise ConfigError("samples", "draws model parameters: give the model in model.params (a preset) to sample "
+                          "its coefficients")
+    parameters = [name for name in PARAMETER_NAMES if base.uses(name)]
+    samples = samples_section(raw, N=base.N, parameters=parameters,
+                              blade_parameters=[n for n in BLADE_COEFFICIENTS if base.uses(n)],
+                              nonnegative=NONNEGATIVE, positive=POSITIVE, path="samples")
+    names = {a.name for a in axes}
+    for d in samples.distributions:
+        path = f"samples.distributions.{d.target}"
+        clash = [a for a in names if blade_target(a)[0] == d.parameter and
+                 (d.blade is None or blade_target(a)[1] in (None, d.blade))]
+        if clash:
+            raise ConfigError(path, f"grid.{clash[0]} sweeps it too: a parameter is drawn or on the grid, not both")
+    from .samples import draw_samples
+
+    _check_draws(base, samples, draw_samples(samples, base.N))
+    return samples, tuple(axes) + (Axis(SAMPLE_AXIS, np.arange(samples.n, dtype=float), "list"),)
+
+
+def _check_draws(base: RotorParams, samples, drawn: dict[str, np.ndarray]) -> None:
+    """Every sample is a valid rotor with the model's other values (``parameters.first_violation``
+    on the draws), else an error naming the distribution and how many draws break the rule."""
+    n = samples.n
+    values = {name: np.broadcast_to(np.asarray(getattr(base, name), dtype=float).reshape(1, -1),
+                                    (n, np.asarray(getattr(base, name)).reshape(-1).size)).copy()
+              for name in PARAMETER_NAMES}
+    source = {}
+    for d in samples.distributions:
+        draws = drawn[d.target]
+        column = values[d.parameter]
+        if d.parameter in BLADE_COEFFICIENTS and column.shape[1] == 1:
+            column = np.repeat(column, base.N, axis=1)
+        if d.blade is not None:
+            column[:, d.blade] = draws
+        elif d.per_blade:
+            column = draws.reshape(n, base.N).copy()
+        else:
+            column = np.broadcast_to(draws.reshape(n, 1), column.shape).copy()
+        values[d.parameter] = column
+        source[d.parameter] = d.target
+    violation = first_violation(values, N=base.N, blade_damper=base.blade_damper, fuselage=base.fuselage)
+    if violation is None:
+        return
+    drawn_names = [name for name in violation.names if name in source]
+    index, at = offending_values(violation, values)
+    bad = int(np.count_nonzero(np.any(violation.mask.reshape(n, -1), axis=-1)))
+    got = ", ".join(f"{k}={v!r}" for k, v in at.items())
+    where = f"samples.distributions.{source[drawn_names[0]]}" if drawn_names else "samples"
+    raise ConfigError(where, f"{bad} of {n} draws break '{violation.label}: {violation.reason.format(got=got)}' "
+                      f"(first: sample {index[0]}); narrow or truncate the distribution (lower / upper)")
 
 
 _PLOT_OPTION_KEYS = ("kind", "x", "y", "curves", "panels", "select", "units")
