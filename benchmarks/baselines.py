@@ -66,8 +66,8 @@ def roll_rhs(params, Omega):
     """Plain-Python dy/dt [1/s] of the N = 3 roll model with hydraulic blade and gear dampers."""
     p = in_seconds(params)
     Om = TWO_PI * Omega
-    nu0, n_b, n_x, P_x = (float(p.nu0), float(p.n_b), float(p.n_x), float(p.P_x))
-    e1, e2 = float(p.eps1), float(p.eps2)
+    nu0, n_b, n_x, P_x = (float(p.nu0[0]), float(p.n_b[0]), float(p.n_x), float(p.P_x))
+    e1, e2 = float(p.eps1[0]), float(p.eps2)
     sig, mhx = float(np.ravel(p.sigma)[0]), float(p.m_hx)
     c = 2.0 * e2 / 3.0
     offsets = [(math.cos(2 * math.pi * k / 3), math.sin(2 * math.pi * k / 3)) for k in range(3)]

@@ -332,7 +332,8 @@ def first_violation(values, *, N: int, blade_damper: str, fuselage: str) -> Viol
                                  f"(sum {a}_k + |sum {a}_k exp(4 pi i k / N)|) {b} / N (the mass matrix is singular "
                                  "otherwise), got {got}", bad)
             continue
-        if (bad := e1 * values[b] >= limit).any():
+        other = values[b][..., None] if values[b].ndim < e1.ndim else values[b]  # a rotor value beside blade ones
+        if (bad := e1 * other >= limit).any():
             return Violation(f"{a}*{b}", (a, b), f"must be < {limit:g} (the mass matrix is singular otherwise{why}), "
                              "got {got}", bad)
     for name in DAMPER_LAW_COEFFICIENTS:
@@ -351,7 +352,11 @@ def offending_values(violation: Violation, values) -> tuple[tuple[int, ...], dic
     parameter it reads there."""
     mask = violation.mask
     index = np.unravel_index(int(np.argmax(mask)), mask.shape) if mask.ndim else ()
-    at = {name: float(np.broadcast_to(np.asarray(values[name]), mask.shape)[index]) for name in violation.names}
+    def aligned(value):  # a rotor value (batch shape) beside a per-blade mask (batch + (N,))
+        value = np.asarray(value)
+        return value.reshape(value.shape + (1,) * (mask.ndim - value.ndim)) if 0 < value.ndim < mask.ndim else value
+
+    at = {name: float(np.broadcast_to(aligned(values[name]), mask.shape)[index]) for name in violation.names}
     return tuple(int(i) for i in index), at
 
 

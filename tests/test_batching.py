@@ -67,8 +67,8 @@ def _assert_tree_close(batched, singles, rtol, atol=0.0):
 
 def test_batch_rotor_broadcasts_values_to_every_leaf(base):
     batch = g.batch_rotor(base, n_b=jnp.array([[0.02], [0.03]]), sigma=jnp.array([0.2, 0.4, 0.6]))
-    assert batch.n_b.shape == (2, 3) and batch.nu0.shape == (2, 3)
-    assert batch.sigma.shape == (2, 3, base.N)
+    assert batch.n_b.shape == (2, 3, base.N) and batch.nu0.shape == (2, 3, base.N)  # per blade
+    assert batch.P_x.shape == (2, 3) and batch.sigma.shape == (2, 3, base.N)
     np.testing.assert_array_equal(batch.sigma[1, 2], [0.6] * base.N)  # a blade coefficient on every blade
     assert batching.batch_shape(batch) == (2, 3)
 
@@ -96,7 +96,7 @@ def test_map_batch_runs_the_point_function_directly_without_a_batch(base):
         seen.append(jnp.shape(w))
         return w * p.n_b
 
-    assert float(batching.map_batch(point, base, jnp.asarray(2.0))) == pytest.approx(2.0 * float(base.n_b))
+    assert float(batching.map_batch(point, base, jnp.asarray(2.0))) == pytest.approx(2.0 * float(base.n_b[0]))
     assert seen == [()]
 
 

@@ -311,7 +311,7 @@ def test_the_limit_lines_are_where_the_largest_cycle_reaches_the_limit(tmp_path)
     lines = C.read_boundaries(result.fields, result.group_attrs)
     assert {"limits/roll", "limits/lag_deg"} <= set(lines)
     assert lines["limits/roll"].attrs["limit"] == 1.5 and lines["limits/lag_deg"].attrs["limit_units"] == "deg"
-    kappa = float(spec.base_params.kappa)
+    kappa = float(spec.base_params.kappa[0])
     checked = 0
     for name, measure in (("roll", lambda b: b.theta_x0), ("lag_deg", lambda b: np.degrees(b.xi0 / kappa))):
         limit = spec.limits[name]

@@ -70,8 +70,8 @@ def test_preset_values_and_assumptions():
     params = tang_dowell_1986()
     assert params.N == 3 and params.fuselage == "roll" and params.geometry == "linear"
     for name, value in dict(n_b=0.03067, n_x=0.0315, P_x=1.03, m_hx=0.5, m_dx=0.0, eps1=0.244, eps2=1.0).items():
-        assert float(getattr(params, name)) == value
-    assert float(params.nu0) == 0.4213 and "nu0" in TANG_DOWELL_1986_ASSUMED
+        assert np.all(np.asarray(getattr(params, name)) == value)  # per-blade ones on every blade
+    assert float(params.nu0[0]) == 0.4213 and "nu0" in TANG_DOWELL_1986_ASSUMED
     assert "kappa" in TANG_DOWELL_1986_ASSUMED
     # nu0 is assumed so that the Coleman critical speed P_x / (1 - nu0) is the paper's 1.78 Hz.
     assert abs(1.03 / (1.0 - 0.4213) - 1.78) < 1e-3
@@ -117,7 +117,7 @@ def test_seconds_conversion():
     s = in_seconds(params)
     w = 2 * math.pi
     assert float(s.P_x) == pytest.approx(1.03 * w)
-    assert float(s.n_b) == pytest.approx(0.03067 * w)
+    assert float(s.n_b[0]) == pytest.approx(0.03067 * w)
     assert float(s.d[0]) == pytest.approx(0.2 * w)
     assert float(s.m0[0]) == pytest.approx(0.1 * w * w)
     assert float(s.sigma[0]) == 0.4 and float(s.m_hx) == 0.5  # hydraulic laws are per rad: unchanged
@@ -129,7 +129,7 @@ def test_linearized_removes_every_nonlinear_damper():
     assert lin.blade_damper == "viscous" and lin.geometry == "linear"
     for name in ("sigma", "m_db", "m0", "d", "m_hx", "m_dx", "m_hz", "m_dz"):
         np.testing.assert_array_equal(getattr(lin, name), 0.0)
-    assert float(lin.n_b) == float(params.n_b)
+    assert float(lin.n_b[0]) == float(params.n_b[0])
 
 
 def test_first_violation_is_vectorised_over_broadcast_grids():

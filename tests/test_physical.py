@@ -451,7 +451,7 @@ def test_bad_physical_grid_axis_names_the_axis(axis, model, word):
 def test_grid_axis_on_a_per_blade_damper_key_sets_every_blade_alike():
     physical = dict(HAMMOND, lag_damper_hydraulic=[1.0, 2.0, 3.0, 4.0], lag_damper_friction=5.0)
     spec = parse_spec(_grid_spec({"lag_damper_hydraulic": [100.0, 200.0]}, {"physical": physical}))
-    kappa = float(spec.base_params.kappa)
+    kappa = float(spec.base_params.kappa[0])
     assert spec.base_params.blade_damper == "hydraulic_dry"
     np.testing.assert_allclose(spec.axes[1].values, np.array([100.0, 200.0]) / (1084.7 * kappa), rtol=1e-15)
 

@@ -47,7 +47,7 @@ def largest_cycles(rotor) -> tuple[float, float]:
     cycles = limit_cycles(rotor, SPEEDS)
     ok = np.asarray(cycles.branches.converged)
     roll = np.where(ok, np.asarray(cycles.branches.theta_x0), 0.0)
-    lag = np.rad2deg(np.where(ok, np.asarray(cycles.branches.xi0), 0.0) / float(rotor.kappa))
+    lag = np.rad2deg(np.where(ok, np.asarray(cycles.branches.xi0), 0.0) / float(rotor.kappa[0]))
     return float(roll.max()), float(lag.max())
 
 
@@ -94,7 +94,7 @@ def test_the_limit_ratio_is_the_largest_cycle_over_its_limit():
     cycles = limit_cycles(rotor, np.array([float(at)]))
     ok = np.asarray(cycles.branches.converged)
     at_speed = max(np.where(ok, np.asarray(cycles.branches.theta_x0), 0.0).max() / LIMITS["roll"],
-                   np.rad2deg(np.where(ok, np.asarray(cycles.branches.xi0), 0.0).max() / float(rotor.kappa))
+                   np.rad2deg(np.where(ok, np.asarray(cycles.branches.xi0), 0.0).max() / float(rotor.kappa[0]))
                    / LIMITS["lag_deg"])
     np.testing.assert_allclose(at_speed, float(ratio), rtol=1e-9)
 

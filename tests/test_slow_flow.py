@@ -149,9 +149,9 @@ def test_trivial_eigenvalue_is_first_order_root_of_the_regressing_whirl_model():
     omega = 1.12
 
     def det(s):
-        Lb = (s - 1j * omega) ** 2 + 2 * float(p.n_b) * (s - 1j * omega) + (float(p.nu0) * omega) ** 2
+        Lb = (s - 1j * omega) ** 2 + 2 * float(p.n_b[0]) * (s - 1j * omega) + (float(p.nu0[0]) * omega) ** 2
         Lx = s**2 + 2 * float(p.n_x) * s + float(p.P_x) ** 2
-        return Lb * Lx - 0.5 * float(p.eps1) * float(p.eps2) * s**4
+        return Lb * Lx - 0.5 * float(p.eps1[0]) * float(p.eps2) * s**4
 
     s = 0.005 + 0.81j  # Newton on det from near the regressing-whirl root
     for _ in range(50):

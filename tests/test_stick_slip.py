@@ -55,7 +55,7 @@ def _dense_solution(params, y, t, band):
     fus = (y[N], y[nq + N], y[N + 1], y[nq + N + 1]) if pitch else (y[N], y[nq + N])
     G_x, G_z = gear_terms(p, *fus, friction=False)
     c_x = 2.0 * float(p.eps2) / N
-    eps1 = float(p.eps1)
+    eps1 = float(p.eps1[0])
     M = np.eye(nq)
     f = np.zeros(nq)
     M[:N, N] = -eps1 * R

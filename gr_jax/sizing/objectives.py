@@ -122,8 +122,8 @@ def limit_cycle_amplitudes(params: RotorParams, Omega, **hb_options):
     # NaN-safe: the padded entries are replaced before any arithmetic, so their cotangent is 0.
     roll = jnp.where(found, cycles.branches.theta_x0, 0.0)
     lag = jnp.where(found, cycles.branches.xi0, 0.0)
-    # kappa is a scalar (unbatched params): xi = xi~ / kappa [rad].
-    return jnp.max(roll, axis=-1), jnp.rad2deg(jnp.max(lag / params.kappa, axis=-1))
+    # blade 0's kappa (identical blades, unbatched params): xi = xi~ / kappa [rad].
+    return jnp.max(roll, axis=-1), jnp.rad2deg(jnp.max(lag, axis=-1) / first_blade(params.kappa))
 
 
 def growth_rates(params: RotorParams, Omega) -> jax.Array:
