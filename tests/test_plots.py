@@ -156,7 +156,8 @@ def _plain(text: str) -> str:
 
 def test_plot_kinds_are_the_contract():
     assert PLOT_KINDS == ("amplitude", "growth_rate", "map", "hb_vs_ode", "time_history",
-                          "phase_plane", "spectrum", "lyapunov", "bifurcation", "coleman", "required")
+                          "phase_plane", "spectrum", "lyapunov", "bifurcation", "coleman", "required",
+                          "probability", "quantiles")
 
 
 def _drawn(fig: Figure, dpi: int) -> np.ndarray:

@@ -26,6 +26,7 @@ from .histories import (
     spectrum as spectrum,
     time_history as time_history,
 )
+from .robustness import probability as probability, quantiles as quantiles
 from .render import (
     PLOT_KINDS as PLOT_KINDS,
     PLOTTERS as PLOTTERS,

@@ -69,6 +69,9 @@ def load_sweep_data(path: str) -> SweepData:
             **{k: group.get(k) for k in ("parameter", "units", "lower", "upper", "spacing", "Omega_min", "Omega_max")},
         }
     axes, axis_units, axis_labels = _physical_axes(stored, attrs)
+    samples = _samples_summary(stored, attrs)
+    if samples is not None:
+        attrs["samples"] = samples
     if boundary is not None and boundary["axis"] in axis_labels:
         boundary["values"] = axes[boundary["axis"]]
     for summary in ("threshold", "branches"):
@@ -78,6 +81,53 @@ def load_sweep_data(path: str) -> SweepData:
     return SweepData(axes=axes, axis_units=axis_units, fields=fields,
                      field_attrs={p: stored.field_attrs.get(p, {}) for p in fields}, boundary=boundary, attrs=attrs,
                      axis_labels=axis_labels, boundaries=boundaries)
+
+
+def _samples_summary(stored, attrs) -> dict | None:
+    """What a Monte Carlo sweep writes besides its per-sample results (``sweep.sample_summary``),
+    for the probability and quantiles plots; None for a sweep without samples.
+
+    {"n", "seed", "confidence": of the samples section; "draws": {target: (sample,) or (sample,
+    blade)}; "summary": {"linear" | "hb" | "ode": {dataset name: array over ``dims`` (a trailing
+    quantile dimension for the quantiles)}}; "units", "descriptions": {"<group>/<name>": ...};
+    "dims": the grid axes the summaries run over (the grid's axes but the sample index);
+    "quantile": the quantile levels; "limits": {limit: bound} of the sweep's ``limits``}."""
+    group = stored.group_attrs.get("samples")
+    if group is None:
+        return None
+    out = {"n": int(group.get("n", 0)), "seed": int(group.get("seed", 0)),
+           "confidence": float(group.get("confidence", float("nan"))), "draws": {}, "summary": {},
+           "units": {}, "descriptions": {}, "dims": (), "quantile": None, "limits": _limits(attrs)}
+    for path, values in stored.fields.items():
+        head, _, name = path.rpartition("/")
+        field_attrs = stored.field_attrs.get(path, {})
+        if head == "samples":
+            out["draws"][name] = np.asarray(values)
+        elif head.startswith("summary/"):
+            if name == "quantile":
+                out["quantile"] = np.asarray(values, dtype=float)
+                continue
+            out["summary"].setdefault(head.split("/", 1)[1], {})[name] = np.asarray(values)
+            dims = tuple(d for d in stored.field_dims.get(path, ()) if d != "quantile")
+            if len(dims) > len(out["dims"]):
+                out["dims"] = dims
+        else:
+            continue
+        out["units"][f"{head}/{name}"] = str(field_attrs.get("units", ""))
+        out["descriptions"][f"{head}/{name}"] = str(field_attrs.get("description", ""))
+    return out
+
+
+def _limits(attrs) -> dict:
+    """The sweep's top-level ``limits`` ({limit: bound}) from the sweep text in the file."""
+    import yaml
+
+    try:
+        raw = yaml.safe_load(str(attrs.get("config", ""))) or {}
+    except yaml.YAMLError:
+        return {}
+    limits = raw.get("limits") if isinstance(raw, dict) else None
+    return {str(k): float(v) for k, v in limits.items()} if isinstance(limits, dict) else {}
 
 
 def _boundaries(stored, axes, axis_labels) -> dict:

@@ -8,13 +8,14 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..plot_kinds import PLOT_KINDS
+from ..plot_kinds import PLOT_KINDS, SAMPLE_AXIS
 from ._common import MAX_PANELS
 from .coleman import coleman
 from .data import SweepData
 from .figures import amplitude, bifurcation, growth_rate, hb_vs_ode, lyapunov, stability_map
 from .histories import phase_plane, spectrum, time_history
 from .required import required
+from .robustness import probability, quantiles
 
 PLOTTERS: dict[str, Callable[..., Figure]] = {
     "amplitude": amplitude,
@@ -28,6 +29,8 @@ PLOTTERS: dict[str, Callable[..., Figure]] = {
     "bifurcation": bifurcation,
     "coleman": coleman,
     "required": required,
+    "probability": probability,
+    "quantiles": quantiles,
 }
 assert tuple(PLOTTERS) == PLOT_KINDS
 
@@ -47,9 +50,13 @@ def default_kinds(data: SweepData) -> list[str]:
     Line plots (amplitude, growth_rate, hb_vs_ode) need an x axis (Omega, else the first axis)
     with at least 3 values and at most three grid axes (a third as at most MAX_PANELS panels;
     hb_vs_ode at most two); ``map`` needs a 2-D grid with both axes longer than 1; the history
-    kinds need ``ode/history/theta_x``.
+    kinds need ``ode/history/theta_x``. A Monte Carlo sweep (a ``sample`` axis) gets only the
+    kinds of its summaries over the samples that it holds data for, ``probability`` and
+    ``quantiles`` (the others would draw along the sample index, which orders nothing).
     """
     dims = data.dims
+    if SAMPLE_AXIS in dims:
+        return sample_kinds(data)
     x = "Omega" if "Omega" in dims else dims[0]
     others = [d for d in dims if d != x]
     lines = data.axes[x].size >= 3 and (
@@ -74,6 +81,19 @@ def default_kinds(data: SweepData) -> list[str]:
     if data.has("ode/history/t", "ode/history/theta_x") and np.isfinite(
             np.asarray(data.fields["ode/history/theta_x"], float)).any():
         kinds += ["time_history", "phase_plane", "spectrum"]
+    return kinds
+
+
+def sample_kinds(data: SweepData) -> list[str]:
+    """The kinds among ``SAMPLE_PLOT_KINDS`` that a Monte Carlo sweep holds data for: probability
+    with any probability in /summary, quantiles with amplitude quantiles (analyses hb or ode)."""
+    groups = (data.attrs.get("samples") or {}).get("summary", {})
+    names = {name for values in groups.values() for name in values}
+    kinds = []
+    if names & {"p_unstable", "p_limit_cycle", "p_unbounded", "p_exceeds"}:
+        kinds.append("probability")
+    if any(name.endswith("_quantiles") for name in names):
+        kinds.append("quantiles")
     return kinds
 
 

@@ -1271,6 +1271,8 @@ PLOT_NEEDS: dict[str, tuple[tuple[str, ...], ...]] = {
     "bifurcation": (("branches",),),
     "coleman": (("linear",),),
     "required": (("required",),),
+    "probability": (("linear", "hb", "ode"),),
+    "quantiles": (("hb", "ode"),),
 }
 assert tuple(PLOT_NEEDS) == PLOT_KINDS
 
@@ -1350,6 +1352,33 @@ def _check_plot_needs(kind: str, options: dict, path: str, axes: tuple[Axis, ...
             if alternatives == ("ode.history",):
                 wanted = "analyses.ode.history (time histories kept at the grid points)"
             raise ConfigError(path, f"a {kind} plot needs {wanted}, which this sweep does not run")
+    from ..plot_kinds import MAX_QUANTILE_COLUMNS, SAMPLE_PLOT_KINDS
+
+    names = [a.name for a in axes]
+    if kind in SAMPLE_PLOT_KINDS:
+        if SAMPLE_AXIS not in names:
+            raise ConfigError(path, f"a {kind} plot draws the summaries of a Monte Carlo sweep over its samples: "
+                              "it needs a samples section")
+        for key in ("y", "panels"):
+            if key in options:
+                raise ConfigError(f"{path}.{key}", f"a {kind} plot draws along x with curves; it takes no {key}")
+        for key in ("x", "curves"):
+            if options.get(key) == SAMPLE_AXIS:
+                raise ConfigError(f"{path}.{key}", f"a {kind} plot summarises over the samples: {key} must be "
+                                  f"another grid axis than {SAMPLE_AXIS}")
+        if SAMPLE_AXIS in options.get("select", {}):
+            raise ConfigError(f"{path}.select", f"a {kind} plot summarises over the samples: it cannot fix "
+                              f"{SAMPLE_AXIS}")
+        drawn = [n for n in names if n != SAMPLE_AXIS and n not in options.get("select", {})]
+        if len(drawn) > 2:
+            raise ConfigError(path, f"a {kind} plot draws along x with one curve per value of one more axis, this "
+                              f"grid has {', '.join(drawn)} besides {SAMPLE_AXIS}; fix the others with select")
+        x = options.get("x", "Omega" if "Omega" in drawn else drawn[0])
+        curves = options.get("curves", next((n for n in drawn if n != x), None))
+        n_curves = len(next(a.values for a in axes if a.name == curves)) if curves else 1
+        if kind == "quantiles" and n_curves > MAX_QUANTILE_COLUMNS:
+            raise ConfigError(path, f"a quantiles plot draws one column per value of {curves}, at most "
+                              f"{MAX_QUANTILE_COLUMNS}, this grid has {n_curves}; fix it with select")
     if kind == "coleman":
         _check_coleman_axes(options, path, axes)
     if kind == "required":
