@@ -426,6 +426,8 @@ PLOT_CASES = [
     ("map", "{linear: {}}", "a 2-D grid"),
     ("coleman", "{hb: {}}", "analyses.linear"),
     ("required", "{linear: {}}", "analyses.required"),
+    ("probability", "{linear: {}}", "a samples section"),
+    ("quantiles", "{linear: {}}", "analyses.hb or analyses.ode"),
 ]
 
 

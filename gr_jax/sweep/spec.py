@@ -1357,8 +1357,8 @@ def _check_plot_needs(kind: str, options: dict, path: str, axes: tuple[Axis, ...
     names = [a.name for a in axes]
     if kind in SAMPLE_PLOT_KINDS:
         if SAMPLE_AXIS not in names:
-            raise ConfigError(path, f"a {kind} plot draws the summaries of a Monte Carlo sweep over its samples: "
-                              "it needs a samples section")
+            raise ConfigError(path, f"a {kind} plot needs a samples section (it draws a Monte Carlo sweep's "
+                              "summaries over its samples)")
         for key in ("y", "panels"):
             if key in options:
                 raise ConfigError(f"{path}.{key}", f"a {kind} plot draws along x with curves; it takes no {key}")
