@@ -94,7 +94,7 @@ def test_map_batch_runs_the_point_function_directly_without_a_batch(base):
 
     def point(p, w):
         seen.append(jnp.shape(w))
-        return w * p.n_b
+        return w * p.n_b[0]
 
     assert float(batching.map_batch(point, base, jnp.asarray(2.0))) == pytest.approx(2.0 * float(base.n_b[0]))
     assert seen == [()]
@@ -169,7 +169,9 @@ def test_simulate_and_simulate_history(rotors):
     ts = jnp.linspace(0.0, 4.0, 17)
     _assert_tree_close(steps(ti.simulate_history(batch, W, ts, x0, options=options)),
                        [steps(ti.simulate_history(p, w, ts, a, options=options)) for p, w, a in zip(singles, OMEGA, x0)],
-                       RTOL_INTEGRATED, 1e-9)
+                       # the histories cross zero: their error is relative to the motion's scale (the
+                       # disturbances, 0.05-0.2 rad), not to each sample
+                       RTOL_INTEGRATED, RTOL_INTEGRATED * 0.05)
 
 
 def test_largest_lyapunov(rotors):

@@ -381,5 +381,5 @@ def test_constant_step_check_sees_the_spring():
 
 def test_linearized_and_uses_keep_the_spring():
     params = _hydraulic(omega_lag=0.7)
-    assert float(linearized(params).omega_lag) == 0.7
+    assert float(linearized(params).omega_lag[0]) == 0.7
     assert params.uses("omega_lag") and tang_dowell_1986(blade_damper="viscous").uses("omega_lag")

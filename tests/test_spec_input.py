@@ -364,13 +364,19 @@ def test_the_grid_check_is_fast_for_a_million_points():
 PER_BLADE = "{preset: tang_dowell_1986, params: {sigma: [0.2, 0.4, 0.6]}}"
 
 
-@pytest.mark.parametrize("analyses", ["{hb: {}}", "{linear: {}, hb: {}}", "{hb: {}, ode: {}, branches: {}}",
-                                      "{hb: {}, ode: {}, threshold: {}}"])
+@pytest.mark.parametrize("analyses", ["{hb: {}, ode: {}, branches: {}}", "{hb: {}, ode: {}, threshold: {}}"])
 def test_per_blade_values_refused_for_identical_blade_analyses(analyses):
     err = _error(_sweep(model=PER_BLADE, analyses=analyses))
-    first = next(a for a in ("hb", "branches", "threshold") if a in analyses)
+    first = next(a for a in ("branches", "threshold") if a in analyses)
     assert err.path == "model.params.sigma"
     assert f"analyses.{first} assumes identical blades" in str(err) and "[0.2, 0.4, 0.6]" in str(err)
+
+
+@pytest.mark.parametrize("analyses", ["{hb: {}}", "{linear: {}, hb: {}}"])
+def test_per_blade_values_make_hb_not_applicable_and_linear_floquet(analyses):
+    spec = parse_spec(_sweep(model=PER_BLADE, analyses=analyses))
+    assert spec.dissimilar_blades and spec.linear_method == "floquet"
+    assert "sigma per blade" in spec.floquet_reason
 
 
 def test_per_blade_values_kept_for_time_integration_and_lyapunov():

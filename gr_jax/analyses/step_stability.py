@@ -16,7 +16,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from ..models.multiblade import coupled_matrices, reactionless_eigenvalues
-from ..parameters import RotorParams
+from ..parameters import BLADE_COEFFICIENTS, RotorParams
 
 #: Fraction of a scheme's stability bound that a constant step may use: the fastest mode is an
 #: estimate (a bound for the blades' rotating-frame frequencies, from the linear system only).
@@ -62,11 +62,15 @@ def fastest_linear_mode(base: RotorParams, Omega, axes: dict[str, np.ndarray]) -
         columns = [np.unique([c.min(), c.max()]) for c in columns]
     mesh = [m.reshape(-1) for m in np.meshgrid(*columns, indexing="ij")]
     Omega = mesh[0]
-    values = {name: np.full(Omega.shape, float(getattr(base, name))) for name in LINEAR_NAMES}
+    # Dissimilar blades: each blade coefficient at its largest over the blades (the fastest blade).
+    values = {name: np.full(Omega.shape, float(np.max(np.asarray(getattr(base, name))))) for name in LINEAR_NAMES}
     for (name, _), column in zip(lin_axes, mesh[1:]):
         values[name] = column
     coupling = 2.0 if base.N == 2 else 1.0
-    rotor = SimpleNamespace(**{**values, "eps1": coupling * values["eps1"]}, pitch=base.pitch)
+    values["eps1"] = coupling * values["eps1"]
+    # The multiblade matrices read blade 0 of a per-blade coefficient: give those a blade axis.
+    values = {name: v[:, None] if name in BLADE_COEFFICIENTS else v for name, v in values.items()}
+    rotor = SimpleNamespace(**values, pitch=base.pitch)
     # (n, n, points) from the model's matrices, evaluated on numpy arrays; the first-order form
     # x' = A x, x = (q, q'), assembled here in numpy (batched over the points, no compilation).
     M, C, K = (np.moveaxis(np.asarray(m, dtype=float), -1, 0) for m in coupled_matrices(rotor, Omega))
@@ -79,7 +83,7 @@ def fastest_linear_mode(base: RotorParams, Omega, axes: dict[str, np.ndarray]) -
     reactionless = np.abs(np.asarray(reactionless_eigenvalues(rotor, Omega))).max(axis=0)
     fastest = np.maximum(coupled + Omega, reactionless)
     i = int(np.argmax(fastest))
-    point = {"Omega": float(Omega[i]), **{name: float(values[name][i]) for name, _ in lin_axes}}
+    point = {"Omega": float(Omega[i]), **{name: float(np.asarray(values[name])[i].reshape(-1)[0]) for name, _ in lin_axes}}
     return 2.0 * math.pi * float(fastest[i]), point
 
 

@@ -766,6 +766,9 @@ def _branches_section(settings: dict, path: str, base: RotorParams, axes) -> dic
         raise ConfigError(f"{path}.parameter", f"sweeps continue in Omega; got {settings['parameter']!r} "
                           "(continue in other parameters with gr_jax.analyses.continuation)")
     others = [a for a in axes if a.name != "Omega"]
+    if any(blade_target(a.name)[1] is not None for a in others):
+        raise ConfigError(path, "needs identical blades everywhere (branches are harmonic-balance solutions), but "
+                          "a grid axis sets one blade's coefficient")
     if len(others) > 1 or (others and others[0].name not in PARAMETER_NAMES):
         raise ConfigError(path, "branches take a grid of Omega and at most one model parameter "
                           f"(one branch family per value); got axes {[a.name for a in axes]}")
