@@ -51,7 +51,19 @@ def unit_suffix(unit: str) -> str:
     return f" [{unit}]"
 
 
+def _blade(name: str) -> tuple[str, int | None]:
+    """(parameter, blade) of "n_b[0]" (one blade's coefficient), (name, None) otherwise."""
+    if name.endswith("]") and "[" in name and name[:-1].partition("[")[2].isdigit():
+        base, _, index = name[:-1].partition("[")
+        return base, int(index)
+    return name, None
+
+
 def symbol(name: str) -> str:
+    base, blade = _blade(name)
+    if blade is not None:  # blade k's coefficient: the symbol with the blade as a subscript
+        inner = SYMBOLS.get(base, base.replace("_", r"\_")).strip("$")
+        return f"${inner}^{{({blade})}}$"
     return SYMBOLS.get(name, name.replace("_", r"\_"))
 
 
@@ -59,6 +71,10 @@ def axis_label(data: SweepData, name: str) -> str:
     """'rotor speed $\\Omega$ [Hz]' for an axis or parameter name."""
     if name in data.axis_labels:
         return data.axis_labels[name] + unit_suffix(data.unit(name))
+    base, blade = _blade(name)
+    if blade is not None:
+        words = NAMES.get(base, base)
+        return f"{words}, blade {blade} {symbol(name)}" + unit_suffix(data.unit(name))
     words = NAMES.get(name)
     head = f"{words} {symbol(name)}" if words else symbol(name)
     return head + unit_suffix(data.unit(name))

@@ -246,7 +246,9 @@ def growth_rate(data: SweepData, *, x: str | None = None, curves: str | None = N
     else:
         _legend(fig, ax0, data, Layout(layout.x, layout.curves, layout.panels, curve_index,
                                        layout.panel_index), colors, [band])
-    set_title(fig, data, "linear stability: largest real part of the multiblade eigenvalues")
+    floquet = "Floquet" in str(data.field_attrs.get("linear/growth_rate", {}).get("description", ""))
+    set_title(fig, data, "linear stability: largest Floquet growth rate (blades differ)" if floquet
+              else "linear stability: largest real part of the multiblade eigenvalues")
     return fig
 
 
@@ -276,7 +278,10 @@ def _map_amplitude(data: SweepData, source: str | None):
     if source is None:
         # The harmonic balance does not see the initial disturbance; over theta_x0 only time
         # integration tells the maps apart.
-        source = "ode" if has_ode and ("theta_x0" in data.dims or not has_hb) else ("hb" if has_hb else None)
+        # Nor where it does not apply (blades that differ): there too time integration colours the map.
+        not_applicable = data.has("hb/status") and bool(np.any(np.asarray(data.fields["hb/status"]) == 1))
+        source = "ode" if has_ode and ("theta_x0" in data.dims or not has_hb or not_applicable) else (
+            "hb" if has_hb else None)
     if source == "hb":
         data.require("map", "hb/theta_x0")
         amp = hb_branches(data)[0][..., 0]
