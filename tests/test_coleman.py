@@ -78,7 +78,7 @@ def test_without_coupling_every_mode_is_its_closed_form_uncoupled_mode(kw):
     W = np.linspace(0.3, 3.6, 34)
     m = linear_modes(params, W)
     wr = np.asarray(rotating_lag_frequency(params, W))
-    wd = np.sqrt(wr**2 - params.n_b**2)                      # damped rotating lag frequency
+    wd = np.sqrt(wr**2 - params.n_b[0] ** 2)                      # damped rotating lag frequency
     nb, nx, nz = float(params.n_b[0]), float(params.n_x), float(params.n_z)
     closed = {
         "regressing_lag": -nb + 1j * np.abs(W - wd),

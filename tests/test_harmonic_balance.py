@@ -233,7 +233,7 @@ def test_vmap_equals_loop_and_grid_compiles_once(preset):
     assert np.all(np.asarray(out.n_branches) == 1)
 
     # New values, same structure and shapes: no retrace of the user's jit (assert_max_traces) ...
-    vmapped(batch.replace(n_b=jnp.full(3, 0.031), P_x=jnp.full(3, 1.02)), omegas + 0.05)
+    vmapped(batch.replace(n_b=jnp.full((3, 3), 0.031), P_x=jnp.full(3, 1.02)), omegas + 0.05)
     # ... and none of the library's compiled core when called directly with new values (the
     # single-point calls of ``loop`` above compiled it for these shapes).
     before = hb._limit_cycles_core._cache_size()

@@ -15,6 +15,7 @@ from gr_jax.analyses.worst_case import worst_growth_rate, worst_limit_cycle
 from gr_jax.cli import main
 from gr_jax.config_checks import ConfigError
 from gr_jax.models.multiblade import coupled_state_matrix, reactionless_eigenvalues
+from gr_jax.batching import batch_rotor
 from gr_jax.parameters import tang_dowell_1986
 from gr_jax.storage.hdf5 import describe
 from gr_jax.sweep.kernel import REGIME_SEVERITY
@@ -95,7 +96,7 @@ def test_a_batch_equals_a_loop():
     base = tang_dowell_1986(blade_damper="viscous")
     n_b = np.array([0.005, 0.02, 0.06, 0.2])
     n_x = np.array([0.01, 0.04, 0.1, 0.2])
-    batch = worst_growth_rate(base.replace(n_b=jnp.asarray(n_b), n_x=jnp.asarray(n_x)), SPEEDS)
+    batch = worst_growth_rate(batch_rotor(base, n_b=jnp.asarray(n_b), n_x=jnp.asarray(n_x)), SPEEDS)
     for i in range(n_b.size):
         one = worst_growth_rate(base.replace(n_b=float(n_b[i]), n_x=float(n_x[i])), SPEEDS)
         # The same arithmetic per rotor; a batched eigenvalue call may round the last bits differently.

@@ -165,6 +165,32 @@ def _linear_stability(params: RotorParams, Omega) -> LinearStability:
     )
 
 
+class LinearGrowth(NamedTuple):
+    """What a map needs of the multiblade stability (``linear_growth``): growth_rate [Hz],
+    stable, critical_frequency [Hz], as in ``LinearStability``."""
+
+    growth_rate: jax.Array
+    stable: jax.Array
+    critical_frequency: jax.Array
+
+
+def _linear_growth(params: RotorParams, Omega) -> LinearGrowth:
+    coupled = eigvals(coupled_state_matrix(params, Omega))
+    blade = jnp.max(jnp.real(reactionless_eigenvalues(params, Omega)))
+    largest = jnp.maximum(jnp.max(jnp.real(coupled)), blade)
+    score = jnp.where(jnp.imag(coupled) >= 0, jnp.real(coupled), -jnp.inf)
+    critical = coupled[jnp.argmax(score)]
+    return LinearGrowth(growth_rate=largest, stable=largest < 0, critical_frequency=jnp.imag(critical))
+
+
+def linear_growth(params: RotorParams, Omega) -> LinearGrowth:
+    """The growth rate, stability and critical frequency of ``linear_stability`` from the
+    eigenvalues alone (no eigenvectors: about half the cost, for maps of many rotors); the same
+    numbers to the eigenvalue solver's rounding. Batched as ``linear_stability``."""
+    require_cyclic_rotor(params, "the multiblade analysis")
+    return map_batch(_linear_growth, params, _as_float(Omega), names=("Omega",))
+
+
 def linear_stability(params: RotorParams, Omega) -> LinearStability:
     """Multiblade linear stability at rotor speed ``Omega`` [Hz] (see ``LinearStability``).
 
@@ -235,7 +261,7 @@ class BandsOptions(eqx.Module):
 
 
 def _growth_rate_core(params, Omega):
-    eigenvalues, _ = _coupled_eig(params, Omega)
+    eigenvalues = eigvals(coupled_state_matrix(params, Omega))
     # The N - 2 >= 1 reactionless pairs are all equal: one of them is enough for the maximum.
     blade_max = jnp.max(jnp.real(reactionless_eigenvalues(params, Omega)))
     return jnp.maximum(jnp.max(jnp.real(eigenvalues)), blade_max)

@@ -46,7 +46,7 @@ import numpy as np
 
 from ..analyses.harmonic_balance import HBOptions, limit_cycles
 from ..batching import map_batch
-from ..parameters import PARAMETER_NAMES, RotorParams, require_cyclic_rotor
+from ..parameters import PARAMETER_NAMES, RotorParams, first_blade, require_cyclic_rotor
 from ..results import REQUIRED
 from .worst_case import CANDIDATES as SPEED_CANDIDATES
 from .worst_case import _worst, default_candidates, golden_steps, scan_speeds
@@ -184,7 +184,7 @@ def limit_ratio(params: RotorParams, speeds: jax.Array, limits: tuple, hb: tuple
     cycles = limit_cycles(params, speeds, options=HBOptions(**dict(hb)))
     found = cycles.branches.converged
     amplitudes = {"roll": cycles.branches.theta_x0, "pitch": cycles.branches.theta_z0,
-                  "lag_deg": jnp.rad2deg(cycles.branches.xi0 / params.kappa[..., :1])}  # physical lag xi0 / kappa
+                  "lag_deg": jnp.rad2deg(cycles.branches.xi0 / first_blade(params.kappa))}  # physical lag xi0 / kappa
     # The padded (NaN) branches are replaced before any arithmetic: no cycle counts as 0.
     ratio = jnp.max(jnp.stack([jnp.max(jnp.where(found, amplitudes[k], 0.0), axis=-1) / limit for k, limit in limits]),
                     axis=0)

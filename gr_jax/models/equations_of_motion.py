@@ -221,21 +221,27 @@ def fuselage_system(params: RotorParams, terms: BladeTerms, G_x, G_z=None, free=
         weighted = lambda fn: _blade_sum(fn, terms.R, terms.Q, terms.F)  # noqa: E731
     else:
         weighted = lambda fn: _blade_sum(lambda r, q, f, w: w * fn(r, q, f), terms.R, terms.Q, terms.F, free)  # noqa: E731
-    # The inertia coupling of each blade: its eps1_k (dissimilar blades), times 0 for a held lag.
-    coupling = blade_values(params.eps1, terms.R, N)
+    # The inertia coupling: blade 0's eps1 times the free blades' sums, plus each blade's own
+    # difference eps1_k - eps1_0 (dissimilar blades; exactly 0 for equal ones, whose arithmetic is
+    # then that of a single coupling).
+    eps1 = params.eps1[..., 0]
+    spread = _blade_map(lambda e: e - eps1, blade_values(params.eps1, terms.R, N))
     if free is not None:
-        coupling = _blade_map(lambda e, w: e * w, coupling, free)
-    coupled = lambda fn: _blade_sum(lambda e, r, q: e * fn(r, q), coupling, terms.R, terms.Q)  # noqa: E731
+        spread = _blade_map(lambda d, w: d * w, spread, free)
+
+    def coupled(c, fn):
+        return c * eps1 * weighted(lambda r, q, f: fn(r, q)) + c * _blade_sum(lambda d, r, q: d * fn(r, q), spread,
+                                                                           terms.R, terms.Q)
+
     c_x = 2.0 * params.eps2 / N
-    a11 = 1.0 - c_x * coupled(lambda r, q: r * r)
+    a11 = 1.0 - coupled(c_x, lambda r, q: r * r)
     b1 = G_x + c_x * (weighted(lambda r, q, f: r * f) + _blade_sum(lambda b: b, terms.Bx))
     if not params.pitch:
         return FuselageSystem(a11, None, None, None, b1, None)
     c_z = 2.0 * params.eps3 / N
-    rq = coupled(lambda r, q: r * q)
-    a12 = c_x * rq
-    a21 = c_z * rq
-    a22 = 1.0 - c_z * coupled(lambda r, q: q * q)
+    a12 = coupled(c_x, lambda r, q: r * q)
+    a21 = coupled(c_z, lambda r, q: r * q)
+    a22 = 1.0 - coupled(c_z, lambda r, q: q * q)
     b2 = G_z - c_z * (weighted(lambda r, q, f: q * f) + _blade_sum(lambda b: b, terms.Bz))
     return FuselageSystem(a11, a12, a21, a22, b1, b2)
 
@@ -267,7 +273,7 @@ def mass_matrix_degenerate(params: RotorParams, sin_psi, cos_psi, xi):
     zero = (lambda v: [jnp.zeros_like(x) for x in v]) if _is_sequence(xi) else jnp.zeros_like
     terms = blade_terms(params, sin_psi, cos_psi, xi, zero(xi), jnp.zeros(()))
     a11, a12, a21, a22, _, _ = fuselage_system(params, terms, 0.0, 0.0 if params.pitch else None)
-    eps1 = jnp.mean(params.eps1, axis=-1)  # the blades' mean coupling (equal blades: theirs)
+    eps1 = jnp.max(params.eps1, axis=-1)  # the blades' largest coupling (equal blades: theirs)
     rest = 1.0 - eps1 * params.eps2
     if not params.pitch:
         return a11 < MASS_MATRIX_FLOOR * rest

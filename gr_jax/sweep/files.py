@@ -13,7 +13,7 @@ import os
 import numpy as np
 
 from .. import __version__
-from ..parameters import PARAMETER_NAMES, TANG_DOWELL_1986_ASSUMED
+from ..parameters import DAMPER_LAW_COEFFICIENTS, PARAMETER_NAMES, TANG_DOWELL_1986_ASSUMED
 from ..storage import SweepFile
 from .kernel import result_fields, result_group_attrs
 from .spec import SweepSpec
@@ -26,6 +26,8 @@ def file_attributes(spec: SweepSpec) -> dict[str, str]:
     base = spec.base_params
     for name in PARAMETER_NAMES:
         value = np.asarray(getattr(base, name))
+        if name not in DAMPER_LAW_COEFFICIENTS and value.ndim and np.all(value == value.reshape(-1)[0]):
+            value = value.reshape(-1)[0]  # equal blades: one number, as for the rotor's coefficients
         attrs[f"param_{name}"] = str(value.tolist())
     if spec.physical:
         # The model given in SI units (docs/model.md section 11): each value with its unit.

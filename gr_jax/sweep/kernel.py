@@ -39,7 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..analyses.harmonic_balance import SEARCH_COEFFICIENTS, HBOptions, limit_cycles
-from ..analyses.linear import linear_modes, linear_stability, mode_names
+from ..analyses.linear import linear_growth, linear_modes, linear_stability, mode_names
 from ..analyses.lyapunov import LyapunovOptions, largest_lyapunov
 from ..analyses.spectrum import FIG7_LINE_NAMES, response_lines
 from ..analyses.time_integration import simulate, simulate_history
@@ -727,7 +727,7 @@ def _point_function(spec: SweepSpec) -> Callable:
             out["linear/critical_frequency"] = linear.critical_frequency
             out["linear/status"] = linear.status.astype(jnp.int8)
         elif "linear" in analyses:
-            linear = linear_stability(params, Omega)
+            linear = linear_growth(params, Omega)
             out["linear/growth_rate"] = linear.growth_rate
             out["linear/stable"] = linear.stable.astype(jnp.uint8)
             out["linear/critical_frequency"] = linear.critical_frequency

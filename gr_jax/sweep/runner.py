@@ -216,6 +216,8 @@ def _run_locked(spec, path, plan: RunPlan, progress, device_list, client, chunk_
             state = f"resuming: {total_chunks - len(pending)} of {plural(total_chunks, 'chunk')} already done" \
                 if resumed else f"{plural(spec.n_points, 'point')} in {plural(total_chunks, 'chunk')} of {size}"
             progress.write(f"{path}: {state}{' ' + where if where else ''}\n")
+            for line in method_notes(spec):
+                progress.write(f"{path}: {line}\n")
         t_start = time.perf_counter()
         if pending:
             bar = Progress(spec.n_points, sweep_file.points_done(), progress)
@@ -247,6 +249,25 @@ def _run_locked(spec, path, plan: RunPlan, progress, device_list, client, chunk_
         raise ChunksFailed(path, failures)
     return RunReport(path=path, chunks_computed=len(pending), chunks_total=total_chunks, resumed=resumed,
                      compile_seconds=compile_seconds, run_seconds=run_seconds, points=spec.n_points)
+
+
+def method_notes(spec: SweepSpec) -> list[str]:
+    """What the log says about how a sweep computes its points beyond the usual: Floquet analysis
+    for blades that differ, harmonic balance not applicable there, draws truncated at 0."""
+    from .kernel import HB_NOT_APPLICABLE_MESSAGE
+
+    notes = []
+    if "linear" in spec.analyses and spec.linear_method == "floquet":
+        notes.append(f"linear stability by Floquet analysis ({spec.floquet_reason})")
+    if "hb" in spec.analyses and spec.dissimilar_blades:
+        notes.append("hb: " + HB_NOT_APPLICABLE_MESSAGE)
+    if spec.samples is not None:
+        for d in spec.samples.distributions:
+            mass = d.mass_inside()
+            if d.auto_lower and mass < 1.0 - 1e-9:
+                notes.append(f"samples: {d.target}'s {d.kind} distribution is truncated at 0 (it must stay "
+                             f"positive), keeping {100 * mass:.6g} % of it")
+    return notes
 
 
 @contextlib.contextmanager

@@ -16,7 +16,8 @@ dataset holds one value per (grid point, sample). After the chunks, ``sample_gro
   the largest cycle's amplitude, counting a sample without a cycle as 0 where its rest state
   is stable and as +inf where it is unstable (nothing bounds the motion there);
 - /summary/ode: p_unbounded and p_limit_cycle (what the time integration settled to), and
-  quantiles of theta_x_amp and of the largest blade's xi_amp_deg;
+  quantiles of theta_x_amp and of the largest blade's xi_amp_deg (+inf for a run that grew
+  without bound or was still growing at t_end);
 
 each over the grid's other axes (Omega, ...), the quantiles with a trailing ``quantile``
 dimension whose coordinate holds the levels. Points where harmonic balance does not apply
@@ -176,15 +177,17 @@ def sample_groups(spec: SweepSpec, read: Callable[[str], np.ndarray | None]) -> 
 
             probability("p_limit_cycle", (np.asarray(regime) == LIMIT_CYCLE) & valid, valid,
                         "the time integration settles on a limit cycle", out, attrs)
+        # A run that grows without bound counts as +inf (as harmonic balance's unbounded samples).
+        bounded = lambda v: np.where(valid, np.where(unbounded, np.inf, v), np.nan)  # noqa: E731
         theta = read("ode/theta_x_amp")
         if theta is not None:
-            quantiles("theta_x_amp_quantiles", np.where(valid, np.asarray(theta, dtype=float), np.nan), "rad",
-                      "the roll amplitude of the final window", out, attrs, dims)
+            quantiles("theta_x_amp_quantiles", bounded(np.asarray(theta, dtype=float)), "rad",
+                      "the roll amplitude of the final window (inf: unbounded)", out, attrs, dims)
         lag = read("ode/xi_amp_deg")
         if lag is not None:
             largest_lag = np.max(np.asarray(lag, dtype=float), axis=-1)
-            quantiles("xi_amp_deg_quantiles", np.where(valid, largest_lag, np.nan), "deg",
-                      "the largest blade's lag amplitude of the final window", out, attrs, dims)
+            quantiles("xi_amp_deg_quantiles", bounded(largest_lag), "deg",
+                      "the largest blade's lag amplitude of the final window (inf: unbounded)", out, attrs, dims)
         groups.append(finish("summary/ode", out, attrs, dims, np.sum(valid, axis=-1), {"confidence": confidence}))
     return groups
 
