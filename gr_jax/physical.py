@@ -79,10 +79,11 @@ PHYSICAL_KEYS: dict[str, tuple[str, str]] = {
 }
 
 BLADE_KEYS = ("N", "blade_mass_moment", "blade_inertia", "blade_mass", "hinge_offset", "lag_spring", "lag_damper")
-#: Lag-damper keys the model holds per blade (a list of N values is accepted).
-PER_BLADE_KEYS = ("lag_damper_hydraulic", "lag_damper_friction", "lag_damper_knee", "lag_damper_slope")
-#: Keys that may be written as a list of N equal values (the model has one blade inertia and one n_b).
-EQUAL_BLADE_KEYS = ("blade_mass_moment", "blade_inertia", "blade_mass", "hinge_offset", "lag_spring", "lag_damper")
+#: The lag damper's law beyond its linear coefficient (which of them a law reads: ``DAMPER_KEYS``).
+DAMPER_LAW_KEYS = ("lag_damper_hydraulic", "lag_damper_friction", "lag_damper_knee", "lag_damper_slope")
+#: Keys of each blade: one number (every blade alike) or a list of N numbers, one per blade (the
+#: model holds every blade coefficient per blade; blades that differ are analysed by Floquet).
+PER_BLADE_KEYS = BLADE_KEYS[1:] + DAMPER_LAW_KEYS
 ROTATION_KEYS = ("hub_height",) + tuple(f"{axis}_{what}" for axis in ("roll", "pitch")
                                         for what in ("inertia", "stiffness", "damping", "hydraulic", "friction"))
 TRANSLATION_KEYS = tuple(f"hub_{what}_{axis}" for axis in ("x", "y")
@@ -161,7 +162,7 @@ def has_pitch(physical: Mapping[str, Any]) -> bool:
 def infer_blade_damper(physical: Mapping[str, Any]) -> str:
     """The blade-damper law the damper keys given imply: none viscous, hydraulic hydraulic,
     friction dry_friction, hydraulic and friction hydraulic_dry, knee or slope combined."""
-    given = {k for k in PER_BLADE_KEYS if k in physical}
+    given = {k for k in DAMPER_LAW_KEYS if k in physical}
     if given & {"lag_damper_knee", "lag_damper_slope"}:
         return "combined"
     if given == {"lag_damper_hydraulic", "lag_damper_friction"}:
@@ -181,36 +182,70 @@ def model_values(physical: Mapping[str, Any], *, N: int, form: str, pitch: bool)
     """The model's coefficients from physical data (plain arithmetic: jnp arrays, vmappable).
 
     physical: every key of the form (defaults filled: 0 for the damping, spring and damper
-    keys); the lag-damper keys of ``PER_BLADE_KEYS`` may carry a trailing blade axis. form:
+    keys). A key of each blade (``PER_BLADE_KEYS``) is a 0-d value (every blade alike) or has a
+    trailing blade axis of length N (blade k's value at [..., k]; length 1 broadcasts), behind
+    the leading batch shape of the rotor keys; a rotor key has the batch shape alone. form:
     'rotation' or 'translation'; pitch: a second fuselage direction. Returns the values of
     ``RotorParams`` (rates in Hz, the blade-damper coefficients the scaled tilde ones,
-    docs/model.md section 11); no checks.
+    docs/model.md section 11): the blade coefficients (``parameters.BLADE_COEFFICIENTS``) with a
+    trailing blade axis of N, the rotor's without; no checks.
+
+    Blade k (first mass moment S_k, inertia I_k, mass m_k, hinge offset e_k, lag spring K_k,
+    damper C_k) against the common fuselage: J_x = roll_inertia + H^2 sum_k m_k (hub_mass_x +
+    sum_k m_k with H = 1 m in the translation form), J_0 = (J_x + J_z) / 2 with pitch, J_x
+    without; kappa_k = N S_k H / (2 J_0) scales blade k's lag so that its coupling into the
+    fuselage rows is the common (2 eps2 / N) xi~_k'' (eps2 = J_0 / J_x), and then
+    eps1_k = N S_k^2 H^2 / (2 J_0 I_k), nu0_k = sqrt(e_k S_k / I_k).
     """
     p = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in physical.items()}
-    S, I, m_b, e = p["blade_mass_moment"], p["blade_inertia"], p["blade_mass"], p["hinge_offset"]
+    # Every value to the same rank (batch + the blade axis for a blade's; the rotor's without),
+    # so that they broadcast without rank promotion.
+    lead = max([p[k].ndim - 1 for k in p if k in PER_BLADE_KEYS] + [p[k].ndim for k in p if k not in PER_BLADE_KEYS])
+    for k, v in p.items():
+        rank = lead + 1 if k in PER_BLADE_KEYS else lead
+        p[k] = v if k in PER_BLADE_KEYS and v.ndim == 0 else jnp.reshape(v, (1,) * (rank - v.ndim) + v.shape)
+
+    def blade(name):  # (..., N) or (..., 1): a 0-d value is every blade's
+        value = p[name]
+        return jnp.reshape(value, (1,) * (lead + 1)) if value.ndim == 0 else value
+
+    def blade_sum(value):  # sum over the blades of a (..., N) or (..., 1) value
+        return N * value[..., 0] if value.shape[-1] == 1 else jnp.sum(value, axis=-1)
+
+    S, I, e = blade("blade_mass_moment"), blade("blade_inertia"), blade("hinge_offset")
+    m_total = blade_sum(blade("blade_mass"))  # the blades' mass, moving with the hub
     if form == "rotation":
         H = p["hub_height"]
-        J_x = p["roll_inertia"] + N * m_b * H**2
+        J_x = p["roll_inertia"] + m_total * H**2
         K_x, C_x, Ch_x, F_x = (p[f"roll_{w}"] for w in ("stiffness", "damping", "hydraulic", "friction"))
         if pitch:
-            J_z = p["pitch_inertia"] + N * m_b * H**2
+            J_z = p["pitch_inertia"] + m_total * H**2
             K_z, C_z, Ch_z, F_z = (p[f"pitch_{w}"] for w in ("stiffness", "damping", "hydraulic", "friction"))
     else:
         # The hub's translation x in metres is a rotation x / (1 m) about an axis 1 m below it.
-        H = jnp.ones_like(S)
-        J_x = p["hub_mass_x"] + N * m_b
+        H = jnp.ones_like(m_total)
+        J_x = p["hub_mass_x"] + m_total
         K_x, C_x, Ch_x, F_x = (p[f"hub_{w}_x"] for w in ("stiffness", "damping", "hydraulic", "friction"))
         if pitch:
-            J_z = p["hub_mass_y"] + N * m_b
+            J_z = p["hub_mass_y"] + m_total
             K_z, C_z, Ch_z, F_z = (p[f"hub_{w}_y"] for w in ("stiffness", "damping", "hydraulic", "friction"))
     J_0 = 0.5 * (J_x + J_z) if pitch else J_x
-    kappa = N * S * H / (2.0 * J_0)
-    out = dict(
+    H_b, J_0b = H[..., None], J_0[..., None]  # the rotor's values beside the blades'
+    kappa = N * S * H_b / (2.0 * J_0b)
+    blades = dict(
         nu0=jnp.sqrt(e * S / I),
-        omega_lag=jnp.sqrt(p["lag_spring"] / I) / TWO_PI,
-        n_b=p["lag_damper"] / (2.0 * I) / TWO_PI,
+        omega_lag=jnp.sqrt(blade("lag_spring") / I) / TWO_PI,
+        n_b=blade("lag_damper") / (2.0 * I) / TWO_PI,
         kappa=kappa,
-        eps1=N * S**2 * H**2 / (2.0 * J_0 * I),
+        eps1=N * S**2 * H_b**2 / (2.0 * J_0b * I),
+        # The blade damper per unit blade inertia, then written for the scaled lag rate kappa xi'.
+        sigma=blade("lag_damper_hydraulic") * (1.0 / (I * kappa)),
+        m_db=blade("lag_damper_friction") * (kappa / I / TWO_PI**2),
+        m0=blade("lag_damper_knee") * (kappa / I / TWO_PI**2),
+        d=blade("lag_damper_slope") * (1.0 / I / TWO_PI),
+    )
+    out = {name: jnp.broadcast_to(v, v.shape[:-1] + (N,)) for name, v in blades.items()}
+    out.update(
         eps2=J_0 / J_x,
         P_x=jnp.sqrt(K_x / J_x) / TWO_PI,
         n_x=C_x / (2.0 * J_x) / TWO_PI,
@@ -220,18 +255,6 @@ def model_values(physical: Mapping[str, Any], *, N: int, form: str, pitch: bool)
     if pitch:
         out.update(eps3=J_0 / J_z, P_z=jnp.sqrt(K_z / J_z) / TWO_PI, n_z=C_z / (2.0 * J_z) / TWO_PI,
                    m_hz=Ch_z / J_z, m_dz=F_z / J_z / TWO_PI**2)
-    # The blade damper per unit blade inertia, then written for the scaled lag rate kappa xi'
-    # (a per-blade value carries a trailing blade axis: the scalars get one to broadcast against).
-    def per_blade(name, scale):
-        value = p[name]
-        if value.ndim > scale.ndim:
-            scale = jnp.reshape(scale, jnp.shape(scale) + (1,) * (value.ndim - jnp.ndim(scale)))
-        return value * scale
-
-    out["sigma"] = per_blade("lag_damper_hydraulic", 1.0 / (I * kappa))
-    out["m_db"] = per_blade("lag_damper_friction", kappa / I / TWO_PI**2)
-    out["m0"] = per_blade("lag_damper_knee", kappa / I / TWO_PI**2)
-    out["d"] = per_blade("lag_damper_slope", 1.0 / I / TWO_PI)
     return out
 
 
@@ -255,19 +278,17 @@ def _number(key: str, value) -> float:
 
 
 def _values(key: str, value, N: int):
-    """A float, or for PER_BLADE_KEYS possibly a list of N floats (as a numpy array)."""
+    """A float, or for ``PER_BLADE_KEYS`` possibly a list of N floats: as a numpy array (the
+    lag-damper law's keys always, the others when the blades' values differ; equal values of
+    those are one float, so that a rotor of identical blades is the one it is today)."""
     if hasattr(value, "tolist") and not isinstance(value, (int, float)):
         value = np.asarray(value).tolist()
     if isinstance(value, (list, tuple)):
         if len(value) != N:
             raise PhysicalError(key, f"a per-blade list needs N={N} entries (one per blade), got {len(value)}")
         numbers = [_checked_entry(key, i, v) for i, v in enumerate(value)]
-        if key in PER_BLADE_KEYS:
+        if key in DAMPER_LAW_KEYS or any(v != numbers[0] for v in numbers):
             return np.asarray(numbers, dtype=float)
-        if any(v != numbers[0] for v in numbers):
-            raise PhysicalError(key, f"per-blade values must be equal, got {numbers}: the model has one blade "
-                                "inertia and one linear lag damping n_b for all blades today (only the damper's "
-                                "hydraulic, friction, knee and slope may differ per blade)")
         return numbers[0]
     return _number(key, value)
 
@@ -328,7 +349,7 @@ def check_physical(physical: Mapping[str, Any], *, blade_damper: str | None = No
     elif blade_damper not in BLADE_DAMPERS:
         raise PhysicalError("blade_damper", f"unknown damper law {blade_damper!r}; expected one of "
                             f"{', '.join(BLADE_DAMPERS)}")
-    for key in PER_BLADE_KEYS:
+    for key in DAMPER_LAW_KEYS:
         if key in physical and key not in DAMPER_KEYS[blade_damper]:
             uses = ", ".join(DAMPER_KEYS[blade_damper]) or "only lag_damper"
             raise PhysicalError(key, f"blade_damper {blade_damper!r} does not use {key} (got {physical[key]!r}); "
@@ -340,7 +361,7 @@ def check_physical(physical: Mapping[str, Any], *, blade_damper: str | None = No
     for key, raw in physical.items():
         if key == "N":
             continue
-        if isinstance(raw, (list, tuple, np.ndarray)) and key not in PER_BLADE_KEYS + EQUAL_BLADE_KEYS:
+        if isinstance(raw, (list, tuple, np.ndarray)) and key not in PER_BLADE_KEYS:
             raise PhysicalError(key, f"must be one number [{PHYSICAL_KEYS[key][0]}], got a list {list(raw)!r}")
         value = _values(key, raw, N)
         arr = np.asarray(value)
@@ -355,11 +376,7 @@ def check_physical(physical: Mapping[str, Any], *, blade_damper: str | None = No
     if blade_damper == "combined" and np.any(np.asarray(values["lag_damper_hydraulic"]) <= 0):
         raise PhysicalError("lag_damper_hydraulic", f"the combined damper needs a hydraulic coefficient > 0 (its "
                             f"knee rate is sqrt(knee / hydraulic)), got {physical['lag_damper_hydraulic']!r}")
-    S, I, m_b = values["blade_mass_moment"], values["blade_inertia"], values["blade_mass"]
-    if m_b > 0 and I < S**2 / m_b:
-        raise PhysicalError("blade_inertia", f"must be >= blade_mass_moment^2 / blade_mass = {S**2 / m_b!r} kg m^2 "
-                            f"(the Cauchy-Schwarz bound of a real blade: S_b^2 <= m_b I_b), got {I!r} "
-                            f"(blade_mass_moment={S!r}, blade_mass={m_b!r})")
+    _check_blade_inertias(values, N)
     for key in ("lag_spring", "lag_damper", "lag_damper_hydraulic", "lag_damper_friction", "lag_damper_knee",
                 "lag_damper_slope"):
         values.setdefault(key, 0.0)
@@ -371,25 +388,68 @@ def check_physical(physical: Mapping[str, Any], *, blade_damper: str | None = No
     return dict(values=values, N=N, form=form, pitch=pitch, blade_damper=blade_damper)
 
 
+def _per_blade_values(values: dict, keys, N: int) -> tuple[bool, list[np.ndarray]]:
+    """Whether any of ``keys`` differs per blade, and each as an array of N (one per blade)."""
+    arrays = [np.asarray(values[key], dtype=float) for key in keys]
+    return any(a.ndim for a in arrays), [np.broadcast_to(a, (N,)) for a in arrays]
+
+
+def _shown(value):
+    """A checked value as the user gave it: a number, or a per-blade list."""
+    return np.asarray(value).tolist() if np.ndim(value) else value
+
+
+def _check_blade_inertias(values: dict, N: int) -> None:
+    """Each blade's I_k >= S_k^2 / m_k where m_k > 0 (Cauchy-Schwarz, docs/model.md section 11):
+    named ``blade_inertia[k]`` when the blades differ."""
+    per_blade, (S, I, m_b) = _per_blade_values(values, ("blade_mass_moment", "blade_inertia", "blade_mass"), N)
+    with np.errstate(divide="ignore"):
+        bound = np.where(m_b > 0, S**2 / np.where(m_b > 0, m_b, 1.0), 0.0)
+    bad = I < bound
+    if bad.any():
+        k = int(np.argmax(bad))
+        key, blade = (f"blade_inertia[{k}]", f" of blade {k}") if per_blade else ("blade_inertia", "")
+        raise PhysicalError(key, f"must be >= blade_mass_moment^2 / blade_mass = {float(bound[k])!r} kg m^2{blade} "
+                            f"(the Cauchy-Schwarz bound of a real blade: S_b^2 <= m_b I_b), got {float(I[k])!r} "
+                            f"(blade_mass_moment={float(S[k])!r}, blade_mass={float(m_b[k])!r})")
+
+
 def _check_mass_matrix(values: dict, N: int, form: str, pitch: bool) -> None:
-    """eps1 eps2 (and eps1 eps3) below the bound of ``parameters.mass_matrix_limit``, named in
-    physical keys: N S_b^2 H^2 / (2 I_b J_x) is the rotor's lag-coupled inertia over the roll inertia."""
+    """A regular mass matrix (``parameters.first_violation`` on the model's eps1_k, eps2, eps3:
+    eps1 eps2 below ``parameters.mass_matrix_limit`` for identical blades, the exact condition
+    on the blades' azimuth-dependent share for dissimilar ones), named in physical keys:
+    N S_b^2 H^2 / (2 I_b J_x) is the rotor's lag-coupled inertia over the roll inertia."""
+    from .parameters import first_violation
+
     model = model_values(values, N=N, form=form, pitch=pitch)
+    names = ("eps1", "eps2") + (("eps3",) if pitch else ())
+    violation = first_violation({n: np.asarray(model[n]) for n in names}, N=N, blade_damper="viscous",
+                                fuselage="roll_pitch" if pitch else "roll")
+    if violation is None:
+        return
+    eps, inertia_key, axis = (("eps2", "roll_inertia" if form == "rotation" else "hub_mass_x", "x")
+                              if violation.label == "eps1*eps2" else
+                              ("eps3", "pitch_inertia" if form == "rotation" else "hub_mass_y", "z"))
     limit, why = mass_matrix_limit(N)
-    m_b, H = values["blade_mass"], values.get("hub_height", 1.0)
-    pairs = [("eps2", "roll_inertia" if form == "rotation" else "hub_mass_x", "x")]
-    if pitch:
-        pairs.append(("eps3", "pitch_inertia" if form == "rotation" else "hub_mass_y", "z"))
-    for eps, inertia_key, axis in pairs:
-        product = float(np.max(np.asarray(model["eps1"]) * np.asarray(model[eps])))
-        if product >= limit:
-            J = values[inertia_key] + N * m_b * (H**2 if form == "rotation" else 1.0)
-            height = f", hub_height={H!r}" if form == "rotation" else ""
-            raise PhysicalError(inertia_key, f"the rotor's lag-coupled inertia N S_b^2 H^2 / (2 I_b J_{axis}) = "
-                                f"{product!r} must be < {limit:g} (eps1*{eps}: the mass matrix is singular otherwise"
-                                f"{why}); got {inertia_key}={values[inertia_key]!r} (J_{axis} = {J!r} with the "
-                                f"blades), blade_mass_moment={values['blade_mass_moment']!r}, "
-                                f"blade_inertia={values['blade_inertia']!r}, blade_mass={m_b!r}{height}")
+    eps1, other = np.asarray(model["eps1"]), float(np.asarray(model[eps]))
+    H = values.get("hub_height", 1.0)
+    J = values[inertia_key] + float(np.sum(np.broadcast_to(values["blade_mass"], (N,)))) * (
+        H**2 if form == "rotation" else 1.0)
+    if np.all(eps1 == eps1[0]):
+        text = (f"the rotor's lag-coupled inertia N S_b^2 H^2 / (2 I_b J_{axis}) = {float(eps1[0] * other)!r} must "
+                f"be < {limit:g} (eps1*{eps}: the mass matrix is singular otherwise{why})")
+    else:
+        # The blades' share of the fuselage row, (2 / N) sum_k eps1_k eps sin^2 psi_k, at its
+        # azimuth peak (parameters.first_violation; docs/model.md section 2).
+        share = (eps1.sum() + abs((eps1 * np.exp(4j * np.pi * np.arange(N) / N)).sum())) / N * other
+        text = (f"the blades' lag-coupled inertia at its peak over the azimuth, max over psi of "
+                f"sum_k S_k^2 H^2 sin^2 psi_k / (I_k J_{axis}) = {float(share)!r} must be < 1 (eps1_k*{eps}: the "
+                "mass matrix is singular otherwise)")
+    height = f", hub_height={H!r}" if form == "rotation" else ""
+    raise PhysicalError(inertia_key, f"{text}; got {inertia_key}={values[inertia_key]!r} (J_{axis} = {J!r} with the "
+                        f"blades), blade_mass_moment={_shown(values['blade_mass_moment'])!r}, "
+                        f"blade_inertia={_shown(values['blade_inertia'])!r}, "
+                        f"blade_mass={_shown(values['blade_mass'])!r}{height}")
 
 
 def from_physical(physical: Mapping[str, Any] | None = None, /, *, blade_damper: str | None = None,
@@ -448,13 +508,13 @@ def axis_to_model(key: str, values, checked: dict) -> tuple[str, np.ndarray]:
                             "run one sweep per value")
     form, pitch = checked["form"], checked["pitch"]
     own = ROTATION_KEYS if form == "rotation" else TRANSLATION_KEYS
-    if key not in own + BLADE_KEYS + PER_BLADE_KEYS:
+    if key not in own + PER_BLADE_KEYS:
         raise PhysicalError(key, f"is not a key of the data's fuselage form ({form}: "
                             f"{'hub_height, roll_*, pitch_*' if form == 'rotation' else 'hub_*_x, hub_*_y'})")
     if not pitch and (key.startswith("pitch_") or key.endswith("_y")):
         raise PhysicalError(key, "the data have no pitch / y direction (fuselage roll): give pitch_* or hub_*_y "
                             "in model.physical")
-    if key in PER_BLADE_KEYS and key not in DAMPER_KEYS[checked["blade_damper"]]:
+    if key in DAMPER_LAW_KEYS and key not in DAMPER_KEYS[checked["blade_damper"]]:
         raise PhysicalError(key, f"blade_damper {checked['blade_damper']!r} does not use {key}; give "
                             f"model.physical.{key} (or model.blade_damper) for a law that does")
     values = np.asarray(values, dtype=float)
@@ -467,7 +527,15 @@ def axis_to_model(key: str, values, checked: dict) -> tuple[str, np.ndarray]:
     data = dict(checked["values"])
     data[key] = values if key not in PER_BLADE_KEYS else values[:, None]  # an axis sets every blade alike
     model = np.asarray(model_values(data, N=checked["N"], form=form, pitch=pitch)[target])
-    return target, model.reshape(values.shape[0], -1)[:, 0]
+    model = model.reshape(values.shape[0], -1)
+    if np.any(model != model[:, :1]):
+        # Blades of different mass data: one physical value gives each blade its own model value.
+        differ = [k for k in ("blade_mass_moment", "blade_inertia") if np.ndim(data[k])]
+        raise PhysicalError(key, f"moves {target} of each blade differently (the blades' {', '.join(differ)} "
+                            f"differ: {target} = {model[0].tolist()} at {key} = {float(values[0])!r}), and a grid "
+                            f"axis on {target} sets every blade alike: run one sweep per value, or give the "
+                            "blades equal mass data")
+    return target, model[:, 0]
 
 
 # --------------------------------------------------------------------------------------------
@@ -477,24 +545,28 @@ def axis_to_model(key: str, values, checked: dict) -> tuple[str, np.ndarray]:
 def to_physical(params: RotorParams, *, blade_inertia, blade_mass, hub_height=None) -> dict[str, Any]:
     """The physical data of a model rotor, given what the scaled model cannot know.
 
-    blade_inertia: I_b [kg m^2]; blade_mass: m_b [kg] (0 when the fuselage inertias include the
-    blades); hub_height: H [m] for the fuselage-rotation form, None for the hub-translation form
-    (hub_*_x, hub_*_y). Returns the flat physical keys of ``from_physical`` for that form, the
-    damper keys of the rotor's law and the pitch / y keys only with pitch (a per-blade damper
-    value whose blades are all equal as one number, unequal ones as a list). Exact inverse of
-    ``from_physical`` (to rounding); docs/model.md section 11.
+    blade_inertia: I_b [kg m^2], one number or a list of N (blade k's I_k); blade_mass: m_b [kg]
+    (0 when the fuselage inertias include the blades), one number or a list of N; hub_height:
+    H [m] for the fuselage-rotation form, None for the hub-translation form (hub_*_x, hub_*_y).
+    Returns the flat physical keys of ``from_physical`` for that form, the damper keys of the
+    rotor's law and the pitch / y keys only with pitch; a key of each blade whose values are all
+    equal as one number, unequal ones as a list of N. Exact inverse of ``from_physical`` (to
+    rounding), for identical and dissimilar blades alike; docs/model.md section 11.
     """
-    I = float(blade_inertia)
-    m_b = float(blade_mass)
+    N = params.N
+    I = _blade_array("blade_inertia", blade_inertia, N)
+    m_b = _blade_array("blade_mass", blade_mass, N)
     form = "translation" if hub_height is None else "rotation"
     H = 1.0 if hub_height is None else float(hub_height)
-    N = params.N
     f = lambda name: np.asarray(getattr(params, name), dtype=float)  # noqa: E731
     kappa, eps1 = f("kappa"), f("eps1")
-    S = eps1 * I / (kappa * H)              # eps1 / kappa = S H / I
-    J_0 = float((N * S * H / (2.0 * kappa))[0])  # kappa = N S H / (2 J_0)
+    if kappa.ndim != 1:
+        raise ValueError(f"params: to_physical takes one rotor, got per-blade values of shape {kappa.shape}")
+    S = eps1 * I / (kappa * H)              # eps1_k / kappa_k = S_k H / I_k
+    J_0 = float((N * S * H / (2.0 * kappa))[0])  # kappa_k = N S_k H / (2 J_0), the same J_0 for every blade
     J_x = J_0 / f("eps2")
-    out: dict[str, Any] = {"N": N, "blade_mass_moment": _one_or_list(S), "blade_inertia": I, "blade_mass": m_b,
+    out: dict[str, Any] = {"N": N, "blade_mass_moment": _one_or_list(S), "blade_inertia": _one_or_list(I),
+                           "blade_mass": _one_or_list(m_b),
                            "hinge_offset": _one_or_list(f("nu0") ** 2 * I / S),
                            "lag_spring": _one_or_list(I * (TWO_PI * f("omega_lag")) ** 2),
                            "lag_damper": _one_or_list(2.0 * I * TWO_PI * f("n_b"))}
@@ -509,35 +581,48 @@ def to_physical(params: RotorParams, *, blade_inertia, blade_mass, hub_height=No
         axes.append(("z", J_0 / f("eps3"), "P_z", "n_z", "m_hz", "m_dz"))
     if form == "rotation":
         out["hub_height"] = H
+    # The blades' mass moving with the hub (N m_b for identical blades, as from_physical adds it).
+    m_total = N * float(m_b[0]) if np.all(m_b == m_b[0]) else float(np.sum(m_b))
     for axis, J, P, n, mh, md in axes:
         if form == "rotation":
             name = "roll" if axis == "x" else "pitch"
             keys = (f"{name}_inertia", f"{name}_stiffness", f"{name}_damping", f"{name}_hydraulic", f"{name}_friction")
-            fuselage = J - N * m_b * H**2
+            fuselage = J - m_total * H**2
         else:
             name = "x" if axis == "x" else "y"
             keys = tuple(f"hub_{w}_{name}" for w in ("mass", "stiffness", "damping", "hydraulic", "friction"))
-            fuselage = J - N * m_b
+            fuselage = J - m_total
         values = (fuselage, J * (TWO_PI * f(P)) ** 2, 2.0 * J * TWO_PI * f(n), J * f(mh), J * f(md) * TWO_PI**2)
         out.update({k: float(v) for k, v in zip(keys, values)})
     return out
 
 
+def _blade_array(key: str, value, N: int) -> np.ndarray:
+    """A number or a list of N numbers as N floats, one per blade (ValueError naming ``key``)."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        return np.full(N, float(arr))
+    if arr.shape != (N,):
+        raise ValueError(f"{key}: one number or a list of N={N} (one per blade), got shape {arr.shape}")
+    return arr
+
+
 def _one_or_list(values):
-    """Per-blade values as one number when every blade's is the same, else a list."""
+    """Per-blade values as one number when every blade's is the same, else a list. Values that
+    differ by rounding alone count as the same: the inverse of blades whose mass data differ
+    recovers an equal key (hinge offset, damper) to a few ulps, e.g. 0.5 and 0.5000000000000001;
+    a physical difference is many orders above the 8 ulps allowed."""
     arr = np.asarray(values, dtype=float).reshape(-1)
-    return float(arr[0]) if np.all(arr == arr[0]) else arr.tolist()
+    return float(arr[0]) if np.all(np.abs(arr - arr[0]) <= 8 * np.finfo(float).eps * np.abs(arr[0])) \
+        else arr.tolist()
 
 
 def physical_scale(checked_or_physical: Mapping[str, Any]) -> dict[str, Any]:
-    """What ``to_physical`` needs besides the model, from physical data: blade_inertia,
-    blade_mass and hub_height (None for the hub-translation form)."""
+    """What ``to_physical`` needs besides the model, from physical data: blade_inertia and
+    blade_mass (one number when every blade's is the same, else a list of N) and hub_height
+    (None for the hub-translation form)."""
     p = checked_or_physical
-    inertia = p["blade_inertia"]
-    mass = p["blade_mass"]
-    inertia = inertia[0] if isinstance(inertia, (list, tuple)) else inertia
-    mass = mass[0] if isinstance(mass, (list, tuple)) else mass
-    return dict(blade_inertia=float(inertia), blade_mass=float(mass),
+    return dict(blade_inertia=_one_or_list(p["blade_inertia"]), blade_mass=_one_or_list(p["blade_mass"]),
                 hub_height=float(p["hub_height"]) if "hub_height" in p else None)
 
 
@@ -575,6 +660,9 @@ def mapping_lines(physical: Mapping[str, Any], *, blade_damper: str | None = Non
             lines.append(f"{given} -> with the other mass data: {', '.join(targets)}")
     mass = ["nu0", "eps1", "eps2"] + (["eps3"] if pitch else []) + ["kappa"]
     lines.append("mass data give: " + ", ".join(model(n) for n in mass))
+    if not params.identical_blades:
+        lines.append("the blades differ (a list is blade 0, 1, ...): linear stability by Floquet analysis; "
+                     "harmonic balance assumes identical blades and does not apply")
     return lines
 
 

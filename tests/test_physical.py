@@ -211,8 +211,11 @@ BAD = [
     (dict(BLADE), "roll_inertia", "missing"),
     (_rotor(pitch_inertia=1.0e4), "pitch_stiffness", "missing"),
     (dict(BLADE, hub_mass_y=1000.0, hub_stiffness_y=1.0e6), "hub_mass_x", "missing"),
-    (_rotor(blade_inertia=[400.0, 400.0, 410.0]), "blade_inertia", "one blade inertia"),
-    (_rotor(lag_damper=[5.0, 6.0, 5.0]), "lag_damper", "one blade inertia and one linear lag damping"),
+    (_rotor(blade_inertia=[400.0, -1.0, 400.0]), "blade_inertia[1]", "-1.0"),
+    (_rotor(lag_damper=[5.0, 6.0, -5.0]), "lag_damper[2]", "-5.0"),
+    (_rotor(blade_inertia=[400.0, 100.0, 400.0]), "blade_inertia[1]", "Cauchy-Schwarz"),   # S^2 / m_b = 125
+    (_rotor(blade_mass=[20.0, 20.0, 10.0], blade_inertia=200.0), "blade_inertia[2]", "= 250.0 kg m^2 of blade 2"),
+    (_rotor(blade_mass=[20.0, 20.0]), "blade_mass", "N=3 entries"),
     (_rotor(lag_damper_hydraulic=[1.0, 2.0]), "lag_damper_hydraulic", "N=3 entries"),
     (_rotor(roll_damping=[1.0, 2.0, 3.0]), "roll_damping", "one number"),
     (_rotor(lag_damper_knee=10.0), "lag_damper_hydraulic", "missing"),

@@ -385,8 +385,9 @@ def _reduced_point_function(spec: SweepSpec) -> Callable:
 # physical: the results in SI units when the model was given in SI units (model.physical)
 
 
-def _physical_structure(spec: SweepSpec) -> tuple[float, str] | None:
-    """(blade inertia I_b [kg m^2], fuselage form) of a sweep with model.physical, else None."""
+def _physical_structure(spec: SweepSpec) -> tuple[float | list[float], str] | None:
+    """(blade inertia I_b [kg m^2]: one number, or a list of N where the blades' differ; fuselage
+    form) of a sweep with model.physical, else None."""
     if not spec.physical:
         return None
     from ..physical import fuselage_form, physical_scale
@@ -457,25 +458,27 @@ def physical_fields(spec: SweepSpec) -> list[Field]:
     return fields
 
 
-def _damper_moment(params, blade_inertia: float, scaled_rate, blade: int | None = None):
+def _damper_moment(params, blade_inertia, scaled_rate, blade: int | None = None):
     """The physical lag-damper moment [N m] at the scaled lag rate ``scaled_rate`` = kappa xi' [rad/s]
-    (>= 0): I_b [2 n_b v + M~(kappa v)] / kappa in seconds, with M~ the model's law (kappa m(v) =
-    M~(kappa v), docs/model.md section 1). blade: the blade whose coefficients apply (None: per blade,
-    along the last axis of ``scaled_rate``)."""
+    (>= 0): I_k [2 n_b v + M~(kappa v)] / kappa in seconds, with M~ the model's law (kappa m(v) =
+    M~(kappa v), docs/model.md section 1), each blade's I_k, n_b, kappa and law. blade_inertia:
+    I_b [kg m^2], one number or one per blade. blade: the blade whose values apply (None: per
+    blade, along the last axis of ``scaled_rate``)."""
     from ..models.dampers import blade_damper_moment
     from ..parameters import in_seconds
 
     p = in_seconds(params)
     coefficients = [getattr(p, name) for name in ("sigma", "m_db", "m0", "d")]
     n_b, kappa = p.n_b, params.kappa
+    inertia = jnp.broadcast_to(jnp.asarray(blade_inertia, dtype=kappa.dtype), (params.N,))
     if blade is not None:
         coefficients = [c[blade] for c in coefficients]
-        n_b, kappa = n_b[blade], kappa[blade]
+        n_b, kappa, inertia = n_b[blade], kappa[blade], inertia[blade]
     law = blade_damper_moment(params.blade_damper, scaled_rate, *coefficients)
-    return blade_inertia * (2.0 * n_b * scaled_rate + law) / kappa
+    return inertia * (2.0 * n_b * scaled_rate + law) / kappa
 
 
-def _physical_point(params, Omega, blade_inertia: float, form: str, linear, modes, hb_result, ode_result) -> dict:
+def _physical_point(params, Omega, blade_inertia, form: str, linear, modes, hb_result, ode_result) -> dict:
     """The /physical results of one grid point from those of the analyses (``physical_fields``)."""
     two_pi = 2.0 * jnp.pi
     out: dict[str, jax.Array] = {}
