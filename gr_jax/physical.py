@@ -8,7 +8,8 @@ inertia, the hub height or the hub-translation form, the blade mass). The deriva
 of every line and the checks are in docs/model.md section 11.
 
 The physical data are flat keys (``PHYSICAL_KEYS``, each with its unit), so that a YAML
-``model.physical`` section and a Python call look alike::
+``model.physical`` section and a Python call look alike; every key of the blade
+(``PER_BLADE_KEYS``) may be a list of N values, one per blade (a rotor with dissimilar blades)::
 
     from_physical(N=4, blade_mass_moment=289.1, blade_inertia=1084.7, blade_mass=94.9,
                   hinge_offset=0.3048, lag_damper=4067.5,
@@ -314,15 +315,16 @@ _POSITIVE = ("blade_mass_moment", "blade_inertia", "hub_height", "roll_inertia",
 
 def check_physical(physical: Mapping[str, Any], *, blade_damper: str | None = None) -> dict[str, Any]:
     """Check physical data before any work. Returns a dict: 'values' (every key of the form but
-    N, the defaults 0 filled in, per-blade lists as numpy arrays, lists of equal values as one
-    number), 'N', 'form' ('rotation' | 'translation'), 'pitch' (bool) and 'blade_damper' (the
+    N, the defaults 0 filled in, per-blade lists as numpy arrays -- the damper law's always, the
+    other blade keys' where the blades differ, equal ones as one number), 'N', 'form' ('rotation' | 'translation'), 'pitch' (bool) and 'blade_damper' (the
     law given, or the one the damper keys imply).
 
     Raises ``PhysicalError`` naming the key and the value: an unknown key (with a suggestion),
     a missing one, non-finite, negative or (where it must be positive) zero values, both fuselage
-    forms, the x / y or roll / pitch directions mixed across forms, unequal per-blade values where
-    the model has one, a damper key the chosen law does not use, a blade that breaks the
-    Cauchy-Schwarz bound I_b >= S_b^2 / m_b, and a singular mass matrix.
+    forms, the x / y or roll / pitch directions mixed across forms, a list where one number is
+    needed or of other than N values, a damper key the chosen law does not use, a blade that
+    breaks the Cauchy-Schwarz bound I_b >= S_b^2 / m_b, and a singular mass matrix (the exact
+    condition for dissimilar blades). An entry of a per-blade list is named ``key[k]``.
     """
     import difflib
 

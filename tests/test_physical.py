@@ -486,3 +486,174 @@ def test_example_helicopters_band_edges_are_the_independent_systems(name, lag_da
         nominal = dict(HAMMOND)
         growth = [hammond_eigenvalues(W, **nominal).real.max() for W in np.linspace(5.0, 45.0, 81)]
         assert max(growth) < -0.3  # 1/s: least damped -0.33 at 26.2 rad/s
+
+
+# --------------------------------------------------------------------------------------------
+# Dissimilar blades: every blade key a list of N
+
+
+#: Three blades about a rolling fuselage: blade 1 has a 10 % larger first mass moment and inertia
+#: (a heavier blade), blade 2's linear lag damper has failed (0), the hydraulic coefficient and
+#: the lag spring differ too. Near the preset's rotor (the preset's eps1, kappa at blade 0).
+DISSIMILAR = dict(N=3, blade_mass_moment=[40.0, 44.0, 40.0], blade_inertia=[1000.0, 1100.0, 1000.0], blade_mass=0.0,
+                  hinge_offset=4.4, lag_spring=[0.0, 0.0, 2.0e4], lag_damper=[385.0, 385.0, 0.0],
+                  lag_damper_hydraulic=[6.0e3, 6.0e3, 3.0e3], hub_height=2.0, roll_inertia=40.0,
+                  roll_stiffness=1675.0, roll_damping=15.8)
+
+
+def test_dissimilar_blades_map_to_each_blades_model_values():
+    """The per-blade model coefficients of docs/model.md section 11, by hand for each blade
+    (J_x = roll_inertia + H^2 sum m_k = J_0; kappa_k = N S_k H / (2 J_0), eps1_k = N S_k^2 H^2 /
+    (2 J_0 I_k), ...). Plain float arithmetic against jnp's: a few roundings, rtol 1e-14."""
+    d = DISSIMILAR
+    p = from_physical(d)
+    N, H, J = 3, d["hub_height"], d["roll_inertia"]
+    want = {name: [] for name in ("kappa", "eps1", "nu0", "omega_lag", "n_b", "sigma")}
+    for k in range(N):
+        S, I = d["blade_mass_moment"][k], d["blade_inertia"][k]
+        kappa = N * S * H / (2 * J)
+        want["kappa"].append(kappa)
+        want["eps1"].append(N * S * S * H * H / (2 * J * I))
+        want["nu0"].append(math.sqrt(d["hinge_offset"] * S / I))
+        want["omega_lag"].append(math.sqrt(d["lag_spring"][k] / I) / TWO_PI)
+        want["n_b"].append(d["lag_damper"][k] / (2 * I) / TWO_PI)
+        want["sigma"].append(d["lag_damper_hydraulic"][k] / (I * kappa))
+    for name, values in want.items():
+        np.testing.assert_allclose(np.asarray(getattr(p, name)), values, rtol=1e-14, atol=0, err_msg=name)
+    assert float(p.eps2) == 1.0 and p.blade_damper == "hydraulic" and not p.identical_blades
+    np.testing.assert_allclose(float(p.P_x), math.sqrt(1675.0 / 40.0) / TWO_PI, rtol=1e-15)
+    assert float(p.n_b[2]) == 0.0 and float(p.omega_lag[0]) == 0.0
+
+
+def test_dissimilar_round_trip_and_the_blade_mass_per_blade():
+    """to_physical with a list of blade inertias is the inverse, per blade (rtol 1e-13 as the
+    identical-blade round trips: a handful of roundings each way); per-blade blade masses enter
+    the fuselage inertia as their sum."""
+    p = from_physical(DISSIMILAR)
+    back = to_physical(p, blade_inertia=DISSIMILAR["blade_inertia"], blade_mass=0.0, hub_height=2.0)
+    for key, value in DISSIMILAR.items():
+        np.testing.assert_allclose(np.asarray(back[key], dtype=float), np.asarray(value, dtype=float),
+                                   rtol=1e-13, atol=1e-9, err_msg=key)
+    assert back["hinge_offset"] == pytest.approx(4.4, rel=1e-14)  # one number: equal on every blade
+    massive = dict(DISSIMILAR, blade_mass=[3.0, 3.3, 3.0], roll_inertia=30.0)
+    q = from_physical(massive)
+    J_x = 30.0 + 2.0**2 * (3.0 + 3.3 + 3.0)
+    np.testing.assert_allclose(np.asarray(q.kappa), [3 * S * 2.0 / (2 * J_x) for S in (40.0, 44.0, 40.0)],
+                               rtol=1e-14)
+    again = to_physical(q, blade_inertia=massive["blade_inertia"], blade_mass=massive["blade_mass"], hub_height=2.0)
+    np.testing.assert_allclose(again["roll_inertia"], 30.0, rtol=1e-13)
+    np.testing.assert_allclose(again["blade_mass"], massive["blade_mass"], rtol=0)
+    assert gr_jax.physical.physical_scale(massive) == dict(blade_inertia=[1000.0, 1100.0, 1000.0],
+                                                           blade_mass=[3.0, 3.3, 3.0], hub_height=2.0)
+
+
+def test_equal_lists_give_the_rotor_of_scalars_bit_for_bit():
+    lists = {k: ([v] * 4 if k in gr_jax.physical.PER_BLADE_KEYS else v) for k, v in HAMMOND.items()}
+    a, b = from_physical(HAMMOND), from_physical(lists)
+    for name in gr_jax.parameters.PARAMETER_NAMES:
+        assert np.array_equal(np.asarray(getattr(a, name)), np.asarray(getattr(b, name))), name
+    assert gr_jax.physical.physical_scale(lists) == gr_jax.physical.physical_scale(HAMMOND)
+
+
+def _physical_floquet_growth(d, Omega_hz):
+    """The largest Floquet growth rate [Hz] of the physical rotating-frame equations of
+    docs/model.md section 11 for blades k = 0..N-1 with their own S_k, I_k, e_k, K_k, C_k (the
+    lag xi_k in rad, no scaling), roll about the axis H below the hub, integrated over one
+    period by scipy's DOP853 (rtol 1e-12): independent of gr_jax's equations and integrators.
+        I_k xi_k'' + C_k xi_k' + (e_k S_k W^2 + K_k) xi_k = S_k H theta'' sin psi_k
+        J_x theta'' + C_x theta' + K_x theta = H sum_k S_k [(xi_k'' - W^2 xi_k) sin psi_k + 2 W xi_k' cos psi_k]
+    with psi_k = W t + 2 pi k / N, W = 2 pi Omega [rad/s]."""
+    from scipy.integrate import solve_ivp
+
+    N, H = d["N"], d["hub_height"]
+    b = {k: np.broadcast_to(np.asarray(d[k], dtype=float), (N,))
+         for k in ("blade_mass_moment", "blade_inertia", "blade_mass", "hinge_offset", "lag_spring", "lag_damper")}
+    S, I, e, K, C = (b[k] for k in ("blade_mass_moment", "blade_inertia", "hinge_offset", "lag_spring", "lag_damper"))
+    J_x = d["roll_inertia"] + H**2 * b["blade_mass"].sum()
+    W = TWO_PI * Omega_hz
+    n = N + 1
+
+    def field(t, y):
+        psi = W * t + TWO_PI * np.arange(N) / N
+        s, c = np.sin(psi), np.cos(psi)
+        M = np.zeros((n, n)); D = np.zeros((n, n)); Kq = np.zeros((n, n))
+        M[:N, :N] = np.diag(I); M[:N, N] = -S * H * s
+        D[:N, :N] = np.diag(C); Kq[:N, :N] = np.diag(e * S * W**2 + K)
+        M[N, N] = J_x; M[N, :N] = -H * S * s
+        D[N, N] = d["roll_damping"]; D[N, :N] = -2.0 * W * H * S * c
+        Kq[N, N] = d["roll_stiffness"]; Kq[N, :N] = H * S * W**2 * s
+        Y = y.reshape(2 * n, -1)
+        acc = np.linalg.solve(M, -(D @ Y[n:] + Kq @ Y[:n]))
+        return np.concatenate([Y[n:], acc]).reshape(-1)
+
+    T = 1.0 / Omega_hz
+    sol = solve_ivp(field, (0.0, T), np.eye(2 * n).reshape(-1), method="DOP853", rtol=1e-12, atol=1e-12)
+    monodromy = sol.y[:, -1].reshape(2 * n, 2 * n)
+    return float(np.max(np.log(np.abs(np.linalg.eigvals(monodromy))))) / (TWO_PI * T)
+
+
+def test_dissimilar_physical_rotor_floquet_equals_the_physical_equations_and_integrates():
+    """gr_jax's Floquet growth rate of from_physical(DISSIMILAR) (the scaled per-blade model)
+    equals that of the physical equations integrated in SI units by scipy, to the stated RK4
+    bound of floquet_stability (growth_rate_error_bound) plus the DOP853 tolerance. Then a time
+    integration of the same (nonlinear, hydraulic) rotor runs to a finite end."""
+    from gr_jax.analyses.floquet import floquet_stability, growth_rate_error_bound
+
+    p = from_physical(DISSIMILAR)
+    speeds = np.array([1.2, 1.78])  # Hz: below the band and inside it
+    ours = np.asarray(floquet_stability(p, speeds).growth_rate)
+    bound = np.asarray(growth_rate_error_bound(p, speeds))
+    theirs = np.array([_physical_floquet_growth(DISSIMILAR, w) for w in speeds])
+    assert np.all(np.abs(ours - theirs) <= bound + 1e-9), (ours, theirs, bound)
+    assert theirs[1] > 0 > theirs[0]  # the test sees both signs
+    summary = simulate(p, 1.78, 0.05, options=IntegrationOptions(t_end=6.0, window=2.0, dt=0.01, method="rk4"))
+    # Integrated to t_end (settled, growing or decaying: results.INTEGRATION codes 0-2), finite.
+    assert int(summary.status) in (0, 1, 2) and np.all(np.isfinite(np.asarray(summary.lag_amplitude_deg)))
+    assert np.asarray(summary.lag_amplitude_deg).shape == (3,)
+
+
+def test_physical_damper_moment_of_each_blade_reads_its_inertia():
+    """The sweep's /physical damper moment of blade k at the physical lag rate v is the physical
+    law C_k v + C_h,k v^2 of that blade (the kernel's I_k [2 n_b v~ + M~(v~)] / kappa_k, v~ = kappa_k v),
+    to rounding."""
+    from gr_jax.sweep.kernel import _damper_moment
+
+    p = from_physical(DISSIMILAR)
+    v = np.array([0.3, 0.2, 0.5])  # rad/s, one per blade
+    moment = np.asarray(_damper_moment(p, DISSIMILAR["blade_inertia"], np.asarray(p.kappa) * v))
+    law = np.asarray(DISSIMILAR["lag_damper"]) * v + np.asarray(DISSIMILAR["lag_damper_hydraulic"]) * v**2
+    np.testing.assert_allclose(moment, law, rtol=1e-13)
+    one = float(_damper_moment(p, DISSIMILAR["blade_inertia"], float(p.kappa[1]) * 0.2, blade=1))
+    np.testing.assert_allclose(one, law[1], rtol=1e-13)
+
+
+def test_dissimilar_mass_matrix_and_blade_errors_through_a_sweep_file():
+    """Errors of dissimilar physical data name model.physical.<key>[blade] through parse_spec;
+    the singular mass matrix of dissimilar blades is the exact condition of
+    parameters.first_violation, worded in physical keys; a valid file's linear analysis is Floquet."""
+    cases = [
+        (dict(DISSIMILAR, blade_inertia=[1000.0, -1.0, 1000.0]), "model.physical.blade_inertia[1]", "-1.0"),
+        (dict(DISSIMILAR, blade_mass=[0.0, 0.0, 2.0], blade_inertia=[1000.0, 1100.0, 700.0]),
+         "model.physical.blade_inertia[2]", "Cauchy-Schwarz"),  # S^2 / m = 800
+        (dict(DISSIMILAR, roll_inertia=1.0), "model.physical.roll_inertia", "peak over the azimuth"),
+    ]
+    for physical, where, word in cases:
+        with pytest.raises(ConfigError) as err:
+            parse_spec(_grid_spec({}, {"physical": physical}))
+        assert err.value.path == where and word in str(err.value), str(err.value)
+    spec = parse_spec(_grid_spec({}, {"physical": DISSIMILAR}))
+    assert spec.linear_method == "floquet" and spec.dissimilar_blades
+
+
+def test_dissimilar_mass_matrix_bound_is_the_exact_one():
+    """At the blades' exact bound (sum eps1_k + |sum eps1_k exp(4 pi i k / 3)|) eps2 / 3 = 1 the data
+    are refused; 0.1 % inside they are accepted, though the largest blade's eps1_k eps2 is
+    then above 1 (the identical-blade bound would refuse them)."""
+    S = np.array([40.0, 44.0, 40.0]); I = np.array([1000.0, 1100.0, 1000.0]); H = 2.0
+    # eps1_k = 3 S_k^2 H^2 / (2 J I_k) = a_k / J; the peak share a / J with a below.
+    a_k = 3 * S**2 * H**2 / (2 * I)
+    a = (a_k.sum() + abs((a_k * np.exp(4j * np.pi * np.arange(3) / 3)).sum())) / 3
+    with pytest.raises(PhysicalError, match="peak over the azimuth"):
+        from_physical(dict(DISSIMILAR, roll_inertia=a * 0.999))
+    p = from_physical(dict(DISSIMILAR, roll_inertia=a * 1.001))
+    assert float(np.max(np.asarray(p.eps1) * float(p.eps2))) > 1.0
