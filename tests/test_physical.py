@@ -643,6 +643,13 @@ def test_dissimilar_mass_matrix_and_blade_errors_through_a_sweep_file():
         assert err.value.path == where and word in str(err.value), str(err.value)
     spec = parse_spec(_grid_spec({}, {"physical": DISSIMILAR}))
     assert spec.linear_method == "floquet" and spec.dissimilar_blades
+    # One lag_damper for every blade is a different n_b_k = C / (2 I_k) on each: no one n_b axis.
+    with pytest.raises(ConfigError) as err:
+        parse_spec(_grid_spec({"lag_damper": [100.0, 200.0]}, {"physical": DISSIMILAR}))
+    assert err.value.path == "grid.lag_damper" and "moves n_b of each blade differently" in str(err.value)
+    # The gear's stiffness moves the rotor's P_x alone: still an axis.
+    spec = parse_spec(_grid_spec({"roll_stiffness": [1000.0, 4000.0]}, {"physical": DISSIMILAR}))
+    np.testing.assert_allclose(spec.axes[1].values, np.sqrt(np.array([1000.0, 4000.0]) / 40.0) / TWO_PI, rtol=1e-15)
 
 
 def test_dissimilar_mass_matrix_bound_is_the_exact_one():
