@@ -221,27 +221,25 @@ def fuselage_system(params: RotorParams, terms: BladeTerms, G_x, G_z=None, free=
         weighted = lambda fn: _blade_sum(fn, terms.R, terms.Q, terms.F)  # noqa: E731
     else:
         weighted = lambda fn: _blade_sum(lambda r, q, f, w: w * fn(r, q, f), terms.R, terms.Q, terms.F, free)  # noqa: E731
-    # The inertia coupling: blade 0's eps1 times the free blades' sums, plus each blade's own
-    # difference eps1_k - eps1_0 (dissimilar blades; exactly 0 for equal ones, whose arithmetic is
-    # then that of a single coupling).
-    eps1 = params.eps1[..., 0]
-    spread = _blade_map(lambda e: e - eps1, blade_values(params.eps1, terms.R, N))
-    if free is not None:
-        spread = _blade_map(lambda d, w: d * w, spread, free)
-
-    def coupled(c, fn):
-        return c * eps1 * weighted(lambda r, q, f: fn(r, q)) + c * _blade_sum(lambda d, r, q: d * fn(r, q), spread,
-                                                                           terms.R, terms.Q)
-
+    # The inertia coupling eps1_k of each blade, as the largest coupling times each blade's share
+    # of it (exactly 1 for equal blades, whose arithmetic is then that of a single coupling).
+    largest = jnp.max(params.eps1, axis=-1)
+    safe = jnp.where(largest > 0, largest, 1.0)[..., None]
+    share = blade_values(jnp.where(largest[..., None] > 0, params.eps1 / safe, 0.0), terms.R, N)
+    if free is None:
+        coupled = lambda a, b: _blade_sum(lambda s, x, y: (s * x) * y, share, a, b)  # noqa: E731
+    else:
+        coupled = lambda a, b: _blade_sum(lambda s, x, y, w: w * ((s * x) * y), share, a, b, free)  # noqa: E731
     c_x = 2.0 * params.eps2 / N
-    a11 = 1.0 - coupled(c_x, lambda r, q: r * r)
+    a11 = 1.0 - c_x * largest * coupled(terms.R, terms.R)
     b1 = G_x + c_x * (weighted(lambda r, q, f: r * f) + _blade_sum(lambda b: b, terms.Bx))
     if not params.pitch:
         return FuselageSystem(a11, None, None, None, b1, None)
     c_z = 2.0 * params.eps3 / N
-    a12 = coupled(c_x, lambda r, q: r * q)
-    a21 = coupled(c_z, lambda r, q: r * q)
-    a22 = 1.0 - coupled(c_z, lambda r, q: q * q)
+    rq = coupled(terms.R, terms.Q)
+    a12 = c_x * largest * rq
+    a21 = c_z * largest * rq
+    a22 = 1.0 - c_z * largest * coupled(terms.Q, terms.Q)
     b2 = G_z - c_z * (weighted(lambda r, q, f: q * f) + _blade_sum(lambda b: b, terms.Bz))
     return FuselageSystem(a11, a12, a21, a22, b1, b2)
 
