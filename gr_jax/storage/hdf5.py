@@ -1390,6 +1390,11 @@ def describe(path: str | os.PathLike) -> str:
         line = friction_line(friction.get(group, {}))
         if line:
             lines.append(f"    {line}")
+        own = data.group_attrs.get(group, {})
+        if "method" in own and "method_reason" in own:  # linear stability by Floquet analysis, and why
+            lines.append(f"    method: {own['method']} ({own['method_reason']})")
+        if "not_applicable" in own:
+            lines.append(f"    not applicable where the blades differ (status): {own['not_applicable']}")
         lines.extend(f"    {d}" for d in descs)
     pct = 100.0 * data.points_done / data.n_points
     lines.append(

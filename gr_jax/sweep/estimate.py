@@ -55,6 +55,9 @@ METADATA_PER_DATASET_BYTES = 6 * 2**10
 #: lyapunov: 184 ns per RK4 step of the state and its tangent (one 64-point chunk at the defaults,
 #: 60000 steps: 11 ms per point).
 LINEAR_SECONDS = 33e-6
+#: linear by Floquet analysis (blades that differ, or N < 3): the fixed-step monodromy, 128 RK4
+#: steps per period, 0.38 ms per rotor (vmapped batch of 1000, N = 3 roll, median of 5).
+FLOQUET_SECONDS = 380e-6
 MODES_SECONDS = 370e-6
 HB_SECONDS = 546e-6
 HB_SOLVES = 20
@@ -144,7 +147,9 @@ def seconds_per_point(spec: SweepSpec, chunk_size: int | None = None) -> dict[st
     if spec.reduced is not None:
         hb_seconds = _hb_seconds(spec) if "hb" in analyses else None
         return _reduced_seconds(spec, hb_seconds)
-    if "linear" in analyses:
+    if "linear" in analyses and spec.linear_method == "floquet":
+        costs["linear"] = FLOQUET_SECONDS
+    elif "linear" in analyses:
         costs["linear"] = LINEAR_SECONDS + (MODES_SECONDS if analyses["linear"].get("modes") else 0.0)
     if "hb" in analyses:
         costs["hb"] = _hb_seconds(spec)
