@@ -266,7 +266,7 @@ def method_notes(spec: SweepSpec) -> list[str]:
             mass = d.mass_inside()
             if d.auto_lower and mass < 1.0 - 1e-9:
                 notes.append(f"samples: {d.target}'s {d.kind} distribution is truncated at 0 (it must stay "
-                             f"positive), keeping {100 * mass:.6g} % of it")
+                             f"positive): {100 * (1.0 - mass):.2g} % of its probability is cut off")
     return notes
 
 
