@@ -51,6 +51,8 @@ def scatter_spec(n_samples: int, output: str, analyses: dict | None = None, chun
     raw["run"] = {"chunk_size": chunk_size}
     if analyses is not None:
         raw["analyses"] = analyses
+        if "hb" not in analyses:
+            raw.pop("limits", None)  # limits are judged on harmonic-balance cycles
     return spec_from_mapping(raw, yaml.safe_dump(raw))
 
 
