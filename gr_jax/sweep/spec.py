@@ -1224,21 +1224,21 @@ def _check_draws(base: RotorParams, samples, drawn: dict[str, np.ndarray]) -> No
     """Every sample is a valid rotor with the model's other values (``parameters.first_violation``
     on the draws), else an error naming the distribution and how many draws break the rule."""
     n = samples.n
-    values = {name: np.broadcast_to(np.asarray(getattr(base, name), dtype=float).reshape(1, -1),
-                                    (n, np.asarray(getattr(base, name)).reshape(-1).size)).copy()
-              for name in PARAMETER_NAMES}
+    # Only the drawn parameters and the couplings their products involve: the model's other values
+    # are valid already, and a million samples of every parameter would not fit in memory.
+    names = {d.parameter for d in samples.distributions} | {"eps1", "eps2", "eps3"}
+    values = {name: np.asarray(getattr(base, name), dtype=float).reshape(1, -1) for name in names}
     source = {}
     for d in samples.distributions:
-        draws = drawn[d.target]
+        draws = np.asarray(drawn[d.target], dtype=float)
         column = values[d.parameter]
-        if d.parameter in BLADE_COEFFICIENTS and column.shape[1] == 1:
-            column = np.repeat(column, base.N, axis=1)
         if d.blade is not None:
+            column = np.broadcast_to(column, (n, column.shape[1])).copy()
             column[:, d.blade] = draws
         elif d.per_blade:
-            column = draws.reshape(n, base.N).copy()
+            column = draws.reshape(n, base.N)
         else:
-            column = np.broadcast_to(draws.reshape(n, 1), column.shape).copy()
+            column = draws.reshape(n, 1)
         values[d.parameter] = column
         source[d.parameter] = d.target
     violation = first_violation(values, N=base.N, blade_damper=base.blade_damper, fuselage=base.fuselage)
