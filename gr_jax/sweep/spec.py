@@ -1162,22 +1162,22 @@ def _check_dissimilar_blades(spec: SweepSpec) -> None:
     """What a sweep whose blades may differ cannot do: the analyses built on the multiblade
     equations or on one lag amplitude of all blades (``IDENTICAL_BLADE_ANALYSES``, the
     multiblade modes, the worst case over Omega, the linear boundaries)."""
-    reason = spec._dissimilar_reason()
+    reason = spec.floquet_reason  # blades that may differ, or N < 3: no multiblade equations
     if not reason:
         return
     if spec.analyses.get("linear", {}).get("modes"):
-        raise ConfigError("analyses.linear.modes", f"the multiblade modes need identical blades, but {reason}; "
+        raise ConfigError("analyses.linear.modes", f"the multiblade modes need the multiblade equations, but {reason}; "
                           "drop modes (the Floquet analysis gives the growth rate and the critical frequency)")
-    for name in IDENTICAL_BLADE_ANALYSES:
-        if name in spec.analyses:
-            raise ConfigError(f"analyses.{name}", f"needs identical blades everywhere, but {reason}; drop it or "
-                              "make the blades equal")
     if spec.reduced is not None:
-        raise ConfigError("reduce", f"the worst case over Omega searches the multiblade growth rate, which needs "
-                          f"identical blades, but {reason}")
+        raise ConfigError("reduce", f"the worst case over Omega searches the multiblade growth rate, but {reason}")
     if spec.boundaries:
         raise ConfigError("boundaries", f"the boundaries are traced on the multiblade and harmonic-balance results, "
-                          f"which need identical blades, but {reason}")
+                          f"but {reason}")
+    dissimilar = spec._dissimilar_reason()
+    for name in IDENTICAL_BLADE_ANALYSES if dissimilar else ():
+        if name in spec.analyses:
+            raise ConfigError(f"analyses.{name}", f"needs identical blades everywhere, but {dissimilar}; drop it or "
+                              "make the blades equal")
 
 
 #: The axis of a Monte Carlo sweep's samples: the grid's last axis, the sample index.
