@@ -200,3 +200,13 @@ def test_samples_refuse_the_searches_over_the_grid():
         parse_spec(f"model: {VISCOUS}\ngrid: {{Omega: [1.8, 2.0]}}\nsamples: {{n: 5, distributions: "
                    "{n_x: {uniform: [0.1, 0.2]}}}\nreduce: Omega\nanalyses: {linear: {}}\noutput: x.h5\n")
     assert err.value.path == "samples" and "reduce" in str(err.value)
+
+
+def test_a_two_bladed_rotor_gets_floquet_and_no_multiblade_modes():
+    spec = parse_spec("model: {preset: tang_dowell_1986, N: 2}\ngrid: {Omega: [1.5]}\nanalyses: {linear: {}}\n"
+                      "output: x.h5\n")
+    assert spec.linear_method == "floquet" and "N=2" in spec.floquet_reason and not spec.dissimilar_blades
+    with pytest.raises(ConfigError) as err:
+        parse_spec("model: {preset: tang_dowell_1986, N: 2}\ngrid: {Omega: [1.5]}\n"
+                   "analyses: {linear: {modes: true}}\noutput: x.h5\n")
+    assert err.value.path == "analyses.linear.modes" and "N=2" in str(err.value)
