@@ -38,6 +38,7 @@ from gr_jax.sweep.runner import run_sweep  # noqa: E402
 from gr_jax.sweep.spec import spec_from_mapping  # noqa: E402
 
 from harness import cpu_name  # noqa: E402
+from hb_million import timed_runs  # noqa: E402  (first run, then the median of rewrites)
 
 EXAMPLE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "sweeps", "monte_carlo_scatter.yaml")
 
@@ -54,20 +55,6 @@ def scatter_spec(n_samples: int, output: str, analyses: dict | None = None, chun
         if "hb" not in analyses:
             raw.pop("limits", None)  # limits are judged on harmonic-balance cycles
     return spec_from_mapping(raw, yaml.safe_dump(raw))
-
-
-def timed_runs(spec, repeats: int, workers):
-    """(first run [s], median of the timed runs [s], the runs) of run_sweep, rewriting the file."""
-    t0 = time.perf_counter()
-    run_sweep(spec, overwrite=True, progress=None, workers=workers)
-    first = time.perf_counter() - t0
-    runs = []
-    for _ in range(repeats):
-        os.remove(spec.output)
-        t0 = time.perf_counter()
-        run_sweep(spec, overwrite=True, progress=None, workers=workers)
-        runs.append(time.perf_counter() - t0)
-    return first, statistics.median(runs), runs
 
 
 def per_point(spec, repeats: int = 5) -> float:

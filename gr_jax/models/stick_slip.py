@@ -43,6 +43,7 @@ from ..parameters import RotorParams
 from .dampers import FRICTION_DAMPERS
 from .equations_of_motion import (
     FuselageSystem,
+    _blade_map,
     blade_terms,
     blade_values,
     fuselage_system,
@@ -114,13 +115,6 @@ class ElementState(NamedTuple):
     z_moment: object
 
 
-def _per_blade(fn, *blades):
-    """fn of each blade's values: a list for lists of N arrays, one call for trailing-axis arrays."""
-    if isinstance(blades[0], (list, tuple)):
-        return [fn(*values) for values in zip(*blades)]
-    return fn(*blades)
-
-
 def _held_solve(params: RotorParams, terms, G0_x, G0_z, state: ElementState):
     """Accelerations with the held elements held and the others under their moments.
 
@@ -128,8 +122,8 @@ def _held_solve(params: RotorParams, terms, G0_x, G0_z, state: ElementState):
     ``ElementState`` (blades, roll, pitch; meaningful where held)).
     """
     if state.blades_held is not None:
-        free = _per_blade(lambda h, f: jnp.where(h, 0.0, 1.0).astype(f.dtype), state.blades_held, terms.F)
-        F = _per_blade(lambda f, h, m: f - jnp.where(h, 0.0, m), terms.F, state.blades_held, state.blades_moment)
+        free = _blade_map(lambda h, f: jnp.where(h, 0.0, 1.0).astype(f.dtype), state.blades_held, terms.F)
+        F = _blade_map(lambda f, h, m: f - jnp.where(h, 0.0, m), terms.F, state.blades_held, state.blades_moment)
     else:
         free, F = None, terms.F
     G_x = G0_x if state.x_held is None else G0_x - jnp.where(state.x_held, 0.0, state.x_moment)
@@ -154,15 +148,15 @@ def _held_solve(params: RotorParams, terms, G0_x, G0_z, state: ElementState):
         holding_z = b2 - a21 * thdd_x
     eps1 = blade_values(params.eps1, terms.R, params.N)  # each blade's own coupling
     if params.pitch:
-        coupling = _per_blade(lambda r, q, e: e * (r * thdd_x - q * thdd_z), terms.R, terms.Q, eps1)
+        coupling = _blade_map(lambda r, q, e: e * (r * thdd_x - q * thdd_z), terms.R, terms.Q, eps1)
     else:
-        coupling = _per_blade(lambda r, e: e * r * thdd_x, terms.R, eps1)
+        coupling = _blade_map(lambda r, e: e * r * thdd_x, terms.R, eps1)
     if state.blades_held is not None:
-        holding_b = _per_blade(lambda f, c: f + c, terms.F, coupling)
-        xidd = _per_blade(lambda h, f, c: jnp.where(h, 0.0, f + c), state.blades_held, F, coupling)
+        holding_b = _blade_map(lambda f, c: f + c, terms.F, coupling)
+        xidd = _blade_map(lambda h, f, c: jnp.where(h, 0.0, f + c), state.blades_held, F, coupling)
     else:
         holding_b = None
-        xidd = _per_blade(lambda f, c: f + c, F, coupling)
+        xidd = _blade_map(lambda f, c: f + c, F, coupling)
     fuselage_dd = (thdd_x,) if thdd_z is None else (thdd_x, thdd_z)
     return xidd, fuselage_dd, ElementState(None, holding_b, None, holding_x, None, holding_z)
 
@@ -218,9 +212,9 @@ def stick_slip_accelerations(params: RotorParams, sin_psi, cos_psi, xi, xid, fus
     bands = dict(blades_held=None, x_held=None, z_held=None)
     if elements.blades:
         m_db = params.m_db if not isinstance(xid, (list, tuple)) else [params.m_db[..., k] for k in range(params.N)]
-        bands["blades_held"] = _per_blade(in_band, xid)
+        bands["blades_held"] = _blade_map(in_band, xid)
         state = state._replace(blades_held=bands["blades_held"],
-                               blades_moment=_per_blade(lambda L, v: L * jnp.sign(v), m_db, xid))
+                               blades_moment=_blade_map(lambda L, v: L * jnp.sign(v), m_db, xid))
         limits["blades_moment"] = m_db
     if elements.gear_x:
         bands["x_held"] = in_band(thd_x)
@@ -247,7 +241,7 @@ def stick_slip_accelerations(params: RotorParams, sin_psi, cos_psi, xi, xid, fus
                 against = band_ & ~held & (-jnp.sign(m) * a > tol)
                 return beyond | against
 
-            out[held_name] = _per_blade(flag, getattr(state, held_name), bands[held_name],
+            out[held_name] = _blade_map(flag, getattr(state, held_name), bands[held_name],
                                         getattr(holding, moment_name), getattr(state, moment_name),
                                         accelerations[moment_name], L)
         return out
@@ -261,7 +255,7 @@ def stick_slip_accelerations(params: RotorParams, sin_psi, cos_psi, xi, xid, fus
             def one(f, held, m, h, L):
                 return (held ^ f) if hold_released else (held & ~f), jnp.where(f & held, L * jnp.sign(h), m)
 
-            pairs = _per_blade(one, chosen[held_name], getattr(state, held_name), getattr(state, moment_name),
+            pairs = _blade_map(one, chosen[held_name], getattr(state, held_name), getattr(state, moment_name),
                                getattr(holding, moment_name), limits[moment_name])
             if isinstance(pairs, list):
                 update[held_name], update[moment_name] = [p[0] for p in pairs], [p[1] for p in pairs]
@@ -302,7 +296,7 @@ def stick_slip_accelerations(params: RotorParams, sin_psi, cos_psi, xi, xid, fus
     final = {}
     for held_name, moment_name in present:
         args = (getattr(state, held_name), getattr(holding, moment_name), getattr(state, moment_name))
-        final[moment_name] = _per_blade(lambda a, h, m: jnp.where(a, h, m), *args)
+        final[moment_name] = _blade_map(lambda a, h, m: jnp.where(a, h, m), *args)
     return xidd, fuselage_dd, state._replace(**final)
 
 
@@ -312,7 +306,7 @@ def held_rates(params: RotorParams, state: ElementState, xid, fuselage_rates: Se
     (either container); fuselage_rates: (theta_x',) or (theta_x', theta_z'). Returns (blade
     rates, fuselage tuple)."""
     hold = lambda held, v: v if held is None else jnp.where(held, jnp.zeros_like(v), v)  # noqa: E731
-    blades = xid if state.blades_held is None else _per_blade(hold, state.blades_held, xid)
+    blades = xid if state.blades_held is None else _blade_map(hold, state.blades_held, xid)
     out = [hold(state.x_held, fuselage_rates[0])]
     if len(fuselage_rates) > 1:
         out.append(hold(state.z_held, fuselage_rates[1]))

@@ -178,16 +178,22 @@ def probability(data: SweepData, *, x: str | None = None, curves: str | None = N
             title += f"\n({curve_index.size} of {cv.size} values)"
     place_legend(fig, axs[0], handles, labels, title=title)
     confidence = summary.get("confidence", float("nan"))
-    what = f"probability of ground resonance over {summary['n']} samples"
-    drawn = _sampled(summary)
-    if drawn:
-        what += f" of {drawn}"
-    if fixed:
-        what += " (" + ", ".join(fixed) + ")"
+    what = _over_samples("probability of ground resonance", summary, fixed)
     note = f"bands: exact {100 * confidence:g} % binomial intervals"
     more = _note(summary, n_valid)
     set_title(fig, data, what, note + (f"; {more}" if more else ""))
     return fig
+
+
+def _over_samples(what: str, summary: dict, fixed) -> str:
+    """'<what> over n samples of <the drawn parameters> (<the fixed axes>)': a plot's subject."""
+    text = f"{what} over {summary['n']} samples"
+    drawn = _sampled(summary)
+    if drawn:
+        text += f" of {drawn}"
+    if fixed:
+        text += " (" + ", ".join(fixed) + ")"
+    return text
 
 
 def _levels(levels: np.ndarray):
@@ -303,12 +309,7 @@ def quantiles(data: SweepData, *, x: str | None = None, curves: str | None = Non
         if ncols == 1 or legend.get_window_extent().width <= 0.98 * fig.bbox.width:
             break
         legend.remove()
-    what = f"limit-cycle amplitude quantiles over {summary['n']} samples"
-    drawn = _sampled(summary)
-    if drawn:
-        what += f" of {drawn}"
-    if fixed:
-        what += " (" + ", ".join(fixed) + ")"
+    what = _over_samples("limit-cycle amplitude quantiles", summary, fixed)
     n_valid = [take(summary["summary"][g]["n_valid"]) for g in sorted({row[0] for row in rows})
                if "n_valid" in summary["summary"][g]]
     note = "no cycle at a stable rest state counts as 0"

@@ -201,8 +201,7 @@ def _blade0_kappa(spec: SweepSpec) -> np.ndarray:
         if d.parameter == "kappa" and d.blade in (None, 0):
             values = np.asarray(drawn[d.target], dtype=float)
             kappa = values[:, 0] if values.ndim == 2 else values
-    return np.broadcast_to(kappa, (len(spec.axes[-1].values),)) if np.ndim(kappa) else np.full(
-        len(spec.axes[-1].values), float(kappa))
+    return np.broadcast_to(kappa, (len(spec.axes[-1].values),))
 
 
 __all__ = ["QUANTILE_LEVELS", "draws_group", "sample_groups"]

@@ -1117,9 +1117,9 @@ def _validate(raw: dict, text: str, *, output_required: bool) -> SweepSpec:
     if "Omega" not in {a.name for a in axes}:
         raise ConfigError("grid.Omega", "missing: every sweep needs rotor speeds (a list, one value, or {start, stop, num})")
     analyses = _analyses_section(raw["analyses"], base, axes)
-    samples = None
+    samples = drawn = None
     if "samples" in raw:
-        samples, axes = _samples_section(raw["samples"], base, axes, analyses, raw, physical)
+        (samples, drawn), axes = _samples_section(raw["samples"], base, axes, analyses, raw, physical)
     limits = _limits_section(raw["limits"], base, analyses) if "limits" in raw else {}
     if "required" in analyses:
         analyses["required"] = _required_section(analyses["required"], "analyses.required", base, axes, limits)
@@ -1154,6 +1154,8 @@ def _validate(raw: dict, text: str, *, output_required: bool) -> SweepSpec:
                      max_file_size=max_file_size, text=text, title=title, base_params=base, physical=physical,
                      physical_axes=physical_axes, reduced=reduced, limits=limits, boundaries=boundaries,
                      samples=samples)
+    if drawn is not None:  # drawn once, for the validity check; the spec keeps them
+        object.__setattr__(spec, "_drawn", drawn)
     _check_dissimilar_blades(spec)
     return spec
 
@@ -1188,9 +1190,9 @@ _NOT_WITH_SAMPLES = ("threshold", "branches", "required")
 
 
 def _samples_section(raw, base: RotorParams, axes: tuple[Axis, ...], analyses: dict, top: dict,
-                     physical: dict) -> tuple[Any, tuple[Axis, ...]]:
-    """The ``samples`` section (``sweep.samples``): its draws checked against the model, and the
-    grid with the sample axis appended."""
+                     physical: dict) -> tuple[tuple[Any, dict], tuple[Axis, ...]]:
+    """The ``samples`` section (``sweep.samples``) and its draws, checked against the model, and
+    the grid with the sample axis appended."""
     from .samples import samples_section
 
     for key in ("reduce", "boundaries"):
@@ -1216,8 +1218,9 @@ def _samples_section(raw, base: RotorParams, axes: tuple[Axis, ...], analyses: d
             raise ConfigError(path, f"grid.{clash[0]} sweeps it too: a parameter is drawn or on the grid, not both")
     from .samples import draw_samples
 
-    _check_draws(base, samples, draw_samples(samples, base.N))
-    return samples, tuple(axes) + (Axis(SAMPLE_AXIS, np.arange(samples.n, dtype=float), "list"),)
+    drawn = draw_samples(samples, base.N)
+    _check_draws(base, samples, drawn)
+    return (samples, drawn), tuple(axes) + (Axis(SAMPLE_AXIS, np.arange(samples.n, dtype=float), "list"),)
 
 
 def _check_draws(base: RotorParams, samples, drawn: dict[str, np.ndarray]) -> None:
