@@ -169,9 +169,7 @@ def test_simulate_and_simulate_history(rotors):
     ts = jnp.linspace(0.0, 4.0, 17)
     _assert_tree_close(steps(ti.simulate_history(batch, W, ts, x0, options=options)),
                        [steps(ti.simulate_history(p, w, ts, a, options=options)) for p, w, a in zip(singles, OMEGA, x0)],
-                       # the histories cross zero: their error is relative to the motion's scale (the
-                       # disturbances, 0.05-0.2 rad), not to each sample
-                       RTOL_INTEGRATED, RTOL_INTEGRATED * 0.05)
+                       RTOL_INTEGRATED, 1e-9)
 
 
 def test_largest_lyapunov(rotors):
