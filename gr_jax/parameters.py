@@ -21,12 +21,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-BLADE_DAMPERS = ("viscous", "hydraulic", "dry_friction", "combined", "hydraulic_dry")
+BLADE_DAMPERS = ("viscous", "hydraulic", "dry_friction", "combined", "hydraulic_dry", "tabulated", "elastomeric")
+#: Blade-damper laws from test data: the table each needs (``models.damper_tables``).
+TABLE_DAMPERS = {"tabulated": "ForceVelocityTable", "elastomeric": "ElastomerTable"}
 GEOMETRIES = ("linear", "quadratic", "exact")
 FUSELAGES = ("roll", "roll_pitch")
 
 #: The blade-damper law's coefficients (which of them a law reads: ``DAMPER_COEFFICIENTS``).
-DAMPER_LAW_COEFFICIENTS = ("sigma", "m_db", "m0", "d")
+DAMPER_LAW_COEFFICIENTS = ("sigma", "m_db", "m0", "d", "s_b")
 #: Coefficients of each blade, one value per blade (shape (..., N)): the blade's lag frequency
 #: ratio, coupling and scaling (from its mass moment and inertia), lag spring, linear lag damper
 #: and damper law. Equal values on every blade are the rotor of the multiblade and
@@ -34,7 +36,9 @@ DAMPER_LAW_COEFFICIENTS = ("sigma", "m_db", "m0", "d")
 BLADE_COEFFICIENTS = ("nu0", "eps1", "n_b", "kappa", "omega_lag") + DAMPER_LAW_COEFFICIENTS
 #: Coefficients of the rotor as a whole (the fuselage and its gear; eps2, eps3 are fuselage
 #: inertia ratios), one value per rotor.
-SCALAR_COEFFICIENTS = ("eps2", "eps3", "P_x", "P_z", "n_x", "n_z", "m_hx", "m_dx", "m_hz", "m_dz")
+SCALAR_COEFFICIENTS = ("eps2", "eps3", "P_x", "P_z", "n_x", "n_z", "m_hx", "m_dx", "m_hz", "m_dz", "s_gx", "s_gz")
+#: Scale factors of a tabulated gear damper in roll and pitch (1: the table as measured).
+GEAR_TABLE_COEFFICIENTS = ("s_gx", "s_gz")
 #: Which blade-damper coefficients each damper law reads (n_b is always there).
 DAMPER_COEFFICIENTS = {
     "viscous": (),
@@ -42,9 +46,12 @@ DAMPER_COEFFICIENTS = {
     "dry_friction": ("m_db",),
     "combined": ("sigma", "m0", "d"),
     "hydraulic_dry": ("sigma", "m_db"),
+    "tabulated": ("s_b",),
+    "elastomeric": ("s_b",),
 }
 #: Coefficients that must not be negative (damping of every kind).
-NONNEGATIVE = ("n_b", "n_x", "n_z", "m_hx", "m_dx", "m_hz", "m_dz", "eps1", "eps3", "nu0", "omega_lag") + DAMPER_LAW_COEFFICIENTS
+NONNEGATIVE = ("n_b", "n_x", "n_z", "m_hx", "m_dx", "m_hz", "m_dz", "eps1", "eps3", "nu0", "omega_lag",
+               "s_gx", "s_gz") + DAMPER_LAW_COEFFICIENTS
 #: Coefficients that must be strictly positive.
 POSITIVE = ("eps2", "P_x", "P_z", "kappa")
 
@@ -71,6 +78,14 @@ class RotorParams(eqx.Module):
         n_b, n_x, n_z: viscous damping coefficients of blade, roll, pitch [Hz].
         sigma, m_db, m0, d: blade-damper coefficients: hydraulic [1/rad], dry friction and
             knee moment [Hz^2], combined-damper slope [Hz].
+        s_b: scale factor of a blade damper from test data (``tabulated``, ``elastomeric``):
+            its moment is s_b times the table's (1: as measured).
+        s_gx, s_gz: scale factors of a tabulated gear damper in roll and pitch.
+        damper_table: the blade damper's table for ``tabulated`` (a ``ForceVelocityTable``) and
+            ``elastomeric`` (an ``ElastomerTable``), None otherwise (static).
+        gear_table: a ``ForceVelocityTable`` of the landing-gear damper (roll rate -> moment per
+            unit roll inertia), in place of the hydraulic m_hx v|v| (m_hz with pitch), or None
+            (static).
         m_hx, m_dx, m_hz, m_dz: landing-gear hydraulic [1/rad] and dry-friction [Hz^2]
             coefficients in roll (x) and pitch (z).
         kappa: lag scaling N S H / (2 J0); physical lag xi = xi~ / kappa [rad].
@@ -106,10 +121,15 @@ class RotorParams(eqx.Module):
     m_db: jax.Array
     m0: jax.Array
     d: jax.Array
+    s_b: jax.Array
+    s_gx: jax.Array
+    s_gz: jax.Array
     N: int = eqx.field(static=True, default=3)
     blade_damper: str = eqx.field(static=True, default="hydraulic")
     geometry: str = eqx.field(static=True, default="linear")
     fuselage: str = eqx.field(static=True, default="roll")
+    damper_table: Any = eqx.field(static=True, default=None)
+    gear_table: Any = eqx.field(static=True, default=None)
 
     def __init__(
         self,
@@ -117,21 +137,29 @@ class RotorParams(eqx.Module):
         nu0, eps1, eps2, P_x, n_b, n_x,
         eps3=0.0, P_z=1.0, n_z=0.0,
         m_hx=0.0, m_dx=0.0, m_hz=0.0, m_dz=0.0, kappa=1.0, omega_lag=0.0,
-        sigma=0.0, m_db=0.0, m0=0.0, d=0.0,
+        sigma=0.0, m_db=0.0, m0=0.0, d=0.0, s_b=None, s_gx=None, s_gz=None,
         N: int = 3, blade_damper: str = "hydraulic", geometry: str = "linear",
-        fuselage: str = "roll",
+        fuselage: str = "roll", damper_table=None, gear_table=None,
     ):
-        _check_structure(N, blade_damper, geometry, fuselage)
+        _check_structure(N, blade_damper, geometry, fuselage, damper_table, gear_table)
         self.N = int(N)
         self.blade_damper = blade_damper
         self.geometry = geometry
         self.fuselage = fuselage
+        self.damper_table = damper_table
+        self.gear_table = gear_table
+        # A table's scale factor is 1 (the table as measured) unless given; 0 where no table.
+        if s_b is None:
+            s_b = 1.0 if blade_damper in TABLE_DAMPERS else 0.0
+        gear_default = 1.0 if gear_table is not None else 0.0
+        s_gx = gear_default if s_gx is None else s_gx
+        s_gz = gear_default if s_gz is None else s_gz
         scalars = dict(eps2=eps2, eps3=eps3, P_x=P_x, P_z=P_z, n_x=n_x, n_z=n_z, m_hx=m_hx, m_dx=m_dx,
-                       m_hz=m_hz, m_dz=m_dz)
+                       m_hz=m_hz, m_dz=m_dz, s_gx=s_gx, s_gz=s_gz)
         for name, value in scalars.items():
             setattr(self, name, _as_float(value))
         blades = dict(nu0=nu0, eps1=eps1, n_b=n_b, kappa=kappa, omega_lag=omega_lag, sigma=sigma, m_db=m_db,
-                      m0=m0, d=d)
+                      m0=m0, d=d, s_b=s_b)
         for name, value in blades.items():
             setattr(self, name, _per_blade(name, value, self.N))
 
@@ -140,7 +168,7 @@ class RotorParams(eqx.Module):
 
     def replace(self, **values) -> "RotorParams":
         """A copy with some values changed (numbers or structure), validated like a new one."""
-        unknown = sorted(set(values) - set(PARAMETER_NAMES) - {"N", "blade_damper", "geometry", "fuselage"})
+        unknown = sorted(set(values) - set(PARAMETER_NAMES) - set(STRUCTURE_FIELDS))
         if unknown:
             raise ValueError(f"{unknown[0]}: not a model parameter{_suggest(unknown[0])}")
         fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
@@ -171,6 +199,13 @@ class RotorParams(eqx.Module):
         """Whether the blade damper law (or the fuselage model) reads coefficient ``name``."""
         if name in DAMPER_LAW_COEFFICIENTS:
             return name in DAMPER_COEFFICIENTS[self.blade_damper]
+        if name == "s_gx":
+            return self.gear_table is not None
+        if name == "s_gz":
+            return self.gear_table is not None and self.pitch
+        if name in ("m_hx", "m_hz") and self.gear_table is not None:
+            return False  # the gear table is the gear's damper law
+
         if name in ("eps3", "P_z", "n_z", "m_hz", "m_dz"):
             return self.pitch
         if name == "kappa":
@@ -182,7 +217,9 @@ class RotorParams(eqx.Module):
 
 #: Every coefficient, in the order of the fields.
 PARAMETER_NAMES = ("nu0", "eps1", "eps2", "eps3", "P_x", "P_z", "n_b", "n_x", "n_z", "m_hx", "m_dx", "m_hz", "m_dz",
-                   "kappa", "omega_lag") + DAMPER_LAW_COEFFICIENTS
+                   "kappa", "omega_lag") + DAMPER_LAW_COEFFICIENTS + GEAR_TABLE_COEFFICIENTS
+#: The static structure of a rotor (changing one recompiles).
+STRUCTURE_FIELDS = ("N", "blade_damper", "geometry", "fuselage", "damper_table", "gear_table")
 
 
 def blade_target(name: str) -> tuple[str, int | None]:
@@ -226,7 +263,7 @@ def _suggest(name: str) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
-def _check_structure(N, blade_damper, geometry, fuselage) -> None:
+def _check_structure(N, blade_damper, geometry, fuselage, damper_table=None, gear_table=None) -> None:
     if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
         raise ValueError(f"N: must be a positive integer number of blades, got {N!r}")
     if blade_damper not in BLADE_DAMPERS:
@@ -235,6 +272,17 @@ def _check_structure(N, blade_damper, geometry, fuselage) -> None:
         raise ValueError(f"geometry: unknown geometry {geometry!r}; expected one of {', '.join(GEOMETRIES)}")
     if fuselage not in FUSELAGES:
         raise ValueError(f"fuselage: unknown fuselage model {fuselage!r}; expected one of {', '.join(FUSELAGES)}")
+    from .models.damper_tables import ElastomerTable, ForceVelocityTable
+
+    needed = {"tabulated": ForceVelocityTable, "elastomeric": ElastomerTable}.get(blade_damper)
+    if needed is None and damper_table is not None:
+        raise ValueError(f"damper_table: blade_damper={blade_damper!r} takes no table (tabulated and elastomeric do)")
+    if needed is not None and not isinstance(damper_table, needed):
+        raise ValueError(f"damper_table: blade_damper={blade_damper!r} needs a {needed.__name__} "
+                         f"(models.damper_tables), got {type(damper_table).__name__}")
+    if gear_table is not None and not isinstance(gear_table, ForceVelocityTable):
+        raise ValueError(f"gear_table: must be a ForceVelocityTable (models.damper_tables), got "
+                         f"{type(gear_table).__name__}")
 
 
 def first_blade(leaf):
@@ -290,7 +338,7 @@ def mass_matrix_limit(N: int) -> tuple[float, str]:
     return 0.5, f" for N={N}, whose sum of sin^2 psi_k reaches 2 / N of its N >= 3 value"
 
 
-def first_violation(values, *, N: int, blade_damper: str, fuselage: str) -> Violation | None:
+def first_violation(values, *, N: int, blade_damper: str, fuselage: str, gear_table: bool = False) -> Violation | None:
     """The first validity condition that ``values`` break, or None when every value is valid.
 
     values: parameter name -> numpy array (any subset of ``PARAMETER_NAMES``). The conditions
@@ -299,7 +347,8 @@ def first_violation(values, *, N: int, blade_damper: str, fuselage: str) -> Viol
     together). Checks, in this order: finite numbers, non-negative damping, positive frequencies
     and kappa, a regular mass matrix (eps1 eps2 < 1, and eps1 eps3 < 1 with pitch; 0.5 for
     N < 3), blade-damper coefficients that the damper law does not use left at zero, and sigma
-    > 0 for the combined damper.
+    > 0 for the combined damper; a tabulated gear damper's scale factors s_gx, s_gz only with a
+    gear table (``gear_table``), and no hydraulic m_hx, m_hz beside one.
     """
     values = {name: np.asarray(v) for name, v in values.items()}
     for name, arr in values.items():
@@ -341,6 +390,14 @@ def first_violation(values, *, N: int, blade_damper: str, fuselage: str) -> Viol
             uses = ", ".join(DAMPER_COEFFICIENTS[blade_damper]) or "only n_b"
             return Violation(name, (name,), f"blade_damper={blade_damper!r} does not use {name} (got {{got}}); "
                              f"it uses {uses}", bad)
+    for name in GEAR_TABLE_COEFFICIENTS:
+        if not gear_table and name in values and (bad := values[name] != 0).any():
+            return Violation(name, (name,), "scales a tabulated gear damper, and this rotor has no gear table "
+                             "(got {got})", bad)
+    for name in ("m_hx", "m_hz"):
+        if gear_table and name in values and (bad := values[name] != 0).any():
+            return Violation(name, (name,), "the gear table is the gear's damper law: no hydraulic "
+                             f"{name} beside it (got {{got}}); scale the table with s_g{name[-1]}", bad)
     if blade_damper == "combined" and "sigma" in values and (bad := values["sigma"] <= 0).any():
         return Violation("sigma", ("sigma",), "the combined damper needs sigma > 0 (its knee is at sqrt(m0/sigma)), "
                          "got {got}", bad)
@@ -377,7 +434,8 @@ def validate(params: RotorParams) -> None:
         leaf = getattr(params, name)
         if _is_concrete(leaf):
             values[name] = np.asarray(leaf)
-    violation = first_violation(values, N=params.N, blade_damper=params.blade_damper, fuselage=params.fuselage)
+    violation = first_violation(values, N=params.N, blade_damper=params.blade_damper, fuselage=params.fuselage,
+                                gear_table=params.gear_table is not None)
     if violation is not None:
         raise ValueError(violation_message(violation, offending_values(violation, values)[1]))
 
@@ -437,7 +495,7 @@ def tang_dowell_1986(**overrides) -> RotorParams:
     zero unless given (and giving one is an error). With no override the blade damper is
     hydraulic with sigma = 0.4 (the paper's Fig. 4).
     """
-    structure = {k: overrides.pop(k) for k in ("N", "blade_damper", "geometry", "fuselage") if k in overrides}
+    structure = {k: overrides.pop(k) for k in STRUCTURE_FIELDS if k in overrides}
     unknown = sorted(set(overrides) - set(PARAMETER_NAMES))
     if unknown:
         raise ValueError(f"{unknown[0]}: not a model parameter{_suggest(unknown[0])}")
@@ -449,6 +507,8 @@ def tang_dowell_1986(**overrides) -> RotorParams:
         for name in DAMPER_LAW_COEFFICIENTS:
             if name not in DAMPER_COEFFICIENTS[damper]:
                 values[name] = 0.0
+    if values.get("gear_table") is not None:
+        values["m_hx"] = values["m_hz"] = 0.0  # the table is the gear's damper law
     values.update(overrides)
     return RotorParams(**values)
 
@@ -485,16 +545,33 @@ def linearized(params: RotorParams) -> RotorParams:
     Only the viscous n_b, n_x, n_z remain (with the stiffnesses, the lag spring omega_lag among
     them, which is linear and stays): the linear system whose stability the multiblade and
     Floquet analyses compute. (Hydraulic laws have zero slope at rest, so this is also their
-    linearisation about the trivial solution; dry friction has none and is dropped.)
+    linearisation about the trivial solution; dry friction has none and is dropped.) A damper
+    from test data contributes its slope at rest: a force-velocity table's dM/dv(0) joins n_b
+    (n_x, n_z for the gear) as 2 n = s dM/dv(0); an elastomeric damper's small-amplitude element
+    adds its spring K'(A_1) to the lag stiffness (omega_lag^2) and its dashpot K''(A_1)/omega_m to
+    n_b (docs/model.md section 14).
     """
     zero = jnp.zeros_like
+    per_hz = 1.0 / TWO_PI  # a slope [1/s] of the seconds-unit tables in Hz
+    n_b, omega_lag, n_x, n_z = params.n_b, params.omega_lag, params.n_x, params.n_z
+    table = params.damper_table
+    if params.blade_damper == "tabulated":
+        n_b = n_b + 0.5 * params.s_b * table.slope_at_rest * per_hz
+    elif params.blade_damper == "elastomeric":
+        n_b = n_b + 0.5 * params.s_b * table.damping_at_rest * per_hz
+        omega_lag = jnp.sqrt(omega_lag**2 + params.s_b * table.stiffness_at_rest * per_hz**2)
+    if params.gear_table is not None:
+        n_x = n_x + 0.5 * params.s_gx * params.gear_table.slope_at_rest * per_hz
+        n_z = n_z + 0.5 * params.s_gz * params.gear_table.slope_at_rest * per_hz
     stripped = eqx.tree_at(
-        lambda p: (p.sigma, p.m_db, p.m0, p.d, p.m_hx, p.m_dx, p.m_hz, p.m_dz),
+        lambda p: (p.sigma, p.m_db, p.m0, p.d, p.m_hx, p.m_dx, p.m_hz, p.m_dz, p.s_b, p.s_gx, p.s_gz,
+                   p.n_b, p.omega_lag, p.n_x, p.n_z),
         params,
         (zero(params.sigma), zero(params.m_db), zero(params.m0), zero(params.d),
-         zero(params.m_hx), zero(params.m_dx), zero(params.m_hz), zero(params.m_dz)),
+         zero(params.m_hx), zero(params.m_dx), zero(params.m_hz), zero(params.m_dz),
+         zero(params.s_b), zero(params.s_gx), zero(params.s_gz), n_b, omega_lag, n_x, n_z),
     )
-    return _restructure(stripped, blade_damper="viscous", geometry="linear")
+    return _restructure(stripped, blade_damper="viscous", geometry="linear", damper_table=None, gear_table=None)
 
 
 def _restructure(params: RotorParams, **structure) -> RotorParams:

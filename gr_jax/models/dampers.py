@@ -32,14 +32,23 @@ def combined_knee(sigma, m0):
     return jnp.where(sigma > 0, jnp.sqrt(m0 / safe_sigma), jnp.inf)
 
 
-def blade_damper_moment(kind: str, v, sigma, m_db, m0, d, smoothing=None, friction: bool = True):
+def blade_damper_moment(kind: str, v, sigma, m_db, m0, d, smoothing=None, friction: bool = True, *,
+                        s_b=None, table=None):
     """Nonlinear blade-damper moment M_b(v) (excluding the viscous 2 n_b v term).
 
-    kind: ``viscous | hydraulic | dry_friction | combined | hydraulic_dry``; v: lag rates; the
-    coefficients broadcast against v (per blade). Units are those of v's time unit.
-    friction=False leaves out the dry-friction part m_db sign(v) of the ``FRICTION_DAMPERS``
-    (the stick-slip model supplies that moment itself).
+    kind: ``viscous | hydraulic | dry_friction | combined | hydraulic_dry | tabulated |
+    elastomeric``; v: lag rates; the coefficients broadcast against v (per blade). Units are
+    those of v's time unit, but for the laws from test data (``table``, scaled by ``s_b``),
+    whose tables are in seconds: ``tabulated`` is s_b M(v) of its force-velocity table,
+    ``elastomeric`` the dashpot s_b f_d(v) of its time-domain element (the spring s_b f_s(xi) is
+    a moment of the lag, ``elastomer_spring_moment``). friction=False leaves out the
+    dry-friction part m_db sign(v) of the ``FRICTION_DAMPERS`` (the stick-slip model supplies
+    that moment itself).
     """
+    if kind == "tabulated":
+        return s_b * table.moment_at(v)
+    if kind == "elastomeric":
+        return s_b * table.dashpot_moment(v)
     if kind in FRICTION_DAMPERS and not friction:
         return jnp.zeros_like(v) if kind == "dry_friction" else sigma * v * jnp.abs(v)
     sgn = signum(v, smoothing)
@@ -60,12 +69,24 @@ def blade_damper_moment(kind: str, v, sigma, m_db, m0, d, smoothing=None, fricti
     raise ValueError(f"blade_damper: unknown damper type {kind!r}")
 
 
-def gear_damper_moment(v, m_h, m_d, smoothing=None, friction: bool = True):
-    """Landing-gear nonlinear moment m_h v|v| + m_d sign(v) (excluding the viscous term);
+def elastomer_spring_moment(kind: str, xi, s_b, table):
+    """The spring s_b f_s(xi) of an elastomeric damper's time-domain element at scaled lags xi
+    [rad] (seconds units); None for every other law."""
+    if kind != "elastomeric":
+        return None
+    return s_b * table.spring_moment(xi)
+
+
+def gear_damper_moment(v, m_h, m_d, smoothing=None, friction: bool = True, *, table=None, scale=None):
+    """Landing-gear nonlinear moment m_h v|v| + m_d sign(v) (excluding the viscous term), plus
+    scale M(v) of a gear force-velocity ``table`` (seconds units) where there is one;
     friction=False leaves out m_d sign(v)."""
+    moment = m_h * v * jnp.abs(v)
+    if table is not None:
+        moment = scale * table.moment_at(v)
     if not friction:
-        return m_h * v * jnp.abs(v)
-    return m_h * v * jnp.abs(v) + m_d * signum(v, smoothing)
+        return moment
+    return moment + m_d * signum(v, smoothing)
 
 
 def combined_describing_function(V, sigma, m0, d):
@@ -88,8 +109,15 @@ def combined_describing_function(V, sigma, m0, d):
     return jnp.where(beyond, outer, HYDRAULIC_DF * sigma * V**2)
 
 
-def blade_describing_function(kind: str, V, sigma, m_db, m0, d):
-    """First-harmonic amplitude N(V) of the nonlinear blade-damper moment at velocity amplitude V."""
+def blade_describing_function(kind: str, V, sigma, m_db, m0, d, *, s_b=None, table=None):
+    """First-harmonic amplitude N(V) of the nonlinear blade-damper moment at velocity amplitude V
+    (Hz units; a ``tabulated`` law by quadrature of its table, scaled by s_b). The elastomeric
+    damper has none in V alone: harmonic balance uses its complex stiffness at the lag amplitude."""
+    if kind == "tabulated":
+        return s_b * table.describing_function_hz(V)
+    if kind == "elastomeric":
+        raise ValueError("blade_damper: the elastomeric damper's first harmonic depends on the lag amplitude, not "
+                         "on the rate amplitude alone (use its complex stiffness)")
     if kind == "viscous":
         return jnp.zeros_like(V)
     if kind == "hydraulic":
@@ -103,6 +131,9 @@ def blade_describing_function(kind: str, V, sigma, m_db, m0, d):
     raise ValueError(f"blade_damper: unknown damper type {kind!r}")
 
 
-def gear_describing_function(V, m_h, m_d):
-    """First-harmonic amplitude of m_h v|v| + m_d sign(v) at velocity amplitude V."""
+def gear_describing_function(V, m_h, m_d, *, table=None, scale=None):
+    """First-harmonic amplitude of m_h v|v| + m_d sign(v) at velocity amplitude V (Hz units), the
+    hydraulic part replaced by scale N(V) of a gear force-velocity ``table`` where there is one."""
+    if table is not None:
+        return scale * table.describing_function_hz(V) + DRY_FRICTION_DF * m_d
     return HYDRAULIC_DF * m_h * V**2 + DRY_FRICTION_DF * m_d

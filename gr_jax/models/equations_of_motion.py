@@ -40,7 +40,7 @@ from typing import Any, NamedTuple, Sequence
 import jax.numpy as jnp
 
 from ..parameters import RotorParams
-from .dampers import blade_damper_moment, gear_damper_moment
+from .dampers import blade_damper_moment, elastomer_spring_moment, gear_damper_moment
 from .multiblade import lag_stiffness
 
 
@@ -175,8 +175,12 @@ def blade_terms(params: RotorParams, sin_psi, cos_psi, xi, xid, Omega_rad, sign_
     def blade(s, c, x, xd, coefficient):
         r, q, bx, bz = geometry_terms(params.geometry, s, c, x, xd, Omega_rad, coefficient(params.kappa))
         moment = blade_damper_moment(params.blade_damper, xd, coefficient(params.sigma), coefficient(params.m_db),
-                                     coefficient(params.m0), coefficient(params.d), sign_smoothing, friction)
+                                     coefficient(params.m0), coefficient(params.d), sign_smoothing, friction,
+                                     s_b=coefficient(params.s_b), table=params.damper_table)
         spring = lag_stiffness(params, Omega_rad, coefficient)
+        elastomer = elastomer_spring_moment(params.blade_damper, x, coefficient(params.s_b), params.damper_table)
+        if elastomer is not None:
+            moment = moment + elastomer
         return -(2.0 * coefficient(params.n_b) * xd + moment + spring * x), r, q, bx, bz
 
     if not _is_sequence(xi):
@@ -188,11 +192,13 @@ def blade_terms(params: RotorParams, sin_psi, cos_psi, xi, xid, Omega_rad, sign_
 def gear_terms(params: RotorParams, th_x, thd_x, th_z=None, thd_z=None, sign_smoothing=None, friction: bool = True):
     """(G_x, G_z): the fuselage's own restoring and damping accelerations [rad/s^2] (G_z None for
     roll only); friction=False leaves the gear friction m_dx, m_dz out (``models.stick_slip``)."""
-    G_x = -(2.0 * params.n_x * thd_x + gear_damper_moment(thd_x, params.m_hx, params.m_dx, sign_smoothing, friction)
+    G_x = -(2.0 * params.n_x * thd_x + gear_damper_moment(thd_x, params.m_hx, params.m_dx, sign_smoothing, friction,
+                                                                 table=params.gear_table, scale=params.s_gx)
             + params.P_x**2 * th_x)
     if not params.pitch:
         return G_x, None
-    G_z = -(2.0 * params.n_z * thd_z + gear_damper_moment(thd_z, params.m_hz, params.m_dz, sign_smoothing, friction)
+    G_z = -(2.0 * params.n_z * thd_z + gear_damper_moment(thd_z, params.m_hz, params.m_dz, sign_smoothing, friction,
+                                                                 table=params.gear_table, scale=params.s_gz)
             + params.P_z**2 * th_z)
     return G_x, G_z
 

@@ -91,23 +91,43 @@ def blade_equivalent_damping(params: RotorParams, xi0, P):
     kind = params.blade_damper
     speed = jnp.abs(P)
     sign = jnp.sign(P)
+    if kind == "elastomeric":
+        # The loss stiffness at the lag amplitude: K'' xi~0 is the moment in quadrature.
+        return first_blade(params.s_b) * params.damper_table.complex_stiffness_hz(xi0)[1] * sign
     if kind == "viscous":
         return jnp.zeros_like(xi0 * P)
     if kind == "hydraulic":
         # Closed form: smooth at xi0 = 0 (the amplitude -> 0 limit is exact here).
         return HYDRAULIC_DF * sigma * xi0 * speed * P
     positive, safe_xi0 = _safe_positive(xi0)
-    value = blade_describing_function(kind, safe_xi0 * speed, sigma, m_db, m0, d) / safe_xi0
+    value = blade_describing_function(kind, safe_xi0 * speed, sigma, m_db, m0, d, s_b=first_blade(params.s_b),
+                                      table=params.damper_table) / safe_xi0
     return jnp.where(positive, sign * value, 0.0)
 
 
-def gear_equivalent_damping(m_h, m_d, amplitude, lam):
-    """N_g(amplitude |lam|) / amplitude * sign(lam) for m_h v|v| + m_d sign(v) [Hz^2].
+def blade_equivalent_stiffness(params: RotorParams, xi0):
+    """The elastomeric damper's storage stiffness s_b K'(xi~0) at the lag amplitude [Hz^2] (added
+    to the blade's lag stiffness in the balance); None for every other law."""
+    if params.blade_damper != "elastomeric":
+        return None
+    return first_blade(params.s_b) * params.damper_table.complex_stiffness_hz(xi0)[0]
 
-    amplitude >= 0 (theta_x0 or theta_z0); the dry-friction part is 0 at amplitude 0 (sign(0) = 0).
+
+def gear_equivalent_damping(m_h, m_d, amplitude, lam, table=None, scale=None):
+    """N_g(amplitude |lam|) / amplitude * sign(lam) for m_h v|v| + m_d sign(v) [Hz^2], the
+    hydraulic part replaced by scale N(V) of a gear force-velocity ``table`` where one is given.
+
+    amplitude >= 0 (theta_x0 or theta_z0); the dry-friction part is 0 at amplitude 0 (sign(0) = 0),
+    a table's part its slope at rest (its limit).
     """
     positive, safe_amp = _safe_positive(amplitude)
-    hydraulic = HYDRAULIC_DF * m_h * amplitude * jnp.abs(lam) * lam
+    if table is not None:
+        V = safe_amp * jnp.abs(lam)
+        at_rest = table.slope_at_rest / (2.0 * jnp.pi) * jnp.abs(lam)
+        hydraulic = scale * jnp.where(positive & (V > 0), table.describing_function_hz(V) / safe_amp, at_rest)
+        hydraulic = hydraulic * jnp.sign(lam)
+    else:
+        hydraulic = HYDRAULIC_DF * m_h * amplitude * jnp.abs(lam) * lam
     dry = jnp.where(positive, DRY_FRICTION_DF * m_d * jnp.sign(lam) / safe_amp, 0.0)
     return hydraulic + dry
 
@@ -124,9 +144,13 @@ def _balance(params: RotorParams, Omega, xi_c, xi_s, theta_x0, theta_zc, theta_z
     K = (first_blade(params.nu0) * Omega) ** 2 - P * P + first_blade(params.omega_lag)**2
     lam2 = lam * lam
     xi0 = jnp.sqrt(xi_c * xi_c + xi_s * xi_s)
+    storage = blade_equivalent_stiffness(params, scale * xi0)
+    if storage is not None:
+        K = K + storage
     D = 2.0 * first_blade(params.n_b) * P + blade_equivalent_damping(params, scale * xi0, P)
     half_e1 = 0.5 * first_blade(params.eps1) * lam2
-    C_x = 2.0 * params.n_x * lam + gear_equivalent_damping(params.m_hx, params.m_dx, scale * theta_x0, lam)
+    C_x = 2.0 * params.n_x * lam + gear_equivalent_damping(params.m_hx, params.m_dx, scale * theta_x0, lam,
+                                                              params.gear_table, params.s_gx)
     rows = [
         K * xi_c - D * xi_s + half_e1 * (theta_x0 + theta_zs),
         K * xi_s + D * xi_c - half_e1 * theta_zc,
@@ -135,7 +159,8 @@ def _balance(params: RotorParams, Omega, xi_c, xi_s, theta_x0, theta_zc, theta_z
     ]
     if params.pitch:
         theta_z0 = jnp.sqrt(theta_zc * theta_zc + theta_zs * theta_zs)
-        C_z = 2.0 * params.n_z * lam + gear_equivalent_damping(params.m_hz, params.m_dz, scale * theta_z0, lam)
+        C_z = 2.0 * params.n_z * lam + gear_equivalent_damping(params.m_hz, params.m_dz, scale * theta_z0, lam,
+                                                                  params.gear_table, params.s_gz)
         e3 = params.eps3 * lam2
         rows += [
             (params.P_z**2 - lam2) * theta_zc + C_z * theta_zs - e3 * xi_s,

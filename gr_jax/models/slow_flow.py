@@ -138,6 +138,9 @@ def to_real(params: RotorParams, S, X, Z=None):
 
 def _blade_c(params: RotorParams, speed):
     """N_b(V) / V of the nonlinear blade damper at velocity amplitude V >= 0 [Hz]."""
+    if params.blade_damper == "elastomeric":
+        raise ValueError("blade_damper: the slow flow is derived for damper laws of the lag rate; the elastomeric "
+                         "damper's stiffness depends on the lag amplitude (not supported here)")
     return blade_equivalent_damping(params, speed, jnp.ones_like(speed))
 
 
@@ -160,7 +163,8 @@ def complex_equations(params: RotorParams, Omega, lam, S, X, Z, dS, dX, dZ, *, s
     e1 = 0.5 * first_blade(params.eps1)
     W_b = P * S + 1j * dS
     W_x = 1j * lam * X + dX
-    g_x = gear_equivalent_damping(params.m_hx, params.m_dx, scale * _safe_abs(W_x), jnp.ones_like(lam))
+    g_x = gear_equivalent_damping(params.m_hx, params.m_dx, scale * _safe_abs(W_x), jnp.ones_like(lam),
+                                  params.gear_table, params.s_gx)
     E_b = ((K - 2j * first_blade(params.n_b) * P) * S + (2.0 * first_blade(params.n_b) - 2j * P) * dS
            - 1j * _blade_c(params, scale * _safe_abs(W_b)) * W_b
            + e1 * (lam2 * (X + 1j * Z) - 2j * lam * (dX + 1j * dZ)))
@@ -168,7 +172,8 @@ def complex_equations(params: RotorParams, Omega, lam, S, X, Z, dS, dX, dZ, *, s
            + params.eps2 * (lam2 * S - 2j * lam * dS))
     if params.pitch:
         W_z = 1j * lam * Z + dZ
-        g_z = gear_equivalent_damping(params.m_hz, params.m_dz, scale * _safe_abs(W_z), jnp.ones_like(lam))
+        g_z = gear_equivalent_damping(params.m_hz, params.m_dz, scale * _safe_abs(W_z), jnp.ones_like(lam),
+                                      params.gear_table, params.s_gz)
         E_z = ((params.P_z**2 - lam2 + 2j * params.n_z * lam) * Z + (2.0 * params.n_z + 2j * lam) * dZ + g_z * W_z
                - 1j * params.eps3 * (lam2 * S - 2j * lam * dS))
     else:

@@ -468,13 +468,14 @@ def _damper_moment(params, blade_inertia, scaled_rate, blade: int | None = None)
     from ..parameters import in_seconds
 
     p = in_seconds(params)
-    coefficients = [getattr(p, name) for name in ("sigma", "m_db", "m0", "d")]
+    coefficients = [getattr(p, name) for name in ("sigma", "m_db", "m0", "d", "s_b")]
     n_b, kappa = p.n_b, params.kappa
     inertia = jnp.broadcast_to(jnp.asarray(blade_inertia, dtype=kappa.dtype), (params.N,))
     if blade is not None:
         coefficients = [c[blade] for c in coefficients]
         n_b, kappa, inertia = n_b[blade], kappa[blade], inertia[blade]
-    law = blade_damper_moment(params.blade_damper, scaled_rate, *coefficients)
+    *coefficients, s_b = coefficients
+    law = blade_damper_moment(params.blade_damper, scaled_rate, *coefficients, s_b=s_b, table=p.damper_table)
     return inertia * (2.0 * n_b * scaled_rate + law) / kappa
 
 
