@@ -68,6 +68,12 @@ def _pchip_slopes(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return PchipInterpolator(x, y).derivative()(x)
 
 
+def _lead(arr, ndim: int):
+    """``arr`` with ``ndim`` leading axes of size 1 (explicit broadcasting against a batch)."""
+    arr = jnp.asarray(arr)
+    return arr.reshape((1,) * ndim + arr.shape)
+
+
 def _hermite(x_nodes, y_nodes, d_nodes, x):
     """The cubic Hermite interpolant (nodes as jnp constants) at x within [x_0, x_-1] and the
     linear extension with the end slope beyond x_-1 (x >= x_0 expected)."""
@@ -168,17 +174,17 @@ class ForceVelocityTable:
         safe_V = jnp.where(positive, V, 1.0)
         # The angle at which V cos a reaches each knot (0 past the amplitude); the last piece is the
         # linear extension, from the last knot up to V.
-        ratio = knots / safe_V[..., None]
+        ratio = _lead(knots, V.ndim) / safe_V[..., None]
         below = ratio < 1.0
         angle = jnp.where(below, jnp.arccos(jnp.where(below, ratio, 0.0)), 0.0)   # (..., K), decreasing
         upper = angle                                                          # a at v_j (larger a)
         lower = jnp.concatenate([angle[..., 1:], jnp.zeros_like(angle[..., :1])], axis=-1)  # a at v_{j+1}
         half = 0.5 * (upper - lower)
         mid = 0.5 * (upper + lower)
-        a = mid[..., None] + half[..., None] * jnp.asarray(_GL_X)             # (..., K, n)
+        a = mid[..., None] + half[..., None] * _lead(_GL_X, half.ndim)        # (..., K, n)
         c = jnp.cos(a)
         integrand = _hermite(*self._nodes(), safe_V[..., None, None] * c) * c
-        total = jnp.sum(half * jnp.sum(integrand * jnp.asarray(_GL_W), axis=-1), axis=-1)
+        total = jnp.sum(half * jnp.sum(integrand * _lead(_GL_W, half.ndim), axis=-1), axis=-1)
         return jnp.where(positive, (4.0 / math.pi) * total, 0.0)
 
     def describing_function_hz(self, V):
@@ -214,10 +220,11 @@ def _fit_piecewise_linear(knots: np.ndarray, gains: np.ndarray) -> np.ndarray:
 
 def _piecewise_linear(knots, slopes, x):
     """The odd piecewise-linear function of ``_fit_piecewise_linear`` at x (jnp, any shape)."""
-    lower = jnp.concatenate([jnp.zeros(1), knots[:-1]])
-    upper = jnp.concatenate([knots[:-1], jnp.full(1, jnp.inf)])
+    x = jnp.asarray(x)
+    lower = _lead(jnp.concatenate([jnp.zeros(1), knots[:-1]]), x.ndim)
+    upper = _lead(jnp.concatenate([knots[:-1], jnp.full(1, jnp.inf)]), x.ndim)
     speed = jnp.where(x >= 0, x, -x)[..., None]
-    value = jnp.sum(slopes * (jnp.clip(speed, lower, upper) - lower), axis=-1)
+    value = jnp.sum(_lead(slopes, x.ndim) * (jnp.clip(speed, lower, upper) - lower), axis=-1)
     return jnp.where(x >= 0, value, -value)
 
 
@@ -329,10 +336,11 @@ class ElastomerTable:
         x = jnp.concatenate([jnp.zeros(1), amp])
 
         def gain(knots_x, slopes, amplitude):
-            r = knots_x / amplitude[..., None]
+            r = _lead(knots_x, amplitude.ndim) / amplitude[..., None]
             w = _saturation_gain(r[..., 1:]) - _saturation_gain(r[..., :-1])
             last = 1.0 - _saturation_gain(r[..., -1])  # the last slope continues beyond the table
-            return jnp.sum(slopes * jnp.concatenate([w[..., :-1], (w[..., -1] + last)[..., None]], axis=-1), axis=-1)
+            weights = jnp.concatenate([w[..., :-1], (w[..., -1] + last)[..., None]], axis=-1)
+            return jnp.sum(_lead(slopes, amplitude.ndim) * weights, axis=-1)
 
         storage = gain(x, jnp.asarray(self.spring_slopes), A)
         loss = omega * gain(self.frequency * x, jnp.asarray(self.dashpot_slopes), omega * A)

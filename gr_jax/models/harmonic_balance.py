@@ -92,8 +92,12 @@ def blade_equivalent_damping(params: RotorParams, xi0, P):
     speed = jnp.abs(P)
     sign = jnp.sign(P)
     if kind == "elastomeric":
-        # The loss stiffness at the lag amplitude: K'' xi~0 is the moment in quadrature.
-        return first_blade(params.s_b) * params.damper_table.complex_stiffness_hz(xi0)[1] * sign
+        # The loss stiffness at the lag amplitude, at the whirl's frequency as the time-domain
+        # element has it (K'' P / f_m: the table's at the test frequency f_m): K'' xi~0 is the
+        # moment in quadrature.
+        table = params.damper_table
+        loss = table.complex_stiffness_hz(xi0)[1] * (2.0 * jnp.pi / table.frequency)
+        return first_blade(params.s_b) * loss * P
     if kind == "viscous":
         return jnp.zeros_like(xi0 * P)
     if kind == "hydraulic":
