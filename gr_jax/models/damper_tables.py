@@ -25,7 +25,7 @@ interpolated by the same monotone cubic (shape-preserving: no overshoot between 
 held at the end values outside the table. Time integration uses the nonlinear Kelvin-Voigt
 element of Gandhi & Chopra (1996, "A time-domain non-linear viscoelastic damper model", Smart
 Mater. Struct. 5, 517-528): a nonlinear spring f_s(x) in parallel with a nonlinear dashpot
-f_d(v). Here both are odd piecewise-linear functions with their knots at the table's amplitudes
+f_d(v). Gandhi & Chopra fit polynomials by least squares; here both are odd piecewise-linear functions with their knots at the table's amplitudes
 (x_i = A_i, v_i = omega_m A_i), fitted so that the element's first harmonic reproduces K'(A_i)
 and K''(A_i) exactly at every table amplitude at omega_m: the describing function of a
 piecewise-linear function at amplitude A_i reads only its slopes below A_i, so the slopes follow
