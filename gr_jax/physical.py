@@ -126,6 +126,9 @@ DAMPER_KEYS = {
     "dry_friction": ("lag_damper_friction",),
     "hydraulic_dry": ("lag_damper_hydraulic", "lag_damper_friction"),
     "combined": ("lag_damper_hydraulic", "lag_damper_knee", "lag_damper_slope"),
+    # Laws from test data: the table (``blade_table_to_model``) beside the linear lag_damper.
+    "tabulated": (),
+    "elastomeric": (),
 }
 
 
@@ -313,7 +316,8 @@ _POSITIVE = ("blade_mass_moment", "blade_inertia", "hub_height", "roll_inertia",
              "pitch_stiffness", "hub_mass_x", "hub_stiffness_x", "hub_mass_y", "hub_stiffness_y")
 
 
-def check_physical(physical: Mapping[str, Any], *, blade_damper: str | None = None) -> dict[str, Any]:
+def check_physical(physical: Mapping[str, Any], *, blade_damper: str | None = None,
+                   gear_table: bool = False) -> dict[str, Any]:
     """Check physical data before any work. Returns a dict: 'values' (every key of the form but
     N, the defaults 0 filled in, per-blade lists as numpy arrays -- the damper law's always, the
     other blade keys' where the blades differ, equal ones as one number), 'N', 'form' ('rotation' | 'translation'), 'pitch' (bool) and 'blade_damper' (the
@@ -325,6 +329,8 @@ def check_physical(physical: Mapping[str, Any], *, blade_damper: str | None = No
     needed or of other than N values, a damper key the chosen law does not use, a blade that
     breaks the Cauchy-Schwarz bound I_b >= S_b^2 / m_b, and a singular mass matrix (the exact
     condition for dissimilar blades). An entry of a per-blade list is named ``key[k]``.
+    gear_table: whether a table is the landing gear's damper law (then no quadratic roll_hydraulic,
+    pitch_hydraulic, hub_hydraulic_x, hub_hydraulic_y beside it).
     """
     import difflib
 
@@ -356,6 +362,11 @@ def check_physical(physical: Mapping[str, Any], *, blade_damper: str | None = No
             uses = ", ".join(DAMPER_KEYS[blade_damper]) or "only lag_damper"
             raise PhysicalError(key, f"blade_damper {blade_damper!r} does not use {key} (got {physical[key]!r}); "
                                 f"it uses {uses}")
+    if gear_table:
+        for key in ("roll_hydraulic", "pitch_hydraulic", "hub_hydraulic_x", "hub_hydraulic_y"):
+            if key in physical:
+                raise PhysicalError(key, f"the gear table is the landing gear's damper law: no quadratic {key} "
+                                    f"beside it (got {physical[key]!r}); put it into the table")
     if blade_damper == "combined" and "lag_damper_hydraulic" not in physical:
         raise PhysicalError("lag_damper_hydraulic", "missing: the combined damper needs its hydraulic coefficient "
                             "(the knee rate is sqrt(knee / hydraulic))")
@@ -455,7 +466,7 @@ def _check_mass_matrix(values: dict, N: int, form: str, pitch: bool) -> None:
 
 
 def from_physical(physical: Mapping[str, Any] | None = None, /, *, blade_damper: str | None = None,
-                  geometry: str = "linear", **keys) -> RotorParams:
+                  geometry: str = "linear", damper_table=None, gear_table=None, **keys) -> RotorParams:
     """The model (``RotorParams``) of a rotor given in SI units (docs/model.md section 11).
 
     physical: a mapping of ``PHYSICAL_KEYS`` (or give them as keyword arguments, or both).
@@ -464,6 +475,9 @@ def from_physical(physical: Mapping[str, Any] | None = None, /, *, blade_damper:
     hydraulic_dry; lag_damper_knee / lag_damper_slope: combined); given, every damper key must be
     one the law uses. geometry: linear | quadratic | exact (docs/model.md section 3). The
     fuselage is roll_pitch when pitch_* or hub_*_y keys are given, roll otherwise.
+    damper_table: for blade_damper tabulated / elastomeric, the damper's table in SI units
+    (``blade_table_to_model``); gear_table: the landing gear's damper table in SI units
+    (``gear_table_to_model``), in place of the quadratic roll_hydraulic / hub_hydraulic_x.
 
     Raises ``PhysicalError`` (a ValueError) naming the key and the value (``check_physical``).
     """
@@ -474,21 +488,82 @@ def from_physical(physical: Mapping[str, Any] | None = None, /, *, blade_damper:
         data[key] = value
     if geometry not in GEOMETRIES:
         raise PhysicalError("geometry", f"unknown geometry {geometry!r}; expected one of {', '.join(GEOMETRIES)}")
-    checked = check_physical(data, blade_damper=blade_damper)
-    return params_from_checked(checked, geometry)
+    checked = check_physical(data, blade_damper=blade_damper, gear_table=gear_table is not None)
+    return params_from_checked(checked, geometry, damper_table=damper_table, gear_table=gear_table)
 
 
-def params_from_checked(checked: dict, geometry: str = "linear") -> RotorParams:
+def params_from_checked(checked: dict, geometry: str = "linear", *, damper_table=None,
+                        gear_table=None) -> RotorParams:
     """The RotorParams of data checked by ``check_physical`` (the blade-damper coefficients its
-    law does not read set to 0)."""
+    law does not read set to 0). damper_table, gear_table: tables in SI units
+    (``blade_table_to_model``, ``gear_table_to_model``), converted here."""
     N, damper, pitch = checked["N"], checked["blade_damper"], checked["pitch"]
     model = model_values(checked["values"], N=N, form=checked["form"], pitch=pitch)
     unused = {"viscous": ("sigma", "m_db", "m0", "d"), "hydraulic": ("m_db", "m0", "d"),
-              "dry_friction": ("sigma", "m0", "d"), "hydraulic_dry": ("m0", "d"), "combined": ("m_db",)}[damper]
+              "dry_friction": ("sigma", "m0", "d"), "hydraulic_dry": ("m0", "d"), "combined": ("m_db",),
+              "tabulated": ("sigma", "m_db", "m0", "d"), "elastomeric": ("sigma", "m_db", "m0", "d")}[damper]
     for name in unused:
         model[name] = 0.0
+    tables = {}
+    if damper_table is not None:
+        tables["damper_table"] = blade_table_to_model(damper_table, checked)
+    if gear_table is not None:
+        tables["gear_table"], s_gz = gear_table_to_model(gear_table, checked)
+        if pitch:
+            model["s_gz"] = s_gz
     return RotorParams(**model, N=N, blade_damper=damper, geometry=geometry,
-                       fuselage="roll_pitch" if pitch else "roll")
+                       fuselage="roll_pitch" if pitch else "roll", **tables)
+
+
+def _one_blade_value(checked: dict, key: str, why: str) -> float:
+    value = np.asarray(checked["values"][key], dtype=float)
+    if value.ndim and np.any(value != value.reshape(-1)[0]):
+        raise PhysicalError(key, f"differs per blade ({value.tolist()}): {why}; give the blades equal {key}")
+    return float(value.reshape(-1)[0])
+
+
+def blade_table_to_model(table, checked: dict):
+    """A blade damper's table in SI units as the model's (``models.damper_tables``, time in
+    seconds), for the rotor of ``checked`` (``check_physical``).
+
+    table: a ``ForceVelocityTable`` of the damper moment M [N m] against the physical lag rate
+    v [rad/s], or an ``ElastomerTable`` of K', K'' [N m/rad] against the physical lag amplitude
+    A [rad] at its test frequency [rad/s]. The model's lag is xi~ = kappa xi and its equation is
+    per unit blade inertia: v~ = kappa v, M~ = kappa M / I_b; A~ = kappa A, K~ = K / I_b (the
+    stiffness of xi~ per unit inertia, as lag_spring -> omega_lag^2); the frequency stays.
+    One table serves every blade, so kappa and I_b must be equal for every blade (PhysicalError
+    naming blade_inertia or blade_mass_moment otherwise: scale factors s_b per blade cannot
+    make one table two blades' laws in both rate and moment).
+    """
+    from .models.damper_tables import ElastomerTable
+
+    why = "one damper table serves every blade, and its conversion to the model reads I_b and kappa"
+    inertia = _one_blade_value(checked, "blade_inertia", why)
+    _one_blade_value(checked, "blade_mass_moment", why)
+    model = model_values(checked["values"], N=checked["N"], form=checked["form"], pitch=checked["pitch"])
+    kappa = float(np.asarray(model["kappa"]).reshape(-1)[0])
+    if isinstance(table, ElastomerTable):
+        return ElastomerTable.from_points(np.asarray(table.amplitude) * kappa, np.asarray(table.storage) / inertia,
+                                          np.asarray(table.loss) / inertia, table.frequency, table.source)
+    return table.scaled(kappa, kappa / inertia)
+
+
+def gear_table_to_model(table, checked: dict):
+    """A landing-gear damper's ``ForceVelocityTable`` in SI units as the model's, and the pitch
+    scale s_gz. The table is the moment [N m] against the roll rate [rad/s] (fuselage rotation)
+    or the force [N] against the hub velocity [m/s] (hub translation, the model's roll x / (1 m)):
+    the rate stays, the moment is per unit roll inertia J_x (the blades' mass included, as
+    roll_damping -> n_x). With pitch the same law acts in pitch, per unit pitch inertia J_z:
+    the model's one table then needs s_gz = J_x / J_z = eps3 / eps2 (returned; 1 without pitch)."""
+    model = model_values(checked["values"], N=checked["N"], form=checked["form"], pitch=checked["pitch"])
+    values = checked["values"]
+    m_total = float(np.sum(np.broadcast_to(np.asarray(values["blade_mass"], dtype=float), (checked["N"],))))
+    if checked["form"] == "rotation":
+        J_x = values["roll_inertia"] + m_total * values["hub_height"] ** 2
+    else:
+        J_x = values["hub_mass_x"] + m_total
+    s_gz = float(np.asarray(model["eps3"]) / np.asarray(model["eps2"])) if checked["pitch"] else 1.0
+    return table.scaled(1.0, 1.0 / float(J_x)), s_gz
 
 
 # --------------------------------------------------------------------------------------------

@@ -9,6 +9,7 @@ UNITS = {
     "Omega": "Hz", "nu0": "1", "eps1": "1", "eps2": "1", "eps3": "1", "P_x": "Hz", "P_z": "Hz",
     "n_b": "Hz", "n_x": "Hz", "n_z": "Hz", "m_hx": "1/rad", "m_dx": "Hz^2", "m_hz": "1/rad",
     "m_dz": "Hz^2", "kappa": "1", "omega_lag": "Hz", "sigma": "1/rad", "m_db": "Hz^2", "m0": "Hz^2", "d": "Hz",
+    "s_b": "1", "s_gx": "1", "s_gz": "1",
     "theta_x0": "rad", "theta_z0": "rad", "N": "1", "sample": "1",
 }
 

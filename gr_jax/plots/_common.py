@@ -26,6 +26,7 @@ SYMBOLS = {
     "n_z": r"$n_z$", "sigma": r"$\tilde\sigma$", "m_db": r"$\tilde m_{db}$", "m0": r"$\tilde m_0$",
     "d": r"$d$", "m_hx": r"$m_{hx}$", "m_dx": r"$m_{dx}$", "m_hz": r"$m_{hz}$", "m_dz": r"$m_{dz}$",
     "kappa": r"$\kappa$", "omega_lag": r"$\omega_{\xi 0}$", "theta_x0": r"$\theta_x(0)$", "N": r"$N$",
+    "s_b": r"$s_b$", "s_gx": r"$s_{gx}$", "s_gz": r"$s_{gz}$",
 }
 NAMES = {
     "Omega": "rotor speed", "nu0": "lag frequency ratio", "P_x": "fuselage roll frequency",
@@ -35,6 +36,8 @@ NAMES = {
     "m_dx": "roll dry friction", "m_hz": "pitch hydraulic damper", "m_dz": "pitch dry friction",
     "kappa": "lag scaling", "omega_lag": "non-rotating lag frequency", "theta_x0": "initial roll disturbance", "N": "blades",
     "eps1": "inertia ratio", "eps2": "inertia ratio", "eps3": "inertia ratio",
+    "s_b": "blade damper table scale", "s_gx": "roll gear damper table scale",
+    "s_gz": "pitch gear damper table scale",
 }
 
 #: Time-integration outcomes (ode/status) whose window amplitude is a settled response.

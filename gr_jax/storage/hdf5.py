@@ -1367,6 +1367,7 @@ def describe(path: str | os.PathLike) -> str:
         lines.append(f"  {name:<{width}}  {len(values):>6}  {span}{units}")
     if data.extra_dims:
         lines.append("extra dims: " + ", ".join(f"{k} ({v})" for k, v in data.extra_dims.items()))
+    lines += damper_table_lines(path)
     lines.append("analyses:")
     groups: dict[str, list[str]] = {}
     friction: dict[str, Mapping[str, Any]] = {g: a for g, a in data.group_attrs.items() if "friction" in a}
@@ -1405,6 +1406,38 @@ def describe(path: str | os.PathLike) -> str:
         for name, done in data.stage_done.items():
             lines.append(f"  stage {name}: {int(done.sum())}/{plural(done.size, 'chunk')} written")
     return "\n".join(lines)
+
+
+def damper_table_lines(path: str | os.PathLike) -> list[str]:
+    """Lines on the damper tables of a sweep file (its /model/damper_table, /model/gear_table
+    groups): the law, the source, the rows given and the range of each column with its units;
+    [] for a file without tables."""
+    lines: list[str] = []
+    with h5py.File(os.fspath(path), "r") as f:
+        model = f.get("model")
+        if not isinstance(model, h5py.Group):
+            return lines
+        for key in ("damper_table", "gear_table"):
+            group = model.get(key)
+            if not isinstance(group, h5py.Group):
+                continue
+            a = group.attrs
+            order = [c.strip() for c in _attr_str(a.get("columns", "")).split(",")]
+            given = sorted((n for n in group if n.startswith("given_")),
+                           key=lambda n: order.index(n[6:]) if n[6:] in order else len(order))
+            n_rows = len(group[given[0]]) if given else 0
+            source = _attr_str(a.get("source", "?"))
+            where = "inline points" if source == "points" else f"file {source}"
+            lines.append(f"  {key}: {_attr_str(a.get('law', '?'))}, {plural(n_rows, 'row')} from {where}, "
+                         f"units {_attr_str(a.get('given_units', '?'))}")
+            for name in given:
+                values = group[name][()]
+                units = _attr_str(group[name].attrs.get("units", ""))
+                lines.append(f"    {name[len('given_'):]:<12} {_fmt(float(values.min()))} .. "
+                             f"{_fmt(float(values.max()))} {units}".rstrip())
+            if "frequency_hz" in a:
+                lines.append(f"    test frequency {_fmt(float(a['frequency_hz']))} Hz")
+    return (["model tables:"] + lines) if lines else lines
 
 
 def friction_line(attrs: Mapping[str, Any]) -> str | None:

@@ -22,7 +22,8 @@ from .spec import SweepSpec
 def file_attributes(spec: SweepSpec) -> dict[str, str]:
     """Root attributes of a sweep file: version, title, structure and the preset's assumed values."""
     attrs = {"gr_jax_version": __version__, "title": spec.title, "preset": spec.preset}
-    attrs.update({k: str(v) for k, v in spec.structure.items()})
+    # The tables are groups of their own (/model/damper_table, /model/gear_table: ``table_records``).
+    attrs.update({k: str(v) for k, v in spec.structure.items() if k not in ("damper_table", "gear_table")})
     base = spec.base_params
     for name in PARAMETER_NAMES:
         value = np.asarray(getattr(base, name))
@@ -70,7 +71,22 @@ def open_sweep_file(spec: SweepSpec, path: str, *, overwrite: bool, chunk_size: 
     f = SweepFile.create(path, axes=axes, axis_units=units, fields=result_fields(spec), chunk_size=chunk_size,
                          config_text=spec.text, config_hash=spec.content_hash(), attrs=file_attributes(spec),
                          group_attrs=result_group_attrs(spec), overwrite=overwrite)
+    _write_tables(f, spec)
     return f, False
+
+
+def _write_tables(f: SweepFile, spec: SweepSpec) -> None:
+    """The damper tables as given and as used (``damper_data.table_records``), written at
+    creation, before any chunk."""
+    if "damper_table" not in spec.structure and "gear_table" not in spec.structure:
+        return
+    from ..physical import fuselage_form
+    from .damper_data import table_records
+
+    form = fuselage_form(spec.physical) if spec.physical else ""
+    for record in table_records(spec.structure, spec.base_params, form):
+        f.write_group(record["path"], record["datasets"], dataset_attrs=record["dataset_attrs"], dims=record["dims"],
+                      attrs=record["attrs"])
 
 
 __all__ = ["file_attributes", "open_sweep_file"]

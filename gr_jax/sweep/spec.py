@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -64,7 +65,9 @@ ANALYSES = ("linear", "hb", "ode", "lyapunov", "threshold", "branches", "require
 
 _TOP_KEYS = ("model", "grid", "samples", "analyses", "reduce", "limits", "boundaries", "output", "plots", "run",
              "title")
-_MODEL_KEYS = ("preset", "blade_damper", "fuselage", "geometry", "N", "params", "physical")
+_MODEL_KEYS = ("preset", "blade_damper", "fuselage", "geometry", "N", "params", "physical", "damper_table", "gear_table")
+#: The blade-damper laws whose law is a table, and the kind of table each reads.
+_TABLE_KINDS = {"tabulated": "blade", "elastomeric": "elastomer"}
 _AXIS_KEYS = ("start", "stop", "num", "spacing")
 #: analyses.linear: ``modes`` adds every mode's frequency and damping ratio (``linear_modes``,
 #: some 20 times the cost of the growth rate alone); a coleman plot turns it on.
@@ -274,14 +277,19 @@ def _param_error(err: ValueError, prefix: str) -> ConfigError:
 # Sections
 
 
-def model_section(raw, structure_out: dict, physical_out: dict | None = None) -> tuple[str, dict, RotorParams]:
+def model_section(raw, structure_out: dict, physical_out: dict | None = None, *,
+                  base_dir: str | None = None) -> tuple[str, dict, RotorParams]:
     """The model section: (preset, model.params, the base rotor); the structure into
     ``structure_out``. With ``model.physical`` (aircraft data in SI units, docs/model.md section
-    11) the preset is "" and model.params empty, and the physical data go into ``physical_out``."""
+    11) the preset is "" and model.params empty, and the physical data go into ``physical_out``.
+    ``model.damper_table`` / ``model.gear_table`` (``damper_data``): a table's ``file`` is read
+    from ``base_dir`` (the YAML file's folder; None: the working folder); the tables go into
+    ``structure_out`` as inline points in the units given (so that a hash of the structure
+    changes with their numbers, and the mapping reads back to the same rotor)."""
     model = mapping(raw, "model")
     check_keys(model, _MODEL_KEYS, "model")
     if "physical" in model:
-        return _physical_model_section(model, structure_out, physical_out)
+        return _physical_model_section(model, structure_out, physical_out, base_dir)
     preset = model.get("preset", "tang_dowell_1986")
     choice(preset, tuple(PRESETS), "model.preset")
     structure = {}
@@ -304,20 +312,64 @@ def model_section(raw, structure_out: dict, physical_out: dict | None = None) ->
             overrides[name] = [number(v, f"{path}[{i}]") for i, v in enumerate(value)]
         else:
             overrides[name] = number(value, path)
+    from .damper_data import model_units_table
+
+    damper_data, gear_data = _table_data(model, structure.get("blade_damper", "hydraulic"), "", base_dir)
+    tables = {}
+    if damper_data is not None:
+        tables["damper_table"] = model_units_table(damper_data)
+    if gear_data is not None:
+        for name in ("m_hx", "m_hz"):
+            if name in overrides:
+                raise ConfigError(f"model.params.{name}", f"model.gear_table is the landing gear's damper law: no "
+                                  f"hydraulic {name} beside it (got {overrides[name]!r}); put it into the table, or "
+                                  f"scale the table with s_g{name[-1]}")
+        tables["gear_table"] = model_units_table(gear_data)
     try:
-        base = PRESETS[preset](**structure, **overrides)
+        base = PRESETS[preset](**structure, **tables, **overrides)
     except ValueError as err:
         raise _param_error(err, "model.params") from None
     for name in overrides:
         if not base.uses(name):
             raise ConfigError(f"model.params.{name}", unused_message(base, name))
     structure_out.update(N=base.N, blade_damper=base.blade_damper, geometry=base.geometry, fuselage=base.fuselage)
+    _table_structure(structure_out, damper_data, gear_data)
     return preset, overrides, base
 
 
-def _physical_model_section(model: dict, structure_out: dict, physical_out: dict | None):
-    """model.physical: the rotor from aircraft data in SI units (``gr_jax.physical``)."""
-    from ..physical import PhysicalError, check_physical, has_pitch, params_from_checked
+def _table_data(model: dict, blade_damper: str, physical_form: str, base_dir: str | None):
+    """model.damper_table and model.gear_table read and checked (``damper_data.TableData``, None
+    where not given), after the checks that a table goes with the blade-damper law."""
+    from .damper_data import read_table
+
+    kind = _TABLE_KINDS.get(blade_damper)
+    if kind is None and "damper_table" in model:
+        given = "blade_damper" in model
+        raise ConfigError("model.damper_table", f"blade_damper {blade_damper!r}{'' if given else ' (the default)'} "
+                          "takes no table: give model.blade_damper: tabulated (a force-velocity table) or "
+                          "elastomeric (storage and loss stiffness against amplitude)")
+    if kind is not None and "damper_table" not in model:
+        what = ("rows (velocity, moment)" if kind == "blade" else
+                "rows (amplitude, storage, loss) and the test frequency")
+        raise ConfigError("model.damper_table", f"missing: blade_damper {blade_damper!r} takes its law from a table "
+                          f"(file: a CSV file, or points: {what})")
+    damper = read_table(model["damper_table"], "model.damper_table", kind, physical_form, base_dir) if kind else None
+    gear = (read_table(model["gear_table"], "model.gear_table", "gear", physical_form, base_dir)
+            if "gear_table" in model else None)
+    return damper, gear
+
+
+def _table_structure(structure_out: dict, damper_data, gear_data) -> None:
+    for key, data in (("damper_table", damper_data), ("gear_table", gear_data)):
+        if data is not None:
+            structure_out[key] = data.as_mapping()
+
+
+def _physical_model_section(model: dict, structure_out: dict, physical_out: dict | None, base_dir: str | None):
+    """model.physical: the rotor from aircraft data in SI units (``gr_jax.physical``), its tables
+    in SI units too (``damper_data.table_units``)."""
+    from ..models.damper_tables import TWO_PI, ElastomerTable, ForceVelocityTable
+    from ..physical import PhysicalError, check_physical, fuselage_form, has_pitch, params_from_checked
 
     for key in ("preset", "params"):
         if key in model:
@@ -329,7 +381,7 @@ def _physical_model_section(model: dict, structure_out: dict, physical_out: dict
     damper = choice(model["blade_damper"], BLADE_DAMPERS, "model.blade_damper") if "blade_damper" in model else None
     geometry = choice(model["geometry"], GEOMETRIES, "model.geometry") if "geometry" in model else "linear"
     try:
-        checked = check_physical(physical, blade_damper=damper)
+        checked = check_physical(physical, blade_damper=damper, gear_table="gear_table" in model)
     except PhysicalError as err:
         message = str(err).partition(": ")[2]
         if err.key == "blade_damper":
@@ -350,11 +402,27 @@ def _physical_model_section(model: dict, structure_out: dict, physical_out: dict
             why = "pitch_* or hub_*_y keys" if fuselage == "roll_pitch" else "no pitch_* or hub_*_y key"
             raise ConfigError("model.fuselage", f"{given!r} differs from the fuselage of model.physical ({fuselage!r}: "
                               f"{why}); leave model.fuselage out")
+    damper_data, gear_data = _table_data(model, checked["blade_damper"], fuselage_form(physical), base_dir)
+    tables = {}
+    if damper_data is not None:  # in SI units, converted by params_from_checked
+        if damper_data.kind == "elastomer":
+            tables["damper_table"] = ElastomerTable.from_points(
+                damper_data.column("amplitude"), damper_data.column("storage"), damper_data.loss(),
+                TWO_PI * damper_data.frequency, damper_data.source)
+        else:
+            tables["damper_table"] = ForceVelocityTable.from_points(
+                damper_data.column("velocity"), damper_data.column("moment"), damper_data.source)
+    if gear_data is not None:
+        tables["gear_table"] = ForceVelocityTable.from_points(gear_data.column("velocity"), gear_data.column("moment"),
+                                                              gear_data.source)
     try:
-        base = params_from_checked(checked, geometry)
+        base = params_from_checked(checked, geometry, **tables)
+    except PhysicalError as err:  # one table for blades whose inertia or kappa differ
+        raise ConfigError(f"model.physical.{err.key}", str(err).partition(": ")[2]) from None
     except ValueError as err:  # not expected after check_physical: a model value out of range
         raise ConfigError("model.physical", str(err)) from None
     structure_out.update(N=base.N, blade_damper=base.blade_damper, geometry=base.geometry, fuselage=base.fuselage)
+    _table_structure(structure_out, damper_data, gear_data)
     if physical_out is not None:
         physical_out.update({k: plain(v) for k, v in physical.items()})
     return "", {}, base
@@ -538,7 +606,8 @@ def _check_grid_points(base: RotorParams, axes: tuple[Axis, ...], grid: dict) ->
         column = np.broadcast_to(current, full).copy()
         column[..., blade] = np.broadcast_to(axis.values.reshape(shape[:-1]), full[:-1])
         values[name] = column
-    violation = first_violation(values, N=base.N, blade_damper=base.blade_damper, fuselage=base.fuselage)
+    violation = first_violation(values, N=base.N, blade_damper=base.blade_damper, fuselage=base.fuselage,
+                                gear_table=base.gear_table is not None)
     if violation is None:
         return
     index, at = offending_values(violation, values)
@@ -1091,18 +1160,19 @@ def threshold_friction(spec: SweepSpec) -> dict[str, Any]:
 SWEEP_FILE = "a sweep file is a mapping with model, grid, analyses and output"
 
 
-def parse_spec(text: str, *, source: str = "<config>") -> SweepSpec:
+def parse_spec(text: str, *, source: str = "<config>", base_dir: str | None = None) -> SweepSpec:
     """Validate the YAML text of a sweep; raise ``ConfigError`` naming the first bad path.
-    ``source`` says where the text came from; the messages leave it to the caller to name it."""
-    return spec_from_mapping(read_yaml_mapping(text, SWEEP_FILE), text)
+    ``source`` says where the text came from; the messages leave it to the caller to name it.
+    base_dir: the folder a damper table's ``file`` is read from (None: the working folder)."""
+    return spec_from_mapping(read_yaml_mapping(text, SWEEP_FILE), text, base_dir=base_dir)
 
 
-def spec_from_mapping(raw: dict, text: str) -> SweepSpec:
+def spec_from_mapping(raw: dict, text: str, *, base_dir: str | None = None) -> SweepSpec:
     """Validate a sweep read from YAML (``raw``; ``text`` its source, kept in the spec)."""
-    return _validate(raw, text, output_required=True)
+    return _validate(raw, text, output_required=True, base_dir=base_dir)
 
 
-def _validate(raw: dict, text: str, *, output_required: bool) -> SweepSpec:
+def _validate(raw: dict, text: str, *, output_required: bool, base_dir: str | None = None) -> SweepSpec:
     """The one validation of a sweep mapping of plain values (both front ends); ``ConfigError``
     names the first bad path. output_required: False lets a Python-built spec have no output."""
     check_keys(raw, _TOP_KEYS, "")
@@ -1112,7 +1182,7 @@ def _validate(raw: dict, text: str, *, output_required: bool) -> SweepSpec:
     structure: dict[str, Any] = {}
     physical: dict[str, Any] = {}
     physical_axes: dict[str, Any] = {}
-    preset, overrides, base = model_section(raw["model"], structure, physical)
+    preset, overrides, base = model_section(raw["model"], structure, physical, base_dir=base_dir)
     axes = _grid_section(raw.get("grid"), base, physical, physical_axes)
     if "Omega" not in {a.name for a in axes}:
         raise ConfigError("grid.Omega", "missing: every sweep needs rotor speeds (a list, one value, or {start, stop, num})")
@@ -1244,7 +1314,8 @@ def _check_draws(base: RotorParams, samples, drawn: dict[str, np.ndarray]) -> No
             column = draws.reshape(n, 1)
         values[d.parameter] = column
         source[d.parameter] = d.target
-    violation = first_violation(values, N=base.N, blade_damper=base.blade_damper, fuselage=base.fuselage)
+    violation = first_violation(values, N=base.N, blade_damper=base.blade_damper, fuselage=base.fuselage,
+                                gear_table=base.gear_table is not None)
     if violation is None:
         return
     drawn_names = [name for name in violation.names if name in source]
@@ -1513,7 +1584,7 @@ def model_mapping(params: RotorParams) -> dict[str, Any]:
     for a batched value (a sweep's model is one rotor: give the batch as grid axes)."""
     structure = {"blade_damper": params.blade_damper, "fuselage": params.fuselage, "geometry": params.geometry,
                  "N": int(params.N)}
-    reference = tang_dowell_1986(**structure)
+    reference = tang_dowell_1986(**structure, damper_table=params.damper_table, gear_table=params.gear_table)
     overrides: dict[str, Any] = {}
     for name in PARAMETER_NAMES:
         value = np.asarray(getattr(params, name), dtype=float)
@@ -1528,6 +1599,12 @@ def model_mapping(params: RotorParams) -> dict[str, Any]:
         else:
             overrides[name] = float(value.reshape(-1)[0])
     model: dict[str, Any] = {"preset": "tang_dowell_1986", **structure}
+    if params.damper_table is not None or params.gear_table is not None:
+        from .damper_data import table_mapping
+
+        for key in ("damper_table", "gear_table"):
+            if getattr(params, key) is not None:
+                model[key] = table_mapping(getattr(params, key))
     if overrides:
         model["params"] = overrides
     return model
@@ -1536,4 +1613,4 @@ def model_mapping(params: RotorParams) -> dict[str, Any]:
 def load_spec(path: str) -> SweepSpec:
     """Read and validate a sweep file (``ConfigError`` messages do not name ``path``)."""
     text, raw = read_yaml_file(path, SWEEP_FILE, what="sweep file")
-    return spec_from_mapping(raw, text)
+    return spec_from_mapping(raw, text, base_dir=os.path.dirname(os.path.abspath(path)))
