@@ -85,7 +85,7 @@ class TableData:
     def where(self, row: int | None) -> str:
         """The YAML path of data row ``row`` (0-based; None: the table)."""
         if row is None or not (0 <= row < len(self.places)):
-            return self.key + (".file" if self.source != "points" else ".points")
+            return self.key + (f".file ({self.source})" if self.source != "points" else ".points")
         return f"{self.key}.{self.places[row]}"
 
     def as_mapping(self) -> dict[str, Any]:
