@@ -6,7 +6,6 @@ recorded in the HDF5 file, and the resume identity following the table's numbers
 from __future__ import annotations
 
 import copy
-import math
 
 import h5py
 import jax
@@ -44,7 +43,7 @@ ELASTOMER = {"frequency": 4.2, "columns": ["amplitude", "storage", "loss"],
 def config(**model) -> dict:
     raw = copy.deepcopy(BASE)
     raw["model"].update(model)
-    return {k: v for k, v in raw.items()}
+    return raw
 
 
 def spec_of(raw, folder=None):

@@ -433,7 +433,7 @@ def unused_message(params: RotorParams, name: str) -> str:
         used = ", ".join(DAMPER_COEFFICIENTS[params.blade_damper]) or "only n_b"
         return f"blade_damper {params.blade_damper!r} does not use {name} (it uses {used})"
     if name in ("s_gx", "s_gz") and params.gear_table is None:
-        return f"scales a gear damper table, and this rotor has no gear table (give model.gear_table)"
+        return "scales a gear damper table, and this rotor has no gear table (give model.gear_table)"
     if name in ("m_hx", "m_hz") and params.gear_table is not None:
         return (f"model.gear_table is the landing gear's damper law: no hydraulic {name} beside it; scale the "
                 f"table with s_g{name[-1]}")
