@@ -225,18 +225,15 @@ def test_physical_tables_match_the_analytic_physical_dampers(tmp_path):
     V_lag = np.linspace(0.5, 3.5, 7) * kappa / TWO_PI
     V_roll = np.linspace(0.5, 3.5, 7) / TWO_PI
     zero = 0.0 * V_lag
-    # One amplitude at a time (vmap), rank promotion allowed: this branch's table describing function
-    # broadcasts its nodes implicitly.
-    with jax.numpy_rank_promotion("allow"):
-        expected = blade_describing_function("hydraulic", V_lag, analytic.sigma[0], 0.0, 0.0, 0.0)
-        got = jax.jit(jax.vmap(lambda V: blade_describing_function("tabulated", V, 0.0, 0.0, 0.0, 0.0, s_b=tabled.s_b[0],
-                                                           table=tabled.damper_table)))(V_lag)
-        np.testing.assert_allclose(got, expected, rtol=RTOL_INTERPOLATION)
-        for m_h, scale in ((analytic.m_hx, tabled.s_gx), (analytic.m_hz, tabled.s_gz)):
-            table_df = jax.jit(jax.vmap(lambda V: gear_describing_function(V, 0.0, 0.0, table=tabled.gear_table,
+    expected = blade_describing_function("hydraulic", V_lag, analytic.sigma[0], 0.0, 0.0, 0.0)
+    got = jax.jit(jax.vmap(lambda V: blade_describing_function("tabulated", V, 0.0, 0.0, 0.0, 0.0, s_b=tabled.s_b[0],
+                                                               table=tabled.damper_table)))(V_lag)
+    np.testing.assert_allclose(got, expected, rtol=RTOL_INTERPOLATION)
+    for m_h, scale in ((analytic.m_hx, tabled.s_gx), (analytic.m_hz, tabled.s_gz)):
+        table_df = jax.jit(jax.vmap(lambda V: gear_describing_function(V, 0.0, 0.0, table=tabled.gear_table,
                                                                             scale=scale)))
-            np.testing.assert_allclose(table_df(V_roll), gear_describing_function(V_roll, m_h, zero),
-                                       rtol=RTOL_INTERPOLATION)
+        np.testing.assert_allclose(table_df(V_roll), gear_describing_function(V_roll, m_h, zero),
+                                   rtol=RTOL_INTERPOLATION)
     np.testing.assert_allclose(float(tabled.s_gz), (9000.0 + 3 * 20.0 * 1.5**2) / (15000.0 + 3 * 20.0 * 1.5**2),
                                rtol=1e-14)  # J_x / J_z
     for name in ("nu0", "eps1", "eps2", "eps3", "kappa", "P_x", "P_z"):

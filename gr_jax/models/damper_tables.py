@@ -116,10 +116,10 @@ class ForceVelocityTable:
         for name, arr in (("velocity", v), ("moment", m)):
             bad = np.flatnonzero(~np.isfinite(arr))
             if bad.size:
-                raise TableError(f"{name} must be a finite number, got {arr[bad[0]]!r}", int(bad[0]), name)
+                raise TableError(f"{name} must be a finite number, got {float(arr[bad[0]])!r}", int(bad[0]), name)
         if np.any(v < 0):
             row = int(np.flatnonzero(v < 0)[0])
-            raise TableError(f"velocity must be >= 0, got {v[row]!r} (give the v >= 0 branch: the law is "
+            raise TableError(f"velocity must be >= 0, got {float(v[row])!r} (give the v >= 0 branch: the law is "
                              "extended to v < 0 as an odd function, M(-v) = -M(v))", row, "velocity")
         offset = 0
         if v.size and v[0] > 0:
@@ -128,17 +128,17 @@ class ForceVelocityTable:
             raise TableError(f"needs at least two points (v = 0 and one more), got {v.size - offset}")
         if m[0] != 0.0:
             raise TableError(f"the moment at zero velocity must be 0 (a damper carries no moment at rest), got "
-                             f"{m[0]!r}; a breakaway friction is a separate dry-friction element", 0, "moment")
+                             f"{float(m[0])!r}; a breakaway friction is a separate dry-friction element", 0, "moment")
         steps = np.diff(v)
         if np.any(steps <= 0):
             row = int(np.flatnonzero(steps <= 0)[0]) + 1
-            raise TableError(f"velocity must increase from row to row, got {v[row]!r} after {v[row - 1]!r}",
+            raise TableError(f"velocity must increase from row to row, got {float(v[row])!r} after {float(v[row - 1])!r}",
                              row - offset, "velocity")
         rises = np.diff(m)
         if np.any(rises < 0):
             row = int(np.flatnonzero(rises < 0)[0]) + 1
             raise TableError(f"moment must not decrease as the velocity grows (a monotone damper law), got "
-                             f"{m[row]!r} at velocity {v[row]!r} after {m[row - 1]!r}", row - offset, "moment")
+                             f"{float(m[row])!r} at velocity {float(v[row])!r} after {float(m[row - 1])!r}", row - offset, "moment")
         if m[-1] <= 0:
             raise TableError("moment is zero at every velocity: the table is no damper")
         d = _pchip_slopes(v, m)
@@ -262,7 +262,7 @@ class ElastomerTable:
         for name, arr in (("amplitude", A), ("storage", Ks), ("loss", Kl)):
             bad = np.flatnonzero(~np.isfinite(arr))
             if bad.size:
-                raise TableError(f"{name} must be a finite number, got {arr[bad[0]]!r}", int(bad[0]), name)
+                raise TableError(f"{name} must be a finite number, got {float(arr[bad[0]])!r}", int(bad[0]), name)
         if A.size < 2:
             raise TableError(f"needs at least two amplitudes, got {A.size}")
         if not (np.isfinite(frequency) and frequency > 0):
@@ -272,11 +272,11 @@ class ElastomerTable:
         for name, arr, bad, rule in checks:
             if bad.any():
                 row = int(np.flatnonzero(bad)[0])
-                raise TableError(f"{name} {rule}, got {arr[row]!r}", row, name)
+                raise TableError(f"{name} {rule}, got {float(arr[row])!r}", row, name)
         steps = np.diff(A)
         if np.any(steps <= 0):
             row = int(np.flatnonzero(steps <= 0)[0]) + 1
-            raise TableError(f"amplitude must increase from row to row, got {A[row]!r} after {A[row - 1]!r}",
+            raise TableError(f"amplitude must increase from row to row, got {float(A[row])!r} after {float(A[row - 1])!r}",
                              row, "amplitude")
         if np.all(Kl == 0):
             raise TableError("loss is zero at every amplitude: the table is a spring, not a damper", None, "loss")
@@ -285,8 +285,8 @@ class ElastomerTable:
         tol = 1e-12 * np.max(np.abs(dashpot))
         if np.any(dashpot < -tol):
             row = int(np.flatnonzero(dashpot < -tol)[0])
-            raise TableError(f"loss falls too fast with amplitude at {A[row]!r} ({Kl[row]!r} after "
-                             f"{Kl[row - 1]!r}): the energy dissipated per cycle, pi K'' A^2, must not decrease "
+            raise TableError(f"loss falls too fast with amplitude at {float(A[row])!r} ({float(Kl[row])!r} after "
+                             f"{float(Kl[row - 1])!r}): the energy dissipated per cycle, pi K'' A^2, must not decrease "
                              "with amplitude faster than a dashpot allows (its fitted force falls with speed)",
                              row, "loss")
         return cls(tuple(map(float, A)), tuple(map(float, Ks)), tuple(map(float, Kl)), float(frequency),

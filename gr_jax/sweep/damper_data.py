@@ -27,7 +27,6 @@ from __future__ import annotations
 import csv
 import math
 import os
-import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -36,7 +35,6 @@ import numpy as np
 from ..config_checks import ConfigError, check_keys, is_number, mapping, number, show, suggest
 from ..models.damper_tables import TWO_PI, ElastomerTable, ForceVelocityTable, TableError
 
-_NUMPY_REPR = re.compile(r"np\.float64\(([^()]*)\)")
 
 #: The keys of a table mapping.
 TABLE_KEYS = ("file", "points", "columns", "frequency")
@@ -238,7 +236,7 @@ def _checked(data: TableData) -> TableData:
         else:
             ForceVelocityTable.from_points(data.column("velocity"), data.column("moment"))
     except TableError as err:
-        message = _NUMPY_REPR.sub(r"\1", str(err))  # np.float64(0.2) -> 0.2: the user's number
+        message = str(err)
         if data.kind == "elastomer" and LOSS_FACTOR in data.columns and err.column == "loss":
             message += " (loss = loss_factor x storage)"
         raise ConfigError(data.where(err.row), message) from None
