@@ -581,7 +581,8 @@ EXAMPLES_PACKAGE = "gr_jax.examples"
 
 
 def example_files() -> dict[str, str]:
-    """The example sweep and sizing files that come with gr_jax: {file name: path}, sorted."""
+    """The example sweep and sizing files that come with gr_jax, and the damper tables (CSV) they
+    read: {file name: path}, sorted."""
     import pathlib
     from importlib import resources
 
@@ -596,12 +597,14 @@ def example_files() -> dict[str, str]:
         entries = [pathlib.Path(folder, n) for n in os.listdir(folder)] if os.path.isdir(folder) else []
     files = {}
     for entry in entries:
-        if entry.name.endswith(".yaml") and entry.is_file():
+        if entry.name.endswith((".yaml", ".csv")) and entry.is_file():
             files[entry.name] = os.fspath(entry)
     return dict(sorted(files.items()))
 
 
 def _example_title(path: str) -> str:
+    if path.endswith(".csv"):
+        return "damper table (read by the sweep files that name it)"
     raw = _read_config(path)
     if raw is None:
         return ""

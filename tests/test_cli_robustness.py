@@ -479,7 +479,8 @@ def test_the_program_sets_itself_up_and_main_with_a_list_does_not(tmp_path, caps
 
 def test_examples_lists_every_packaged_file(capsys):
     files = cli.example_files()
-    assert list(files) == sorted(n for n in os.listdir(SWEEPS) if n.endswith(".yaml"))
+    assert list(files) == sorted(n for n in os.listdir(SWEEPS) if n.endswith((".yaml", ".csv")))
+    assert "relief_valve_damper.csv" in files  # the damper table an example reads, copied with it
     assert "quickstart.yaml" in files and "fig5.yaml" in files
     assert cli.main(["examples"]) == 0
     out = capsys.readouterr().out.splitlines()
@@ -515,6 +516,8 @@ def test_examples_copy_never_overwrites_without_overwrite(tmp_path, capsys):
 
 def test_example_outputs_are_relative_so_copies_run_anywhere():
     for name, path in cli.example_files().items():
+        if name.endswith(".csv"):
+            continue  # a damper table, no output of its own
         with open(path, encoding="utf-8") as fh:
             output = yaml.safe_load(fh)["output"]
         assert not os.path.isabs(output) and ".." not in output.split("/") and "/" not in output, (name, output)
@@ -533,7 +536,7 @@ def test_pyproject_packages_every_subpackage_and_the_examples():
                    if "__init__.py" in files)
     assert sorted(setuptools["packages"]) == sorted(found + [cli.EXAMPLES_PACKAGE])
     assert setuptools["package-dir"] == {cli.EXAMPLES_PACKAGE: "sweeps"}
-    assert setuptools["package-data"] == {cli.EXAMPLES_PACKAGE: ["*.yaml"]}
+    assert setuptools["package-data"] == {cli.EXAMPLES_PACKAGE: ["*.yaml", "*.csv"]}
 
 
 INSTALLED = """
@@ -578,6 +581,8 @@ def test_an_installed_wheel_carries_the_examples(tmp_path):
     result = json.loads(proc.stdout.splitlines()[-1])
     assert result["package"] == str(site / "gr_jax" / "__init__.py")
     expected = sorted(n for n in os.listdir(SWEEPS) if n.endswith(".yaml"))
-    assert result["names"] == expected and result["copied"] == expected
+    tables = sorted(n for n in os.listdir(SWEEPS) if n.endswith(".csv"))
+    assert tables, "the examples' damper tables are packaged"
+    assert result["names"] == expected and result["copied"] == sorted(expected + tables)
     assert result["codes"] == [0, 0]
     assert result["figs"] == ["fig5.h5", "fig5_time_history.pdf", "fig5_time_history.png"]
