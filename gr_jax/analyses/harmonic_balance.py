@@ -21,11 +21,16 @@ Method. ``limit_cycles`` finds every cycle from a scalar equation in the whirl f
 reduction, the argument that no cycle is missed and its limits); a rotor whose pitch gear is
 nonlinear (m_hz or m_dz > 0, roll_pitch), which the reduction does not cover, uses the seeded
 search (``method = "seeds"``, the earlier engine), point by point where a batch has both kinds.
+So do, at every point, an ``elastomeric`` blade damper (its storage stiffness depends on the lag
+amplitude) and a tabulated landing gear (``gear_table``), which the reduction does not cover
+either; a ``tabulated`` blade damper is scanned (``whirl_scan._table_velocities``).
 The seeded search is Newton (``optimistix.Newton``, Jacobian by autodiff) on the
 amplitude-normalised unknowns y = (u, w, [z_c, z_s,] log theta_x0, lam) of
 ``models.harmonic_balance.normalized_residual``: the equations divided by theta_x0, so the
 trivial solution is not a root. Its seeds come from the multiblade eigenvectors
-(``models.multiblade.coupled_state_matrix``) of the least-stable coupled modes with
+(``models.multiblade.coupled_state_matrix``, of ``parameters.linearized``: a damper law from
+test data enters with its slope at rest, an elastomer's spring among them) of the least-stable
+coupled modes with
 0 < Im s < Omega, at several log-spaced amplitudes. Either way a root is reported only when it is
 finite, 0 < lam < Omega (the regressing lag whirl; docs/model.md section 4), theta_x0 > 0 (by
 construction) and the residual max-norm on the full equations is below ``atol``. Roots found
@@ -58,6 +63,7 @@ from ..models import harmonic_balance as hbm
 from ..models.multiblade import coleman_critical_speed, coupled_state_matrix
 from ..parameters import (
     RotorParams,
+    linearized,
     require_cyclic_rotor,
     require_equal_blades,
     require_linear_geometry,
@@ -194,7 +200,8 @@ class HBOptions(eqx.Module):
     Attributes:
         method: ``scan`` (every cycle from the whirl-frequency equation, ``whirl_scan``; the
             default) or ``seeds`` (Newton from multiblade-mode seeds; also used, point by point,
-            where the pitch gear is nonlinear). Static.
+            where the pitch gear is nonlinear, and always for an elastomeric blade damper or a
+            tabulated gear). Static.
         n_scan: whirl frequencies the scan samples in each interval (static, >= 8).
         nonzero: which gear coefficients (of SEARCH_COEFFICIENTS: m_hx, m_dx, m_hz, m_dz) may be
             non-zero in the batch, a hint for compiled code whose values are traced (the sweep
@@ -301,7 +308,7 @@ def mode_seeds(params: RotorParams, Omega, n_modes: int):
     seed needs none).
     """
     params, Omega = jax.lax.stop_gradient((params, Omega))
-    A = coupled_state_matrix(params, Omega)
+    A = coupled_state_matrix(linearized(params), Omega)
     n_q = A.shape[0] // 2
     eigenvalues, eigenvectors = jnp.linalg.eig(A)
     frequency = jnp.imag(eigenvalues)
@@ -597,11 +604,13 @@ def _may_be_nonzero(params: RotorParams, options: "HBOptions") -> dict[str, str]
 def _search_plan(params: RotorParams, options: "HBOptions") -> tuple[str, bool]:
     """(method, gear_terms): the search actually compiled. ``seeds`` for a rotor whose pitch
     gear is nonlinear (m_hz or m_dz > 0), where the whirl-frequency reduction does not apply;
-    both, selected per point, where only some points have one. gear_terms: those of m_hx, m_dx that may be non-zero (the
-    forms of the reduced equation compiled; a second gear root with both)."""
+    both, selected per point, where only some points have one; ``seeds`` too for an
+    elastomeric blade damper and for a tabulated gear, which the reduction does not cover
+    (``whirl_scan``). gear_terms: those of m_hx, m_dx that may be non-zero (the forms of the
+    reduced equation compiled; a second gear root with both)."""
     present = _may_be_nonzero(params, options)
     gear_terms = tuple(name for name in ("m_hx", "m_dx") if present[name] != "none")
-    if options.method == "seeds":
+    if options.method == "seeds" or params.blade_damper == "elastomeric" or params.gear_table is not None:
         return "seeds", gear_terms
     if params.pitch:
         pitch = [present["m_hz"], present["m_dz"]]
@@ -689,7 +698,7 @@ def _onset_residual(z, params):
 
 def _onset_point(params, ratios, rtol, atol, max_steps, max_onsets):
     n = hbm.num_unknowns(params)
-    critical = coleman_critical_speed(params)
+    critical = coleman_critical_speed(linearized(params))
     Omegas = jax.lax.stop_gradient(critical) * ratios
 
     def one(Omega_seed):

@@ -30,7 +30,12 @@ What is left is one real equation in lam, of one of two kinds:
 - linear gear: C_x = 2 n_x lam is known and the residual is K_p (X^2 + C_x^2) - H X (times
   |Z - i C_z|^2 with pitch: a smooth function, no poles); at each of its roots the blade law is
   inverted for xi~0 (closed form for hydraulic, dry friction and both; a bracketed scan for the
-  combined damper), which fixes theta_x0.
+  combined damper and for a force-velocity table, ``_table_velocities``), which fixes theta_x0.
+
+The reduction needs every damper's equivalent damping to depend on its own rate amplitude only,
+in the forms above: a blade ``elastomeric`` damper (its storage stiffness changes K with the lag
+amplitude) and a tabulated gear (``gear_table``, not among the gear forms) are not covered, and
+``harmonic_balance.limit_cycles`` gives such rotors to the seeded search.
 
 Each residual is continuous in lam wherever its closed forms exist, and every cycle has X and K_p
 of one sign: its whirl frequency lies between the roll frequency P_x and a zero of K_p (without
@@ -56,6 +61,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..models import harmonic_balance as hbm
 from ..models.dampers import DRY_FRICTION_DF, HYDRAULIC_DF, combined_describing_function, combined_knee
@@ -80,6 +86,24 @@ EDGE_STEPS = 40
 #: Scan of the combined damper's equivalent damping beyond its knee, in log velocity.
 COMBINED_SCAN = 32
 COMBINED_SPAN = 1e6
+#: Scan of a force-velocity table's N(W) / W (``_table_velocities``) in log W from its first
+#: knot to TABLE_TAIL_SPAN times its last, TABLE_SCAN_PER_DECADE points a decade (at least
+#: TABLE_SCAN_MIN). N(W) / W averages the slope M' over [0, W] with a smooth kernel in log W
+#: (a knee in M spreads over about a factor 2-3 in W: the combined damper's peak past its knee
+#: is 0.5 decade wide), so 12 a decade (a step of 1.21 in W) samples every feature at several
+#: points, and a fold (two roots closer than that) is caught by the scan's minimum refinement.
+#: Beyond TABLE_TAIL_SPAN times the last knot N(W) / W = d_K + (4/pi) c / W (1 + O(1e-6)) is
+#: monotone in 1/W (d_K the end slope, c = M_K - d_K v_K): one more root at most, bracketed
+#: against its limit d_K at W = infinity.
+TABLE_SCAN_PER_DECADE = 12
+TABLE_SCAN_MIN = 32
+TABLE_TAIL_SPAN = 1e3
+#: Roots of N(W) / W = level the scan keeps between the first knot and the tail. Every extremum
+#: of N / W adds a root: a monotone N / W (a relief valve, falling past its knee; a hydraulic
+#: law, rising) has one, a rise then a fall (the combined damper's shape) two; three leave room
+#: for one more wiggle. Below the first knot (a cubic) the closed form has up to two and the
+#: tail one more, so a table has up to 6 roots at one level.
+TABLE_ROOTS = 3
 _INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
 
 
@@ -321,7 +345,75 @@ def _blade_velocities(params: RotorParams, t):
         roots, found = scan_roots(g, lo, lo + math.log(2.0 * COMBINED_SPAN), COMBINED_SCAN, 2, margin=0.0)
         outer = jnp.exp(roots)
         return jnp.concatenate([inner[None], outer]), jnp.concatenate([inner_ok[None], found & (outer > knee)])
+    if kind == "tabulated":
+        return _table_velocities(params.damper_table, first_blade(params.s_b), t)
+    if kind == "elastomeric":
+        raise ValueError("blade_damper: the whirl-frequency scan does not cover the elastomeric damper (its storage "
+                         "stiffness depends on the lag amplitude); harmonic balance uses the seeded search for it")
     raise ValueError(f"blade_damper: unknown damper type {kind!r}")
+
+
+def _table_velocities(table, s_b, t):
+    """Lag-rate amplitudes V > 0 [Hz] with s_b N(V) / V = t of a force-velocity table
+    (``models.damper_tables.ForceVelocityTable``, seconds units: solved for W = 2 pi V at the
+    level tau = 2 pi t / s_b [1/s]).
+
+    Three parts that together cover (0, infinity):
+    - below the first knot v_1 the law is the cubic M = d_0 v + c_2 v|v| + c_3 v^3, whose
+      N(W) / W = d_0 + (8 / 3 pi) c_2 W + (3/4) c_3 W^2 is a quadratic: up to two roots, closed form;
+    - from v_1 to TABLE_TAIL_SPAN v_K a log scan (``scan_roots``, TABLE_ROOTS roots);
+    - beyond, in w = W_tail / W in (0, 1], one bracket against the limit d_K - tau at w = 0.
+    Returns (V (2 + TABLE_ROOTS + 1,), valid)."""
+    v = np.asarray(table.velocity)
+    m = np.asarray(table.moment)
+    slope = np.asarray(table.slope)
+    positive = s_b > 0
+    tau = 2.0 * math.pi * t / jnp.where(positive, s_b, 1.0)
+
+    # Below the first knot: the Hermite cubic on [0, v_1] (M(0) = 0) in closed form.
+    h, d0, d1 = v[1], slope[0], slope[1]
+    secant = m[1] / h
+    c2 = (3.0 * secant - 2.0 * d0 - d1) / h
+    c3 = (d0 + d1 - 2.0 * secant) / h**2
+    alpha, beta = HYDRAULIC_DF * c2, 0.75 * c3
+    gamma = d0 - tau
+    disc = alpha * alpha - 4.0 * beta * gamma
+    q = -0.5 * (alpha + (1.0 if alpha >= 0 else -1.0) * jnp.sqrt(jnp.maximum(disc, 0.0)))
+    safe_q = jnp.where(q != 0, q, 1.0)
+    small = jnp.stack([q / beta if beta != 0 else jnp.full_like(q, jnp.inf), gamma / safe_q])
+    small_ok = (disc >= 0) & (q != 0) & jnp.isfinite(small) & (small > 0) & (small <= h)
+
+    def level(W):
+        return table.describing_function(W) / W - tau
+
+    # The scan from the first knot well past the last (the law's linear extension).
+    lo, hi = math.log(v[1]), math.log(v[-1] * TABLE_TAIL_SPAN)
+    n_scan = max(TABLE_SCAN_MIN, math.ceil(TABLE_SCAN_PER_DECADE * (hi - lo) / math.log(10.0)))
+
+    def g(log_w):
+        value = level(jnp.exp(log_w))
+        return value, jnp.isfinite(value)
+
+    roots, found = scan_roots(g, jnp.full_like(tau, lo), jnp.full_like(tau, hi), n_scan, TABLE_ROOTS, margin=0.0)
+    middle = jnp.exp(roots)
+
+    # The tail: N(W) / W -> d_K as W -> infinity, monotone in w = W_tail / W there.
+    W_tail = v[-1] * TABLE_TAIL_SPAN
+
+    def tail(w):
+        safe_w = jnp.where(w > 0, w, 1.0)
+        value = jnp.where(w > 0, level(W_tail / safe_w), slope[-1] - tau)
+        return value, jnp.isfinite(value)
+
+    f_far, f_tail = slope[-1] - tau, level(jnp.full_like(tau, W_tail))
+    bracketed = jnp.sign(f_far) * jnp.sign(f_tail) < 0
+    w = _illinois(tail, jnp.zeros_like(tau), jnp.ones_like(tau), f_far, f_tail)
+    far = W_tail / jnp.where(w > 0, w, 1.0)
+    far_ok = bracketed & (w > 0) & (w < 1)
+
+    W = jnp.concatenate([small, middle, far[None]])
+    ok = jnp.concatenate([small_ok, found, far_ok[None]]) & positive & (t > 0)
+    return W / (2.0 * math.pi), ok
 
 
 def linear_gear_cycles(params: RotorParams, Omega, lam):
