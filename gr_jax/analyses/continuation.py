@@ -530,6 +530,10 @@ def limit_cycle_branch(
     ``max_step`` accordingly, or the parameter advances very slowly.
     """
     hba.check_rotor(params)
+    if params.blade_damper == "elastomeric":
+        raise ValueError("blade_damper: a branch carries the slow-flow stability, which is derived for damper laws of "
+                         "the lag rate; the elastomeric damper's stiffness depends on the lag amplitude (not supported: "
+                         "use harmonic_balance.limit_cycles and time integration)")
     if parameter not in OMEGA_NAMES and parameter not in PARAMETER_NAMES:
         raise ValueError(f"parameter: {parameter!r} is neither Omega nor one of {', '.join(PARAMETER_NAMES)}")
     if parameter in BLADE_COEFFICIENTS and not params.uses(parameter):

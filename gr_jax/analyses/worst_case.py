@@ -100,6 +100,9 @@ def growth_rate_function(params: RotorParams):
     Omega [Hz], as ``analyses.linear.growth_rate`` but cheaper for many speeds of one rotor: the
     mass matrix does not depend on the speed, so it is inverted once, and only the eigenvalues
     (no eigenvectors) of the coupled block are computed."""
+    from .linear import _linear_system
+
+    params = _linear_system(params)   # a damper law from test data: its slope at rest
     M, _, _ = coupled_matrices(params, jnp.asarray(1.0))
     n = M.shape[0]
     M_inv = jnp.linalg.inv(M)

@@ -168,17 +168,19 @@ class ForceVelocityTable:
         safe_V = jnp.where(positive, V, 1.0)
         # The angle at which V cos a reaches each knot (0 past the amplitude); the last piece is the
         # linear extension, from the last knot up to V.
-        ratio = knots / safe_V[..., None]
+        lead = (1,) * V.ndim   # explicit ranks: the tests run with jax_numpy_rank_promotion="raise"
+        ratio = knots.reshape(lead + knots.shape) / safe_V[..., None]
         below = ratio < 1.0
         angle = jnp.where(below, jnp.arccos(jnp.where(below, ratio, 0.0)), 0.0)   # (..., K), decreasing
         upper = angle                                                          # a at v_j (larger a)
         lower = jnp.concatenate([angle[..., 1:], jnp.zeros_like(angle[..., :1])], axis=-1)  # a at v_{j+1}
         half = 0.5 * (upper - lower)
         mid = 0.5 * (upper + lower)
-        a = mid[..., None] + half[..., None] * jnp.asarray(_GL_X)             # (..., K, n)
+        nodes = jnp.asarray(_GL_X).reshape(lead + (1, -1))
+        a = mid[..., None] + half[..., None] * nodes                          # (..., K, n)
         c = jnp.cos(a)
         integrand = _hermite(*self._nodes(), safe_V[..., None, None] * c) * c
-        total = jnp.sum(half * jnp.sum(integrand * jnp.asarray(_GL_W), axis=-1), axis=-1)
+        total = jnp.sum(half * jnp.sum(integrand * jnp.asarray(_GL_W).reshape(lead + (1, -1)), axis=-1), axis=-1)
         return jnp.where(positive, (4.0 / math.pi) * total, 0.0)
 
     def describing_function_hz(self, V):

@@ -4,8 +4,9 @@ For each value of the grid's other axis (at most one, besides Omega), every harm
 branch over the Omega interval is followed through its folds (``analyses.continuation``), with
 its slow-flow stability per point:
 
-- rotors with a small-amplitude onset (viscous, hydraulic, combined blade dampers) start at
-  each harmonic-balance onset inside the interval (``hb_onset``);
+- rotors with a small-amplitude onset (viscous, hydraulic, combined blade dampers, and the
+  continuous laws from test data, tabulated and elastomeric, which have no moment at rest)
+  start at each harmonic-balance onset inside the interval (``hb_onset``);
 - rotors with blade dry friction have no onset (the friction holds small motions): the branches
   start from the harmonic-balance solutions at ``start`` [Hz] (every branch found there), each
   followed downwards and upwards in Omega.
@@ -31,7 +32,7 @@ from .spec import SweepSpec
 from .stages import Stage, stage_chunk_size
 
 #: Blade dampers whose limit cycles grow from zero amplitude at an onset.
-ONSET_DAMPERS = ("viscous", "hydraulic", "combined")
+ONSET_DAMPERS = ("viscous", "hydraulic", "combined", "tabulated", "elastomeric")
 #: Branch slots per column: two onsets, or up to MAX_SEEDS solutions x two directions.
 MAX_SEEDS = 2
 FIELDS = ("parameter", "theta_x0", "xi0", "lam", "stable", "growth_rate", "converged")

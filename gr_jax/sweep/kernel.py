@@ -439,7 +439,8 @@ def physical_fields(spec: SweepSpec) -> list[Field]:
             Field("physical/hb/lag_rate_amplitude", "f8", branch, "rad/s",
                   "the lag damper's stroke-rate amplitude: physical lag amplitude x 2 pi (Omega - lambda)", np.nan),
             Field("physical/hb/damper_moment", "f8", branch, "N m",
-                  "the lag damper's peak moment (the physical damper law at the stroke-rate amplitude)", np.nan),
+                  "the lag damper's peak moment (the physical damper law at the stroke-rate amplitude; NaN for an "
+                  "elastomeric damper, whose moment is not a law of the rate alone)", np.nan),
         ]
     if "ode" in spec.analyses:
         blade = (("blade", N),)
@@ -453,7 +454,8 @@ def physical_fields(spec: SweepSpec) -> list[Field]:
             Field("physical/ode/lag_rate_amplitude", "f8", blade, "rad/s",
                   "peak physical lag rate (the damper's stroke rate) over the final window, per blade", np.nan),
             Field("physical/ode/damper_moment", "f8", blade, "N m",
-                  "peak lag-damper moment over the final window, per blade (the law at the peak lag rate)", np.nan),
+                  "peak lag-damper moment over the final window, per blade (the law at the peak lag rate; NaN for "
+                  "an elastomeric damper, whose moment is not a law of the rate alone)", np.nan),
         ]
     return fields
 
@@ -475,6 +477,10 @@ def _damper_moment(params, blade_inertia, scaled_rate, blade: int | None = None)
         coefficients = [c[blade] for c in coefficients]
         n_b, kappa, inertia = n_b[blade], kappa[blade], inertia[blade]
     *coefficients, s_b = coefficients
+    if params.blade_damper == "elastomeric":
+        # Its moment is spring + dashpot, a function of the lag and its rate together: no law of
+        # the peak rate alone (the dashpot's peak and the spring's are a quarter period apart).
+        return jnp.full(jnp.shape(scaled_rate), jnp.nan)
     law = blade_damper_moment(params.blade_damper, scaled_rate, *coefficients, s_b=s_b, table=p.damper_table)
     return inertia * (2.0 * n_b * scaled_rate + law) / kappa
 
