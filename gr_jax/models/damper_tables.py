@@ -165,6 +165,16 @@ class ForceVelocityTable:
         value = _hermite(*self._nodes(), speed)
         return jnp.where(v >= 0, value, -value)
 
+    def _piece_polynomials(self) -> np.ndarray:
+        """(K, 4) coefficients c0..c3 of each piece's cubic in u = v - v_j: the Hermite cubic of the
+        pieces between the points, the linear extension (c2 = c3 = 0) beyond the last."""
+        v, m, d = (np.asarray(x) for x in (self.velocity, self.moment, self.slope))
+        h = np.diff(v)
+        secant = np.diff(m) / h
+        cubic = np.stack([m[:-1], d[:-1], (3 * secant - 2 * d[:-1] - d[1:]) / h, (d[:-1] + d[1:] - 2 * secant) / h**2],
+                         axis=-1)
+        return np.concatenate([cubic, [[m[-1], d[-1], 0.0, 0.0]]])
+
     def describing_function(self, V):
         """First-harmonic amplitude N(V) = (4/pi) int_0^{pi/2} M(V cos a) cos a da [rad/s^2] at rate
         amplitudes V >= 0 [rad/s] (any shape): Gauss-Legendre over each piece of the curve."""
@@ -183,7 +193,11 @@ class ForceVelocityTable:
         mid = 0.5 * (upper + lower)
         a = mid[..., None] + half[..., None] * _lead(_GL_X, half.ndim)        # (..., K, n)
         c = jnp.cos(a)
-        integrand = _hermite(*self._nodes(), safe_V[..., None, None] * c) * c
+        # Each node lies on a known piece: its cubic in u = v - v_j, no search.
+        coefficients = self._piece_polynomials()                              # (K, 4)
+        u = safe_V[..., None, None] * c - _lead(knots, V.ndim)[..., None]
+        c0, c1, c2, c3 = (_lead(coefficients[:, k], V.ndim)[..., None] for k in range(4))
+        integrand = (c0 + u * (c1 + u * (c2 + u * c3))) * c
         total = jnp.sum(half * jnp.sum(integrand * _lead(_GL_W, half.ndim), axis=-1), axis=-1)
         return jnp.where(positive, (4.0 / math.pi) * total, 0.0)
 
