@@ -68,6 +68,13 @@ def _pchip_slopes(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return PchipInterpolator(x, y).derivative()(x)
 
 
+def _along_last(values, ndim: int):
+    """A 1-D constant as a jnp array of ``ndim`` axes, its values on the last (to broadcast
+    without rank promotion)."""
+    values = jnp.asarray(values)
+    return values.reshape((1,) * (ndim - 1) + values.shape)
+
+
 def _hermite(x_nodes, y_nodes, d_nodes, x):
     """The cubic Hermite interpolant (nodes as jnp constants) at x within [x_0, x_-1] and the
     linear extension with the end slope beyond x_-1 (x >= x_0 expected)."""
@@ -168,17 +175,18 @@ class ForceVelocityTable:
         safe_V = jnp.where(positive, V, 1.0)
         # The angle at which V cos a reaches each knot (0 past the amplitude); the last piece is the
         # linear extension, from the last knot up to V.
-        ratio = knots / safe_V[..., None]
+        # Explicit broadcasting (rank promotion is an error under the tests' JAX config).
+        ratio = _along_last(knots, safe_V.ndim + 1) / safe_V[..., None]
         below = ratio < 1.0
         angle = jnp.where(below, jnp.arccos(jnp.where(below, ratio, 0.0)), 0.0)   # (..., K), decreasing
         upper = angle                                                          # a at v_j (larger a)
         lower = jnp.concatenate([angle[..., 1:], jnp.zeros_like(angle[..., :1])], axis=-1)  # a at v_{j+1}
         half = 0.5 * (upper - lower)
         mid = 0.5 * (upper + lower)
-        a = mid[..., None] + half[..., None] * jnp.asarray(_GL_X)             # (..., K, n)
+        a = mid[..., None] + half[..., None] * _along_last(_GL_X, half.ndim + 1)  # (..., K, n)
         c = jnp.cos(a)
         integrand = _hermite(*self._nodes(), safe_V[..., None, None] * c) * c
-        total = jnp.sum(half * jnp.sum(integrand * jnp.asarray(_GL_W), axis=-1), axis=-1)
+        total = jnp.sum(half * jnp.sum(integrand * _along_last(_GL_W, integrand.ndim), axis=-1), axis=-1)
         return jnp.where(positive, (4.0 / math.pi) * total, 0.0)
 
     def describing_function_hz(self, V):

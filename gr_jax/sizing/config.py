@@ -42,20 +42,26 @@ from ..config_checks import (
     show,
     suggest,
 )
-from ..parameters import BLADE_COEFFICIENTS, RotorParams, require_equal_blades
+from ..parameters import BLADE_COEFFICIENTS, RotorParams, blade_target, require_equal_blades
 from ..sweep import spec as sweep_spec
 from ..units import UNITS
 from .objectives import HB_QUANTITIES, LAG_STOP_DEG, QUANTITIES
 from .optimizer import Sharpness
 
-#: Coefficients that may be design variables: every damper coefficient of the model and the
-#: blade's lag spring (omega_lag, its non-rotating lag frequency [Hz]).
-DESIGN_VARIABLES = ("sigma", "m_db", "m0", "d", "n_b", "m_hx", "m_dx", "n_x", "m_hz", "m_dz", "n_z", "omega_lag")
+#: Coefficients that may be design variables: every damper coefficient of the model, the
+#: blade's lag spring (omega_lag, its non-rotating lag frequency [Hz]) and the scale factors of
+#: the dampers from test data (s_b: the blade's table, tabulated or elastomeric; s_gx, s_gz: the
+#: gear table in roll and pitch; dimensionless, 1 = the table as measured).
+DESIGN_VARIABLES = ("sigma", "m_db", "m0", "d", "n_b", "m_hx", "m_dx", "n_x", "m_hz", "m_dz", "n_z", "omega_lag",
+                    "s_b", "s_gx", "s_gz")
 #: Viscous coefficients.
 VISCOUS = ("n_b", "n_x", "n_z")
-#: The design variables that move the linear growth rate: the viscous coefficients and the lag
-#: spring (the linearisation drops the hydraulic and dry-friction laws, ``parameters.linearized``).
-LINEAR_DESIGN_VARIABLES = VISCOUS + ("omega_lag",)
+#: Scale factors of the dampers from test data.
+TABLE_SCALES = ("s_b", "s_gx", "s_gz")
+#: The design variables that move the linear growth rate: the viscous coefficients, the lag
+#: spring and the tables' scale factors (the linearisation drops the hydraulic and dry-friction
+#: laws and keeps a table's slope at rest, ``parameters.linearized``).
+LINEAR_DESIGN_VARIABLES = VISCOUS + ("omega_lag",) + TABLE_SCALES
 SIZING_PLOTS = ("amplitude", "convergence")
 
 _TOP_KEYS = ("title", "model", "design", "speeds", "operating_points", "objective", "constraints", "hb",
@@ -147,11 +153,15 @@ def _design_section(raw, base: RotorParams, overrides: dict) -> tuple[DesignVari
     out = []
     for name, entry in design.items():
         path = f"design.{name}"
+        coefficient, blade = blade_target(str(name))
+        if blade is not None and coefficient in DESIGN_VARIABLES:
+            raise ConfigError(path, f"one blade's {coefficient} cannot be a design variable: sizing sets every blade "
+                              f"alike (its harmonic balance needs identical blades); give design.{coefficient}")
         if name not in DESIGN_VARIABLES:
             raise ConfigError(path, f"not a damper coefficient or the lag spring{suggest(name, DESIGN_VARIABLES)}; "
                               f"a design variable is one of {', '.join(DESIGN_VARIABLES)}")
         if not base.uses(name):
-            raise ConfigError(path, sweep_spec.unused_message(base, name))
+            raise ConfigError(path, _unused_message(base, name))
         if name in overrides:
             raise ConfigError(path, f"also set in model.params.{name}; the design's init is its starting value, "
                               "set it in one place")
@@ -174,6 +184,17 @@ def _design_section(raw, base: RotorParams, overrides: dict) -> tuple[DesignVari
                 raise ConfigError(f"{path}.{key}", str(err).partition(": ")[2] or str(err)) from None
         out.append(DesignVariable(name, init, lower, upper))
     return tuple(out)
+
+
+def _unused_message(base: RotorParams, name: str) -> str:
+    """Why the rotor does not read design variable ``name`` (``base.uses(name)`` is False)."""
+    if name in ("s_gx", "s_gz") and base.gear_table is None:
+        return (f"{name} scales a landing-gear damper table, and the model has none (model.gear_table); the "
+                "gear's damper law here is m_hx, m_dx (m_hz, m_dz with pitch)")
+    if name in ("m_hx", "m_hz") and base.gear_table is not None:
+        return (f"the gear table is the gear's damper law: {name} is not used beside it; size the table by its "
+                f"scale factor s_g{name[-1]}")
+    return sweep_spec.unused_message(base, name)
 
 
 def _speeds(raw, path: str) -> np.ndarray:
@@ -300,6 +321,19 @@ def _check_section(raw, n_design: int) -> dict[str, Any]:
     return out
 
 
+def _moves_growth_rate(base: RotorParams, name: str) -> bool:
+    """Whether design variable ``name`` enters the linear system (``parameters.linearized``): a
+    table's scale factor only where its law has a slope at rest (a force-velocity table whose
+    moment starts flat, dM/dv(0) = 0, has none; an elastomer's spring always enters)."""
+    if name not in LINEAR_DESIGN_VARIABLES:
+        return False
+    if name == "s_b" and base.blade_damper == "tabulated":
+        return base.damper_table.slope_at_rest > 0
+    if name in ("s_gx", "s_gz") and base.gear_table is not None:
+        return base.gear_table.slope_at_rest > 0
+    return True
+
+
 def _physics_checks(base: RotorParams, design, objective: str, constraints: dict, points) -> None:
     used = (objective, *constraints)
     hb_used = any(q in HB_QUANTITIES for q in used)
@@ -315,9 +349,10 @@ def _physics_checks(base: RotorParams, design, objective: str, constraints: dict
             raise ConfigError(f"model.params.{name}", f"{message} (the peak roll and lag amplitudes are its "
                               "limit cycles); give one value for all blades") from None
     names = [v.name for v in design]
-    if objective == "peak_growth_rate" and not set(names) & set(LINEAR_DESIGN_VARIABLES):
-        raise ConfigError("objective.minimize", "peak_growth_rate moves only with viscous coefficients and the lag "
-                          f"spring ({', '.join(LINEAR_DESIGN_VARIABLES)}); the design has {', '.join(names)}")
+    if objective == "peak_growth_rate" and not any(_moves_growth_rate(base, n) for n in names):
+        raise ConfigError("objective.minimize", "peak_growth_rate moves only with viscous coefficients, the lag "
+                          f"spring and the scale factors of tables with a slope at rest "
+                          f"({', '.join(LINEAR_DESIGN_VARIABLES)}); the design has {', '.join(names)}")
     if "disturbance_threshold" in used:
         if base.blade_damper not in FRICTION_AT_REST:
             raise ConfigError("constraints.disturbance_threshold", "a disturbance threshold needs friction at rest in the "

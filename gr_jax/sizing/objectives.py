@@ -6,8 +6,9 @@ the harmonic-balance Newton solutions by the implicit function theorem (optimist
 and through the multiblade eigenvalues for the growth rate.
 
 Design values are a mapping ``{name: scalar}`` of ``RotorParams`` coefficients (``sigma``,
-``m_db``, ``m0``, ``d``, ``m_hx``, ``m_dx``, ``n_b``, ``n_x``, ..., and the lag spring ``omega_lag``);
-blade coefficients are set equal on every blade. Rotor speeds ``Omega`` are a 1-D grid in Hz.
+``m_db``, ``m0``, ``d``, ``m_hx``, ``m_dx``, ``n_b``, ``n_x``, ..., the lag spring ``omega_lag``, and
+the scale factors ``s_b``, ``s_gx``, ``s_gz`` of the dampers from test data, whose moments are the
+scale times the table's); blade coefficients are set equal on every blade. Rotor speeds ``Omega`` are a 1-D grid in Hz.
 
 Smooth maxima over the speed grid (n points):
 
@@ -37,7 +38,7 @@ import jax.numpy as jnp
 from ..analyses.harmonic_balance import HBOptions, limit_cycles
 from ..linalg import eigvals
 from ..models.multiblade import coupled_state_matrix, lag_stiffness
-from ..parameters import PARAMETER_NAMES, RotorParams, first_blade, require_cyclic_rotor
+from ..parameters import PARAMETER_NAMES, RotorParams, first_blade, linearized, require_cyclic_rotor
 from .disturbance import roll_disturbance_threshold
 
 #: Default p of the p-norm smooth maximum of amplitudes (see the module docstring).
@@ -136,6 +137,10 @@ def growth_rates(params: RotorParams, Omega) -> jax.Array:
     derivative for ``eig`` when eigenvectors are computed.
     """
     require_cyclic_rotor(params, "the multiblade growth rate")
+    # The linear system: a damper from test data enters by its slope at rest (a force-velocity
+    # table's joins n_b, n_x, n_z; an elastomer's spring joins omega_lag); for every other law
+    # the coefficients read below are unchanged.
+    params = linearized(params)
 
     def one(w):
         rate = jnp.max(jnp.real(eigvals(coupled_state_matrix(params, w))))
@@ -168,9 +173,10 @@ def peak_growth_rate(params, design, Omega, *, beta=DEFAULT_BETA) -> jax.Array:
     """Log-sum-exp smooth maximum over ``Omega`` [Hz] of the linear growth rate [Hz].
 
     A margin requirement ``growth rate <= -margin`` is the constraint ``peak_growth_rate <=
-    -margin``. Only viscous coefficients (n_b, n_x, n_z) and the lag spring (omega_lag) move it
-    among the design variables: the linearisation drops the hydraulic and dry-friction laws
-    (``parameters.linearized``).
+    -margin``. Only viscous coefficients (n_b, n_x, n_z), the lag spring (omega_lag) and the
+    scale factors of the dampers from test data (s_b, s_gx, s_gz, through their slopes at rest)
+    move it among the design variables: the linearisation drops the hydraulic and dry-friction
+    laws (``parameters.linearized``).
     """
     return smooth_max_lse(growth_rates(apply_design(params, design), Omega), beta)
 
