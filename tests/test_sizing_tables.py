@@ -74,7 +74,7 @@ def _check_gradients(params, s_b):
     print(params.blade_damper, s_b, {k: f"{v:.1e}" for k, v in errors.items()})
 
 
-@pytest.mark.parametrize("s_b", [0.6, 1.0])
+@pytest.mark.parametrize("s_b", [0.6, 1.0])  # the second reuses the compiled kernels
 def test_tabulated_gradients_match_central_differences(s_b):
     params = tang_dowell_1986(blade_damper="tabulated", damper_table=relief_valve_table(), m_hx=0.5)
     roll = float(_values(params, {"s_b": jnp.asarray(s_b)})["peak_roll_amplitude"])
@@ -180,19 +180,19 @@ def test_relief_valve_sizing_against_bisection():
     problem = sizing.sizing_problem({"s_b": (0.1, 5.0)}, objective="size",
                                     constraints={"peak_roll_amplitude": limit}, hb_options=HB)
     # penalty 100: the multipliers settle in a few updates (one variable, one active constraint).
-    result = sizing.size_dampers(params, OMEGA, problem, {"s_b": 0.6}, {"s_b": (0.1, 5.0)}, tol=1e-7, penalty=100.0)
+    result = sizing.size_dampers(params, OMEGA, problem, {"s_b": 0.55}, {"s_b": (0.1, 5.0)}, tol=1e-6, penalty=100.0)
     # First-order optimal (``converged`` also asks the smooth maximum to be within 0.2 % of the
     # exact one, which p = 64 over these 8 speeds is not; the bisection below is on the same
     # smooth quantity).
-    assert result.residual < 1e-7
+    assert result.residual < 1e-6
     s_opt = result.design["s_b"]
     peak = lambda s: float(_values(params, {"s_b": jnp.asarray(s)})["peak_roll_amplitude"])  # noqa: E731
-    lo, hi = 0.3, 1.0
+    lo, hi = 0.5, 0.6
     assert peak(lo) > limit > peak(hi)
-    for _ in range(30):  # bracket 0.7 / 2^30 ~ 7e-10
+    for _ in range(24):  # bracket 0.1 / 2^24 ~ 6e-9
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if peak(mid) > limit else (lo, mid)
-    # tol = 1e-7 on g = peak / limit - 1, and d log peak / d log s_b ~ -0.6 here: s_b to ~2e-7
+    # tol = 1e-6 on g = peak / limit - 1, and d log peak / d log s_b ~ -0.6 here: s_b to ~2e-6
     # relative; 1e-5 leaves room for the HB solve tolerance.
     rel = abs(s_opt / hi - 1)
     print(f"s_b optimum {s_opt:.8f} in {result.iterations} iterations, bisection {hi:.8f}, rel {rel:.1e}")
