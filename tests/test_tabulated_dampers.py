@@ -94,15 +94,15 @@ def test_hydraulic_table_time_integration(hydraulic_pair):
 
 
 def _combined_grid(knee: float, v_max: float) -> np.ndarray:
-    # Graded towards the knee from both sides (a kink there), geometric below and beyond.
-    near = knee * np.geomspace(1e-6, 0.5, 120)
-    return np.unique(np.concatenate([[0.0], np.geomspace(0.015, knee, 150), knee - near, [knee], knee + near,
-                                     np.geomspace(1.5 * knee, v_max, 150)]))
+    # A knot at the knee (the law's kink) and a grid graded geometrically (ratio 1.02) away from it
+    # on both sides: the monotone cubic's slope at the knee averages the two sides' secants, and
+    # the error that leaves is confined to pieces as short as the grading makes them (uniform
+    # pieces of knee / 800 leave 8e-5 in the describing function, this grid 2e-8).
+    near = knee * np.geomspace(1e-5, 0.3, int(math.log(0.3 / 1e-5) / 0.02))
+    return np.unique(np.concatenate([np.linspace(0.0, knee, 801), knee - near, knee + near,
+                                     knee + np.linspace(0.3 * knee, v_max - knee, 200)]))
 
 
-@pytest.mark.xfail(reason="unfinished: this grid leaves a describing-function error of 1.4e-5 below the knee "
-                   "(V ~ 0.8-1.7 rad/s), above the 1e-7 the test needs; the quadratic part needs a finer grid",
-                   strict=False)
 def test_combined_table_limit_cycles():
     law = tang_dowell_1986(blade_damper="combined", sigma=0.4, m0=0.1, d=0.05)
     s = in_seconds(law)
@@ -113,22 +113,19 @@ def test_combined_table_limit_cycles():
     table = ForceVelocityTable.from_points(v, moment)
     # The sampled law's describing function against the closed form, over the cycles' range.
     V = np.geomspace(0.5, 10.0, 25)
-    np.testing.assert_allclose(np.asarray(table.describing_function(V)),
+    np.testing.assert_allclose(np.asarray(jax.jit(table.describing_function)(V)),
                                np.asarray(combined_describing_function(V, sigma, m0, d)), rtol=1e-7)
     _assert_same_cycles(tang_dowell_1986(blade_damper="tabulated", damper_table=table), law, rtol=1e-6)
 
 
-@pytest.mark.xfail(reason="unfinished: the limit cycles agree, but this start (0.3 rad at 2.4 Hz, a viscous blade) "
-                   "grows to 8.35 rad by 30 s and the two trajectories differ by 1.3e-4 there; needs a start that "
-                   "settles", strict=False)
 def test_gear_table_limit_cycles_and_time_integration():
     # The gear's m_hx v|v| (per rad: the same in seconds) as a gear table; the rotor goes to the
     # seeded search (the scan's gear forms do not cover a table), compared with the seeded search.
-    law = tang_dowell_1986(blade_damper="viscous", m_hx=0.5)
+    law = tang_dowell_1986(m_hx=0.5)              # the preset: hydraulic blades, whose cycle is bounded
     m_hx = float(law.m_hx)
     v = _quadratic_grid(60.0)
     table = ForceVelocityTable.from_points(v, m_hx * v * v)
-    tab = tang_dowell_1986(blade_damper="viscous", gear_table=table)
+    tab = tang_dowell_1986(gear_table=table)
     assert float(tab.m_hx) == 0.0
     seeds = HBOptions(method="seeds")
     a_t, lam_t, n_t = _cycles(tab, seeds)
@@ -136,9 +133,13 @@ def test_gear_table_limit_cycles_and_time_integration():
     np.testing.assert_array_equal(n_t, n_l)
     np.testing.assert_allclose(a_t, a_l, rtol=1e-6, equal_nan=True)
     np.testing.assert_allclose(lam_t, lam_l, rtol=1e-6, equal_nan=True)
+    # From the seeded cycle's roll amplitude at 2.0 Hz, where the trajectory stays on the bounded
+    # cycle: the two runs differ by the table's 1e-8 law error and the steps it moves.
     options = IntegrationOptions(t_end=30.0, window=10.0, rtol=1e-10, atol=1e-12)
-    s_t, s_l = (simulate(p, 2.4, 0.3, options=options) for p in (tab, law))
-    np.testing.assert_allclose(float(s_t.theta_x_amplitude), float(s_l.theta_x_amplitude), rtol=1e-4)
+    start = float(a_l[1, 0])
+    s_t, s_l = (simulate(p, 2.0, start, options=options) for p in (tab, law))
+    for name in ("theta_x_amplitude", "lag_amplitude", "lam"):
+        np.testing.assert_allclose(np.asarray(getattr(s_t, name)), np.asarray(getattr(s_l, name)), rtol=1e-4)
 
 
 def test_linear_stability_of_a_table_is_multiblade_with_its_slope():

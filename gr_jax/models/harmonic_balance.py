@@ -84,8 +84,9 @@ def _safe_positive(x):
 def blade_equivalent_damping(params: RotorParams, xi0, P):
     """N_b(xi~0 |P|) / xi~0 * sign(P): the nonlinear blade damper's part of D [Hz^2 per unit lag].
 
-    xi0: scaled lag amplitude (>= 0); P = Omega - lam [Hz]. At xi0 = 0 the value is the limit for
-    laws with zero slope at rest (0) and 0 (sign(0) = 0) for dry friction, whose limit is infinite.
+    xi0: scaled lag amplitude (>= 0); P = Omega - lam [Hz]. At xi0 = 0 the value is the limit (0
+    for laws with zero slope at rest, a table's slope at rest times |P|) and 0 (sign(0) = 0) for
+    dry friction, whose limit is infinite.
     """
     sigma, m_db, m0, d = _blade0(params)
     kind = params.blade_damper
@@ -106,6 +107,10 @@ def blade_equivalent_damping(params: RotorParams, xi0, P):
     positive, safe_xi0 = _safe_positive(xi0)
     value = blade_describing_function(kind, safe_xi0 * speed, sigma, m_db, m0, d, s_b=first_blade(params.s_b),
                                       table=params.damper_table) / safe_xi0
+    if kind == "tabulated":
+        # A table's limit at xi0 = 0 is its slope at rest: N(V) / xi0 -> s_b M'(0) |P| (Hz units).
+        at_rest = first_blade(params.s_b) * params.damper_table.slope_at_rest / (2.0 * jnp.pi) * speed
+        return sign * jnp.where(positive & (speed > 0), value, at_rest)
     return jnp.where(positive, sign * value, 0.0)
 
 
