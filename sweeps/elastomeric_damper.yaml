@@ -28,6 +28,6 @@ grid:
 analyses:
   linear: {}
   hb: {}
-  ode: {t_end: 400.0, window: 60.0, theta_x0: 0.1}   # s, s, rad
+  ode: {t_end: 300.0, window: 60.0, theta_x0: 0.1, max_steps: 400000}   # s, s, rad; the element's kinks cost steps
 output: elastomeric_damper.h5
 plots: [amplitude, hb_vs_ode, growth_rate]

@@ -151,16 +151,29 @@ def test_elastomer_element_reproduces_the_table_at_its_amplitudes():
             lambda t: np.asarray(dashpot(A * w * np.sin(t))) * np.sin(t), kinks)
         assert storage == pytest.approx(table.storage[i], rel=1e-12)
         assert loss == pytest.approx(table.loss[i], rel=1e-12)
-    closed = table.element_stiffness(jnp.asarray(table.amplitude))
+    closed = table.complex_stiffness(jnp.asarray(table.amplitude))
     np.testing.assert_allclose(np.asarray(closed[0]), table.storage, rtol=1e-12)
     np.testing.assert_allclose(np.asarray(closed[1]), table.loss, rtol=1e-12)
-    # Between the amplitudes the harmonic-balance cubic and the element differ by the fit's
-    # smoothness only: a few per cent at most for this table.
+    # Below the first amplitude the element is linear: the first row's values.
+    small = table.complex_stiffness(jnp.asarray([0.0, 0.5 * table.amplitude[0]]))
+    np.testing.assert_allclose(np.asarray(small[0]), table.storage[0], rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(small[1]), table.loss[0], rtol=1e-14)
+    # Between the amplitudes this table's element does not overshoot: K' and K'' stay between
+    # the neighbouring rows (both fall with amplitude here).
     mid = np.sqrt(np.asarray(table.amplitude[:-1]) * np.asarray(table.amplitude[1:]))
-    hb_storage, hb_loss = table.complex_stiffness(mid)
-    el_storage, el_loss = table.element_stiffness(mid)
-    assert np.max(np.abs(np.asarray(el_storage) / np.asarray(hb_storage) - 1)) < 0.03
-    assert np.max(np.abs(np.asarray(el_loss) / np.asarray(hb_loss) - 1)) < 0.03
+    storage, loss = (np.asarray(x) for x in table.complex_stiffness(mid))
+    for got, rows in ((storage, np.asarray(table.storage)), (loss, np.asarray(table.loss))):
+        assert np.all(got <= rows[:-1]) and np.all(got >= rows[1:])
+
+
+def test_elastomer_loss_at_another_frequency_is_the_dashpots():
+    # At frequency omega the dashpot sees the rate amplitude omega A: its loss is omega times the
+    # test-frequency gain at the amplitude omega A / omega_m (the same rate amplitude).
+    table = elastomer_table()
+    A, omega = 0.07, 2.0 * table.frequency
+    _, loss = table.complex_stiffness(A, omega)
+    _, at_test = table.complex_stiffness(A * omega / table.frequency)
+    assert float(loss) == pytest.approx(float(at_test) * omega / table.frequency, rel=1e-13)
 
 
 def test_elastomer_linearises_to_its_small_amplitude_element():

@@ -152,3 +152,35 @@ def test_linear_stability_of_a_table_is_multiblade_with_its_slope():
     np.testing.assert_allclose(growth_rate(tab, Omega), growth_rate(viscous, Omega), rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(growth_rate(linearized(tab), Omega), growth_rate(viscous, Omega), rtol=1e-12,
                                atol=1e-14)
+
+
+def test_elastomeric_example_limit_cycles_against_time_integration():
+    # The example sweep's rotor (sweeps/elastomeric_damper.yaml): harmonic balance uses the
+    # Kelvin-Voigt element's exact first harmonic, time integration the element itself, so they
+    # differ by the harmonics harmonic balance leaves out. On this rotor and gear that truncation
+    # alone, measured with an analytic viscous lag damper of similar damping (n_b = 0.25 Hz,
+    # omega_lag = 0.95 Hz), is -11..+3 % in roll, up to +12 % in the lag amplitude (the time
+    # integration's peak also carries the whirl's other harmonics) and < 1 % in frequency between
+    # 2.0 and 2.6 Hz; with the elastomer the example measures -15..+6 % in roll, -4..+19 % in lag
+    # and +0.5..0.7 % in frequency over its band (docs/model.md section 14). The bounds hold
+    # these three speeds to that spread: a wrong loss or storage term (a factor 2 pi, the test
+    # frequency for the whirl's) moves the cycle by tens of per cent.
+    import os
+
+    from gr_jax.sweep.spec import load_spec
+
+    spec = load_spec(os.path.join(os.path.dirname(__file__), "..", "sweeps", "elastomeric_damper.yaml"))
+    params = spec.base_params
+    speeds = jnp.array([2.2, 2.5, 2.8])
+    hb = limit_cycles(params, speeds)
+    assert np.all(np.asarray(hb.n_branches) == 1)
+    theta_hb, xi_hb, lam_hb = (np.asarray(getattr(hb.branches, n)[:, 0]) for n in ("theta_x0", "xi0", "lam"))
+    options = IntegrationOptions(t_end=300.0, window=60.0, max_steps=400_000)
+    ode = jax.vmap(lambda w: simulate(params, w, 0.1, options=options))(speeds)
+    assert np.all(np.asarray(ode.status) == 0)   # settled on its cycle
+    roll = np.asarray(ode.theta_x_amplitude) / theta_hb - 1
+    lag = np.asarray(ode.lag_amplitude)[:, 0] / xi_hb - 1
+    lam = np.asarray(ode.lam) / lam_hb - 1
+    assert np.all(np.abs(roll) < 0.08), roll
+    assert np.all((lag > -0.05) & (lag < 0.22)), lag
+    assert np.all(np.abs(lam) < 0.01), lam

@@ -19,19 +19,19 @@ polynomial of cos a on each piece, so ``QUADRATURE_NODES`` nodes per piece give 
 (relative error < 1e-13, checked against adaptive quadrature in the tests).
 
 Elastomeric table (``ElastomerTable``): lag amplitudes A_i > 0 and the storage and loss
-stiffness K'(A_i) > 0, K''(A_i) >= 0 measured at the test frequency omega_m. Harmonic balance uses
-the complex stiffness K'(A) + i K''(A) at the lag amplitude (exact for one harmonic), both
-interpolated by the same monotone cubic (shape-preserving: no overshoot between the points) and
-held at the end values outside the table. Time integration uses the nonlinear Kelvin-Voigt
+stiffness K'(A_i) > 0, K''(A_i) >= 0 measured at the test frequency omega_m. Time integration uses the nonlinear Kelvin-Voigt
 element of Gandhi & Chopra (1996, "A time-domain non-linear viscoelastic damper model", Smart
 Mater. Struct. 5, 517-528): a nonlinear spring f_s(x) in parallel with a nonlinear dashpot
 f_d(v). Gandhi & Chopra fit polynomials by least squares; here both are odd piecewise-linear functions with their knots at the table's amplitudes
 (x_i = A_i, v_i = omega_m A_i), fitted so that the element's first harmonic reproduces K'(A_i)
 and K''(A_i) exactly at every table amplitude at omega_m: the describing function of a
 piecewise-linear function at amplitude A_i reads only its slopes below A_i, so the slopes follow
-one by one (``_fit_piecewise_linear``). At other frequencies the dashpot's loss stiffness scales
-with frequency as a dashpot's does; linear stability uses the element's small-amplitude slopes,
-K'(A_1) and K''(A_1) / omega_m (docs/model.md section 14).
+one by one (``_fit_piecewise_linear``). Harmonic balance uses that element's complex stiffness
+K'(A) + i K''(A) at the lag amplitude and the whirl's frequency (``complex_stiffness``: the exact
+first harmonic of the element, which is the table at the table's amplitudes at omega_m), so that
+harmonic balance and time integration describe one damper and differ only by the harmonics that
+harmonic balance leaves out. Linear stability uses the element's small-amplitude slopes, K'(A_1)
+and K''(A_1) / omega_m (docs/model.md section 14).
 """
 
 from __future__ import annotations
@@ -249,16 +249,13 @@ class ElastomerTable:
 
     amplitude: scaled lag amplitudes kappa xi_0 [rad], increasing; storage, loss: K', K''
     [1/s^2]; frequency: the test frequency omega_m [rad/s]; spring_slopes, dashpot_slopes: the
-    fitted Kelvin-Voigt element's slopes [1/s^2, 1/s] on the pieces between amplitudes;
-    *_derivative: the monotone cubic's derivatives of K', K'' at the amplitudes.
+    fitted Kelvin-Voigt element's slopes [1/s^2, 1/s] on the pieces between amplitudes.
     """
 
     amplitude: tuple[float, ...]
     storage: tuple[float, ...]
     loss: tuple[float, ...]
     frequency: float
-    storage_derivative: tuple[float, ...]
-    loss_derivative: tuple[float, ...]
     spring_slopes: tuple[float, ...]
     dashpot_slopes: tuple[float, ...]
     source: str = "points"
@@ -304,7 +301,6 @@ class ElastomerTable:
                              "with amplitude faster than a dashpot allows (its fitted force falls with speed)",
                              row, "loss")
         return cls(tuple(map(float, A)), tuple(map(float, Ks)), tuple(map(float, Kl)), float(frequency),
-                   tuple(map(float, _pchip_slopes(A, Ks))), tuple(map(float, _pchip_slopes(A, Kl))),
                    tuple(map(float, spring)), tuple(map(float, dashpot)), source)
 
     @property
@@ -317,20 +313,6 @@ class ElastomerTable:
         """The element's dashpot slope at rest, K''(A_1) / omega_m [1/s]."""
         return self.dashpot_slopes[0]
 
-    def complex_stiffness(self, A):
-        """(K'(A), K''(A)) [1/s^2] at scaled lag amplitudes A >= 0: the monotone cubic through the
-        table, held at the end values outside it."""
-        amp = jnp.asarray(self.amplitude)
-        clipped = jnp.clip(jnp.asarray(A), amp[0], amp[-1])
-        storage = _hermite(amp, jnp.asarray(self.storage), jnp.asarray(self.storage_derivative), clipped)
-        loss = _hermite(amp, jnp.asarray(self.loss), jnp.asarray(self.loss_derivative), clipped)
-        return storage, loss
-
-    def complex_stiffness_hz(self, A):
-        """(K'(A), K''(A)) in the paper's Hz^2 units."""
-        storage, loss = self.complex_stiffness(A)
-        return storage / TWO_PI**2, loss / TWO_PI**2
-
     def spring_moment(self, x):
         """f_s(x) [rad/s^2] of the time-domain element at scaled lags x [rad]."""
         return _piecewise_linear(jnp.asarray(self.amplitude), jnp.asarray(self.spring_slopes), jnp.asarray(x))
@@ -340,25 +322,37 @@ class ElastomerTable:
         knots = self.frequency * jnp.asarray(self.amplitude)
         return _piecewise_linear(knots, jnp.asarray(self.dashpot_slopes), jnp.asarray(v))
 
-    def element_stiffness(self, A, frequency=None):
-        """(K'(A), K''(A)) of the time-domain element at amplitude A, frequency omega [rad/s]
-        (default the test frequency), from its describing functions in closed form: equal to the
-        table at the table's amplitudes at omega_m."""
+    def complex_stiffness(self, A, frequency=None):
+        """(K'(A), K''(A)) [1/s^2] of the time-domain element under a lag motion of amplitude A [rad]
+        (scaled) at frequency omega [rad/s] (default the test frequency): the first harmonic of
+        f_s and f_d in closed form. At omega_m it is the table at the table's amplitudes, constant
+        below the first one; at another frequency the dashpot's loss is that of the rate amplitude
+        omega A. Any shape of A (and frequency, broadcast against it)."""
         omega = self.frequency if frequency is None else frequency
         A = jnp.asarray(A)
-        amp = jnp.asarray(self.amplitude)
-        x = jnp.concatenate([jnp.zeros(1), amp])
+        omega = jnp.broadcast_to(jnp.asarray(omega, dtype=A.dtype), jnp.broadcast_shapes(jnp.shape(omega), A.shape))
+        A = jnp.broadcast_to(A, omega.shape)
+        x = np.concatenate([[0.0], self.amplitude])
 
-        def gain(knots_x, slopes, amplitude):
-            r = _lead(knots_x, amplitude.ndim) / amplitude[..., None]
+        def gain(knots, slopes, amplitude):
+            # N(a) / a of the piecewise-linear function at amplitude a: below the first knot its
+            # first slope exactly (a clamped there: no 0 / 0 at a = 0, and the same value).
+            a = jnp.maximum(amplitude, knots[1])
+            r = _lead(knots, a.ndim) / a[..., None]
             w = _saturation_gain(r[..., 1:]) - _saturation_gain(r[..., :-1])
             last = 1.0 - _saturation_gain(r[..., -1])  # the last slope continues beyond the table
             weights = jnp.concatenate([w[..., :-1], (w[..., -1] + last)[..., None]], axis=-1)
-            return jnp.sum(_lead(slopes, amplitude.ndim) * weights, axis=-1)
+            return jnp.sum(_lead(jnp.asarray(slopes), a.ndim) * weights, axis=-1)
 
-        storage = gain(x, jnp.asarray(self.spring_slopes), A)
-        loss = omega * gain(self.frequency * x, jnp.asarray(self.dashpot_slopes), omega * A)
+        storage = gain(x, self.spring_slopes, A)
+        loss = omega * gain(self.frequency * x, self.dashpot_slopes, omega * A)
         return storage, loss
+
+    def complex_stiffness_hz(self, A, P):
+        """(K'(A), K''(A)) in the paper's Hz^2 units at a lag motion of amplitude A [rad] and
+        frequency P [Hz] (its sign ignored)."""
+        storage, loss = self.complex_stiffness(A, TWO_PI * jnp.abs(jnp.asarray(P)))
+        return storage / TWO_PI**2, loss / TWO_PI**2
 
 
 #: Names of the table-driven blade-damper laws, and what each holds.

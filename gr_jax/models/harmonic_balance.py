@@ -93,12 +93,9 @@ def blade_equivalent_damping(params: RotorParams, xi0, P):
     speed = jnp.abs(P)
     sign = jnp.sign(P)
     if kind == "elastomeric":
-        # The loss stiffness at the lag amplitude, at the whirl's frequency as the time-domain
-        # element has it (K'' P / f_m: the table's at the test frequency f_m): K'' xi~0 is the
-        # moment in quadrature.
-        table = params.damper_table
-        loss = table.complex_stiffness_hz(xi0)[1] * (2.0 * jnp.pi / table.frequency)
-        return first_blade(params.s_b) * loss * P
+        # The element's loss stiffness at the lag amplitude and the whirl's frequency |P| (the
+        # table's at the test frequency): K'' xi~0 is the moment in quadrature.
+        return first_blade(params.s_b) * params.damper_table.complex_stiffness_hz(xi0, P)[1] * sign
     if kind == "viscous":
         return jnp.zeros_like(xi0 * P)
     if kind == "hydraulic":
@@ -116,10 +113,11 @@ def blade_equivalent_damping(params: RotorParams, xi0, P):
 
 def blade_equivalent_stiffness(params: RotorParams, xi0):
     """The elastomeric damper's storage stiffness s_b K'(xi~0) at the lag amplitude [Hz^2] (added
-    to the blade's lag stiffness in the balance); None for every other law."""
+    to the blade's lag stiffness in the balance; the element's spring does not depend on the
+    frequency); None for every other law."""
     if params.blade_damper != "elastomeric":
         return None
-    return first_blade(params.s_b) * params.damper_table.complex_stiffness_hz(xi0)[0]
+    return first_blade(params.s_b) * params.damper_table.complex_stiffness_hz(xi0, 0.0)[0]
 
 
 def gear_equivalent_damping(m_h, m_d, amplitude, lam, table=None, scale=None):
