@@ -103,7 +103,7 @@ def _combined_grid(knee: float, v_max: float) -> np.ndarray:
                                      knee + np.linspace(0.3 * knee, v_max - knee, 200)]))
 
 
-def test_combined_table_limit_cycles():
+def test_combined_table_limit_cycles_and_time_integration():
     law = tang_dowell_1986(blade_damper="combined", sigma=0.4, m0=0.1, d=0.05)
     s = in_seconds(law)
     sigma, m0, d = (float(getattr(s, n)[0]) for n in ("sigma", "m0", "d"))
@@ -115,7 +115,13 @@ def test_combined_table_limit_cycles():
     V = np.geomspace(0.5, 10.0, 25)
     np.testing.assert_allclose(np.asarray(jax.jit(table.describing_function)(V)),
                                np.asarray(combined_describing_function(V, sigma, m0, d)), rtol=1e-7)
-    _assert_same_cycles(tang_dowell_1986(blade_damper="tabulated", damper_table=table), law, rtol=1e-6)
+    tab = tang_dowell_1986(blade_damper="tabulated", damper_table=table)
+    _assert_same_cycles(tab, law, rtol=1e-6)
+    # Time integration of the table against the law's (the knee is crossed twice a lag cycle).
+    options = IntegrationOptions(t_end=30.0, window=10.0, rtol=1e-10, atol=1e-12)
+    s_t, s_l = (simulate(p, 2.0, 0.3, options=options) for p in (tab, law))
+    for name in ("theta_x_amplitude", "lag_amplitude", "lam"):
+        np.testing.assert_allclose(np.asarray(getattr(s_t, name)), np.asarray(getattr(s_l, name)), rtol=1e-4)
 
 
 def test_gear_table_limit_cycles_and_time_integration():
