@@ -164,7 +164,13 @@ def _nonlinear_gear_state(params: RotorParams, Omega, lam):
 
 
 def _blade_damping(params: RotorParams, xi0, P):
-    """D(xi~0) = 2 n_b P + N_b(xi~0 P) / xi~0 [Hz^2 per unit lag] for P > 0."""
+    """D(xi~0) = 2 n_b P + N_b(xi~0 P) / xi~0 [Hz^2 per unit lag] for P > 0. A force-velocity
+    table's part comes from its sampled N(W) / W (``table_gain``): the scan's residual needs its
+    signs and brackets, and every cycle is finished on the full equations with the exact law."""
+    if params.blade_damper == "tabulated":
+        W = 2.0 * math.pi * xi0 * jnp.abs(P)     # the lag-rate amplitude [rad/s]
+        gain = table_gain(params.damper_table)(W)
+        return 2.0 * first_blade(params.n_b) * P + first_blade(params.s_b) * gain * P / (2.0 * math.pi)
     return 2.0 * first_blade(params.n_b) * P + hbm.blade_equivalent_damping(params, xi0, P)
 
 
@@ -362,58 +368,96 @@ def _table_velocities(table, s_b, t):
     - below the first knot v_1 the law is the cubic M = d_0 v + c_2 v|v| + c_3 v^3, whose
       N(W) / W = d_0 + (8 / 3 pi) c_2 W + (3/4) c_3 W^2 is a quadratic: up to two roots, closed form;
     - from v_1 to TABLE_TAIL_SPAN v_K a log scan (``scan_roots``, TABLE_ROOTS roots);
-    - beyond, in w = W_tail / W in (0, 1], one bracket against the limit d_K - tau at w = 0.
+    - beyond, where N(W) / W = d_K + c / W to 1e-6, one root in closed form.
     Returns (V (2 + TABLE_ROOTS + 1,), valid)."""
-    v = np.asarray(table.velocity)
-    m = np.asarray(table.moment)
-    slope = np.asarray(table.slope)
+    ends = _table_pieces(table)
+    h = table.velocity[1]
     positive = s_b > 0
     tau = 2.0 * math.pi * t / jnp.where(positive, s_b, 1.0)
 
     # Below the first knot: the Hermite cubic on [0, v_1] (M(0) = 0) in closed form.
-    h, d0, d1 = v[1], slope[0], slope[1]
-    secant = m[1] / h
-    c2 = (3.0 * secant - 2.0 * d0 - d1) / h
-    c3 = (d0 + d1 - 2.0 * secant) / h**2
-    alpha, beta = HYDRAULIC_DF * c2, 0.75 * c3
-    gamma = d0 - tau
+    alpha, beta = HYDRAULIC_DF * ends["c2"], 0.75 * ends["c3"]
+    gamma = ends["d0"] - tau
     disc = alpha * alpha - 4.0 * beta * gamma
     q = -0.5 * (alpha + (1.0 if alpha >= 0 else -1.0) * jnp.sqrt(jnp.maximum(disc, 0.0)))
     safe_q = jnp.where(q != 0, q, 1.0)
     small = jnp.stack([q / beta if beta != 0 else jnp.full_like(q, jnp.inf), gamma / safe_q])
     small_ok = (disc >= 0) & (q != 0) & jnp.isfinite(small) & (small > 0) & (small <= h)
 
-    def level(W):
-        return table.describing_function(W) / W - tau
-
-    # The scan from the first knot well past the last (the law's linear extension).
-    lo, hi = math.log(v[1]), math.log(v[-1] * TABLE_TAIL_SPAN)
+    # The scan from the first knot well past the last (the law's linear extension), on N(W) / W
+    # sampled once per table (the table is static) and interpolated linearly in log W: roots to
+    # ~1e-4, which is all the whirl-frequency scan needs (signs and brackets); every cycle it
+    # reports is rebuilt and given Newton steps on the full equations with the exact describing
+    # function, and checked there (module docstring), so the sampling error does not reach it.
+    lo, hi = _table_grid(table)
     n_scan = max(TABLE_SCAN_MIN, math.ceil(TABLE_SCAN_PER_DECADE * (hi - lo) / math.log(10.0)))
+    gain = table_gain(table)
 
     def g(log_w):
-        value = level(jnp.exp(log_w))
+        value = gain(jnp.exp(log_w)) - tau
         return value, jnp.isfinite(value)
 
     roots, found = scan_roots(g, jnp.full_like(tau, lo), jnp.full_like(tau, hi), n_scan, TABLE_ROOTS, margin=0.0)
     middle = jnp.exp(roots)
 
-    # The tail: N(W) / W -> d_K as W -> infinity, monotone in w = W_tail / W there.
-    W_tail = v[-1] * TABLE_TAIL_SPAN
-
-    def tail(w):
-        safe_w = jnp.where(w > 0, w, 1.0)
-        value = jnp.where(w > 0, level(W_tail / safe_w), slope[-1] - tau)
-        return value, jnp.isfinite(value)
-
-    f_far, f_tail = slope[-1] - tau, level(jnp.full_like(tau, W_tail))
-    bracketed = jnp.sign(f_far) * jnp.sign(f_tail) < 0
-    w = _illinois(tail, jnp.zeros_like(tau), jnp.ones_like(tau), f_far, f_tail)
-    far = W_tail / jnp.where(w > 0, w, 1.0)
-    far_ok = bracketed & (w > 0) & (w < 1)
+    # The tail: beyond W_tail, N(W) / W = d_K + (4 / pi) c / W to 1e-6 (c = M_K - d_K v_K): its
+    # root in closed form.
+    W_tail = math.exp(hi)
+    excess = tau - ends["d_end"]
+    far = ends["c_tail"] / jnp.where(excess != 0, excess, 1.0)
+    far_ok = (excess != 0) & (far > W_tail)
+    far = jnp.where(far_ok, far, 2.0 * W_tail)
 
     W = jnp.concatenate([small, middle, far[None]])
-    ok = jnp.concatenate([small_ok, found, far_ok[None]]) & positive & (t > 0)
+    ok = jnp.concatenate([small_ok, found, far_ok[None]]) & positive & (t > 0) & jnp.isfinite(W) & (W > 0)
     return W / (2.0 * math.pi), ok
+
+
+#: Points a decade of the sampled N(W) / W that the table scan interpolates (``table_gain``).
+TABLE_GAIN_PER_DECADE = 64
+
+
+def _table_grid(table):
+    """(lo, hi) of the table scan in log W [rad/s]: the first knot to TABLE_TAIL_SPAN x the last."""
+    return math.log(table.velocity[1]), math.log(table.velocity[-1] * TABLE_TAIL_SPAN)
+
+
+def _table_pieces(table):
+    """The closed forms at both ends of a table's N(W) / W: below the first knot the Hermite cubic
+    M = d0 v + c2 v|v| + c3 v^3 gives d0 + (8 / 3 pi) c2 W + (3/4) c3 W^2; beyond TABLE_TAIL_SPAN x
+    the last knot the linear extension gives d_K + (4 / pi) c / W to 1e-6 (c = M_K - d_K v_K)."""
+    v, m, slope = (np.asarray(x) for x in (table.velocity, table.moment, table.slope))
+    h, d0, d1 = v[1], slope[0], slope[1]
+    secant = m[1] / h
+    c2 = (3.0 * secant - 2.0 * d0 - d1) / h
+    c3 = (d0 + d1 - 2.0 * secant) / h**2
+    return dict(d0=d0, c2=c2, c3=c3, d_end=slope[-1], c_tail=(4.0 / math.pi) * (m[-1] - slope[-1] * v[-1]))
+
+
+def table_gain(table):
+    """W -> N(W) / W [1/s] of a force-velocity table (seconds units, W [rad/s] >= 0, any shape),
+    for the scan: exact below the first knot, beyond the tail's start to 1e-6, and between them
+    interpolated linearly in log W on 64 points a decade sampled once per table at trace time (the
+    table is static), relative error (h^2 / 8) |d^2 (N / W) / d(log W)^2| / (N / W), below 2e-4
+    for knees the scan resolves."""
+    lo, hi = _table_grid(table)
+    n = max(8, math.ceil(TABLE_GAIN_PER_DECADE * (hi - lo) / math.log(10.0)))
+    log_grid = np.linspace(lo, hi, n)
+    with jax.ensure_compile_time_eval():
+        samples = jnp.exp(jnp.asarray(log_grid))
+        sampled = np.asarray(table.describing_function(samples) / samples)
+    ends = _table_pieces(table)
+    grid, values = jnp.asarray(log_grid), jnp.asarray(sampled)
+
+    def gain(W):
+        W = jnp.asarray(W)
+        safe = jnp.where(W > 0, W, 1.0)
+        below = ends["d0"] + HYDRAULIC_DF * ends["c2"] * W + 0.75 * ends["c3"] * W * W
+        beyond = ends["d_end"] + ends["c_tail"] / safe
+        middle = jnp.interp(jnp.log(safe), grid, values)
+        return jnp.where(W <= math.exp(lo), below, jnp.where(W >= math.exp(hi), beyond, middle))
+
+    return gain
 
 
 def linear_gear_cycles(params: RotorParams, Omega, lam):

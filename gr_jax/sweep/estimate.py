@@ -126,7 +126,10 @@ def _hb_seconds(spec: SweepSpec) -> float:
     pitch = spec.structure["fuselage"] == "roll_pitch"
     pitch_gear = pitch and any(bool(np.any(np.asarray(getattr(spec.base_params, n)) != 0))
                                or n in spec.axis_names for n in ("m_hz", "m_dz"))
-    if hb.get("method", "scan") == "scan" and not pitch_gear:
+    # An elastomeric blade damper or a gear table takes the seeded search (the scan's reduction
+    # does not cover them, analyses.harmonic_balance._search_plan).
+    seeded_law = spec.base_params.blade_damper == "elastomeric" or spec.base_params.gear_table is not None
+    if hb.get("method", "scan") == "scan" and not pitch_gear and not seeded_law:
         return HB_SCAN_PITCH_SECONDS if pitch else HB_SCAN_SECONDS
     solves = len(hb.get("seed_amplitudes", [None] * 10)) * int(hb.get("n_modes", 2))
     return HB_SECONDS * solves / HB_SOLVES
