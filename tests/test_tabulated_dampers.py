@@ -165,12 +165,12 @@ def test_elastomeric_example_limit_cycles_against_time_integration():
     # Kelvin-Voigt element's exact first harmonic, time integration the element itself, so they
     # differ by the harmonics harmonic balance leaves out. On this rotor and gear that truncation
     # alone, measured with an analytic viscous lag damper of similar damping (n_b = 0.25 Hz,
-    # omega_lag = 0.95 Hz), is -11..+3 % in roll, up to +12 % in the lag amplitude (the time
-    # integration's peak also carries the whirl's other harmonics) and < 1 % in frequency between
-    # 2.0 and 2.6 Hz; with the elastomer the example measures -15..+6 % in roll, -4..+19 % in lag
-    # and +0.5..0.7 % in frequency over its band (docs/model.md section 14). The bounds hold
-    # these three speeds to that spread: a wrong loss or storage term (a factor 2 pi, the test
-    # frequency for the whirl's) moves the cycle by tens of per cent.
+    # omega_lag = 0.95 Hz) over the band of cycles (1.95-2.85 Hz), is -16..+9 % in roll, -7..+21 %
+    # in the lag amplitude (the time integration's peak also carries the whirl's other harmonics)
+    # and +0.4..0.7 % in frequency; the elastomer measures -15..+6 %, -4..+19 % and +0.5..0.7 %
+    # (benchmarks/damper_tables_bench.py). The bounds hold these three speeds to that spread: a
+    # wrong loss or storage term (a factor 2 pi, the test frequency for the whirl's) moves the
+    # cycle by tens of per cent.
     import os
 
     from gr_jax.sweep.spec import load_spec
