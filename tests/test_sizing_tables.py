@@ -197,3 +197,30 @@ def test_relief_valve_sizing_against_bisection():
     rel = abs(s_opt / hi - 1)
     print(f"s_b optimum {s_opt:.8f} in {result.iterations} iterations, bisection {hi:.8f}, rel {rel:.1e}")
     assert rel < 1e-5
+
+
+def test_sizing_file_reads_a_table_beside_it_and_its_grid_check_keeps_it(tmp_path, monkeypatch):
+    # A table file is relative to the sizing file (not the working folder), and the brute-force
+    # grid check of a physical model rebuilds the rotor with its table.
+    from gr_jax.sizing.checks import _grid_sweep
+
+    folder = tmp_path / "case"
+    folder.mkdir()
+    (folder / "damper.csv").write_text("velocity [rad/s],moment [N m]\n0,0\n0.05,200\n0.1,300\n0.5,500\n")
+    (folder / "size.yaml").write_text("""
+model:
+  blade_damper: tabulated
+  damper_table: {file: damper.csv}
+  physical: {N: 4, blade_mass_moment: 289.1, blade_inertia: 1084.7, blade_mass: 94.9, hinge_offset: 0.3048,
+             hub_mass_x: 8026.6, hub_stiffness_x: 1240481.8, hub_damping_x: 51078.7, hub_hydraulic_x: 2.0e5}
+design: {s_b: {init: 1.0, lower: 0.1, upper: 5.0}}
+speeds: {start: 2.0, stop: 4.0, num: 5}
+objective: {minimize: size}
+constraints: {peak_roll_amplitude: {max: 0.01}}
+output: size.h5
+""")
+    monkeypatch.chdir(tmp_path)   # elsewhere than the sizing file
+    spec = config.load_sizing(str(folder / "size.yaml"))
+    assert spec.base_params.damper_table.velocity[-1] > 0
+    grid = _grid_sweep(spec, {"s_b": np.array([0.5, 1.0])})
+    assert grid.base_params.damper_table == spec.base_params.damper_table

@@ -103,7 +103,7 @@ class ForceVelocityTable:
     velocity: tuple[float, ...]
     moment: tuple[float, ...]
     slope: tuple[float, ...]
-    source: str = "points"
+    source: str = dataclasses.field(default="points", compare=False)  # not part of the law
 
     @classmethod
     def from_points(cls, velocity, moment, source: str = "points") -> "ForceVelocityTable":
@@ -258,7 +258,7 @@ class ElastomerTable:
     frequency: float
     spring_slopes: tuple[float, ...]
     dashpot_slopes: tuple[float, ...]
-    source: str = "points"
+    source: str = dataclasses.field(default="points", compare=False)  # not part of the law
 
     @classmethod
     def from_points(cls, amplitude, storage, loss, frequency, source: str = "points") -> "ElastomerTable":

@@ -249,6 +249,7 @@ def _grid_sweep(spec, values: dict[str, np.ndarray]):
     if spec.physical:  # the model in SI units: its structure follows from the data
         model = {"physical": dict(spec.physical), "blade_damper": spec.structure["blade_damper"],
                  "geometry": spec.structure["geometry"]}
+        model.update({key: spec.structure[key] for key in ("damper_table", "gear_table") if key in spec.structure})
     if spec.overrides:
         model["params"] = dict(spec.overrides)
     grid = dict(values)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -382,15 +383,17 @@ def parse_sizing(text: str, *, source: str = "<config>") -> SizingSpec:
     return sizing_from_mapping(read_yaml_mapping(text, SIZING_FILE), text)
 
 
-def sizing_from_mapping(raw: dict, text: str) -> SizingSpec:
-    """Validate a sizing file read from YAML (``raw``; ``text`` its source, kept in the spec)."""
+def sizing_from_mapping(raw: dict, text: str, *, base_dir: str | None = None) -> SizingSpec:
+    """Validate a sizing file read from YAML (``raw``; ``text`` its source, kept in the spec).
+    ``base_dir``: the folder that a damper table's ``file`` is relative to (the sizing file's;
+    None: the working folder)."""
     check_keys(raw, _TOP_KEYS, "")
     for key in ("model", "design", "speeds", "objective", "output"):
         if key not in raw:
             raise ConfigError(key, "missing (a sizing file needs model, design, speeds, objective and output)")
     structure: dict[str, Any] = {}
     physical: dict[str, Any] = {}
-    preset, overrides, base = sweep_spec.model_section(raw["model"], structure, physical)
+    preset, overrides, base = sweep_spec.model_section(raw["model"], structure, physical, base_dir=base_dir)
     for name, value in overrides.items():
         if name in BLADE_COEFFICIENTS and isinstance(value, list) and name in (raw.get("design") or {}):
             raise ConfigError(f"model.params.{name}", "per-blade values cannot be a design variable")
@@ -430,4 +433,4 @@ def sizing_from_mapping(raw: dict, text: str) -> SizingSpec:
 def load_sizing(path: str) -> SizingSpec:
     """Read and validate a sizing file (``ConfigError`` messages do not name ``path``)."""
     text, raw = read_yaml_file(path, SIZING_FILE, what="sizing file")
-    return sizing_from_mapping(raw, text)
+    return sizing_from_mapping(raw, text, base_dir=os.path.dirname(os.path.abspath(path)))
