@@ -574,6 +574,16 @@ def linearized(params: RotorParams) -> RotorParams:
     return _restructure(stripped, blade_damper="viscous", geometry="linear", damper_table=None, gear_table=None)
 
 
+def linear_system(params):
+    """The rotor whose coefficients the linear (multiblade) equations read: ``linearized(params)``
+    where a damper law from test data adds its slopes at rest, ``params`` itself otherwise (its
+    viscous coefficients are already the linear system's; any object with the coefficients, a
+    duck-typed rotor of numpy arrays among them, passes through)."""
+    if getattr(params, "damper_table", None) is None and getattr(params, "gear_table", None) is None:
+        return params
+    return linearized(params)
+
+
 def _restructure(params: RotorParams, **structure) -> RotorParams:
     """Change static fields without re-validating traced leaves."""
     new = object.__new__(RotorParams)

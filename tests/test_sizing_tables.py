@@ -54,14 +54,14 @@ _values = jax.jit(_quantities)
 _jacobian = jax.jit(jax.jacrev(_quantities, argnums=1))
 
 
-def _check_gradients(params, s_b):
+def _check_gradients(params, s_b, h_rel=1e-4):
     # Reverse mode through the seeded HB Newton roots (implicit function theorem) and the
     # multiblade eigenvalues, against central differences with h = 1e-4 s_b: truncation
     # h^2 f'''/(6 f') ~ 1e-8 relative for these smooth curves, rounding eps_f / (h f') ~ 1e-9
     # (Newton converged past atol 1e-10); 1e-5 as in the hydraulic test (test_sizing).
     design = {"s_b": jnp.asarray(s_b)}
     jac = _jacobian(params, design)
-    h = 1e-4 * s_b
+    h = h_rel * s_b
     up = _values(params, {"s_b": jnp.asarray(s_b + h)})
     down = _values(params, {"s_b": jnp.asarray(s_b - h)})
     errors = {}
@@ -84,7 +84,11 @@ def test_tabulated_gradients_match_central_differences(s_b):
 
 def test_elastomeric_gradients_match_central_differences():
     params = tang_dowell_1986(blade_damper="elastomeric", damper_table=elastomer_table(), m_hx=0.5)
-    _check_gradients(params, 1.0)
+    # The element's complex stiffness is C1 but not C2 in the amplitude at each table amplitude
+    # (the saturation gain's sqrt(1 - r^2) at r = 1), so a central difference across a knot has
+    # an O(h^1.5) error instead of O(h^2): h = 1e-6 s_b keeps it below the tolerance, rounding
+    # eps_f / (h f') ~ 1e-10 / 1e-6 ~ 1e-7 with it.
+    _check_gradients(params, 1.0, h_rel=1e-6)
 
 
 def test_growth_rate_sees_the_table_slope_at_rest():

@@ -34,18 +34,9 @@ from ..models.multiblade import (
     coupled_dofs, coupled_matrices, coupled_state_matrix, lag_stiffness, reactionless_eigenvalues,
     rotating_lag_frequency,
 )
-from ..parameters import RotorParams, first_blade, linearized, require_cyclic_rotor
+from ..parameters import RotorParams, first_blade, linear_system, require_cyclic_rotor
 
 _FLOAT = jnp.float64
-
-
-def _linear_system(params: RotorParams) -> RotorParams:
-    """The rotor whose coefficients the multiblade equations read: ``parameters.linearized`` where
-    a damper law from test data adds its slope at rest (and an elastomer its spring) to n_b, n_x,
-    n_z (omega_lag); every other law's viscous coefficients are already those of the linear system."""
-    if params.damper_table is None and params.gear_table is None:
-        return params
-    return linearized(params)
 
 
 def _as_float(x) -> jax.Array:
@@ -155,7 +146,7 @@ class LinearStability(NamedTuple):
 
 @eqx.filter_jit
 def _linear_stability(params: RotorParams, Omega) -> LinearStability:
-    params = _linear_system(params)
+    params = linear_system(params)
     eigenvalues, eigenvectors = _coupled_eig(params, Omega)
     n_dofs = len(coupled_dofs(params))
     coupled = _sort_by_real_descending(eigenvalues)
@@ -185,7 +176,7 @@ class LinearGrowth(NamedTuple):
 
 
 def _linear_growth(params: RotorParams, Omega) -> LinearGrowth:
-    params = _linear_system(params)
+    params = linear_system(params)
     coupled = eigvals(coupled_state_matrix(params, Omega))
     blade = jnp.max(jnp.real(reactionless_eigenvalues(params, Omega)))
     largest = jnp.maximum(jnp.max(jnp.real(coupled)), blade)
@@ -272,7 +263,7 @@ class BandsOptions(eqx.Module):
 
 
 def _growth_rate_core(params, Omega):
-    params = _linear_system(params)
+    params = linear_system(params)
     eigenvalues = eigvals(coupled_state_matrix(params, Omega))
     # The N - 2 >= 1 reactionless pairs are all equal: one of them is enough for the maximum.
     blade_max = jnp.max(jnp.real(reactionless_eigenvalues(params, Omega)))
@@ -531,7 +522,7 @@ class LinearModes(NamedTuple):
 @eqx.filter_jit
 def _linear_modes(params: RotorParams, Omega, steps: int = TRACK_STEPS,
                   iterations: int = NEWTON_ITERATIONS) -> LinearModes:
-    params = _linear_system(params)
+    params = linear_system(params)
     n = len(coupled_dofs(params))
     perms = jnp.asarray(_permutations(n))
     W_ref = reference_speed(params)

@@ -16,7 +16,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from ..models.multiblade import coupled_matrices, reactionless_eigenvalues
-from ..parameters import BLADE_COEFFICIENTS, RotorParams
+from ..parameters import BLADE_COEFFICIENTS, RotorParams, linear_system
 
 #: Fraction of a scheme's stability bound that a constant step may use: the fastest mode is an
 #: estimate (a bound for the blades' rotating-frame frequencies, from the linear system only).
@@ -63,7 +63,8 @@ def fastest_linear_mode(base: RotorParams, Omega, axes: dict[str, np.ndarray]) -
     mesh = [m.reshape(-1) for m in np.meshgrid(*columns, indexing="ij")]
     Omega = mesh[0]
     # Dissimilar blades: each blade coefficient at its largest over the blades (the fastest blade).
-    values = {name: np.full(Omega.shape, float(np.max(np.asarray(getattr(base, name))))) for name in LINEAR_NAMES}
+    linear = linear_system(base)   # a damper from test data: its slopes at rest
+    values = {name: np.full(Omega.shape, float(np.max(np.asarray(getattr(linear, name))))) for name in LINEAR_NAMES}
     for (name, _), column in zip(lin_axes, mesh[1:]):
         values[name] = column
     coupling = 2.0 if base.N == 2 else 1.0

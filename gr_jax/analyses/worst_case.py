@@ -41,7 +41,7 @@ import numpy as np
 from ..batching import map_batch
 from ..linalg import eigvals
 from ..models.multiblade import coleman_critical_speed, coupled_matrices, reactionless_eigenvalues
-from ..parameters import RotorParams, require_cyclic_rotor
+from ..parameters import RotorParams, linear_system, require_cyclic_rotor
 
 #: Local maxima of the scan refined by default: one per body crossing (P_x, and P_z with pitch)
 #: and one more, so 2 for a roll rotor and 3 for a roll-pitch one (``default_candidates``).
@@ -100,9 +100,7 @@ def growth_rate_function(params: RotorParams):
     Omega [Hz], as ``analyses.linear.growth_rate`` but cheaper for many speeds of one rotor: the
     mass matrix does not depend on the speed, so it is inverted once, and only the eigenvalues
     (no eigenvectors) of the coupled block are computed."""
-    from .linear import _linear_system
-
-    params = _linear_system(params)   # a damper law from test data: its slope at rest
+    params = linear_system(params)   # a damper law from test data: its slope at rest
     M, _, _ = coupled_matrices(params, jnp.asarray(1.0))
     n = M.shape[0]
     M_inv = jnp.linalg.inv(M)

@@ -8,7 +8,7 @@ each is the isolated rotating blade, xi'' + 2 n_b xi' + (nu0^2 Omega^2 + omega_l
 
 Time unit: the rates of the parameters (Hz) are used as angular rates, so eigenvalues s satisfy
 Im s = modal frequency [Hz] and Re s = growth rate [Hz] (amplitude ~ exp(2 pi Re(s) t), t in s).
-Every function here works on ``parameters.linearized(params)``, the linear system: the viscous
+Every function here works on ``parameters.linear_system(params)``, the linear system: the viscous
 coefficients, and the slopes at rest of a damper from test data (docs/model.md section 14).
 """
 
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from ..parameters import RotorParams, first_blade, linearized
+from ..parameters import RotorParams, first_blade, linear_system
 
 
 def lag_stiffness(params: RotorParams, Omega, blade=first_blade):
@@ -33,7 +33,7 @@ def rotating_lag_frequency(params: RotorParams, Omega):
     omega_lag^2), in the unit of Omega. In the fixed frame the cyclic lag modes are at
     Omega - this (regressing; negative below the speed where it equals Omega) and Omega + this
     (progressing)."""
-    return jnp.sqrt(lag_stiffness(linearized(params), Omega))
+    return jnp.sqrt(lag_stiffness(linear_system(params), Omega))
 
 
 def coleman_critical_speed(params: RotorParams):
@@ -48,7 +48,7 @@ def coleman_critical_speed(params: RotorParams):
     and exactly P_x / (1 - nu0) without a spring. nu0 < 1 is assumed: it is clipped at 0.99
     (for nu0 >= 1 without a spring the regressing frequency never reaches P_x).
     """
-    params = linearized(params)
+    params = linear_system(params)
     nu = jnp.minimum(first_blade(params.nu0), 0.99)
     w2 = first_blade(params.omega_lag) ** 2
     below = nu * params.P_x + jnp.sqrt((nu * params.P_x) ** 2 + (1.0 - nu * nu) * w2)
@@ -68,7 +68,7 @@ def coupled_matrices(params: RotorParams, Omega):
     lag stiffness is the blade's (``lag_stiffness``) less the Omega^2 of the transformation to
     the non-rotating frame: nu0^2 Omega^2 + omega_lag^2 - Omega^2.
     """
-    params = linearized(params)
+    params = linear_system(params)
     e1, e2, e3 = first_blade(params.eps1), params.eps2, params.eps3
     nb, W = first_blade(params.n_b), Omega
     # lag_stiffness(params, W) - W^2 with the two Omega^2 terms taken together first: no
@@ -106,7 +106,7 @@ def reactionless_eigenvalues(params: RotorParams, Omega):
     Roots of s^2 + 2 n_b s + nu0^2 Omega^2 + omega_lag^2 = 0 (``lag_stiffness``), complex even
     when overdamped.
     """
-    params = linearized(params)
+    params = linear_system(params)
     nb = first_blade(params.n_b) + 0j
     disc = jnp.sqrt(nb**2 - lag_stiffness(params, Omega) + 0j)
     return jnp.stack([-nb + disc, -nb - disc])

@@ -26,6 +26,8 @@ def file_attributes(spec: SweepSpec) -> dict[str, str]:
     attrs.update({k: str(v) for k, v in spec.structure.items() if k not in ("damper_table", "gear_table")})
     base = spec.base_params
     for name in PARAMETER_NAMES:
+        if name in ("s_b", "s_gx", "s_gz") and not base.uses(name):
+            continue  # the scale of a table this rotor does not have
         value = np.asarray(getattr(base, name))
         if name not in DAMPER_LAW_COEFFICIENTS and value.ndim and np.all(value == value.reshape(-1)[0]):
             value = value.reshape(-1)[0]  # equal blades: one number, as for the rotor's coefficients
