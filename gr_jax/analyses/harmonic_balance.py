@@ -28,7 +28,7 @@ The seeded search is Newton (``optimistix.Newton``, Jacobian by autodiff) on the
 amplitude-normalised unknowns y = (u, w, [z_c, z_s,] log theta_x0, lam) of
 ``models.harmonic_balance.normalized_residual``: the equations divided by theta_x0, so the
 trivial solution is not a root. Its seeds come from the multiblade eigenvectors
-(``models.multiblade.coupled_state_matrix``, of ``parameters.linearized``: a damper law from
+(``models.multiblade.coupled_state_matrix``, of ``parameters.linear_system``: a damper law from
 test data enters with its slope at rest, an elastomer's spring among them) of the least-stable
 coupled modes with
 0 < Im s < Omega, at several log-spaced amplitudes. Either way a root is reported only when it is
@@ -63,7 +63,6 @@ from ..models import harmonic_balance as hbm
 from ..models.multiblade import coleman_critical_speed, coupled_state_matrix
 from ..parameters import (
     RotorParams,
-    linearized,
     require_cyclic_rotor,
     require_equal_blades,
     require_linear_geometry,
@@ -308,7 +307,7 @@ def mode_seeds(params: RotorParams, Omega, n_modes: int):
     seed needs none).
     """
     params, Omega = jax.lax.stop_gradient((params, Omega))
-    A = coupled_state_matrix(linearized(params), Omega)
+    A = coupled_state_matrix(params, Omega)
     n_q = A.shape[0] // 2
     eigenvalues, eigenvectors = jnp.linalg.eig(A)
     frequency = jnp.imag(eigenvalues)
@@ -698,7 +697,7 @@ def _onset_residual(z, params):
 
 def _onset_point(params, ratios, rtol, atol, max_steps, max_onsets):
     n = hbm.num_unknowns(params)
-    critical = coleman_critical_speed(linearized(params))
+    critical = coleman_critical_speed(params)
     Omegas = jax.lax.stop_gradient(critical) * ratios
 
     def one(Omega_seed):

@@ -426,12 +426,10 @@ def _table_pieces(table):
     """The closed forms at both ends of a table's N(W) / W: below the first knot the Hermite cubic
     M = d0 v + c2 v|v| + c3 v^3 gives d0 + (8 / 3 pi) c2 W + (3/4) c3 W^2; beyond TABLE_TAIL_SPAN x
     the last knot the linear extension gives d_K + (4 / pi) c / W to 1e-6 (c = M_K - d_K v_K)."""
-    v, m, slope = (np.asarray(x) for x in (table.velocity, table.moment, table.slope))
-    h, d0, d1 = v[1], slope[0], slope[1]
-    secant = m[1] / h
-    c2 = (3.0 * secant - 2.0 * d0 - d1) / h
-    c3 = (d0 + d1 - 2.0 * secant) / h**2
-    return dict(d0=d0, c2=c2, c3=c3, d_end=slope[-1], c_tail=(4.0 / math.pi) * (m[-1] - slope[-1] * v[-1]))
+    pieces = table.piece_polynomials()
+    _, d0, c2, c3 = pieces[0]
+    m_end, d_end = pieces[-1][:2]
+    return dict(d0=d0, c2=c2, c3=c3, d_end=d_end, c_tail=(4.0 / math.pi) * (m_end - d_end * table.velocity[-1]))
 
 
 def table_gain(table):

@@ -74,23 +74,6 @@ def _lead(arr, ndim: int):
     return arr.reshape((1,) * ndim + arr.shape)
 
 
-def _hermite(x_nodes, y_nodes, d_nodes, x):
-    """The cubic Hermite interpolant (nodes as jnp constants) at x within [x_0, x_-1] and the
-    linear extension with the end slope beyond x_-1 (x >= x_0 expected)."""
-    n = x_nodes.shape[0]
-    i = jnp.clip(jnp.searchsorted(x_nodes, x, side="right") - 1, 0, n - 2)
-    x0, x1 = x_nodes[i], x_nodes[i + 1]
-    y0, y1 = y_nodes[i], y_nodes[i + 1]
-    d0, d1 = d_nodes[i], d_nodes[i + 1]
-    h = x1 - x0
-    t = (x - x0) / h
-    t2, t3 = t * t, t * t * t
-    inside = ((2 * t3 - 3 * t2 + 1) * y0 + (t3 - 2 * t2 + t) * h * d0 + (-2 * t3 + 3 * t2) * y1
-              + (t3 - t2) * h * d1)
-    beyond = y_nodes[-1] + d_nodes[-1] * (x - x_nodes[-1])
-    return jnp.where(x > x_nodes[-1], beyond, inside)
-
-
 @dataclasses.dataclass(frozen=True)
 class ForceVelocityTable:
     """A damper's moment against its rate, odd and monotone (module docstring).
@@ -154,18 +137,20 @@ class ForceVelocityTable:
         """dM/dv at v = 0 [1/s]: the law's linear damping about rest."""
         return self.slope[0]
 
-    def _nodes(self):
-        return (jnp.asarray(self.velocity), jnp.asarray(self.moment), jnp.asarray(self.slope))
-
     def moment_at(self, v):
         """M(v) [rad/s^2] at rates v [rad/s] (any shape), odd in v; smooth under differentiation
         (dM/dv at v = 0 is the slope at rest)."""
         v = jnp.asarray(v)
         speed = jnp.where(v >= 0, v, -v)
-        value = _hermite(*self._nodes(), speed)
+        knots = jnp.asarray(self.velocity)
+        # The piece of each rate (the last one the linear extension), its cubic in u = v - v_j.
+        j = jnp.clip(jnp.searchsorted(knots, speed, side="right") - 1, 0, knots.shape[0] - 1)
+        c0, c1, c2, c3 = (jnp.asarray(column)[j] for column in self.piece_polynomials().T)
+        u = speed - knots[j]
+        value = c0 + u * (c1 + u * (c2 + u * c3))
         return jnp.where(v >= 0, value, -value)
 
-    def _piece_polynomials(self) -> np.ndarray:
+    def piece_polynomials(self) -> np.ndarray:
         """(K, 4) coefficients c0..c3 of each piece's cubic in u = v - v_j: the Hermite cubic of the
         pieces between the points, the linear extension (c2 = c3 = 0) beyond the last."""
         v, m, d = (np.asarray(x) for x in (self.velocity, self.moment, self.slope))
@@ -194,7 +179,7 @@ class ForceVelocityTable:
         a = mid[..., None] + half[..., None] * _lead(_GL_X, half.ndim)        # (..., K, n)
         c = jnp.cos(a)
         # Each node lies on a known piece: its cubic in u = v - v_j, no search.
-        coefficients = self._piece_polynomials()                              # (K, 4)
+        coefficients = self.piece_polynomials()                              # (K, 4)
         u = safe_V[..., None, None] * c - _lead(knots, V.ndim)[..., None]
         c0, c1, c2, c3 = (_lead(coefficients[:, k], V.ndim)[..., None] for k in range(4))
         integrand = (c0 + u * (c1 + u * (c2 + u * c3))) * c

@@ -38,7 +38,7 @@ import jax.numpy as jnp
 from ..analyses.harmonic_balance import HBOptions, limit_cycles
 from ..linalg import eigvals
 from ..models.multiblade import coupled_state_matrix, lag_stiffness
-from ..parameters import PARAMETER_NAMES, RotorParams, first_blade, linearized, require_cyclic_rotor
+from ..parameters import PARAMETER_NAMES, RotorParams, first_blade, linear_system, require_cyclic_rotor
 from .disturbance import roll_disturbance_threshold
 
 #: Default p of the p-norm smooth maximum of amplitudes (see the module docstring).
@@ -140,7 +140,7 @@ def growth_rates(params: RotorParams, Omega) -> jax.Array:
     # The linear system: a damper from test data enters by its slope at rest (a force-velocity
     # table's joins n_b, n_x, n_z; an elastomer's spring joins omega_lag); for every other law
     # the coefficients read below are unchanged.
-    params = linearized(params)
+    params = linear_system(params)
 
     def one(w):
         rate = jnp.max(jnp.real(eigvals(coupled_state_matrix(params, w))))
